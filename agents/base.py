@@ -1,0 +1,46 @@
+"""The agent interface: one object plays in-process and over the network.
+
+Lifecycle, the same in both places:
+  ``reset(geometry, role, seed)`` at the start of a set (an agent forgets what
+  it learned), then per trial ``start_trial(index)``, ``act(obs)`` once per
+  control tick, ``end_trial(outcome)``. ``annotation()`` may return the agent's
+  current beliefs (a JSON-able dict) after ``act``; the runner stores it in the
+  trace and the server forwards it to spectators.
+Agents see the world only through ``Observation`` and the ``FieldGeometry``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from server.core.types import NEUTRAL, Action, Observation, Outcome, Role
+
+
+class Agent:
+    name: str = "agent"
+    roles: tuple[Role, ...] = (Role.STRIKER, Role.KEEPER)
+
+    def __init__(self) -> None:
+        self.geometry: FieldGeometry = DEFAULT_GEOMETRY
+        self.role: Role = self.roles[0]
+        self.rng: np.random.Generator = np.random.default_rng(0)
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        if role not in self.roles:
+            raise ValueError(f"agent {self.name!r} cannot play {role.value}")
+        self.geometry = geometry
+        self.role = role
+        self.rng = np.random.default_rng(seed)
+
+    def start_trial(self, index: int) -> None:
+        """Called before the first ``act`` of a trial."""
+
+    def act(self, obs: Observation) -> Action:
+        return NEUTRAL
+
+    def end_trial(self, outcome: Outcome) -> None:
+        """Called once the referee has given the trial's outcome."""
+
+    def annotation(self) -> dict[str, object] | None:
+        return None

@@ -1,0 +1,64 @@
+"""Walking skills shared by the scripted strikers: line up behind the ball and kick.
+
+``line_up(obs, aim, geometry)`` returns the walk that brings the striker to the
+spot behind the ball from which a straight kick goes along heading ``aim``,
+turning on the way; ``ready_to_kick`` says when that spot and heading are
+reached. The geometry of the kick zone is the core's (see ``KickConfig``).
+"""
+
+from __future__ import annotations
+
+import math
+
+from server.core.geometry import FieldGeometry, wrap_angle
+from server.core.types import Action, Observation
+
+STAND_OFF = 0.05  # m between the robot's body and the ball when lined up
+POS_GAIN = 8.0
+TURN_GAIN = 3.0
+
+
+def aim_at(obs: Observation, target: tuple[float, float]) -> float:
+    """Heading from the ball to a point (for example a spot inside a goal corner)."""
+    return math.atan2(target[1] - obs.ball.y, target[0] - obs.ball.x)
+
+
+def kick_spot(obs: Observation, aim: float, g: FieldGeometry) -> tuple[float, float]:
+    d = g.robot_radius + g.ball_radius + STAND_OFF
+    return (obs.ball.x - d * math.cos(aim), obs.ball.y - d * math.sin(aim))
+
+
+def line_up(obs: Observation, aim: float, g: FieldGeometry, speed: float = 1.0) -> Action:
+    own = obs.own
+    sx, sy = kick_spot(obs, aim, g)
+    ex, ey = sx - own.x, sy - own.y
+    # Keep clear of the ball while circling it: push away when too close and
+    # not yet behind it.
+    bx, by = obs.ball.x - own.x, obs.ball.y - own.y
+    dist_ball = math.hypot(bx, by)
+    behind = math.cos(math.atan2(by, bx) - aim) > 0.9
+    if dist_ball < g.robot_radius + g.ball_radius + 0.03 and not behind:
+        ex -= 0.5 * bx / max(dist_ball, 1e-6)
+        ey -= 0.5 * by / max(dist_ball, 1e-6)
+    c, s = math.cos(own.theta), math.sin(own.theta)
+    lx = c * ex + s * ey
+    ly = -s * ex + c * ey
+    turn = wrap_angle(aim - own.theta)
+    return Action(
+        _clip(POS_GAIN * lx) * speed, _clip(POS_GAIN * ly) * speed, _clip(TURN_GAIN * turn) * speed
+    )
+
+
+def ready_to_kick(
+    obs: Observation, aim: float, g: FieldGeometry, tol_pos: float = 0.03, tol_angle: float = 0.06
+) -> bool:
+    sx, sy = kick_spot(obs, aim, g)
+    own = obs.own
+    return (
+        math.hypot(sx - own.x, sy - own.y) < tol_pos
+        and abs(wrap_angle(aim - own.theta)) < tol_angle
+    )
+
+
+def _clip(v: float) -> float:
+    return max(-1.0, min(1.0, v))

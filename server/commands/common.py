@@ -1,0 +1,50 @@
+"""Argument helpers shared by the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from agents.base import Agent
+from agents.registry import make_agent
+from server.cli import UsageError
+from server.core.types import Role
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def positive_int(text: str) -> int:
+    v = non_negative_int(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
+    return v
+
+
+def agent_for(spec: str, role: Role) -> Agent:
+    try:
+        return make_agent(spec, role)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
+def write_json(path: str, data: Any) -> None:
+    """Write ``data`` to ``path``, or to stdout for ``-``; stable key order, so reruns diff clean."""
+    text = json.dumps(data, indent=2, sort_keys=False) + "\n"
+    if path == "-":
+        sys.stdout.write(text)
+        return
+    try:
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(text)
+    except OSError as e:
+        raise UsageError(f"cannot write {path}: {e.strerror}") from None

@@ -1,0 +1,1 @@
+"""The penalty game core: field, robots, sensing, referee. No network, no clock."""

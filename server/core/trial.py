@@ -1,0 +1,324 @@
+"""One penalty trial, stepped a control tick at a time.
+
+``PenaltyTrial(config, seed)`` sets up figure 5(b): ball on the penalty mark,
+striker behind it facing the goal, keeper centred on its goal line. Then, each
+control tick: read ``observation(role)`` for both robots, call
+``step(striker_action, keeper_action)``; stop when ``outcome`` is set and read
+``result()`` and ``trace``. No clock and no I/O: the server, the tournament and
+the tests all drive this same loop. All randomness comes from generators
+spawned from the trial's seed (kick noise, each robot's sensing), so the same
+seed and the same actions give a bit-identical trace.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+
+from server.core.field import CT_BALL, CT_KEEPER, CT_POST, add_dive_leg, build_field
+from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry, wrap_angle
+from server.core.metrics import d_star
+from server.core.referee import Referee
+from server.core.robots import Walk, ball_in_reach
+from server.core.sensing import Sensor
+from server.core.trace import Trace
+from server.core.types import (
+    NEUTRAL,
+    Action,
+    Event,
+    Observation,
+    Outcome,
+    Pose,
+    Role,
+    TrialConfig,
+    TrialResult,
+    Vec2,
+    WorldState,
+    sanitize_action,
+)
+
+KICK_FOLLOW_THROUGH_S = 0.4
+
+
+class TrialOver(RuntimeError):
+    """``step`` was called after the referee gave the outcome."""
+
+
+class PenaltyTrial:
+    def __init__(
+        self,
+        config: TrialConfig | None = None,
+        seed: int = 0,
+        index: int = 0,
+        geometry: FieldGeometry = DEFAULT_GEOMETRY,
+    ) -> None:
+        self.config = config or TrialConfig()
+        self.config.validate()
+        self.geometry = geometry
+        self.seed = seed
+        self.index = index
+        kick_ss, striker_ss, keeper_ss = np.random.SeedSequence(seed).spawn(3)
+        self._kick_rng = np.random.default_rng(kick_ss)
+        dt = self.config.control_dt
+        self._sensors = {
+            Role.STRIKER: Sensor(
+                self.config.striker_sensing, dt, np.random.default_rng(striker_ss)
+            ),
+            Role.KEEPER: Sensor(self.config.keeper_sensing, dt, np.random.default_rng(keeper_ss)),
+        }
+        self.bodies = build_field(geometry)
+        self.bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=self._on_keeper_touch)
+        self.bodies.space.on_collision(CT_BALL, CT_POST, begin=self._on_post)
+        self._walk = {Role.STRIKER: Walk(), Role.KEEPER: Walk()}
+        self.tick = 0
+        self.t = 0.0
+        self._history = {
+            Role.STRIKER: [self._pose(Role.STRIKER)],
+            Role.KEEPER: [self._pose(Role.KEEPER)],
+        }
+        self.referee = Referee(geometry, self.config)
+        self.trace = Trace()
+        self._obs: dict[Role, Observation] = {}
+        self._obs_tick = -1
+        self._kick_contact_t: float | None = None
+        self._kick_heading = 0.0
+        self._striker_unfreeze_t: float | None = None
+        self._kick_pressed = False
+        self.dive_side = 0  # in the keeper's own frame: +1 its left, -1 its right
+        self._dive_land_t: float | None = None
+        self._pending: list[Event] = []
+        self.last_d_star: float | None = d_star(*self._poses(), geometry.keeper_line_x)
+        s0, k0 = self._poses()
+        self._row: tuple[Pose, Pose, Vec2, Vec2] = (
+            s0,
+            k0,
+            Vec2(*geometry.penalty_mark),
+            Vec2(0.0, 0.0),
+        )
+
+    # --- reading -----------------------------------------------------------------
+
+    def _pose(self, role: Role) -> Pose:
+        b = self.bodies.striker if role is Role.STRIKER else self.bodies.keeper
+        p = b.position
+        return Pose(p.x, p.y, wrap_angle(b.angle))
+
+    def _poses(self) -> tuple[Pose, Pose]:
+        return self._history[Role.STRIKER][-1], self._history[Role.KEEPER][-1]
+
+    @property
+    def outcome(self) -> Outcome | None:
+        return self.referee.outcome
+
+    @property
+    def done(self) -> bool:
+        return self.referee.outcome is not None
+
+    def state(self) -> WorldState:
+        s, k = self._poses()
+        b = self.bodies.ball
+        return WorldState(
+            self.tick,
+            self.t,
+            s,
+            k,
+            Vec2(b.position.x, b.position.y),
+            Vec2(b.velocity.x, b.velocity.y),
+            self._kick_contact_t is not None,
+            self.dive_side,
+            self.last_d_star,
+        )
+
+    def observation(self, role: Role) -> Observation:
+        """What ``role`` senses at the current tick; the same object however often asked."""
+        if self._obs_tick != self.tick:
+            self._observe_all()
+        return self._obs[role]
+
+    def _observe_all(self) -> None:
+        s, k = self._poses()
+        b = self.bodies.ball
+        ball = Vec2(b.position.x, b.position.y)
+        vel = Vec2(b.velocity.x, b.velocity.y)
+        kicked = self._kick_contact_t is not None
+        self._obs = {
+            Role.STRIKER: self._sensors[Role.STRIKER].observe(
+                self.tick,
+                self.t,
+                s,
+                self._history[Role.KEEPER],
+                ball,
+                vel,
+                kicked,
+                self.dive_side != 0,
+            ),
+            Role.KEEPER: self._sensors[Role.KEEPER].observe(
+                self.tick, self.t, k, self._history[Role.STRIKER], ball, vel, kicked, False
+            ),
+        }
+        self._obs_tick = self.tick
+
+    # --- contacts ----------------------------------------------------------------
+
+    def _on_keeper_touch(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        if (
+            self._kick_contact_t is not None
+            and self.t >= self._kick_contact_t
+            and not self.referee.keeper_touched
+        ):
+            self.referee.keeper_touched = True
+            self._pending.append(Event(self.tick, self.t, "keeper_touch", {}))
+
+    def _on_post(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        if not self.referee.post_hit:
+            self.referee.post_hit = True
+            self._pending.append(Event(self.tick, self.t, "post", {}))
+
+    # --- commands ----------------------------------------------------------------
+
+    def _command_kick(self, pressed: bool) -> None:
+        edge = pressed and not self._kick_pressed
+        self._kick_pressed = pressed
+        if not edge or self.referee.kick_command_t is not None:
+            return
+        g, kc = self.geometry, self.config.kick
+        b = self.bodies.ball
+        if not ball_in_reach(
+            self.bodies.striker,
+            (b.position.x, b.position.y),
+            g.robot_radius,
+            g.ball_radius,
+            kc.reach,
+            kc.half_width,
+        ):
+            self._pending.append(
+                Event(self.tick, self.t, "kick_rejected", {"reason": "ball not in reach"})
+            )
+            return
+        self.referee.kick_command_t = self.t
+        self._kick_contact_t = self.t + kc.windup_s
+        self._striker_unfreeze_t = self._kick_contact_t + KICK_FOLLOW_THROUGH_S
+        self._walk[Role.STRIKER].frozen = True
+        self._pending.append(Event(self.tick, self.t, "kick", {"contact_t": self._kick_contact_t}))
+
+    def _command_dive(self, side: int) -> None:
+        if side == 0 or self.dive_side != 0:
+            return
+        self.dive_side = side
+        self._dive_land_t = self.t + self.config.dive.fall_s
+        self._walk[Role.KEEPER].frozen = True
+        self._pending.append(Event(self.tick, self.t, "dive", {"side": side}))
+
+    def _strike_ball(self) -> None:
+        kc = self.config.kick
+        n = self._kick_rng.standard_normal(2)
+        heading = self.bodies.striker.angle + kc.direction_noise * float(n[0])
+        speed = max(0.0, kc.speed + kc.speed_noise * float(n[1]))
+        self.bodies.ball.velocity = (speed * math.cos(heading), speed * math.sin(heading))
+        self.referee.contact_t = self._kick_contact_t
+        self._pending.append(
+            Event(
+                self.tick, self.t, "ball_struck", {"speed": speed, "heading": wrap_angle(heading)}
+            )
+        )
+
+    # --- stepping ----------------------------------------------------------------
+
+    def step(
+        self, striker_action: Action = NEUTRAL, keeper_action: Action = NEUTRAL
+    ) -> list[Event]:
+        """Advance one control tick; returns the events of this tick (the outcome last)."""
+        if self.done:
+            raise TrialOver(f"trial {self.index} is over: {self.referee.outcome}")
+        if self._obs_tick != self.tick:
+            self._observe_all()
+        sa = sanitize_action(striker_action)
+        ka = sanitize_action(keeper_action)
+        self._command_kick(sa.kick)
+        self._command_dive(ka.dive)
+        cfg = self.config
+        lim = cfg.limits
+        h = cfg.control_dt / cfg.physics_substeps
+        ws, wk = self._walk[Role.STRIKER], self._walk[Role.KEEPER]
+        ts, tk = ws.target(sa, lim), wk.target(ka, lim)
+        bodies = self.bodies
+        ball = bodies.ball
+        decel = cfg.ball_deceleration * h
+        tick_start = self.t
+        for i in range(cfg.physics_substeps):
+            now = tick_start + i * h
+            if (
+                self._kick_contact_t is not None
+                and self.referee.contact_t is None
+                and now >= self._kick_contact_t
+            ):
+                self._strike_ball()
+            if self._dive_land_t is not None and now >= self._dive_land_t:
+                add_dive_leg(bodies, self.geometry, self.dive_side)
+                self._dive_land_t = None
+            if self._striker_unfreeze_t is not None and now >= self._striker_unfreeze_t:
+                ws.frozen = False
+                self._striker_unfreeze_t = None
+            ws.apply(bodies.striker, ts, lim, h)
+            wk.apply(bodies.keeper, tk, lim, h)
+            bodies.space.step(h)
+            vx, vy = ball.velocity
+            sp = math.hypot(vx, vy)
+            if sp > 0.0:
+                f = max(0.0, sp - decel) / sp
+                ball.velocity = (vx * f, vy * f)
+            ball.angular_velocity = 0.0
+        self.tick += 1
+        self.t = self.tick * cfg.control_dt
+        s, k = self._pose(Role.STRIKER), self._pose(Role.KEEPER)
+        self._history[Role.STRIKER].append(s)
+        self._history[Role.KEEPER].append(k)
+        # A row holds the state the tick's actions were applied to.
+        obs = self._obs
+        self.trace.append(
+            self.tick - 1,
+            tick_start,
+            *self._row,
+            sa,
+            ka,
+            obs[Role.STRIKER],
+            obs[Role.KEEPER],
+            self.last_d_star,
+        )
+        self._row = (
+            s,
+            k,
+            Vec2(ball.position.x, ball.position.y),
+            Vec2(ball.velocity.x, ball.velocity.y),
+        )
+        self.last_d_star = d_star(s, k, self.geometry.keeper_line_x)
+        outcome = self.referee.judge(self.t, ball.position.x, ball.position.y, ball.velocity.length)
+        if outcome is not None:
+            self._pending.append(
+                Event(
+                    self.tick,
+                    self.t,
+                    "outcome",
+                    {"outcome": outcome.value, "reason": self.referee.reason},
+                )
+            )
+        events, self._pending = self._pending, []
+        self.trace.events.extend(events)
+        return events
+
+    def result(self) -> TrialResult:
+        if self.referee.outcome is None:
+            raise RuntimeError("the trial has no outcome yet")
+        final = self.last_d_star if self.last_d_star is not None else self._last_defined_d_star()
+        return TrialResult(
+            self.index, self.seed, self.referee.outcome, self.t, self.referee.kick_command_t, final
+        )
+
+    def _last_defined_d_star(self) -> float | None:
+        col = self.trace.column("d_star")
+        for v in reversed(col):
+            if v is not None:
+                return float(v)
+        return None

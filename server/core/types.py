@@ -1,0 +1,235 @@
+"""Types of the penalty game core, shared with the protocol and the agents.
+
+All poses are in the field frame of ``geometry.py`` (metres, radians). Small
+vectors are NamedTuples rather than dataclasses: the tick loop builds several
+per tick and a tuple is several times cheaper to create; they are immutable all
+the same.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+
+class Role(enum.StrEnum):
+    STRIKER = "striker"
+    KEEPER = "keeper"
+
+    @property
+    def other(self) -> Role:
+        return Role.KEEPER if self is Role.STRIKER else Role.STRIKER
+
+
+class Outcome(enum.StrEnum):
+    GOAL = "goal"
+    SAVED = "saved"
+    MISSED = "missed"
+    TIMEOUT = "timeout"
+
+
+class Pose(NamedTuple):
+    x: float
+    y: float
+    theta: float
+
+
+class Vec2(NamedTuple):
+    x: float
+    y: float
+
+
+class Action(NamedTuple):
+    """One control input, the paper's action vector plus the two discrete commands.
+
+    ``dx``, ``dy``, ``dtheta`` are fractions of the robot's maximum speed in its
+    own frame (forward, left, counter-clockwise), each in [-1, 1]. ``kick`` is the
+    striker's single straight kick, ``dive`` the keeper's dive: +1 to its left
+    (+y of the keeper's own frame), -1 to its right, 0 none. A command for the
+    other role is ignored by the core; the server rejects it at the boundary.
+    """
+
+    dx: float = 0.0
+    dy: float = 0.0
+    dtheta: float = 0.0
+    kick: bool = False
+    dive: int = 0
+
+
+NEUTRAL = Action()
+
+
+def sanitize_action(a: Action) -> Action:
+    """Clamp to [-1, 1]; NaN or infinite components become 0 (the neutral input).
+
+    The core never lets a NaN reach the physics. The network boundary rejects
+    such inputs with an error instead (see docs/protocol.md); in-process agents
+    are clamped, which is what a gamepad would do.
+    """
+
+    def c(v: float) -> float:
+        v = float(v)
+        if not math.isfinite(v):
+            return 0.0
+        return -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+
+    dive = int(a.dive) if a.dive in (-1, 0, 1) else 0
+    return Action(c(a.dx), c(a.dy), c(a.dtheta), bool(a.kick), dive)
+
+
+class Observation(NamedTuple):
+    """What one robot senses at a control tick (section 4.1 of the paper).
+
+    ``own`` is the robot's own pose with estimation noise. ``opponent`` is the
+    opponent's pose as exchanged over the robots' network: ``opponent_delay_s``
+    old and noisy. ``ball`` and ``ball_velocity`` come from the robot's camera:
+    noisy, not delayed. With ``full_visibility`` everything is exact and current.
+    """
+
+    tick: int
+    t: float
+    own: Pose
+    opponent: Pose
+    ball: Vec2
+    ball_velocity: Vec2
+    kicked: bool
+    opponent_dived: bool
+    opponent_delay_s: float
+
+
+class WorldState(NamedTuple):
+    """The true state, for spectators, referees and traces."""
+
+    tick: int
+    t: float
+    striker: Pose
+    keeper: Pose
+    ball: Vec2
+    ball_velocity: Vec2
+    kicked: bool
+    keeper_dive: int  # the dive, in the keeper's own frame: +1 its left, -1 its right, 0 none
+    d_star: float | None
+
+
+class Event(NamedTuple):
+    """Something the referee saw at a tick: kick, dive, touch, outcome."""
+
+    tick: int
+    t: float
+    kind: str
+    detail: dict[str, object]
+
+
+@dataclass(frozen=True, slots=True)
+class RobotLimits:
+    """Walking limits of a NAO-like robot.
+
+    Figures of a NAO running a B-Human-style walk of the paper's era: about
+    0.22 m/s forward, 0.15 m/s backward, 0.15 m/s sideways and 1.0 rad/s turning
+    (B-Human's code releases of 2011-2013 cap their walk near these values), and
+    an acceleration limit of 0.5 m/s^2 and 3 rad/s^2 so the robot speeds up over
+    a few steps as a walking engine does.
+    """
+
+    forward: float = 0.22
+    backward: float = 0.15
+    sideways: float = 0.15
+    turn: float = 1.0
+    accel: float = 0.5
+    turn_accel: float = 3.0
+
+
+@dataclass(frozen=True, slots=True)
+class KickConfig:
+    """The striker's single straight kick."""
+
+    reach: float = 0.10  # ball surface to robot body, in front of the robot
+    half_width: float = 0.07  # lateral window of the foot, robot frame
+    speed: float = 2.0  # m/s given to the ball
+    speed_noise: float = 0.10  # standard deviation, m/s
+    direction_noise: float = 0.035  # standard deviation, rad (about 2 degrees)
+    windup_s: float = 0.40  # from the command to the foot touching the ball
+
+
+@dataclass(frozen=True, slots=True)
+class DiveConfig:
+    fall_s: float = 0.30  # from the command to the leg being on the ground
+    down_s: float = 5.0  # the keeper lies committed for this long
+
+
+@dataclass(frozen=True, slots=True)
+class SensingConfig:
+    opponent_delay_s: float = 0.20
+    own_pose_noise: float = 0.01  # m, standard deviation
+    own_heading_noise: float = 0.02  # rad
+    opponent_pose_noise: float = 0.03  # m
+    opponent_heading_noise: float = 0.05  # rad
+    ball_noise: float = 0.01  # m
+    ball_velocity_noise: float = 0.05  # m/s
+    full_visibility: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class TrialConfig:
+    """Everything a trial depends on besides its seed and the agents' actions."""
+
+    control_dt: float = 0.02  # 50 Hz control
+    physics_substeps: int = 2  # physics at 100 Hz
+    time_limit_s: float = 60.0
+    settle_limit_s: float = 8.0  # after the kick, time for the ball to come to rest
+    ball_deceleration: float = 0.35  # m/s^2, rolling friction on carpet
+    ball_rest_speed: float = 0.02  # m/s under which a rolling ball has stopped
+    geometry_name: str = "spl"
+    limits: RobotLimits = field(default_factory=RobotLimits)
+    kick: KickConfig = field(default_factory=KickConfig)
+    dive: DiveConfig = field(default_factory=DiveConfig)
+    striker_sensing: SensingConfig = field(default_factory=SensingConfig)
+    keeper_sensing: SensingConfig = field(default_factory=SensingConfig)
+
+    def validate(self) -> None:
+        """Raise ValueError with a one-line reason for a config the core cannot run."""
+        checks = [
+            (self.control_dt > 0 and math.isfinite(self.control_dt), "control_dt must be > 0"),
+            (1 <= self.physics_substeps <= 100, "physics_substeps must be in 1..100"),
+            (0 < self.time_limit_s <= 3600, "time_limit_s must be in (0, 3600]"),
+            (self.settle_limit_s > 0, "settle_limit_s must be > 0"),
+            (self.ball_deceleration >= 0, "ball_deceleration must be >= 0"),
+        ]
+        for s in (self.striker_sensing, self.keeper_sensing):
+            checks.append((0 <= s.opponent_delay_s <= 5.0, "opponent_delay_s must be in [0, 5]"))
+            noises = (
+                s.own_pose_noise,
+                s.own_heading_noise,
+                s.opponent_pose_noise,
+                s.opponent_heading_noise,
+                s.ball_noise,
+                s.ball_velocity_noise,
+            )
+            checks.append((all(n >= 0 and math.isfinite(n) for n in noises), "noise must be >= 0"))
+        for ok, why in checks:
+            if not ok:
+                raise ValueError(why)
+
+
+@dataclass(frozen=True, slots=True)
+class TrialResult:
+    index: int
+    seed: int
+    outcome: Outcome
+    duration_s: float
+    kick_time_s: float | None
+    final_d_star_m: float | None
+
+    def to_json(self) -> dict[str, object]:
+        return {
+            "index": self.index,
+            "seed": self.seed,
+            "outcome": self.outcome.value,
+            "duration_s": round(self.duration_s, 6),
+            "kick_time_s": None if self.kick_time_s is None else round(self.kick_time_s, 6),
+            "final_d_star_m": None
+            if self.final_d_star_m is None
+            else round(self.final_d_star_m, 6),
+        }
