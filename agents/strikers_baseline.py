@@ -14,7 +14,7 @@ from agents.base import Agent
 from agents.striker_skills import aim_at, line_up, ready_to_kick
 from server.core.types import NEUTRAL, Action, Observation, Role
 
-CORNER_INSET = 0.15  # m inside the post: where a corner shot is aimed
+CORNER_INSET = 0.10  # m inside the post: where a corner shot is aimed
 
 
 def corner_target(geometry_goal_x: float, half_goal: float, side: int) -> tuple[float, float]:

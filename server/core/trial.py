@@ -74,10 +74,7 @@ class PenaltyTrial:
         self._walk = {Role.STRIKER: Walk(), Role.KEEPER: Walk()}
         self.tick = 0
         self.t = 0.0
-        self._history = {
-            Role.STRIKER: [self._pose(Role.STRIKER)],
-            Role.KEEPER: [self._pose(Role.KEEPER)],
-        }
+        self._now = (self._pose(Role.STRIKER), self._pose(Role.KEEPER))
         self.referee = Referee(geometry, self.config)
         self.trace = Trace()
         self._obs: dict[Role, Observation] = {}
@@ -106,7 +103,7 @@ class PenaltyTrial:
         return Pose(p.x, p.y, wrap_angle(b.angle))
 
     def _poses(self) -> tuple[Pose, Pose]:
-        return self._history[Role.STRIKER][-1], self._history[Role.KEEPER][-1]
+        return self._now
 
     @property
     def outcome(self) -> Outcome | None:
@@ -143,20 +140,13 @@ class PenaltyTrial:
         ball = Vec2(b.position.x, b.position.y)
         vel = Vec2(b.velocity.x, b.velocity.y)
         kicked = self._kick_contact_t is not None
+        ss, ks = self._sensors[Role.STRIKER], self._sensors[Role.KEEPER]
+        ss.localise(s)
+        ks.localise(k)
+        dived = self.dive_side != 0
         self._obs = {
-            Role.STRIKER: self._sensors[Role.STRIKER].observe(
-                self.tick,
-                self.t,
-                s,
-                self._history[Role.KEEPER],
-                ball,
-                vel,
-                kicked,
-                self.dive_side != 0,
-            ),
-            Role.KEEPER: self._sensors[Role.KEEPER].observe(
-                self.tick, self.t, k, self._history[Role.STRIKER], ball, vel, kicked, False
-            ),
+            Role.STRIKER: ss.observe(self.tick, self.t, s, k, ks, ball, vel, kicked, dived),
+            Role.KEEPER: ks.observe(self.tick, self.t, k, s, ss, ball, vel, kicked, False),
         }
         self._obs_tick = self.tick
 
@@ -273,8 +263,7 @@ class PenaltyTrial:
         self.tick += 1
         self.t = self.tick * cfg.control_dt
         s, k = self._pose(Role.STRIKER), self._pose(Role.KEEPER)
-        self._history[Role.STRIKER].append(s)
-        self._history[Role.KEEPER].append(k)
+        self._now = (s, k)
         # A row holds the state the tick's actions were applied to.
         obs = self._obs
         self.trace.append(
