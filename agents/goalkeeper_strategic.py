@@ -25,12 +25,14 @@ Frame: the field frame of server/core/geometry.py; the keeper faces theta = pi.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from agents.base import Agent
 from server.core.geometry import FieldGeometry, wrap_angle
 from server.core.types import Action, Observation, Outcome, Role
 
+REACTION_S = 0.2  # a human operator's perception-to-action delay on reading the striker
 GAIN = 6.0  # walk fraction per metre of position error
 ANTICIPATION_S = 0.4  # how far ahead the striker's turn is extrapolated
 MAX_TURN_LEAD = 0.6  # rad: cap on the extrapolated turn
@@ -89,8 +91,10 @@ class StrategicGoalkeeper(Agent):
     roles = (Role.KEEPER,)
     wants_full_visibility = True
 
-    def __init__(self) -> None:
+    def __init__(self, learning: bool = True, reaction_s: float = REACTION_S) -> None:
         super().__init__()
+        self.learning = learning
+        self.reaction_s = reaction_s
         self.habits = Habits()
         self._begin_trial()
 
@@ -104,6 +108,7 @@ class StrategicGoalkeeper(Agent):
 
     def _begin_trial(self) -> None:
         self._prev: Observation | None = None
+        self._seen: deque[Observation] = deque()
         self._omega = 0.0
         self._read_side = 0
         self._episodes: list[Episode] = []
@@ -161,18 +166,27 @@ class StrategicGoalkeeper(Agent):
 
     # --- acting ------------------------------------------------------------------
 
+    def _perceived(self, obs: Observation) -> Observation:
+        """The observation of ``reaction_s`` ago: what the operator is acting on now."""
+        self._seen.append(obs)
+        while len(self._seen) > 1 and self._seen[1].t <= obs.t - self.reaction_s + 1e-9:
+            self._seen.popleft()
+        return self._seen[0]
+
     def act(self, obs: Observation) -> Action:
-        self._update_kinematics(obs)
+        seen = self._perceived(obs)
         if obs.kicked:
+            # The dive reacts to the ball itself: a trained reflex, on current sight.
             return self._after_kick(obs)
-        aim = self.read_aim(obs)
-        cross = self._crossing(obs, aim)
-        self._update_episodes(obs, cross)
+        self._update_kinematics(seen)
+        aim = self.read_aim(seen)
+        cross = self._crossing(seen, aim)
+        self._update_episodes(seen, cross)
         limit = self.geometry.box_half_width - self.geometry.robot_radius
         if self._windup:
             # The kick is coming along the striker's present heading: commit fully.
             self._belief = 1.0
-            self._target_y = self._crossing(obs, obs.opponent.theta)
+            self._target_y = self._crossing(seen, seen.opponent.theta)
         elif self._read_side != 0 and self._episodes:
             ep = self._episodes[-1]
             p = self.habits.p_real_after(ep.number, obs.t - ep.start_t)
@@ -213,6 +227,8 @@ class StrategicGoalkeeper(Agent):
         return Action(_clip(GAIN * lx), _clip(GAIN * ly), _clip(2.0 * turn))
 
     def end_trial(self, outcome: Outcome) -> None:
+        if not self.learning:
+            return
         shot = self._shot_episode
         if shot is not None:
             for ep in self._episodes:
@@ -242,7 +258,15 @@ def _clip(v: float) -> float:
 def _register() -> None:
     from agents.registry import register
 
-    register("strategic", lambda variant: StrategicGoalkeeper())
+    register("strategic", _factory)
+
+
+def _factory(variant: str | None) -> StrategicGoalkeeper:
+    if variant is None:
+        return StrategicGoalkeeper()
+    if variant == "no-learning":
+        return StrategicGoalkeeper(learning=False)
+    raise ValueError(f"unknown variant of 'strategic': {variant!r}; known: no-learning")
 
 
 _register()

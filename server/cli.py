@@ -70,4 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the imported module's main, so that ``server.cli.UsageError`` raised by
+    # the subcommands is the class caught here (not a second ``__main__`` copy).
+    from server import cli
+
+    sys.exit(cli.main())

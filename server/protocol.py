@@ -114,7 +114,7 @@ class ActionMsg(Strict):
     dy: Unit = 0.0
     dtheta: Unit = 0.0
     kick: bool = False  # striker only
-    dive: Literal[-1, 0, 1] = 0  # keeper only: +1 its own left, -1 its right
+    dive: Annotated[int, Field(ge=-1, le=1)] = 0  # keeper only: +1 its own left, -1 its right
 
 
 class ObservationMsg(Loose):
@@ -219,6 +219,7 @@ class MatchInfo(Loose):
     end_reason: str | None = None
     misses: dict[Literal["striker", "keeper"], int] = Field(default_factory=dict)
     has_study: bool = False
+    ws_path: str = ""
 
 
 class SeatToken(Loose):
@@ -464,7 +465,7 @@ def _classify(e: ValidationError, data: str | bytes) -> ErrorMsg:
         return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON")
     if kind in ("union_tag_not_found", "union_tag_invalid"):
         return ErrorMsg(code=ErrorCode.UNKNOWN_TYPE, message="missing or unknown 'type'")
-    if kind in ("dict_type", "model_type"):
+    if kind in ("dict_type", "model_type") and not first["loc"]:
         return ErrorMsg(code=ErrorCode.INVALID, message="a message is a JSON object")
     ref = str(first["loc"][0]) if first["loc"] else None
     where = ".".join(str(p) for p in first["loc"][1:]) or "(message)"

@@ -65,14 +65,24 @@ def _optional_number(value: object, what: str) -> float | None:
 
 
 def frame_from_state(state: Mapping[str, Any]) -> Frame:
-    """A frame from a ``WorldState``-like dict (the spectator ``state`` payload)."""
+    """A frame from a ``WorldState``-like dict that holds its own ``tick`` and ``t``."""
     if not isinstance(state, Mapping):
         raise ValueError(f"state is not an object: {state!r}")
+    return frame_from_state_message(
+        {"tick": state.get("tick"), "t": state.get("t"), "state": state}
+    )
+
+
+def frame_from_state_message(msg: Mapping[str, Any]) -> Frame:
+    """A frame from the server's spectator ``state`` message (docs/protocol.md, 3.2)."""
+    state = msg.get("state") if isinstance(msg, Mapping) else None
+    if not isinstance(state, Mapping):
+        raise ValueError("a state message needs a 'state' object")
     try:
         dive = int(_number(state.get("keeper_dive", 0), "keeper_dive"))
         return Frame(
-            tick=int(_number(state["tick"], "tick")),
-            t=_number(state["t"], "t"),
+            tick=int(_number(msg["tick"], "tick")),
+            t=_number(msg["t"], "t"),
             striker=read_pose(state["striker"], "striker"),
             keeper=read_pose(state["keeper"], "keeper"),
             ball=read_vec(state["ball"], "ball"),
@@ -126,15 +136,12 @@ class TraceFrames:
     def d_star_series(self, upto: int | None = None) -> tuple[list[float], list[float]]:
         """Times and d* of the frames up to index ``upto`` (inclusive), where d* is defined."""
         frames = self.frames if upto is None else self.frames[: upto + 1]
-        ts = [f.t for f in frames if f.d_star is not None]
-        ds = [f.d_star for f in frames if f.d_star is not None]
-        return ts, ds  # type: ignore[return-value]
+        defined = [(f.t, f.d_star) for f in frames if f.d_star is not None]
+        return [t for t, _ in defined], [d for _, d in defined]
 
 
 def _event_ticks(events: Sequence[Mapping[str, Any]], kind: str) -> list[tuple[int, Mapping]]:
-    return [
-        (int(e.get("tick", 0)), e.get("detail") or {}) for e in events if e.get("kind") == kind
-    ]
+    return [(int(e.get("tick", 0)), e.get("detail") or {}) for e in events if e.get("kind") == kind]
 
 
 def frames_from_trace(trace: Mapping[str, Any]) -> TraceFrames:

@@ -133,7 +133,9 @@ def _layout(dims: object, n: int) -> tuple[tuple[int, int] | None, tuple[int, in
     return _DEFAULT_LAYOUT.get(n, (None, None))
 
 
-def _marginal(mean: list[float], cov: list[list[float]] | None, ix: tuple[int, int] | None, n_sigma: float) -> Ellipse | None:
+def _marginal(
+    mean: list[float], cov: list[list[float]] | None, ix: tuple[int, int] | None, n_sigma: float
+) -> Ellipse | None:
     if ix is None:
         return None
     i, j = ix
@@ -247,7 +249,9 @@ def read_bis_annotation(data: object, n_sigma: float = 2.0) -> BisOverlay:
     return BisOverlay(
         current=r.region(_first(data, "current_region", "region", "rho_t")),
         targets=r.regions(_first(data, "target_regions", "targets")),
-        expected_next=r.region(_first(data, "expected_next_region", "next_region", "expected_next")),
+        expected_next=r.region(
+            _first(data, "expected_next_region", "next_region", "expected_next")
+        ),
         plan=r.plan(_first(data, "plan", "tactic_sequence", "sequence", "tactics")),
         text="" if text is None else str(text)[:200],
     )

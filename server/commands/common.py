@@ -24,8 +24,11 @@ def non_negative_int(text: str) -> int:
 
 
 def positive_int(text: str) -> int:
-    v = non_negative_int(text)
-    if v == 0:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if v < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1: {text!r}")
     return v
 

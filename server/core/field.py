@@ -86,6 +86,9 @@ def build_field(g: FieldGeometry) -> FieldBodies:
     space = pymunk.Space()
     space.gravity = (0.0, 0.0)
     space.iterations = 10
+    # pymunk's default slop (0.1) assumes pixel units; in metres it would let
+    # bodies sink 10 cm into each other.
+    space.collision_slop = 0.001
     gl = g.goal_line_x
     hg = g.half_goal
     outer = hg + 2 * g.post_radius

@@ -77,8 +77,11 @@ class FieldGeometry:
 
     @property
     def keeper_start(self) -> tuple[float, float, float]:
-        """Keeper centred on its goal line, just in front of it, facing the striker."""
-        return (self.goal_line_x - self.robot_radius, 0.0, math.pi)
+        """Keeper centred on its goal line, just in front of it, facing the striker.
+
+        2 cm clear of the line, so it does not start touching the box wall.
+        """
+        return (self.goal_line_x - self.robot_radius - 0.02, 0.0, math.pi)
 
     @property
     def striker_start(self) -> tuple[float, float, float]:

@@ -12,8 +12,8 @@
 - Ball: from the robot's own camera, noisy but current.
 - ``full_visibility`` gives the exact, undelayed state (the paper's expert human
   goalkeeper watches the field with his own eyes).
-Noise is drawn from the sensor's own generator in blocks, so the draw order, and
-so the trace, depends only on the seed and the number of ticks.
+Noise is drawn from the sensor's own generator in blocks of ticks, so the draw
+order, and so the trace, depends only on the seed and the number of ticks.
 """
 
 from __future__ import annotations
@@ -21,11 +21,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.signal import lfilter
 
 from server.core.geometry import wrap_angle
 from server.core.types import Observation, Pose, SensingConfig, Vec2
 
 _BLOCK = 256
+_WHITE = 7  # opponent x, y, theta; ball x, y; ball vx, vy
 
 
 class Sensor:
@@ -36,35 +38,56 @@ class Sensor:
         self.delay_ticks = 0 if cfg.full_visibility else round(cfg.opponent_delay_s / control_dt)
         self.delay_s = self.delay_ticks * control_dt
         self._rng = rng
+        self._a = math.exp(-control_dt / cfg.localisation_tau_s)
+        self._sigma = np.array([cfg.own_pose_noise, cfg.own_pose_noise, cfg.own_heading_noise])
+        self._white_scale = np.array(
+            [cfg.opponent_pose_noise] * 2
+            + [cfg.opponent_heading_noise]
+            + [cfg.ball_noise] * 2
+            + [cfg.ball_velocity_noise] * 2
+        )
+        self._state: np.ndarray | None = None  # the AR(1) filter's state between blocks
         self._block: list[list[float]] = []
         self._i = _BLOCK
-        self._a = math.exp(-control_dt / cfg.localisation_tau_s)
-        self._b = math.sqrt(1.0 - self._a * self._a)
-        self._err: list[float] | None = None
+        self._row: list[float] = []
         self.estimates: list[Pose] = []  # own pose estimate at each tick, as broadcast
 
-    def localise(self, true_pose: Pose) -> Pose:
-        """Advance the localisation error one tick; call exactly once per tick."""
-        c = self.cfg
-        n = self._noise()
-        sig = (c.own_pose_noise, c.own_pose_noise, c.own_heading_noise)
-        if self._err is None:  # start from the stationary distribution
-            self._err = [sig[i] * n[10 + i] for i in range(3)]
-        else:
-            a, b, e = self._a, self._b, self._err
-            self._err = [a * e[i] + b * sig[i] * n[10 + i] for i in range(3)]
-        e = self._err
-        est = Pose(true_pose.x + e[0], true_pose.y + e[1], wrap_angle(true_pose.theta + e[2]))
-        self.estimates.append(est)
-        return est
-
-    def _noise(self) -> list[float]:
+    def _next_row(self) -> list[float]:
         if self._i >= _BLOCK:
-            self._block = self._rng.standard_normal((_BLOCK, 13)).tolist()
-            self._i = 0
+            self._draw_block()
         row = self._block[self._i]
         self._i += 1
         return row
+
+    def _draw_block(self) -> None:
+        n = self._rng.standard_normal((_BLOCK, _WHITE + 3))
+        white = n[:, :_WHITE] * self._white_scale
+        a = self._a
+        b = math.sqrt(1.0 - a * a)
+        if self._state is None:  # start in the stationary distribution
+            self._state = n[0, _WHITE:] * self._sigma
+            drive = n[1:, _WHITE:] * (b * self._sigma)
+            tail, _ = lfilter([1.0], [1.0, -a], drive, axis=0, zi=(a * self._state)[None, :])
+            err = np.vstack([self._state[None, :], tail])
+        else:
+            drive = n[:, _WHITE:] * (b * self._sigma)
+            err, _ = lfilter([1.0], [1.0, -a], drive, axis=0, zi=(a * self._state)[None, :])
+        self._state = err[-1]
+        self._block = np.hstack([white, err]).tolist()
+        self._i = 0
+
+    def localise(self, true_pose: Pose) -> Pose:
+        """This tick's own pose estimate; call exactly once per tick, before ``observe``."""
+        row = self._next_row()
+        self._row = row
+        if self.cfg.full_visibility:
+            est = true_pose
+        else:
+            est = Pose(
+                true_pose.x + row[7], true_pose.y + row[8], wrap_angle(true_pose.theta + row[9])
+            )
+        self.estimates.append(est)
+        return est
 
     def observe(
         self,
@@ -79,30 +102,19 @@ class Sensor:
         opponent_dived: bool,
     ) -> Observation:
         """Call after both robots' ``localise`` for this tick; ``own`` is the true pose."""
-        c = self.cfg
-        if c.full_visibility:
+        if self.cfg.full_visibility:
             return Observation(
                 tick, t, own, opponent_true, ball, ball_velocity, kicked, opponent_dived, 0.0
             )
-        n = self._block[self._i - 1]  # the row drawn by this tick's localise
+        n = self._row
         opp = opponent.estimates[max(0, tick - self.delay_ticks)]
-        opp_obs = Pose(
-            opp.x + c.opponent_pose_noise * n[3],
-            opp.y + c.opponent_pose_noise * n[4],
-            wrap_angle(opp.theta + c.opponent_heading_noise * n[5]),
-        )
-        ball_obs = Vec2(ball.x + c.ball_noise * n[6], ball.y + c.ball_noise * n[7])
-        vel_obs = Vec2(
-            ball_velocity.x + c.ball_velocity_noise * n[8],
-            ball_velocity.y + c.ball_velocity_noise * n[9],
-        )
         return Observation(
             tick,
             t,
             self.estimates[-1],
-            opp_obs,
-            ball_obs,
-            vel_obs,
+            Pose(opp.x + n[0], opp.y + n[1], wrap_angle(opp.theta + n[2])),
+            Vec2(ball.x + n[3], ball.y + n[4]),
+            Vec2(ball_velocity.x + n[5], ball_velocity.y + n[6]),
             kicked,
             opponent_dived,
             self.delay_s,

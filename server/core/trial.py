@@ -74,7 +74,6 @@ class PenaltyTrial:
         self._walk = {Role.STRIKER: Walk(), Role.KEEPER: Walk()}
         self.tick = 0
         self.t = 0.0
-        self._now = (self._pose(Role.STRIKER), self._pose(Role.KEEPER))
         self.referee = Referee(geometry, self.config)
         self.trace = Trace()
         self._obs: dict[Role, Observation] = {}
@@ -86,24 +85,54 @@ class PenaltyTrial:
         self.dive_side = 0  # in the keeper's own frame: +1 its left, -1 its right
         self._dive_land_t: float | None = None
         self._pending: list[Event] = []
-        self.last_d_star: float | None = d_star(*self._poses(), geometry.keeper_line_x)
-        s0, k0 = self._poses()
+        s0, k0 = self._pose(self.bodies.striker), self._pose(self.bodies.keeper)
         self._row: tuple[Pose, Pose, Vec2, Vec2] = (
             s0,
             k0,
             Vec2(*geometry.penalty_mark),
             Vec2(0.0, 0.0),
         )
+        self.last_d_star: float | None = d_star(s0, k0, geometry.keeper_line_x)
+
+    def set_scene(
+        self,
+        striker: Pose | None = None,
+        keeper: Pose | None = None,
+        ball: Vec2 | None = None,
+        ball_velocity: Vec2 | None = None,
+    ) -> None:
+        """Move bodies to a chosen scene (an initializer for experiments and tests).
+
+        Moved robots stand still; the next ``observation`` senses the new scene.
+        """
+        b = self.bodies
+        for body, pose in ((b.striker, striker), (b.keeper, keeper)):
+            if pose is not None:
+                body.position = (pose.x, pose.y)
+                body.angle = pose.theta
+                body.velocity = (0.0, 0.0)
+        for role, pose in ((Role.STRIKER, striker), (Role.KEEPER, keeper)):
+            if pose is not None:
+                w = self._walk[role]
+                w.vx = w.vy = w.w = 0.0
+        if ball is not None:
+            b.ball.position = (ball.x, ball.y)
+        if ball_velocity is not None:
+            b.ball.velocity = (ball_velocity.x, ball_velocity.y)
+        bp, bv = b.ball.position, b.ball.velocity
+        self._row = (self._pose(b.striker), self._pose(b.keeper), Vec2(bp.x, bp.y), Vec2(bv.x, bv.y))
+        self.last_d_star = d_star(self._row[0], self._row[1], self.geometry.keeper_line_x)
+        self._obs_tick = -1
 
     # --- reading -----------------------------------------------------------------
 
-    def _pose(self, role: Role) -> Pose:
-        b = self.bodies.striker if role is Role.STRIKER else self.bodies.keeper
-        p = b.position
-        return Pose(p.x, p.y, wrap_angle(b.angle))
+    @staticmethod
+    def _pose(body: pymunk.Body) -> Pose:
+        x, y = body.position
+        return Pose(x, y, wrap_angle(body.angle))
 
     def _poses(self) -> tuple[Pose, Pose]:
-        return self._now
+        return self._row[0], self._row[1]
 
     @property
     def outcome(self) -> Outcome | None:
@@ -115,15 +144,14 @@ class PenaltyTrial:
 
     def state(self) -> WorldState:
         s, k = self._poses()
-        b = self.bodies.ball
         return WorldState(
             self.tick,
             self.t,
             s,
             k,
-            Vec2(b.position.x, b.position.y),
-            Vec2(b.velocity.x, b.velocity.y),
-            self._kick_contact_t is not None,
+            self._row[2],
+            self._row[3],
+            self.referee.contact_t is not None,
             self.dive_side,
             self.last_d_star,
         )
@@ -135,11 +163,8 @@ class PenaltyTrial:
         return self._obs[role]
 
     def _observe_all(self) -> None:
-        s, k = self._poses()
-        b = self.bodies.ball
-        ball = Vec2(b.position.x, b.position.y)
-        vel = Vec2(b.velocity.x, b.velocity.y)
-        kicked = self._kick_contact_t is not None
+        s, k, ball, vel = self._row
+        kicked = self.referee.contact_t is not None
         ss, ks = self._sensors[Role.STRIKER], self._sensors[Role.KEEPER]
         ss.localise(s)
         ks.localise(k)
@@ -153,11 +178,7 @@ class PenaltyTrial:
     # --- contacts ----------------------------------------------------------------
 
     def _on_keeper_touch(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        if (
-            self._kick_contact_t is not None
-            and self.t >= self._kick_contact_t
-            and not self.referee.keeper_touched
-        ):
+        if self.referee.contact_t is not None and not self.referee.keeper_touched:
             self.referee.keeper_touched = True
             self._pending.append(Event(self.tick, self.t, "keeper_touch", {}))
 
@@ -216,6 +237,18 @@ class PenaltyTrial:
 
     # --- stepping ----------------------------------------------------------------
 
+    def _timed_commands(self, now: float) -> None:
+        """Kick contact, dive landing and the end of the kick motion, at substep time ``now``."""
+        kick_t = self._kick_contact_t
+        if kick_t is not None and self.referee.contact_t is None and now >= kick_t:
+            self._strike_ball()
+        if self._dive_land_t is not None and now >= self._dive_land_t:
+            add_dive_leg(self.bodies, self.geometry, self.dive_side)
+            self._dive_land_t = None
+        if self._striker_unfreeze_t is not None and now >= self._striker_unfreeze_t:
+            self._walk[Role.STRIKER].frozen = False
+            self._striker_unfreeze_t = None
+
     def step(
         self, striker_action: Action = NEUTRAL, keeper_action: Action = NEUTRAL
     ) -> list[Event]:
@@ -230,40 +263,38 @@ class PenaltyTrial:
         self._command_dive(ka.dive)
         cfg = self.config
         lim = cfg.limits
-        h = cfg.control_dt / cfg.physics_substeps
+        dt = cfg.control_dt
+        h = dt / cfg.physics_substeps
         ws, wk = self._walk[Role.STRIKER], self._walk[Role.KEEPER]
-        ts, tk = ws.target(sa, lim), wk.target(ka, lim)
         bodies = self.bodies
         ball = bodies.ball
-        decel = cfg.ball_deceleration * h
         tick_start = self.t
+        # The walk's velocity is set once per control tick: a walking engine
+        # changes its step request at the control rate, not within a step.
+        ws.apply(bodies.striker, ws.target(sa, lim), lim, dt)
+        wk.apply(bodies.keeper, wk.target(ka, lim), lim, dt)
+        space_step = bodies.space.step
+        timed = (
+            (self._kick_contact_t is not None and self.referee.contact_t is None)
+            or self._dive_land_t is not None
+            or self._striker_unfreeze_t is not None
+        )
         for i in range(cfg.physics_substeps):
-            now = tick_start + i * h
-            if (
-                self._kick_contact_t is not None
-                and self.referee.contact_t is None
-                and now >= self._kick_contact_t
-            ):
-                self._strike_ball()
-            if self._dive_land_t is not None and now >= self._dive_land_t:
-                add_dive_leg(bodies, self.geometry, self.dive_side)
-                self._dive_land_t = None
-            if self._striker_unfreeze_t is not None and now >= self._striker_unfreeze_t:
-                ws.frozen = False
-                self._striker_unfreeze_t = None
-            ws.apply(bodies.striker, ts, lim, h)
-            wk.apply(bodies.keeper, tk, lim, h)
-            bodies.space.step(h)
-            vx, vy = ball.velocity
-            sp = math.hypot(vx, vy)
-            if sp > 0.0:
-                f = max(0.0, sp - decel) / sp
-                ball.velocity = (vx * f, vy * f)
+            if timed:
+                self._timed_commands(tick_start + i * h)
+            space_step(h)
+        # Rolling friction: a constant deceleration, applied at the control rate.
+        vx, vy = ball.velocity
+        sp = math.hypot(vx, vy)
+        if sp > 0.0:
+            f = max(0.0, sp - cfg.ball_deceleration * dt) / sp
+            vx, vy, sp = vx * f, vy * f, sp * f
+            ball.velocity = (vx, vy)
             ball.angular_velocity = 0.0
         self.tick += 1
-        self.t = self.tick * cfg.control_dt
-        s, k = self._pose(Role.STRIKER), self._pose(Role.KEEPER)
-        self._now = (s, k)
+        self.t = self.tick * dt
+        s, k = self._pose(bodies.striker), self._pose(bodies.keeper)
+        bx, by = ball.position
         # A row holds the state the tick's actions were applied to.
         obs = self._obs
         self.trace.append(
@@ -276,14 +307,9 @@ class PenaltyTrial:
             obs[Role.KEEPER],
             self.last_d_star,
         )
-        self._row = (
-            s,
-            k,
-            Vec2(ball.position.x, ball.position.y),
-            Vec2(ball.velocity.x, ball.velocity.y),
-        )
+        self._row = (s, k, Vec2(bx, by), Vec2(vx, vy))
         self.last_d_star = d_star(s, k, self.geometry.keeper_line_x)
-        outcome = self.referee.judge(self.t, ball.position.x, ball.position.y, ball.velocity.length)
+        outcome = self.referee.judge(self.t, bx, by, sp)
         if outcome is not None:
             self._pending.append(
                 Event(

@@ -69,6 +69,15 @@ def sanitize_action(a: Action) -> Action:
     are clamped, which is what a gamepad would do.
     """
 
+    if (
+        -1.0 <= a.dx <= 1.0
+        and -1.0 <= a.dy <= 1.0
+        and -1.0 <= a.dtheta <= 1.0
+        and a.kick in (True, False)
+        and a.dive in (-1, 0, 1)
+    ):
+        return a  # the common case: already valid (NaN fails every comparison)
+
     def c(v: float) -> float:
         v = float(v)
         if not math.isfinite(v):

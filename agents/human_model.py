@@ -1,0 +1,256 @@
+"""Human-model strikers: scripted players that press a gamepad the way a person does.
+
+The paper's demonstrations and its human-controlled strikers (30 subjects, 5
+trials each against HAG) were people with an Xbox pad. This project has no
+recordings of people, so these players stand in for them. Each subject N has
+its own parameters, drawn deterministically from N (``Subject.of(N)``):
+
+  - a style (N mod 5): ``one-turn`` (line up on one corner, hold, turn to the
+    other, shoot), ``double-feint`` (one corner, the other, back again),
+    ``wait-and-shoot`` (face the centre, wait, shoot away from the keeper),
+    ``slow`` (one turn at a gentle push) and ``fast`` (one quick turn, full push);
+  - skill in [0, 1]: how precisely the subject lines up before kicking, how
+    well it aims, how often it reads the keeper;
+  - reaction time: the stick is re-decided only every reaction interval, so
+    inputs are piecewise constant, as a thumb on a stick is;
+  - push levels: a full push (above the activity threshold psi = 0.4) and a
+    fine push (below it), plus stick noise, so the inputs cross psi where the
+    subject starts and stops a move: what segmentation into tactics needs.
+
+``human-model:N`` is subject N. ``human-model`` alone picks a subject among the
+first ``SUBJECTS`` at random per set (from the set's seed), so that a set
+samples the population. Movement goals come from ``agents.striker_skills``;
+the pad model turns them into presses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.base import Agent
+from agents.registry import register
+from agents.striker_skills import aim_at, line_up, ready_to_kick
+from server.core.geometry import FieldGeometry
+from server.core.types import Action, Observation, Pose, Role, Vec2
+
+SUBJECTS = 30
+STYLES = ("one-turn", "double-feint", "wait-and-shoot", "slow", "fast")
+DEADZONE = 0.12  # desired fractions below this: thumb off the stick
+HOLD_SLACK = 2.0  # a feint counts as lined up at this multiple of the kick tolerances
+KICK_PRESS_S = 0.1  # how long the button stays down
+KICK_WAIT_S = 0.6  # a subject waits this long for the kick to happen before going on
+
+
+@dataclass(frozen=True, slots=True)
+class Subject:
+    index: int
+    style: str
+    skill: float
+    reaction_s: float
+    stick_noise: float
+    push: float  # the full push level, a fraction of the stick's travel
+    hold_s: tuple[float, float]  # range of the feint's hold, once lined up
+    corner_inset: float  # m inside the post where the subject aims
+    aim_noise: float  # rad, standard deviation of the chosen aim
+    tol_pos: float  # m: how close to the kick spot before pressing kick
+    tol_angle: float  # rad
+    reads_keeper: float  # probability of shooting away from the keeper's side
+    anticipation: float  # fraction of the robot's motion over a reaction interval foreseen
+    closer: float  # m: how much nearer the ball than striker_skills' kick spot it stands
+
+    @staticmethod
+    def of(n: int) -> Subject:
+        r = np.random.default_rng(np.random.SeedSequence([n, 0x48554D]))
+        style = STYLES[n % len(STYLES)]
+        skill = float(r.uniform(0.0, 1.0))
+        push = float(r.uniform(0.65, 1.0))
+        hold_lo = float(r.uniform(0.0, 1.2))
+        hold = (hold_lo, hold_lo + float(r.uniform(0.3, 2.0)))
+        if style == "slow":
+            push = float(r.uniform(0.5, 0.65))
+        elif style == "fast":
+            push = 1.0
+            hold = (0.0, float(r.uniform(0.2, 0.8)))
+        elif style == "wait-and-shoot":
+            hold = (float(r.uniform(1.0, 2.0)), float(r.uniform(2.5, 4.0)))
+        return Subject(
+            index=n,
+            style=style,
+            skill=skill,
+            reaction_s=0.12 + 0.25 * (1.0 - skill) + float(r.uniform(0.0, 0.06)),
+            stick_noise=float(r.uniform(0.01, 0.05)),
+            push=push,
+            hold_s=hold,
+            corner_inset=float(r.uniform(0.08, 0.30)),
+            aim_noise=0.02 + 0.10 * (1.0 - skill),
+            tol_pos=0.03 + 0.03 * (1.0 - skill),
+            tol_angle=0.04 + 0.08 * (1.0 - skill),
+            reads_keeper=0.3 + 0.7 * skill,
+            anticipation=0.4 + 0.6 * skill,
+            closer=float(r.uniform(0.03, 0.05)),
+        )
+
+
+def _ball_nearer(obs: Observation, aim: float, by: float) -> Observation:
+    """The observation with the ball moved ``by`` towards the striker along ``aim``.
+
+    ``striker_skills`` lines up with the body 5 cm off the ball, 0.20 m from its
+    centre; people stand closer, within the 0.19 m of equation 15 (the foot's
+    window reaches 0.13 m), so the skills are given a ball that much nearer.
+    """
+    b = obs.ball
+    return obs._replace(ball=Vec2(b.x - by * math.cos(aim), b.y - by * math.sin(aim)))
+
+
+def _press(v: float, push: float) -> float:
+    """A desired walk fraction as a thumb gives it: off, or one of a few push levels.
+
+    The levels are quarters of the subject's full push, so moving between a
+    gentle and a firm push crosses psi = 0.4 as a real thumb does.
+    """
+    a = min(abs(v), 1.0)
+    if a < DEADZONE:
+        return 0.0
+    level = max(1, round(4.0 * a)) / 4.0
+    return math.copysign(level * push, v)
+
+
+class HumanModelStriker(Agent):
+    name = "human-model"
+    roles = (Role.STRIKER,)
+
+    def __init__(self, subject: int | None = None) -> None:
+        super().__init__()
+        self.fixed_subject = subject
+        self.subject = Subject.of(subject if subject is not None else 0)
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        super().reset(geometry, role, seed)
+        n = self.fixed_subject
+        if n is None:
+            n = int(self.rng.integers(0, SUBJECTS))
+        self.subject = Subject.of(n)
+        self._announced = False
+
+    def start_trial(self, index: int) -> None:
+        s, rng = self.subject, self.rng
+        first = 1 if rng.random() < 0.5 else -1
+        if s.style == "double-feint":
+            self.plan = [first, -first, first]
+        elif s.style == "wait-and-shoot":
+            self.plan = [0, 2]  # 2: decided at the time, away from the keeper
+        else:
+            self.plan = [first, -first]
+        self.holds = [float(rng.uniform(*s.hold_s)) for _ in self.plan]
+        self.aim_jitter = [float(rng.normal(0.0, s.aim_noise)) for _ in self.plan]
+        self.phase = 0
+        self.lined_up_t: float | None = None
+        self.side = self.plan[0]
+        self.held = (0.0, 0.0, 0.0)
+        self.next_decision_t = 0.0
+        self.kick_until: float | None = None
+        self._last_own: tuple[float, Pose] | None = None
+        self._announced = False
+
+    def _aim(self, obs: Observation) -> float:
+        g, s = self.geometry, self.subject
+        if self.side == 0:
+            target = (g.goal_line_x, 0.0)
+        else:
+            target = (g.goal_line_x + 0.2, self.side * (g.half_goal - s.corner_inset))
+        return aim_at(obs, target) + self.aim_jitter[self.phase]
+
+    def _decide_side(self, obs: Observation) -> int:
+        planned = self.plan[self.phase]
+        if planned != 2 and self.rng.random() >= self.subject.reads_keeper:
+            return planned
+        # Reading the keeper: shoot to the side it is not on (its y, as seen).
+        return -1 if obs.opponent.y > 0 else 1
+
+    def act(self, obs: Observation) -> Action:
+        s = self.subject
+        if obs.kicked:
+            return self._noisy(0.0, 0.0, 0.0)
+        if self.kick_until is not None:
+            if obs.t < self.kick_until:
+                return self._noisy(0.0, 0.0, 0.0, kick=True)
+            if obs.t < self.kick_until + KICK_WAIT_S:
+                return self._noisy(0.0, 0.0, 0.0)
+            self.kick_until = None  # the kick did not happen (ball out of reach): go on
+        if obs.t >= self.next_decision_t:
+            step = s.reaction_s * float(self.rng.uniform(0.7, 1.3))
+            self.next_decision_t = obs.t + step
+            self._decide(self._anticipated(obs, step))
+            self._last_own = (obs.t, obs.own)
+        return self._noisy(*self.held)
+
+    def _anticipated(self, obs: Observation, ahead_s: float) -> Observation:
+        """The observation as the subject expects it when its next decision is due.
+
+        People release the stick before the robot arrives, judging its speed;
+        without this a thumb that only moves every reaction interval overshoots.
+        """
+        if self._last_own is None:
+            return obs
+        t0, p0 = self._last_own
+        dt = obs.t - t0
+        if dt <= 0.0:
+            return obs
+        h = ahead_s * self.subject.anticipation / dt
+        own = obs.own
+        dth = math.remainder(own.theta - p0.theta, math.tau)
+        pred = Pose(own.x + (own.x - p0.x) * h, own.y + (own.y - p0.y) * h, own.theta + dth * h)
+        return obs._replace(own=pred)
+
+    def _decide(self, obs: Observation) -> None:
+        g, s = self.geometry, self.subject
+        aim = self._aim(obs)
+        obs = _ball_nearer(obs, aim, s.closer)
+        last = self.phase == len(self.plan) - 1
+        if last and ready_to_kick(obs, aim, g, s.tol_pos, s.tol_angle):
+            self.kick_until = obs.t + KICK_PRESS_S
+            self.held = (0.0, 0.0, 0.0)
+            return
+        slack = HOLD_SLACK
+        if not last and ready_to_kick(obs, aim, g, s.tol_pos * slack, s.tol_angle * slack):
+            if self.lined_up_t is None:
+                self.lined_up_t = obs.t
+            if obs.t - self.lined_up_t >= self.holds[self.phase]:
+                self.phase += 1
+                self.lined_up_t = None
+                self.side = (
+                    self._decide_side(obs) if self.phase == len(self.plan) - 1 else self.plan[self.phase]
+                )
+                aim = self._aim(obs)
+        want = line_up(obs, aim, g)
+        self.held = (_press(want.dx, s.push), _press(want.dy, s.push), _press(want.dtheta, s.push))
+
+    def _noisy(self, dx: float, dy: float, dtheta: float, kick: bool = False) -> Action:
+        n = self.rng.normal(0.0, self.subject.stick_noise, 3)
+        c = [max(-1.0, min(1.0, v + float(e))) for v, e in zip((dx, dy, dtheta), n, strict=True)]
+        return Action(c[0], c[1], c[2], kick=kick)
+
+    def annotation(self) -> dict[str, object] | None:
+        if self._announced:
+            return None
+        self._announced = True
+        s = self.subject
+        return {"subject": s.index, "style": s.style, "skill": round(s.skill, 3)}
+
+
+def _factory(variant: str | None) -> Agent:
+    if variant is None:
+        return HumanModelStriker(None)
+    try:
+        n = int(variant)
+    except ValueError:
+        raise ValueError(f"human-model variant must be a subject number, got {variant!r}") from None
+    if n < 0:
+        raise ValueError(f"human-model subject must be >= 0, got {n}")
+    return HumanModelStriker(n)
+
+
+register("human-model", _factory)

@@ -1,0 +1,67 @@
+"""``arena bench``: the core's cost, measured in one run on one core.
+
+Prints the cost of bare physics stepping for a trial's length (the same
+pymunk world, the same number of substeps, no agents, sensing, referee or
+trace), the cost of full trials (physics, sensing, referee, both agents,
+trace), their ratio and the real-time factor. Figures, not a test: the
+machine may be shared, so compare the ratio within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from server.commands.common import agent_for, non_negative_int, positive_int
+from server.core.field import build_field
+from server.core.geometry import DEFAULT_GEOMETRY
+from server.core.match import iter_set
+from server.core.types import Role, TrialConfig
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("bench", help="measure the cost of the core (physics vs full trials)")
+    p.add_argument("--striker", default="feint")
+    p.add_argument("--keeper", default="hag")
+    p.add_argument("--trials", type=positive_int, default=100)
+    p.add_argument("--seed", type=non_negative_int, default=0)
+    p.set_defaults(func=run)
+
+
+def bare_physics_s(ticks: int, config: TrialConfig) -> float:
+    """Seconds to step a fresh field ``ticks`` control ticks with physics only."""
+    bodies = build_field(DEFAULT_GEOMETRY)
+    h = config.control_dt / config.physics_substeps
+    step = bodies.space.step
+    n = ticks * config.physics_substeps
+    t0 = time.perf_counter()
+    for _ in range(n):
+        step(h)
+    return time.perf_counter() - t0
+
+
+def run(args: argparse.Namespace) -> int:
+    config = TrialConfig()
+    striker = agent_for(args.striker, Role.STRIKER)
+    keeper = agent_for(args.keeper, Role.KEEPER)
+    ticks = 0
+    sim_s = 0.0
+    t0 = time.perf_counter()
+    for played in iter_set(striker, keeper, args.trials, args.seed, config):
+        ticks += len(played.trace.rows)
+        sim_s += played.result.duration_s
+    full = time.perf_counter() - t0
+    bare = bare_physics_s(ticks, config)
+    per_trial = full / args.trials
+    print(
+        f"{args.striker} vs {args.keeper}: {args.trials} trials, {ticks} control ticks, "
+        f"{sim_s:.1f} s simulated, {config.physics_substeps} physics substeps per tick"
+    )
+    print(f"bare physics:  {bare / ticks * 1e6:8.2f} us per tick  ({bare:.3f} s)")
+    print(
+        f"full trial:    {full / ticks * 1e6:8.2f} us per tick  ({full:.3f} s, "
+        f"{per_trial * 1e3:.2f} ms per trial)"
+    )
+    print(f"ratio full / bare physics: {full / bare:.1f}")
+    print(f"real-time factor: {sim_s / full:.0f}x (target 1000x)")
+    return 0

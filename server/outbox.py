@@ -1,0 +1,120 @@
+"""Per-connection outbound queue: events in order, frames latest-wins.
+
+The match loop never awaits a client. It hands each connection an encoded
+message and moves on; the connection's own sender task writes to the socket.
+A frame (``observation`` / ``state``) replaces an unsent frame, so a slow
+reader skips frames. Events are never dropped and keep their order relative to
+frames: an event first pushes the pending frame into the ordered queue. When
+the ordered queue passes its bound the client is not reading at all; it is
+closed (4011) rather than let it hold memory.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+from collections import deque
+
+from starlette.websockets import WebSocket, WebSocketState
+
+from server.protocol import CloseCode
+
+
+class ConnState(enum.Enum):
+    OPEN = "open"  # accepted, not yet joined
+    JOINED = "joined"
+    CLOSING = "closing"
+    CLOSED = "closed"
+
+
+class Outbox:
+    def __init__(self, ws: WebSocket, limit: int) -> None:
+        self.ws = ws
+        self.limit = limit
+        self.state = ConnState.OPEN
+        self._queue: deque[str] = deque()
+        self._frame: str | None = None
+        self._wake = asyncio.Event()
+        self._close: tuple[int, str] | None = None
+        self._task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        self._task = asyncio.get_running_loop().create_task(self._send_loop())
+
+    @property
+    def open(self) -> bool:
+        return self.state in (ConnState.OPEN, ConnState.JOINED)
+
+    def event(self, text: str) -> None:
+        if not self.open:
+            return
+        if self._frame is not None:
+            self._queue.append(self._frame)
+            self._frame = None
+        self._queue.append(text)
+        if len(self._queue) > self.limit:
+            self._abandon()
+            return
+        self._wake.set()
+
+    def frame(self, text: str) -> None:
+        if self.open:
+            self._frame = text
+            self._wake.set()
+
+    def close(self, code: int, reason: str = "") -> None:
+        """Send what is queued, then close with ``code``; idempotent."""
+        if not self.open:
+            return
+        self.state = ConnState.CLOSING
+        self._close = (code, reason[:120])
+        self._wake.set()
+
+    def _abandon(self) -> None:
+        """The sender is stuck on a peer that does not read: stop it and close from aside."""
+        self._queue.clear()
+        self._frame = None
+        self.state = ConnState.CLOSING
+        if self._task is not None:
+            self._task.cancel()
+        asyncio.get_running_loop().create_task(self._close_now(CloseCode.SLOW_CONSUMER))
+
+    async def _close_now(self, code: int) -> None:
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(self.ws.close(code, "slow consumer"), 2.0)
+        self.state = ConnState.CLOSED
+
+    async def _send_loop(self) -> None:
+        ws = self.ws
+        try:
+            while True:
+                await self._wake.wait()
+                self._wake.clear()
+                while self._queue or self._frame is not None:
+                    if self._queue:
+                        text = self._queue.popleft()
+                    else:
+                        text, self._frame = self._frame, None
+                        assert text is not None
+                    await ws.send_text(text)
+                if self._close is not None:
+                    code, reason = self._close
+                    if ws.application_state is WebSocketState.CONNECTED:
+                        await ws.close(code, reason)
+                    break
+        except Exception:  # the peer went away; the receive side notices too
+            pass
+        finally:
+            self.state = ConnState.CLOSED
+            self._queue.clear()
+
+    async def wait_closed(self, timeout: float = 5.0) -> None:
+        if self._task is not None:
+            with contextlib.suppress(asyncio.TimeoutError, asyncio.CancelledError):
+                await asyncio.wait_for(asyncio.shield(self._task), timeout)
+
+    def cancel(self) -> None:
+        if self._task is not None and not self._task.done():
+            self._task.cancel()
+        self.state = ConnState.CLOSED

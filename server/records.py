@@ -1,0 +1,331 @@
+"""Match records in SQLite: matches, trials with traces, demonstrations, seat events.
+
+One writer thread owns the only writing connection and runs every write in
+order, each in its own transaction; ``submit`` returns a future that resolves
+once the transaction is committed, which is when the server acknowledges a
+trial. The tick loop only hands over references (the trace of a finished trial
+is never mutated again), so encoding, compression and disk waits all happen
+off the loop. Readers open their own connections; WAL lets them read while the
+writer writes. The schema is documented in docs/server.md.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import sqlite3
+import threading
+import time
+import zlib
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+from server.core.trace import Trace
+from server.core.types import TrialResult
+
+SCHEMA_VERSION = 1
+T = TypeVar("T")
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS matches (
+    id TEXT PRIMARY KEY,
+    created_at REAL NOT NULL,
+    label TEXT NOT NULL,
+    clock TEXT NOT NULL,
+    trials INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    striker_kind TEXT NOT NULL,
+    striker_agent TEXT,
+    keeper_kind TEXT NOT NULL,
+    keeper_agent TEXT,
+    config_json TEXT NOT NULL,
+    trial_config_json TEXT NOT NULL,
+    study_json TEXT,
+    participant TEXT,
+    keep_traces INTEGER NOT NULL,
+    status TEXT NOT NULL,
+    ended_at REAL,
+    end_reason TEXT
+);
+CREATE TABLE IF NOT EXISTS trials (
+    match_id TEXT NOT NULL REFERENCES matches(id),
+    idx INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    outcome TEXT NOT NULL,
+    duration_s REAL NOT NULL,
+    kick_time_s REAL,
+    final_d_star_m REAL,
+    striker_misses INTEGER NOT NULL,
+    keeper_misses INTEGER NOT NULL,
+    ticks INTEGER NOT NULL,
+    annotations INTEGER NOT NULL,
+    trace_gz BLOB,
+    recorded_at REAL NOT NULL,
+    PRIMARY KEY (match_id, idx)
+);
+CREATE TABLE IF NOT EXISTS demonstrations (
+    match_id TEXT NOT NULL,
+    trial INTEGER NOT NULL,
+    role TEXT NOT NULL,
+    successful INTEGER NOT NULL,
+    source TEXT NOT NULL,
+    updated_at REAL NOT NULL,
+    PRIMARY KEY (match_id, trial, role),
+    FOREIGN KEY (match_id, trial) REFERENCES trials(match_id, idx)
+);
+CREATE TABLE IF NOT EXISTS match_events (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    match_id TEXT NOT NULL REFERENCES matches(id),
+    trial INTEGER NOT NULL,
+    tick INTEGER NOT NULL,
+    kind TEXT NOT NULL,
+    detail_json TEXT NOT NULL,
+    at REAL NOT NULL
+);
+CREATE INDEX IF NOT EXISTS demonstrations_by_role ON demonstrations (role, successful);
+CREATE INDEX IF NOT EXISTS match_events_by_match ON match_events (match_id, id);
+"""
+
+
+def connect(path: Path | str) -> sqlite3.Connection:
+    conn = sqlite3.connect(str(path), timeout=30.0, isolation_level=None)
+    conn.row_factory = sqlite3.Row
+    conn.execute("PRAGMA foreign_keys = ON")
+    return conn
+
+
+def successful_by_default(role: str, outcome: str) -> bool:
+    """A striker's demonstration succeeds with a goal, a keeper's with anything else."""
+    return outcome == "goal" if role == "striker" else outcome != "goal"
+
+
+@dataclass(frozen=True, slots=True)
+class TrialRow:
+    match_id: str
+    result: TrialResult
+    trace: Trace
+    misses: dict[str, int]
+    human_roles: tuple[str, ...]
+    keep_trace: bool
+
+
+class RecordWriter:
+    """The single writing connection, in a thread of its own."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._queue: queue.Queue[tuple[Callable[[sqlite3.Connection], Any], Future[Any]] | None]
+        self._queue = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="records-writer", daemon=True)
+        self._ready: Future[None] = Future()
+
+    def start(self) -> None:
+        self._thread.start()
+        self._ready.result(timeout=30)
+
+    def submit(self, op: Callable[[sqlite3.Connection], T]) -> Future[T]:
+        fut: Future[T] = Future()
+        self._queue.put((op, fut))
+        return fut
+
+    def stop(self) -> None:
+        """Finish every queued write, then close."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join(timeout=60)
+
+    def _run(self) -> None:
+        try:
+            conn = connect(self.path)
+            conn.execute("PRAGMA journal_mode = WAL")
+            # FULL: an acknowledged trial survives an OS crash too, not only a killed process.
+            conn.execute("PRAGMA synchronous = FULL")
+            conn.executescript(SCHEMA)
+            conn.execute(
+                "INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),)
+            )
+            conn.execute(
+                "UPDATE matches SET status = 'ended', ended_at = ?, end_reason = 'server stopped'"
+                " WHERE status != 'ended'",
+                (time.time(),),
+            )
+        except Exception as e:  # the server cannot start without its records
+            self._ready.set_exception(e)
+            return
+        self._ready.set_result(None)
+        while (item := self._queue.get()) is not None:
+            op, fut = item
+            if not fut.set_running_or_notify_cancel():
+                continue
+            try:
+                conn.execute("BEGIN IMMEDIATE")
+                value = op(conn)
+                conn.execute("COMMIT")
+            except BaseException as e:
+                if conn.in_transaction:
+                    conn.execute("ROLLBACK")
+                fut.set_exception(e)
+            else:
+                fut.set_result(value)
+        conn.close()
+
+
+class Records:
+    """What the server writes and the REST API reads."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.writer = RecordWriter(path)
+
+    def open(self) -> None:
+        self.writer.start()
+
+    def close(self) -> None:
+        self.writer.stop()
+
+    @contextmanager
+    def reading(self) -> Iterator[sqlite3.Connection]:
+        conn = connect(self.path)
+        try:
+            yield conn
+        finally:
+            conn.close()
+
+    # --- writes (each returns a future of its commit) ----------------------------------
+
+    def add_match(self, row: dict[str, Any]) -> Future[None]:
+        cols = ", ".join(row)
+        marks = ", ".join("?" for _ in row)
+        values = tuple(row.values())
+
+        def op(c: sqlite3.Connection) -> None:
+            c.execute(f"INSERT INTO matches ({cols}) VALUES ({marks})", values)
+
+        return self.writer.submit(op)
+
+    def end_match(self, match_id: str, ended_at: float, reason: str) -> Future[None]:
+        def op(c: sqlite3.Connection) -> None:
+            c.execute(
+                "UPDATE matches SET status = 'ended', ended_at = ?, end_reason = ? WHERE id = ?",
+                (ended_at, reason, match_id),
+            )
+
+        return self.writer.submit(op)
+
+    def add_trial(self, row: TrialRow) -> Future[None]:
+        def op(c: sqlite3.Connection) -> None:
+            r = row.result
+            blob = None
+            if row.keep_trace:
+                text = json.dumps(row.trace.to_json(), separators=(",", ":"), allow_nan=False)
+                blob = zlib.compress(text.encode(), 6)
+            now = time.time()
+            c.execute(
+                "INSERT INTO trials VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    row.match_id,
+                    r.index,
+                    r.seed,
+                    r.outcome.value,
+                    r.duration_s,
+                    r.kick_time_s,
+                    r.final_d_star_m,
+                    row.misses.get("striker", 0),
+                    row.misses.get("keeper", 0),
+                    len(row.trace.rows),
+                    len(row.trace.annotations),
+                    blob,
+                    now,
+                ),
+            )
+            for role in row.human_roles:
+                ok = successful_by_default(role, r.outcome.value)
+                c.execute(
+                    "INSERT INTO demonstrations VALUES (?, ?, ?, ?, 'outcome', ?)",
+                    (row.match_id, r.index, role, int(ok), now),
+                )
+
+        return self.writer.submit(op)
+
+    def add_event(
+        self, match_id: str, trial: int, tick: int, kind: str, detail: dict[str, Any]
+    ) -> Future[None]:
+        text = json.dumps(detail, separators=(",", ":"))
+
+        def op(c: sqlite3.Connection) -> None:
+            c.execute(
+                "INSERT INTO match_events (match_id, trial, tick, kind, detail_json, at)"
+                " VALUES (?, ?, ?, ?, ?, ?)",
+                (match_id, trial, tick, kind, text, time.time()),
+            )
+
+        return self.writer.submit(op)
+
+    def set_successful(self, match_id: str, trial: int, role: str, ok: bool) -> Future[int]:
+        def op(c: sqlite3.Connection) -> int:
+            cur = c.execute(
+                "UPDATE demonstrations SET successful = ?, source = 'manual', updated_at = ?"
+                " WHERE match_id = ? AND trial = ? AND role = ?",
+                (int(ok), time.time(), match_id, trial, role),
+            )
+            return cur.rowcount
+
+        return self.writer.submit(op)
+
+    # --- reads --------------------------------------------------------------------------
+
+    def match_row(self, match_id: str) -> sqlite3.Row | None:
+        with self.reading() as c:
+            row: sqlite3.Row | None = c.execute(
+                "SELECT * FROM matches WHERE id = ?", (match_id,)
+            ).fetchone()
+            return row
+
+    def match_rows(self, limit: int = 200) -> list[sqlite3.Row]:
+        with self.reading() as c:
+            return c.execute(
+                "SELECT * FROM matches ORDER BY created_at DESC LIMIT ?", (limit,)
+            ).fetchall()
+
+    def trial_rows(self, match_id: str) -> list[sqlite3.Row]:
+        with self.reading() as c:
+            return c.execute(
+                "SELECT t.*, m.striker_kind, m.keeper_kind FROM trials t"
+                " JOIN matches m ON m.id = t.match_id WHERE t.match_id = ? ORDER BY t.idx",
+                (match_id,),
+            ).fetchall()
+
+    def demonstration_rows(self, match_id: str | None = None) -> list[sqlite3.Row]:
+        sql = (
+            "SELECT d.*, t.outcome, m.participant FROM demonstrations d"
+            " JOIN trials t ON t.match_id = d.match_id AND t.idx = d.trial"
+            " JOIN matches m ON m.id = d.match_id"
+        )
+        args: tuple[Any, ...] = ()
+        if match_id is not None:
+            sql += " WHERE d.match_id = ?"
+            args = (match_id,)
+        with self.reading() as c:
+            return c.execute(sql + " ORDER BY m.created_at, d.match_id, d.trial", args).fetchall()
+
+    def trace(self, match_id: str, trial: int) -> tuple[sqlite3.Row, dict[str, Any] | None] | None:
+        with self.reading() as c:
+            row = c.execute(
+                "SELECT * FROM trials WHERE match_id = ? AND idx = ?", (match_id, trial)
+            ).fetchone()
+        if row is None:
+            return None
+        blob = row["trace_gz"]
+        return row, None if blob is None else json.loads(zlib.decompress(blob))
+
+    def event_rows(self, match_id: str) -> list[sqlite3.Row]:
+        with self.reading() as c:
+            return c.execute(
+                "SELECT * FROM match_events WHERE match_id = ? ORDER BY id", (match_id,)
+            ).fetchall()

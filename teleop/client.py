@@ -1,0 +1,418 @@
+"""The network loop of ``arena teleop``: a pad drives one seat of a match.
+
+Per ``observation`` frame the pad is polled once, mapped (``teleop.mapping``) and
+answered with an ``input`` for that tick, so inputs go at the match's control
+rate in either clock, and a pad that is unplugged sends the neutral input from
+the next tick on. Between trials (no frames) the pad is still polled at the
+control rate for the mark buttons, which set the last recorded trial's
+``successful`` annotation over REST. A dropped connection is joined again with
+the seat token within the server's grace period; Ctrl-C (``stop``) closes the
+websocket normally. Messages are the models of ``server.protocol``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import time
+import urllib.parse
+from dataclasses import dataclass
+from typing import Any
+
+import httpx
+from websockets.asyncio.client import ClientConnection, connect
+from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+
+from server.core.types import Role
+from server.protocol import (
+    PROTOCOL_VERSION,
+    SERVER_ADAPTER,
+    ActionMsg,
+    AnnotationPatch,
+    CloseCode,
+    ErrorMsg,
+    EventMsg,
+    Input,
+    Join,
+    MatchCreate,
+    MatchInfo,
+    ObservationFrame,
+    Ping,
+    Pong,
+    SeatKind,
+    SeatSpec,
+    SeatToken,
+    TrialRecord,
+    Welcome,
+)
+from teleop.config import DEFAULT_CONFIG, TeleopConfig
+from teleop.mapping import Command, PadMapper
+from teleop.pad import Pad
+from teleop.status import StatusLine
+
+CLIENT_NAME = "arena-teleop/1"
+DEFAULT_OPPONENT = {Role.STRIKER: "feint", Role.KEEPER: "hag"}  # when the client creates a match
+
+# Close codes after which joining again cannot help.
+_FATAL_CLOSE = {
+    CloseCode.JOIN_REQUIRED: "the server refused the join",
+    CloseCode.BAD_TOKEN: "the seat token was refused (wrong, or the seat was freed)",
+    CloseCode.BAD_ORIGIN: "the server refused this client's origin",
+    CloseCode.MATCH_NOT_FOUND: "the match does not exist or has ended",
+    CloseCode.REPLACED: "another connection took this seat",
+    CloseCode.TOO_MANY_ERRORS: "the server closed the connection after too many errors",
+}
+
+
+class TeleopError(Exception):
+    """The client cannot go on: a one-line reason for the player."""
+
+
+@dataclass(frozen=True, slots=True)
+class MatchAddress:
+    """Where the server is, and which match (None: the client creates one)."""
+
+    http_base: str
+    ws_base: str
+    match_id: str | None
+
+    def ws_url(self, match_id: str) -> str:
+        return f"{self.ws_base}/ws/matches/{urllib.parse.quote(match_id)}"
+
+
+def parse_match_url(url: str) -> MatchAddress:
+    """``ws://host:port/ws/matches/m_1``, ``http://host:port/matches/m_1`` (a page
+    of the match) or just ``http://host:port``; ValueError with the reason."""
+    u = urllib.parse.urlsplit(url.strip())
+    schemes = {"http": ("http", "ws"), "https": ("https", "wss")}
+    schemes |= {"ws": schemes["http"], "wss": schemes["https"]}
+    if u.scheme not in schemes or not u.netloc:
+        raise ValueError(f"not a server URL: {url!r} (use http://HOST:PORT[/ws/matches/ID])")
+    http, ws = schemes[u.scheme]
+    parts = [p for p in u.path.split("/") if p]
+    match_id = None
+    if "matches" in parts:
+        i = parts.index("matches")
+        if i + 1 >= len(parts):
+            raise ValueError(f"no match id after /matches/ in {url!r}")
+        match_id = urllib.parse.unquote(parts[i + 1])
+    elif parts:
+        raise ValueError(f"URL path {u.path!r} names no match (expected .../matches/ID)")
+    return MatchAddress(f"{http}://{u.netloc}", f"{ws}://{u.netloc}", match_id)
+
+
+@dataclass(frozen=True, slots=True)
+class ClientOptions:
+    role: Role
+    url: str
+    token: str | None = None
+    config: TeleopConfig = DEFAULT_CONFIG
+    trials: int = 5  # used only when the client creates the match
+    opponent: str | None = None  # likewise: the agent seat's agent
+    linger_s: float = 30.0  # after the match ends, time left to mark the last trial
+    ping_interval_s: float = 1.0
+
+
+def _detail(r: httpx.Response) -> str:
+    try:
+        body = r.json()
+    except ValueError:
+        return r.text[:200]
+    return str(body.get("detail", body)) if isinstance(body, dict) else str(body)[:200]
+
+
+class TeleopClient:
+    """Plays one seat with ``pad`` until the match ends, ``stop`` is set or the
+    seat is lost. ``run`` returns the exit status (0 ended or left, 1 error)."""
+
+    def __init__(
+        self,
+        options: ClientOptions,
+        pad: Pad,
+        status: StatusLine | None = None,
+        stop: asyncio.Event | None = None,
+    ) -> None:
+        self.options = options
+        self.role = options.role
+        self.pad = pad
+        self.mapper = PadMapper(options.role, options.config)
+        self.status = status or StatusLine()
+        self.stop = stop or asyncio.Event()
+        self.address = parse_match_url(options.url)
+        self.match_id: str | None = self.address.match_id
+        self.token: str | None = options.token
+        self.seq = 0
+        self.latest_tick: int | None = None  # tick of the newest observation answered
+        self.joins = 0  # welcomes received: 1 + the number of reconnections
+        self.marks: list[tuple[int, bool]] = []  # (trial index, successful) stored by the server
+        self.match_over = False
+        self._ws: ClientConnection | None = None
+        self._http: httpx.AsyncClient | None = None
+        self._pad_connected: bool | None = None
+        self._finished: int | None = None  # last trial with an outcome
+        self._recorded: int | None = None  # last trial committed by the server
+        self._pending_mark: bool | None = None
+        self._tasks: set[asyncio.Task[None]] = set()
+        self._ping_id = 0
+        self._grace_s = 10.0
+
+    # --- seat ----------------------------------------------------------------------------
+
+    async def _seat(self, http: httpx.AsyncClient) -> None:
+        """Get a match and a token: the given ones, a claimed seat, or a new match."""
+        role = self.role.value
+        if self.match_id is None:
+            seat = {"kind": SeatKind.HUMAN}
+            other = SeatSpec(
+                kind=SeatKind.AGENT,
+                agent=self.options.opponent or DEFAULT_OPPONENT[self.role],
+            )
+            body = MatchCreate(trials=self.options.trials, **{role: seat, self.role.other: other})
+            r = await http.post("/api/matches", json=body.model_dump(mode="json"))
+            if r.status_code != 201:
+                raise TeleopError(f"cannot create a match: HTTP {r.status_code}: {_detail(r)}")
+            info = MatchInfo.model_validate(r.json())
+            self.match_id, self.token = info.id, info.seats[role].token
+            self.status.say(f"created match {info.id} ({info.trials} trials)")
+        elif self.token is None:
+            r = await http.post(f"/api/matches/{self.match_id}/seats/{role}")
+            if r.status_code != 200:
+                why = {409: "is claimed already; pass its --token", 400: "is an agent seat"}
+                reason = why.get(r.status_code, f"cannot be claimed: {_detail(r)}")
+                raise TeleopError(f"the {role} seat of {self.match_id} {reason}")
+            self.token = SeatToken.model_validate(r.json()).token
+
+    # --- the connection ------------------------------------------------------------------
+
+    async def run(self) -> int:
+        try:
+            async with httpx.AsyncClient(base_url=self.address.http_base, timeout=10.0) as http:
+                self._http = http
+                try:
+                    await self._seat(http)
+                    await self._connect_loop()
+                    if self.match_over and not self.stop.is_set():
+                        await self._linger()
+                finally:
+                    await self._drain_marks()
+        except TeleopError as e:
+            self.status.update(connection="closed")
+            self.status.say(f"arena teleop: {e}")
+            return 1
+        except httpx.HTTPError as e:
+            self.status.update(connection="closed")
+            self.status.say(f"arena teleop: cannot reach {self.address.http_base}: {e}")
+            return 1
+        finally:
+            self.status.close()
+        self.status.say("left the match" if not self.match_over else "match over")
+        return 0
+
+    async def _connect_loop(self) -> None:
+        assert self.match_id is not None
+        url = self.address.ws_url(self.match_id)
+        dropped_at: float | None = None
+        attempt = 0
+        while not self.stop.is_set():
+            try:
+                async with connect(
+                    url, open_timeout=5, close_timeout=2, ping_interval=2, ping_timeout=4
+                ) as ws:
+                    self._ws = ws
+                    welcome = await self._join(ws)
+                    if dropped_at is not None:
+                        self.status.say("reconnected: the seat is resumed")
+                    dropped_at, attempt = None, 0
+                    await self._session(ws, welcome)
+                    return  # the match ended, or the player left (the close is normal)
+            except ConnectionClosed as e:
+                code = e.rcvd.code if e.rcvd is not None else None
+                if self.match_over:
+                    return
+                if code in _FATAL_CLOSE:
+                    raise TeleopError(_FATAL_CLOSE[code]) from None
+            except (OSError, TimeoutError, InvalidHandshake, InvalidURI) as e:
+                if self.joins == 0:
+                    raise TeleopError(f"cannot connect to {url}: {e}") from None
+            finally:
+                self._ws = None
+            now = time.monotonic()
+            if dropped_at is None:
+                dropped_at = now
+                self.status.say("connection lost: reconnecting with the seat token")
+            if now - dropped_at > self._grace_s:
+                raise TeleopError(f"no connection for {self._grace_s:.0f} s: the seat is lost")
+            attempt += 1
+            self.status.update(connection=f"reconnecting ({attempt})", rtt_ms=None)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.stop.wait(), min(0.1 * 2**attempt, 1.0))
+
+    async def _join(self, ws: ClientConnection) -> Welcome:
+        join = Join(type="join", role=self.role.value, token=self.token, client=CLIENT_NAME)
+        await ws.send(join.model_dump_json())
+        first = SERVER_ADAPTER.validate_json(await ws.recv())
+        if isinstance(first, ErrorMsg):
+            raise TeleopError(f"the server refused to join: {first.code.value}: {first.message}")
+        if not isinstance(first, Welcome):
+            raise TeleopError(f"the server answered the join with {first.type!r}")
+        if first.protocol_version != PROTOCOL_VERSION:
+            self.status.say(f"server speaks protocol {first.protocol_version}, this client 1")
+        self.joins += 1
+        self._grace_s = first.match.grace_s
+        snap = first.snapshot
+        self.seq = max(self.seq, snap.last_seq or 0)
+        if snap.results:
+            self._finished = self._recorded = max(self._recorded or -1, snap.results[-1].index)
+        self.status.update(
+            connection="connected",
+            role=self.role.value,
+            trials=first.match.trials,
+            trial=snap.trial + 1,
+            time_left_s=snap.time_left_s if snap.in_trial else None,
+        )
+        return first
+
+    def drop_connection(self) -> None:
+        """Cut the connection without a closing handshake, as a network fault does."""
+        if self._ws is not None:
+            self._ws.transport.abort()
+
+    # --- one connected session -----------------------------------------------------------
+
+    async def _session(self, ws: ClientConnection, welcome: Welcome) -> None:
+        dt = welcome.control_dt
+        snap = welcome.snapshot
+        if snap.in_trial and snap.observation is not None:
+            await self._answer(ws, snap.tick)
+        next_poll = time.monotonic() + dt
+        next_ping = time.monotonic()
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if now >= next_ping:
+                self._ping_id += 1
+                await ws.send(Ping(type="ping", id=self._ping_id, client_time=now).model_dump_json())
+                next_ping = now + self.options.ping_interval_s
+            try:
+                text = await asyncio.wait_for(ws.recv(), max(0.0, min(next_poll, next_ping) - now))
+            except TimeoutError:
+                text = None
+            if text is not None:
+                msg = SERVER_ADAPTER.validate_json(text)
+                if isinstance(msg, ObservationFrame):
+                    self.status.update(trial=msg.trial + 1, time_left_s=msg.time_left_s)
+                    await self._answer(ws, msg.tick)
+                    next_poll = time.monotonic() + 1.5 * dt  # frames drive the polls
+                elif self._handle(msg):
+                    return
+            if time.monotonic() >= next_poll:
+                self._poll()  # between trials: marks, a pad unplugged, quit
+                next_poll = time.monotonic() + dt
+        await ws.close(CloseCode.NORMAL, "player left")
+
+    async def _answer(self, ws: ClientConnection, tick: int) -> None:
+        action = self._poll().action
+        self.seq += 1
+        self.latest_tick = tick
+        msg = Input(type="input", seq=self.seq, tick=tick, action=ActionMsg(**action._asdict()))
+        await ws.send(msg.model_dump_json())
+
+    def _handle(self, msg: Any) -> bool:
+        """Non-frame messages; True when the match is over."""
+        if isinstance(msg, Pong) and msg.client_time is not None:
+            self.status.update(rtt_ms=(time.monotonic() - msg.client_time) * 1000.0)
+        elif isinstance(msg, ErrorMsg):
+            self.status.say(f"server error {msg.code.value}: {msg.message}")
+        elif isinstance(msg, EventMsg):
+            return self._event(msg)
+        return False
+
+    def _event(self, ev: EventMsg) -> bool:
+        d = ev.detail
+        if ev.kind == "trial_start":
+            self.status.update(trial=ev.trial + 1, time_left_s=d.get("time_limit_s"))
+        elif ev.kind == "kick_rejected":
+            self.status.say(f"kick rejected: {d.get('reason', '')}")
+        elif ev.kind == "outcome":
+            self._finished = ev.trial
+            self.status.update(last_outcome=str(d.get("outcome")), last_mark=None)
+        elif ev.kind == "trial_recorded":
+            self._recorded = ev.trial
+            if self._pending_mark is not None:
+                mark, self._pending_mark = self._pending_mark, None
+                self._mark(mark)
+        elif ev.kind in ("seat_dropped", "seat_resumed", "seat_freed") and d.get("role") != self.role:
+            self.status.say(f"the {d.get('role')} {ev.kind.removeprefix('seat_')}")
+        elif ev.kind == "match_end":
+            self.match_over = True
+            self.status.update(connection="match over", time_left_s=None)
+            return True
+        return False
+
+    # --- the pad -------------------------------------------------------------------------
+
+    def _poll(self) -> Command:
+        cmd = self.mapper.map(self.pad.poll())
+        if cmd.connected != self._pad_connected:
+            if cmd.connected:
+                if self._pad_connected is False:
+                    self.status.say(f"pad connected again: {self.pad.name}")
+                self.status.update(pad=self.pad.name)
+            else:
+                self.status.say("pad disconnected: sending neutral inputs until it is back")
+                self.status.update(pad="disconnected")
+            self._pad_connected = cmd.connected
+        if cmd.mark is not None:
+            self._mark(cmd.mark)
+        if cmd.quit:
+            self.stop.set()
+        return cmd
+
+    # --- marks (demonstration annotations) -----------------------------------------------
+
+    def _mark(self, successful: bool) -> None:
+        if self._finished is not None and self._finished != self._recorded:
+            self._pending_mark = successful  # the server has not committed that trial yet
+            return
+        if self._recorded is None:
+            self.status.say("no finished trial to mark yet")
+            return
+        task = asyncio.get_running_loop().create_task(self._patch(self._recorded, successful))
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+
+    async def _patch(self, index: int, successful: bool) -> None:
+        assert self._http is not None
+        body = AnnotationPatch(successful=successful, role=self.role.value)
+        path = f"/api/matches/{self.match_id}/trials/{index}/annotation"
+        try:
+            r = await self._http.patch(path, json=body.model_dump())
+        except httpx.HTTPError as e:
+            self.status.say(f"could not mark trial {index + 1}: {e}")
+            return
+        if r.status_code != 200:
+            self.status.say(f"could not mark trial {index + 1}: HTTP {r.status_code}: {_detail(r)}")
+            return
+        stored = TrialRecord.model_validate(r.json()).successful.get(self.role.value)
+        self.marks.append((index, bool(stored)))
+        self.status.update(last_mark=stored)
+        self.status.say(f"trial {index + 1} marked {'successful' if stored else 'not successful'}")
+
+    async def _drain_marks(self) -> None:
+        if self._tasks:
+            await asyncio.wait(set(self._tasks), timeout=5.0)
+
+    async def _linger(self) -> None:
+        """After the match: a little time to mark the last trial, then leave."""
+        if self._recorded is None or self.options.linger_s <= 0:
+            return
+        self.status.say("match over: Y/X marks the last trial; Ctrl-C leaves")
+        marks_before = len(self.marks)
+        deadline = time.monotonic() + self.options.linger_s
+        while time.monotonic() < deadline and not self.stop.is_set():
+            self._poll()
+            if self._tasks:
+                await self._drain_marks()
+            if len(self.marks) > marks_before:
+                return
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.stop.wait(), 0.02)

@@ -1,0 +1,62 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def arena(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "server.cli", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_play_json_is_complete_and_identical_across_runs() -> None:
+    args = ("play", "--striker", "feint", "--keeper", "hag", "--trials", "3", "--seed", "7", "--json", "-")
+    first, second = arena(*args), arena(*args)
+    assert first.returncode == 0, first.stderr
+    assert first.stdout == second.stdout
+    data = json.loads(first.stdout)
+    assert (data["striker"], data["keeper"], data["seed"]) == ("feint", "hag", 7)
+    assert [t["index"] for t in data["trials"]] == [0, 1, 2]
+    assert set(data["trials"][0]) == {
+        "index", "seed", "outcome", "duration_s", "kick_time_s", "final_d_star_m"
+    }
+    assert data["goals"] == sum(t["outcome"] == "goal" for t in data["trials"])
+    assert data["success_rate"] == pytest.approx(data["goals"] / 3)
+    # The per-trial lines go to stderr when the JSON takes stdout.
+    assert first.stderr.count("trial ") == 3
+
+
+def test_play_writes_json_to_a_file(tmp_path: object) -> None:
+    import pathlib
+
+    out = pathlib.Path(str(tmp_path)) / "r.json"
+    res = arena("play", "--trials", "1", "--json", str(out))
+    assert res.returncode == 0
+    assert json.loads(out.read_text())["trials"][0]["index"] == 0
+    assert "trial   0" in res.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (("play", "--striker", "nobody"), "unknown agent 'nobody'"),
+        (("play", "--striker", "hag"), "cannot play striker"),
+        (("play", "--keeper", "corner"), "cannot play keeper"),
+        (("play", "--trials", "0"), "must be >= 1"),
+        (("play", "--trials", "lots"), "not a whole number"),
+        (("play", "--seed", "-3"), "must be >= 0"),
+        (("play", "--json", "/nonexistent/dir/x.json", "--trials", "1"), "cannot write"),
+        (("fly",), "invalid choice"),
+    ],
+)
+def test_bad_arguments_give_one_line_and_status_2(args: tuple[str, ...], message: str) -> None:
+    res = arena(*args)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("arena: error: ")
+    assert message in lines[0]
