@@ -90,8 +90,25 @@ class Subject:
             tol_angle=0.04 + 0.08 * (1.0 - skill),
             reads_keeper=0.3 + 0.7 * skill,
             anticipation=0.4 + 0.6 * skill,
-            closer=float(r.uniform(0.03, 0.05)),
+            closer=float(r.uniform(0.01, 0.03)),
         )
+
+
+FOOT_MARGIN = 0.02  # m kept inside the foot's window when judging "at my foot"
+
+
+def ball_at_foot(obs: Observation, g: FieldGeometry) -> bool:
+    """Whether the ball looks kickable: in front, 0 to 8 cm off the body, 5 cm sideways.
+
+    A player's judgement, from its own (noisy) observation: a little inside the
+    core's foot window (``KickConfig``: 10 cm reach, 7 cm half width), since an
+    agent is not told the referee's exact figures.
+    """
+    dx, dy = obs.ball.x - obs.own.x, obs.ball.y - obs.own.y
+    c, s = math.cos(obs.own.theta), math.sin(obs.own.theta)
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    near = g.robot_radius + g.ball_radius
+    return near - 0.01 <= lx <= near + 0.10 - FOOT_MARGIN and abs(ly) <= 0.07 - FOOT_MARGIN
 
 
 def _ball_nearer(obs: Observation, aim: float, by: float) -> Observation:
@@ -183,7 +200,7 @@ class HumanModelStriker(Agent):
         if obs.t >= self.next_decision_t:
             step = s.reaction_s * float(self.rng.uniform(0.7, 1.3))
             self.next_decision_t = obs.t + step
-            self._decide(self._anticipated(obs, step))
+            self._decide(self._anticipated(obs, step), obs)
             self._last_own = (obs.t, obs.own)
         return self._noisy(*self.held)
 
@@ -205,12 +222,13 @@ class HumanModelStriker(Agent):
         pred = Pose(own.x + (own.x - p0.x) * h, own.y + (own.y - p0.y) * h, own.theta + dth * h)
         return obs._replace(own=pred)
 
-    def _decide(self, obs: Observation) -> None:
+    def _decide(self, obs: Observation, seen: Observation) -> None:
+        """``obs`` as anticipated at the next decision, ``seen`` as it is now."""
         g, s = self.geometry, self.subject
         aim = self._aim(obs)
         obs = _ball_nearer(obs, aim, s.closer)
         last = self.phase == len(self.plan) - 1
-        if last and ready_to_kick(obs, aim, g, s.tol_pos, s.tol_angle):
+        if last and ready_to_kick(obs, aim, g, s.tol_pos, s.tol_angle) and ball_at_foot(seen, g):
             self.kick_until = obs.t + KICK_PRESS_S
             self.held = (0.0, 0.0, 0.0)
             return

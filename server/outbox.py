@@ -95,8 +95,8 @@ class Outbox:
                     if self._queue:
                         text = self._queue.popleft()
                     else:
-                        text, self._frame = self._frame, None
-                        assert text is not None
+                        text = self._frame or ""
+                        self._frame = None
                     await ws.send_text(text)
                 if self._close is not None:
                     code, reason = self._close

@@ -17,7 +17,7 @@ import contextlib
 import time
 import urllib.parse
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import httpx
 from websockets.asyncio.client import ClientConnection, connect
@@ -155,6 +155,9 @@ class TeleopClient:
         self._tasks: set[asyncio.Task[None]] = set()
         self._ping_id = 0
         self._grace_s = 10.0
+        self._role_key: Literal["striker", "keeper"] = (
+            "striker" if options.role is Role.STRIKER else "keeper"
+        )
 
     # --- seat ----------------------------------------------------------------------------
 
@@ -162,17 +165,18 @@ class TeleopClient:
         """Get a match and a token: the given ones, a claimed seat, or a new match."""
         role = self.role.value
         if self.match_id is None:
-            seat = {"kind": SeatKind.HUMAN}
-            other = SeatSpec(
+            human = SeatSpec(kind=SeatKind.HUMAN)
+            agent = SeatSpec(
                 kind=SeatKind.AGENT,
                 agent=self.options.opponent or DEFAULT_OPPONENT[self.role],
             )
-            body = MatchCreate(trials=self.options.trials, **{role: seat, self.role.other: other})
+            striker, keeper = (human, agent) if self.role is Role.STRIKER else (agent, human)
+            body = MatchCreate(trials=self.options.trials, striker=striker, keeper=keeper)
             r = await http.post("/api/matches", json=body.model_dump(mode="json"))
             if r.status_code != 201:
                 raise TeleopError(f"cannot create a match: HTTP {r.status_code}: {_detail(r)}")
             info = MatchInfo.model_validate(r.json())
-            self.match_id, self.token = info.id, info.seats[role].token
+            self.match_id, self.token = info.id, info.seats[self._role_key].token
             self.status.say(f"created match {info.id} ({info.trials} trials)")
         elif self.token is None:
             r = await http.post(f"/api/matches/{self.match_id}/seats/{role}")
@@ -290,7 +294,9 @@ class TeleopClient:
             now = time.monotonic()
             if now >= next_ping:
                 self._ping_id += 1
-                await ws.send(Ping(type="ping", id=self._ping_id, client_time=now).model_dump_json())
+                await ws.send(
+                    Ping(type="ping", id=self._ping_id, client_time=now).model_dump_json()
+                )
                 next_ping = now + self.options.ping_interval_s
             try:
                 text = await asyncio.wait_for(ws.recv(), max(0.0, min(next_poll, next_ping) - now))
@@ -340,7 +346,9 @@ class TeleopClient:
             if self._pending_mark is not None:
                 mark, self._pending_mark = self._pending_mark, None
                 self._mark(mark)
-        elif ev.kind in ("seat_dropped", "seat_resumed", "seat_freed") and d.get("role") != self.role:
+        elif (
+            ev.kind in ("seat_dropped", "seat_resumed", "seat_freed") and d.get("role") != self.role
+        ):
             self.status.say(f"the {d.get('role')} {ev.kind.removeprefix('seat_')}")
         elif ev.kind == "match_end":
             self.match_over = True

@@ -82,7 +82,7 @@ _BUTTON_KEYS = ("kick", "dive", "mark_successful", "mark_unsuccessful")
 
 def _binding(text: object, key: str) -> AxisBinding:
     if not isinstance(text, str):
-        raise ValueError(f"axes.{key} must be a string such as \"-lefty\", not {text!r}")
+        raise ValueError(f'axes.{key} must be a string such as "-lefty", not {text!r}')
     sign = -1.0 if text.startswith("-") else 1.0
     axis = text[1:] if text[:1] in ("-", "+") else text
     if axis not in AXES:
@@ -116,7 +116,8 @@ def parse_config(data: Mapping[str, Any], base: TeleopConfig = DEFAULT_CONFIG) -
         cfg = replace(cfg, dead_zone=float(dz))
     axes = _table(data, "axes")
     _check_keys(axes, _AXIS_KEYS, "[axes]")
-    cfg = replace(cfg, **{k: _binding(v, k) for k, v in axes.items()})
+    for k, v in axes.items():
+        cfg = replace(cfg, **{k: _binding(v, k)})  # type: ignore[arg-type]
     buttons = _table(data, "buttons")
     _check_keys(buttons, _BUTTON_KEYS, "[buttons]")
     for k, v in buttons.items():
@@ -169,7 +170,7 @@ def to_toml(cfg: TeleopConfig) -> str:
         "# arena teleop mapping; see docs/teleop.md",
         f"dead_zone = {cfg.dead_zone}",
         "",
-        "[axes]  # component = \"axis\" or \"-axis\" (SDL: stick up and stick left are negative)",
+        '[axes]  # component = "axis" or "-axis" (SDL: stick up and stick left are negative)',
     ]
     lines += [f'{k} = "{getattr(cfg, k).to_toml()}"' for k in _AXIS_KEYS]
     lines += ["", "[buttons]"]

@@ -172,9 +172,13 @@ class SdlPad:
                 self._ctl = None
         elif ev.type == pg.CONTROLLERDEVICEADDED and self._ctl is None:
             self._open(ev.device_index)
-        elif ev.type == pg.CONTROLLERBUTTONDOWN and self._ctl is not None:
-            if ev.instance_id == self._instance and ev.button in self._button_ids:
-                self._pressed.add(self._button_ids[ev.button])
+        elif (
+            ev.type == pg.CONTROLLERBUTTONDOWN
+            and self._ctl is not None
+            and ev.instance_id == self._instance
+            and ev.button in self._button_ids
+        ):
+            self._pressed.add(self._button_ids[ev.button])
 
     def poll(self) -> PadState:
         for ev in self._pg.event.get():

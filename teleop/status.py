@@ -3,7 +3,8 @@
 One line, rewritten in place on a terminal (carriage return and erase to the
 end of the line), e.g.::
 
-  connected | striker | pad: Xbox 360 Controller | trial 2/5 | 41.3 s left | last: goal (marked successful) | rtt 4 ms
+  connected | striker | pad: Xbox 360 Controller | trial 2/5 | 41.3 s left
+  | last: goal (marked successful) | rtt 4 ms        (on one line)
 
 Messages (a pad unplugged, a reconnection) are printed on lines of their own
 above it. When the output is not a terminal (a log file, a test), the line is

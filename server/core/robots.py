@@ -41,19 +41,30 @@ class Walk:
         return fx, fy, fw
 
     def apply(
-        self, body: pymunk.Body, target: tuple[float, float, float], lim: RobotLimits, dt: float
+        self,
+        body: pymunk.Body,
+        heading: float,
+        target: tuple[float, float, float],
+        lim: RobotLimits,
+        dt: float,
     ) -> None:
-        """Approach ``target`` within the acceleration limits; set the body's velocity."""
-        dv = lim.accel * dt
-        dw = lim.turn_accel * dt
-        self.vx = _approach(self.vx, target[0], dv)
-        self.vy = _approach(self.vy, target[1], dv)
-        self.w = _approach(self.w, target[2], dw)
+        """Approach ``target`` within the acceleration limits; set the body's velocity.
+
+        ``heading`` is the body's current angle (the caller has it already; reading
+        it from pymunk again costs more than the rest of this method).
+        """
         if self.frozen:
-            self.vx = self.vy = self.w = 0.0
-        c, s = math.cos(body.angle), math.sin(body.angle)
-        body.velocity = (c * self.vx - s * self.vy, s * self.vx + c * self.vy)
-        body.angular_velocity = self.w
+            vx = vy = w = 0.0
+        else:
+            dv = lim.accel * dt
+            vx = _approach(self.vx, target[0], dv)
+            vy = _approach(self.vy, target[1], dv)
+            w = _approach(self.w, target[2], lim.turn_accel * dt)
+        if w != self.w or w != 0.0:
+            body.angular_velocity = w  # a body of infinite moment keeps it otherwise
+        self.vx, self.vy, self.w = vx, vy, w
+        c, s = math.cos(heading), math.sin(heading)
+        body.velocity = (c * vx - s * vy, s * vx + c * vy)
 
 
 def _approach(v: float, target: float, step: float) -> float:

@@ -68,11 +68,36 @@ def action_fields(a: Action) -> tuple[float | int | bool, ...]:
     return (a.dx, a.dy, a.dtheta, int(a.kick), a.dive)
 
 
+TickRecord = tuple[
+    int, float, Pose, Pose, Vec2, Vec2, Action, Action, Observation, Observation, float | None
+]
+
+
+def flatten(r: TickRecord) -> Row:
+    tick, t, s, k, ball, ball_v, sa, ka, so, ko, d = r
+    return (
+        tick,
+        t,
+        *s,
+        *k,
+        *ball,
+        *ball_v,
+        *action_fields(sa),
+        *action_fields(ka),
+        *obs_fields(so),
+        *obs_fields(ko),
+        d,
+    )
+
+
 @dataclass(slots=True)
 class Trace:
-    rows: list[Row] = field(default_factory=list)
+    """``ticks`` keeps the tick loop's objects as they are; ``rows`` flattens them on demand."""
+
+    ticks: list[TickRecord] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     annotations: list[tuple[int, str, dict[str, object]]] = field(default_factory=list)
+    _rows: list[Row] = field(default_factory=list)
 
     def append(
         self,
@@ -88,21 +113,14 @@ class Trace:
         ko: Observation,
         d_star: float | None,
     ) -> None:
-        self.rows.append(
-            (
-                tick,
-                t,
-                *striker,
-                *keeper,
-                *ball,
-                *ball_v,
-                *action_fields(sa),
-                *action_fields(ka),
-                *obs_fields(so),
-                *obs_fields(ko),
-                d_star,
-            )
-        )
+        self.ticks.append((tick, t, striker, keeper, ball, ball_v, sa, ka, so, ko, d_star))
+
+    @property
+    def rows(self) -> list[Row]:
+        """One flat row per tick, in ``COLUMNS`` order."""
+        if len(self._rows) < len(self.ticks):
+            self._rows.extend(flatten(r) for r in self.ticks[len(self._rows) :])
+        return self._rows
 
     def column(self, name: str) -> list[float | int | bool | None]:
         i = COLUMNS.index(name)

@@ -271,8 +271,9 @@ class PenaltyTrial:
         tick_start = self.t
         # The walk's velocity is set once per control tick: a walking engine
         # changes its step request at the control rate, not within a step.
-        ws.apply(bodies.striker, ws.target(sa, lim), lim, dt)
-        wk.apply(bodies.keeper, wk.target(ka, lim), lim, dt)
+        s0, k0 = self._row[0], self._row[1]
+        ws.apply(bodies.striker, s0.theta, ws.target(sa, lim), lim, dt)
+        wk.apply(bodies.keeper, k0.theta, wk.target(ka, lim), lim, dt)
         space_step = bodies.space.step
         timed = (
             (self._kick_contact_t is not None and self.referee.contact_t is None)

@@ -1,0 +1,135 @@
+from __future__ import annotations
+
+import pytest
+
+from agents.base import Agent
+from agents.goalkeeper_heuristic import HeuristicGoalkeeper
+from agents.goalkeeper_strategic import Habits, StrategicGoalkeeper
+from agents.registry import make_agent
+from agents.striker_skills import aim_at, line_up, ready_to_kick
+from agents.strikers_baseline import CornerStriker, FeintStriker
+from server.core.geometry import DEFAULT_GEOMETRY
+from server.core.match import iter_set, play_trial
+from server.core.types import Action, Observation, Role
+from server.tournament.play import config_for
+
+SEEDS = range(100, 106)
+
+
+class WideCornerStriker(CornerStriker):
+    """A habitual striker: a random corner each trial, always 3 cm inside the post, no feint."""
+
+    def act(self, obs: Observation) -> Action:
+        g = self.geometry
+        aim = aim_at(obs, (g.goal_line_x + 0.2, self.side * (g.half_goal - 0.03)))
+        if ready_to_kick(obs, aim, g):
+            return Action(kick=True)
+        return line_up(obs, aim, g)
+
+
+def outcomes(striker: Agent, keeper: Agent, trials: int, seed: int) -> list[str]:
+    cfg = config_for(striker, keeper)
+    return [
+        p.result.outcome.value
+        for p in iter_set(striker, keeper, trials, seed, cfg, keep_annotations=False)
+    ]
+
+
+def test_registered_with_full_visibility_and_variants() -> None:
+    k = make_agent("strategic", Role.KEEPER)
+    assert isinstance(k, StrategicGoalkeeper) and k.learning
+    assert not StrategicGoalkeeper.__dict__.get("roles", ()) == (Role.STRIKER,)
+    assert config_for(CornerStriker(), k).keeper_sensing.full_visibility
+    assert not config_for(CornerStriker(), k).striker_sensing.full_visibility
+    assert not config_for(CornerStriker(), HeuristicGoalkeeper()).keeper_sensing.full_visibility
+    fixed = make_agent("strategic:no-learning", Role.KEEPER)
+    assert isinstance(fixed, StrategicGoalkeeper) and not fixed.learning
+    with pytest.raises(ValueError, match="unknown variant"):
+        make_agent("strategic:psychic", Role.KEEPER)
+    with pytest.raises(ValueError, match="cannot play striker"):
+        make_agent("strategic", Role.STRIKER)
+
+
+def test_beats_hag_against_the_feint_striker_by_a_clear_margin() -> None:
+    # 6 sets of 10 trials on fixed seeds, the same seeds for both keepers.
+    hag = sum(outcomes(FeintStriker(), HeuristicGoalkeeper(), 10, s).count("goal") for s in SEEDS)
+    strat = sum(outcomes(FeintStriker(), StrategicGoalkeeper(), 10, s).count("goal") for s in SEEDS)
+    print(f"feint's goals: vs HAG {hag}/60, vs strategic {strat}/60")
+    assert strat <= hag - 15, (hag, strat)
+
+
+def test_adapts_to_a_habitual_striker_over_a_set() -> None:
+    # Against a striker that always shoots tight to a post, the keeper starts
+    # central (it does not know the striker's habit) and concedes some; once it
+    # has learned that this striker's first side is its real one, it goes there
+    # early. The same keeper without learning shows the rise is learned.
+    first, late, late_fixed = [], [], []
+    for s in range(16):
+        o = outcomes(WideCornerStriker(), StrategicGoalkeeper(), 8, 500 + s)
+        fixed = outcomes(WideCornerStriker(), StrategicGoalkeeper(learning=False), 8, 500 + s)
+        first += o[:2]
+        late += o[4:]
+        late_fixed += fixed[4:]
+    rate = lambda xs: sum(x == "goal" for x in xs) / len(xs)  # noqa: E731
+    print(f"conceded: trials 1-2 {rate(first):.2f}, trials 5-8 {rate(late):.2f}, "
+          f"trials 5-8 without learning {rate(late_fixed):.2f}")
+    assert rate(late) <= rate(first) - 0.1
+    assert rate(late) < rate(late_fixed)
+
+
+def test_learns_feint_habits_and_reset_forgets() -> None:
+    k = StrategicGoalkeeper()
+    outcomes(FeintStriker(), k, 6, 7)
+    h = k.habits
+    # The feint striker shoots from its second side: episode 1 is abandoned, episode 2 real.
+    assert h.left[0] >= 4 and h.shot_from[1] >= 4
+    assert h.p_real(1) < 0.3 and h.p_real(2) > 0.7
+    assert len(h.feint_holds[0]) == h.left[0] and h.widths
+    k.reset(DEFAULT_GEOMETRY, Role.KEEPER, 1)
+    assert k.habits == Habits()
+    # After reset it plays a trial exactly as a fresh keeper does on the same seeds.
+    fresh = StrategicGoalkeeper()
+    fresh.reset(DEFAULT_GEOMETRY, Role.KEEPER, 1)
+    traces = []
+    for keeper in (k, fresh):
+        striker = FeintStriker()
+        striker.reset(DEFAULT_GEOMETRY, Role.STRIKER, 3)
+        traces.append(play_trial(striker, keeper, 11, 0, config_for(striker, keeper)).trace.rows)
+    assert traces[0] == traces[1]
+
+
+def test_belief_from_counts_and_feint_timing_hand_checked() -> None:
+    h = Habits()
+    assert h.p_real(1) == 0.5  # Beta(1, 1) prior: no commitment before any evidence
+    h.left[0] = 2
+    h.feint_holds[0] = [1.0, 2.0]
+    # p = (0 + 1) / (0 + 2 + 2) = 0.25
+    assert h.p_real(1) == pytest.approx(0.25)
+    # held 1.5 s: one of two feints lasted longer, S = (1 + 1) / (2 + 2) = 0.5,
+    # p' = 0.25 / (0.25 + 0.75 * 0.5) = 0.4
+    assert h.p_real_after(1, 1.5) == pytest.approx(0.4)
+    # held 3 s, longer than every feint: S = 1/4, p' = 0.25 / (0.25 + 0.1875) = 0.5714...
+    assert h.p_real_after(1, 3.0) == pytest.approx(0.25 / 0.4375)
+    # width: one pseudo-shot at the prior 0.43 plus shots at 0.5 and 0.6 -> 1.53 / 3 = 0.51
+    h.widths = [0.5, 0.6]
+    assert h.width() == pytest.approx(0.51)
+
+
+def test_stays_central_until_it_has_a_reason() -> None:
+    # A striker standing still behind the ball, facing the goal centre: no side
+    # is read, so the keeper holds the centre of its line.
+    class Still(Agent):
+        roles = (Role.STRIKER,)
+
+    k = StrategicGoalkeeper()
+    s = Still()
+    k.reset(DEFAULT_GEOMETRY, Role.KEEPER, 0)
+    s.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+    cfg = config_for(s, k)
+    import dataclasses
+
+    played = play_trial(s, k, 5, 0, dataclasses.replace(cfg, time_limit_s=3.0))
+    ys = played.trace.column("keeper_y")
+    assert max(abs(float(y)) for y in ys if y is not None) < 0.02
+    notes = [n for _, role, n in played.trace.annotations if role == "keeper"]
+    assert notes and all(n["read_side"] == 0 for n in notes)

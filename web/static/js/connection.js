@@ -1,0 +1,158 @@
+// One seat's websocket to a match (docs/protocol.md, section 3), with reconnection.
+//
+// Emits "status" events ({state, detail, attempt, retryInS}) and "message"
+// events (each server message). A dropped connection is retried with
+// exponential backoff and the same seat token, which resumes the seat within
+// the server's grace period; input seqs continue above `snapshot.last_seq`.
+
+const BACKOFF_S = [0.5, 1, 2, 4, 8];
+const PING_EVERY_MS = 1000;
+
+// Close codes after which retrying cannot help, with what to tell the player.
+const FINAL = {
+  1000: "the match is over",
+  4000: "the server refused the join message (a bug in this page)",
+  4001: "your seat token no longer works: the seat was freed after the disconnection",
+  4003: "the server refused this page's origin",
+  4004: "no such match, or it has ended",
+  4010: "this seat was opened in another tab or window",
+};
+
+export function wsUrl(matchId, loc = window.location) {
+  const scheme = loc.protocol === "https:" ? "wss" : "ws";
+  return `${scheme}://${loc.host}/ws/matches/${encodeURIComponent(matchId)}`;
+}
+
+export class MatchConnection extends EventTarget {
+  constructor({ matchId, role, token = null, client = "arena-web/1", withState = true }) {
+    super();
+    this.matchId = matchId;
+    this.role = role;
+    this.token = token;
+    this.client = client;
+    this.withState = withState;
+    this.ws = null;
+    this.state = "idle";
+    this.attempt = 0;
+    this.seq = 0;
+    this.rttMs = null;
+    this.joinedOnce = false;
+    this.closedByUs = false;
+    this.pingId = 0;
+    this.pingTimer = null;
+    this.retryTimer = null;
+    this.sent = 0;
+    this.errors = [];
+  }
+
+  setState(state, detail = "", extra = {}) {
+    this.state = state;
+    this.dispatchEvent(new CustomEvent("status", { detail: { state, detail, attempt: this.attempt, ...extra } }));
+  }
+
+  connect() {
+    this.closedByUs = false;
+    this.setState(this.joinedOnce ? "reconnecting" : "connecting", this.joinedOnce ? `attempt ${this.attempt}` : "");
+    let ws;
+    try {
+      ws = new WebSocket(wsUrl(this.matchId));
+    } catch (e) {
+      this.scheduleRetry(String(e));
+      return;
+    }
+    this.ws = ws;
+    ws.onopen = () => {
+      const join = { type: "join", role: this.role, client: this.client };
+      if (this.role !== "spectator") {
+        join.token = this.token;
+        join.with_state = this.withState;
+      }
+      ws.send(JSON.stringify(join));
+      this.startPings();
+    };
+    ws.onmessage = (e) => this.onMessage(e.data);
+    ws.onclose = (e) => this.onClose(ws, e);
+    ws.onerror = () => {}; // onclose follows and says what to do
+  }
+
+  onMessage(text) {
+    let msg;
+    try {
+      msg = JSON.parse(text);
+    } catch {
+      return;
+    }
+    if (msg.type === "welcome") {
+      this.attempt = 0;
+      const last = msg.snapshot ? msg.snapshot.last_seq : null;
+      if (typeof last === "number" && last >= this.seq) this.seq = last;
+      this.setState("connected", msg.resumed ? "seat resumed" : this.joinedOnce ? "rejoined" : "");
+      this.joinedOnce = true;
+    } else if (msg.type === "pong" && typeof msg.client_time === "number") {
+      this.rttMs = performance.now() - msg.client_time;
+    } else if (msg.type === "error") {
+      this.errors.push(msg);
+      if (this.errors.length > 20) this.errors.shift();
+    }
+    this.dispatchEvent(new CustomEvent("message", { detail: msg }));
+  }
+
+  onClose(ws, e) {
+    if (ws !== this.ws) return;
+    this.stopPings();
+    this.ws = null;
+    if (this.closedByUs) {
+      this.setState("closed", "left the match");
+      return;
+    }
+    const final = FINAL[e.code];
+    if (final) {
+      this.setState(e.code === 1000 ? "ended" : "failed", final, { code: e.code });
+      return;
+    }
+    this.scheduleRetry(`connection lost (code ${e.code})`);
+  }
+
+  scheduleRetry(why) {
+    const delay = BACKOFF_S[Math.min(this.attempt, BACKOFF_S.length - 1)];
+    this.attempt += 1;
+    this.setState("reconnecting", `${why}; retrying in ${delay} s`, { retryInS: delay });
+    clearTimeout(this.retryTimer);
+    this.retryTimer = setTimeout(() => this.connect(), delay * 1000);
+  }
+
+  startPings() {
+    this.stopPings();
+    const ping = () => {
+      this.pingId += 1;
+      this.send({ type: "ping", id: this.pingId, client_time: performance.now() });
+    };
+    ping();
+    this.pingTimer = setInterval(ping, PING_EVERY_MS);
+  }
+
+  stopPings() {
+    clearInterval(this.pingTimer);
+    this.pingTimer = null;
+  }
+
+  send(obj) {
+    if (!this.ws || this.ws.readyState !== WebSocket.OPEN) return false;
+    this.ws.send(JSON.stringify(obj));
+    this.sent += 1;
+    return true;
+  }
+
+  /** Send one input answering observation `tick`; seqs increase across reconnections. */
+  sendInput(tick, action) {
+    if (this.state !== "connected") return false;
+    this.seq += 1;
+    return this.send({ type: "input", seq: this.seq, tick, action });
+  }
+
+  close() {
+    this.closedByUs = true;
+    clearTimeout(this.retryTimer);
+    if (this.ws) this.ws.close(1000);
+  }
+}

@@ -1,0 +1,237 @@
+// A match as seen (and played) in the browser: connection, input, field view, HUD.
+//
+// The page is a thin client. The server owns the game; this module draws the
+// server's state frames and answers each observation with one input, so
+// inputs go out at the server's control rate (50 Hz) and never between trials.
+
+import { MatchConnection } from "./connection.js";
+import { FieldView, FrameBuffer } from "./field.js";
+import { InputController, KEY_HELP } from "./input.js";
+
+const OUTCOME_TEXT = {
+  goal: "GOAL!",
+  saved: "Saved!",
+  missed: "Missed",
+  timeout: "Time up",
+};
+
+function el(tag, attrs = {}, text = "") {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
+  if (text) e.textContent = text;
+  return e;
+}
+
+export function keyHelpTable(role) {
+  const rows = [...(KEY_HELP[role] || []), ...KEY_HELP.gamepad];
+  const table = el("table", { class: "keys" });
+  for (const [key, what] of rows) {
+    const tr = el("tr");
+    tr.append(el("td", {}, key), el("td", {}, what));
+    table.append(tr);
+  }
+  return table;
+}
+
+export class Game extends EventTarget {
+  /**
+   * @param {HTMLElement} root  an element holding the play page's markup (see play.html)
+   * @param {{matchId: string, role: string, token?: string, deadZone?: number}} opts
+   */
+  constructor(root, { matchId, role, token = null, deadZone }) {
+    super();
+    this.root = root;
+    this.matchId = matchId;
+    this.role = role;
+    this.player = role === "striker" || role === "keeper";
+    this.q = (sel) => root.querySelector(sel);
+    this.buffer = new FrameBuffer();
+    this.view = null;
+    this.geometry = null;
+    this.match = null;
+    this.results = [];
+    this.trial = 0;
+    this.inTrial = false;
+    this.timeLeft = null;
+    this.lastOutcome = null;
+    this.lastAction = null;
+    this.inputsSent = 0;
+    this.ended = false;
+    this.input = this.player ? new InputController(role, { deadZonePsi: deadZone }) : null;
+    this.conn = new MatchConnection({ matchId, role, token });
+    this.conn.addEventListener("status", (e) => this.onStatus(e.detail));
+    this.conn.addEventListener("message", (e) => this.onMessage(e.detail));
+    this.hudTimer = null;
+  }
+
+  start() {
+    this.conn.connect();
+    const frame = () => {
+      if (this.view) this.view.draw(this.buffer.sample(), this.labels());
+      this.raf = requestAnimationFrame(frame);
+    };
+    this.raf = requestAnimationFrame(frame);
+    this.hudTimer = setInterval(() => this.drawHud(), 100);
+    window.addEventListener("resize", () => this.view && this.view.resize());
+    return this;
+  }
+
+  stop() {
+    cancelAnimationFrame(this.raf);
+    clearInterval(this.hudTimer);
+    this.conn.close();
+    if (this.input) this.input.destroy();
+  }
+
+  labels() {
+    const you = (r) => (this.role === r ? `${r} (you)` : r);
+    return { striker: you("striker"), keeper: you("keeper") };
+  }
+
+  onStatus(s) {
+    const box = this.q("[data-hud=conn]");
+    if (box) {
+      box.textContent = s.detail ? `${s.state}: ${s.detail}` : s.state;
+      box.dataset.state = s.state;
+    }
+    if (s.state === "reconnecting") this.banner("Connection lost, reconnecting…", "warn", 0);
+    if (s.state === "connected" && s.detail) this.banner(s.detail === "seat resumed" ? "Reconnected: seat resumed" : "Connected", "ok", 1500);
+    if (s.state === "failed") this.banner(s.detail, "error", 0);
+    if (s.state === "ended" && !this.ended) this.finish(s.detail);
+  }
+
+  onMessage(m) {
+    switch (m.type) {
+      case "welcome":
+        return this.onWelcome(m);
+      case "observation":
+        return this.onObservation(m);
+      case "state":
+        this.inTrial = true;
+        this.timeLeft = m.time_left_s;
+        this.buffer.push(m.trial, m.t, m.state);
+        return;
+      case "event":
+        return this.onEvent(m);
+      default:
+    }
+  }
+
+  onWelcome(m) {
+    this.match = m.match;
+    this.geometry = m.geometry;
+    const snap = m.snapshot || {};
+    this.results = snap.results || [];
+    this.trial = snap.trial || 0;
+    this.inTrial = Boolean(snap.in_trial);
+    if (!this.view) {
+      const orientation = this.role === "striker" ? "up" : this.role === "keeper" ? "down" : "right";
+      this.view = new FieldView(this.q("canvas.field"), this.geometry, orientation);
+    }
+    if (snap.state) this.buffer.push(snap.trial, snap.t, snap.state);
+    const info = this.q("[data-hud=match]");
+    if (info) {
+      const seat = (r) => {
+        const s = m.match.seats[r];
+        return s.kind === "agent" ? s.agent : s.kind;
+      };
+      info.textContent = `${m.match.id}: ${seat("striker")} (striker) v ${seat("keeper")} (keeper), ${m.match.clock}`;
+    }
+    this.drawHud();
+  }
+
+  onObservation(m) {
+    this.inTrial = true;
+    this.timeLeft = m.time_left_s;
+    if (!this.input || this.ended) return;
+    const action = this.input.read();
+    if (this.conn.sendInput(m.tick, action)) {
+      this.inputsSent += 1;
+      this.lastAction = action;
+    }
+  }
+
+  onEvent(m) {
+    const d = m.detail || {};
+    if (m.kind === "trial_start") {
+      this.trial = d.index ?? m.trial;
+      this.inTrial = true;
+      this.banner(`Trial ${this.trial + 1} of ${this.match ? this.match.trials : "?"}`, "info", 1200);
+    } else if (m.kind === "outcome") {
+      this.inTrial = false;
+      this.lastOutcome = d.outcome;
+      const good = (d.outcome === "goal") === (this.role !== "keeper");
+      this.banner(`${OUTCOME_TEXT[d.outcome] || d.outcome} ${d.reason ? `(${d.reason})` : ""}`, good ? "ok" : "bad", 2000);
+    } else if (m.kind === "trial_recorded" && d.result) {
+      if (!this.results.some((r) => r.index === d.result.index)) this.results.push(d.result);
+    } else if (m.kind === "set_end" && Array.isArray(d.results)) {
+      this.results = d.results;
+    } else if (m.kind === "kick_rejected" && this.role === "striker") {
+      this.banner(`Kick refused: ${d.reason || "ball not in reach"}`, "warn", 1200);
+    } else if (m.kind === "seat_dropped" && d.role !== this.role) {
+      this.banner(`The ${d.role} disconnected`, "warn", 2000);
+    } else if (m.kind === "match_end") {
+      this.finish(d.reason || "the match is over");
+    }
+    this.drawHud();
+  }
+
+  finish(reason) {
+    if (this.ended) return;
+    this.ended = true;
+    this.drawHud();
+    this.banner(`Match over: ${reason}`, "info", 0);
+    this.dispatchEvent(new CustomEvent("end", { detail: { reason, results: this.results } }));
+  }
+
+  banner(text, kind = "info", ms = 1500) {
+    const b = this.q("[data-hud=banner]");
+    if (!b) return;
+    b.textContent = text;
+    b.dataset.kind = kind;
+    b.hidden = false;
+    clearTimeout(this.bannerTimer);
+    if (ms > 0) this.bannerTimer = setTimeout(() => (b.hidden = true), ms);
+  }
+
+  score() {
+    const goals = this.results.filter((r) => r.outcome === "goal").length;
+    return { goals, played: this.results.length, others: this.results.length - goals };
+  }
+
+  drawHud() {
+    const set = (k, v) => {
+      const e = this.q(`[data-hud=${k}]`);
+      if (e) e.textContent = v;
+    };
+    const n = this.match ? this.match.trials : "?";
+    set("trial", `${Math.min(this.trial + 1, n === "?" ? Infinity : n)} / ${n}`);
+    set("timer", this.timeLeft == null ? "–" : `${Math.max(0, this.timeLeft).toFixed(1)} s`);
+    const s = this.score();
+    set("score", `${s.goals} goals, ${s.others} stopped (of ${s.played})`);
+    set("outcome", this.lastOutcome ? OUTCOME_TEXT[this.lastOutcome] || this.lastOutcome : "–");
+    set("rtt", this.conn.rttMs == null ? "–" : `${Math.round(this.conn.rttMs)} ms`);
+    const latest = this.buffer.latest();
+    const d = latest && latest.state.d_star;
+    set("dstar", d == null ? "–" : `${d.toFixed(2)} m`);
+    if (this.input) {
+      set("source", this.input.source);
+      const a = this.lastAction || { dx: 0, dy: 0, dtheta: 0 };
+      for (const k of ["dx", "dy", "dtheta"]) {
+        const bar = this.q(`[data-bar=${k}]`);
+        if (bar) {
+          bar.style.width = `${Math.abs(a[k]) * 50}%`;
+          bar.style.left = a[k] >= 0 ? "50%" : `${50 - Math.abs(a[k]) * 50}%`;
+        }
+      }
+    }
+    const list = this.q("[data-hud=results]");
+    if (list) {
+      list.replaceChildren(
+        ...this.results.map((r) =>
+          el("li", { "data-outcome": r.outcome }, `trial ${r.index + 1}: ${r.outcome}${r.final_d_star_m != null ? `, d* ${r.final_d_star_m.toFixed(2)} m` : ""}`),
+        ),
+      );
+    }
+  }
+}
