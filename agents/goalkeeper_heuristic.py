@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from agents.base import Agent
-from server.core.geometry import wrap_angle
+from server.core.geometry import FieldGeometry, wrap_angle
 from server.core.types import Action, Observation, Role
 
 GAIN = 6.0  # proportional gain, per metre of error, on the walk fraction
@@ -23,25 +23,35 @@ class HeuristicGoalkeeper(Agent):
     name = "hag"
     roles = (Role.KEEPER,)
 
-    def target_y(self, obs: Observation) -> float:
+    def __init__(self) -> None:
+        super().__init__()
+        self._read_geometry()
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        super().reset(geometry, role, seed)
+        self._read_geometry()
+
+    def _read_geometry(self) -> None:
+        # FieldGeometry's derived points are properties: read them once per set.
         g = self.geometry
+        self.line_x = g.keeper_line_x
+        self.limit = g.box_half_width - g.robot_radius
+
+    def target_y(self, obs: Observation) -> float:
         s = obs.opponent
-        c = math.cos(s.theta)
-        limit = g.box_half_width - g.robot_radius
-        if c <= 1e-3:
+        if math.cos(s.theta) <= 1e-3:
             y = obs.ball.y
         else:
-            y = obs.ball.y + math.tan(s.theta) * (g.keeper_line_x - obs.ball.x)
-        return max(-limit, min(limit, y))
+            y = obs.ball.y + math.tan(s.theta) * (self.line_x - obs.ball.x)
+        return max(-self.limit, min(self.limit, y))
 
     def act(self, obs: Observation) -> Action:
-        g = self.geometry
         own = obs.own
         dive = self._dive(obs)
         if dive:
             return Action(dive=dive)
         ey = self.target_y(obs) - own.y
-        ex = g.keeper_line_x - own.x
+        ex = self.line_x - own.x
         # Errors in the field frame into the keeper's own frame.
         c, s = math.cos(own.theta), math.sin(own.theta)
         lx = c * ex + s * ey

@@ -67,20 +67,20 @@ class Subject:
         style = STYLES[n % len(STYLES)]
         skill = float(r.uniform(0.0, 1.0))
         push = float(r.uniform(0.65, 1.0))
-        hold_lo = float(r.uniform(0.0, 1.2))
-        hold = (hold_lo, hold_lo + float(r.uniform(0.3, 2.0)))
+        hold_lo = float(r.uniform(0.5, 2.0))
+        hold = (hold_lo, hold_lo + float(r.uniform(0.3, 1.5)))
         if style == "slow":
             push = float(r.uniform(0.5, 0.65))
         elif style == "fast":
             push = 1.0
-            hold = (0.0, float(r.uniform(0.2, 0.8)))
+            hold = (float(r.uniform(0.3, 1.0)), float(r.uniform(1.2, 2.0)))
         elif style == "wait-and-shoot":
             hold = (float(r.uniform(1.0, 2.0)), float(r.uniform(2.5, 4.0)))
         return Subject(
             index=n,
             style=style,
             skill=skill,
-            reaction_s=0.12 + 0.25 * (1.0 - skill) + float(r.uniform(0.0, 0.06)),
+            reaction_s=0.06 + 0.14 * (1.0 - skill) + float(r.uniform(0.0, 0.04)),
             stick_noise=float(r.uniform(0.01, 0.05)),
             push=push,
             hold_s=hold,
@@ -89,7 +89,7 @@ class Subject:
             tol_pos=0.03 + 0.03 * (1.0 - skill),
             tol_angle=0.04 + 0.08 * (1.0 - skill),
             reads_keeper=0.3 + 0.7 * skill,
-            anticipation=0.4 + 0.6 * skill,
+            anticipation=0.3 * skill,
             closer=float(r.uniform(0.01, 0.03)),
         )
 
@@ -122,17 +122,27 @@ def _ball_nearer(obs: Observation, aim: float, by: float) -> Observation:
     return obs._replace(ball=Vec2(b.x - by * math.cos(aim), b.y - by * math.sin(aim)))
 
 
-def _press(v: float, push: float) -> float:
-    """A desired walk fraction as a thumb gives it: off, or one of a few push levels.
+LEVELS = (0.0, 0.25, 0.7, 1.0)  # thumb positions: off, gentle (below psi), firm, full
+UP_AT = (DEADZONE, 0.55, 0.9)  # desired fraction that moves the thumb up from level k
+DOWN_AT = (0.0, DEADZONE * 0.5, 0.3, 0.75)  # ... and down from level k
 
-    The levels are quarters of the subject's full push, so moving between a
-    gentle and a firm push crosses psi = 0.4 as a real thumb does.
+
+def _press(v: float, held: float, push: float) -> float:
+    """A desired walk fraction as a thumb gives it, given what the thumb holds now.
+
+    The thumb rests on a few positions and, like a person's, moves only for a
+    clear change (hysteresis between positions), so inputs are long plateaus
+    that cross psi = 0.4 where a move starts or ends, as in figure 4 of the paper.
     """
     a = min(abs(v), 1.0)
-    if a < DEADZONE:
-        return 0.0
-    level = max(1, round(4.0 * a)) / 4.0
-    return math.copysign(level * push, v)
+    k = min(range(len(LEVELS)), key=lambda i: abs(LEVELS[i] * push - abs(held)))
+    if held != 0.0 and v * held < 0:
+        k = 0  # the other way: the thumb comes back first
+    while k < len(LEVELS) - 1 and a >= UP_AT[k]:
+        k += 1
+    while k > 0 and a < DOWN_AT[k]:
+        k -= 1
+    return math.copysign(LEVELS[k] * push, v) if k else 0.0
 
 
 class HumanModelStriker(Agent):
@@ -244,7 +254,12 @@ class HumanModelStriker(Agent):
                 )
                 aim = self._aim(obs)
         want = line_up(obs, aim, g)
-        self.held = (_press(want.dx, s.push), _press(want.dy, s.push), _press(want.dtheta, s.push))
+        h = self.held
+        self.held = (
+            _press(want.dx, h[0], s.push),
+            _press(want.dy, h[1], s.push),
+            _press(want.dtheta, h[2], s.push),
+        )
 
     def _noisy(self, dx: float, dy: float, dtheta: float, kick: bool = False) -> Action:
         n = self.rng.normal(0.0, self.subject.stick_noise, 3)

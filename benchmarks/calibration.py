@@ -26,7 +26,9 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--keeper", default="hag")
     args = p.parse_args()
-    print(f"| striker vs {args.keeper} | trials | goals | saved | missed | timeout | success rate | 95% interval |")
+    print(
+        f"| striker vs {args.keeper} | trials | goals | saved | missed | timeout | success rate | 95% interval |"
+    )
     print("|---|---:|---:|---:|---:|---:|---:|---|")
     for name in STRIKERS:
         t0 = time.perf_counter()

@@ -5,15 +5,15 @@ A frame is encoded once and the same text goes to every client that gets it.
 
 from __future__ import annotations
 
+import json
+
 from server.core.types import Action, Event, Observation, Pose, Vec2, WorldState
 from server.protocol import (
     ActionMsg,
     AnnotationFrame,
     EventMsg,
-    ObservationFrame,
     ObservationMsg,
     PoseMsg,
-    StateFrame,
     VecMsg,
     WorldStateMsg,
     encode,
@@ -56,16 +56,46 @@ def state_msg(s: WorldState) -> WorldStateMsg:
     )
 
 
+# Frames go out every tick to every client, so they are built as plain dicts and
+# dumped by the json module (several times cheaper than validating models);
+# tests/server/test_encoding.py checks that they parse back to the protocol's models.
+
+
+def _pose(p: Pose) -> dict[str, float]:
+    return {"x": p.x, "y": p.y, "theta": p.theta}
+
+
+def _vec(v: Vec2) -> dict[str, float]:
+    return {"x": v.x, "y": v.y}
+
+
+def _action(a: Action) -> dict[str, object]:
+    return {"dx": a.dx, "dy": a.dy, "dtheta": a.dtheta, "kick": bool(a.kick), "dive": int(a.dive)}
+
+
+def _dumps(obj: dict[str, object]) -> str:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+
 def observation_frame(trial: int, o: Observation, time_left_s: float, ack_seq: int | None) -> str:
-    return encode(
-        ObservationFrame(
-            trial=trial,
-            tick=o.tick,
-            t=o.t,
-            time_left_s=time_left_s,
-            obs=observation_msg(o),
-            ack_seq=ack_seq,
-        )
+    return _dumps(
+        {
+            "type": "observation",
+            "trial": trial,
+            "tick": o.tick,
+            "t": o.t,
+            "time_left_s": time_left_s,
+            "obs": {
+                "own": _pose(o.own),
+                "opponent": _pose(o.opponent),
+                "ball": _vec(o.ball),
+                "ball_velocity": _vec(o.ball_velocity),
+                "kicked": bool(o.kicked),
+                "opponent_dived": bool(o.opponent_dived),
+                "opponent_delay_s": o.opponent_delay_s,
+            },
+            "ack_seq": ack_seq,
+        }
     )
 
 
@@ -76,16 +106,25 @@ def state_frame(
     actions: tuple[Action, Action],
     acks: tuple[int | None, int | None],
 ) -> str:
-    return encode(
-        StateFrame(
-            trial=trial,
-            tick=s.tick,
-            t=s.t,
-            time_left_s=time_left_s,
-            state=state_msg(s),
-            actions={"striker": action_msg(actions[0]), "keeper": action_msg(actions[1])},
-            ack_seq={"striker": acks[0], "keeper": acks[1]},
-        )
+    return _dumps(
+        {
+            "type": "state",
+            "trial": trial,
+            "tick": s.tick,
+            "t": s.t,
+            "time_left_s": time_left_s,
+            "state": {
+                "striker": _pose(s.striker),
+                "keeper": _pose(s.keeper),
+                "ball": _vec(s.ball),
+                "ball_velocity": _vec(s.ball_velocity),
+                "kicked": bool(s.kicked),
+                "keeper_dive": int(s.keeper_dive),
+                "d_star": s.d_star,
+            },
+            "actions": {"striker": _action(actions[0]), "keeper": _action(actions[1])},
+            "ack_seq": {"striker": acks[0], "keeper": acks[1]},
+        }
     )
 
 

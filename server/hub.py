@@ -70,7 +70,7 @@ class MatchHub:
                 "keeper_kind": spec.keeper.kind.value,
                 "keeper_agent": spec.keeper.agent,
                 "config_json": spec.model_dump_json(exclude={"study"}),
-                "trial_config_json": json.dumps(_config_dict(match)),
+                "trial_config_json": json.dumps(match.config_dict()),
                 "study_json": None if study is None else study.model_dump_json(),
                 "participant": None if study is None else study.participant,
                 "keep_traces": int(keep_traces),
@@ -136,9 +136,8 @@ class MatchHub:
     async def shutdown(self) -> None:
         live = [m for m in self.matches.values() if not m.ended]
         for m in live:
-            m.end("server stopped")
-        for m in live:
             m.next_match = None
+            m.end("server stopped")
         await asyncio.gather(*(m.wait_done() for m in live), return_exceptions=True)
         for r in list(self._reapers):
             r.cancel()
@@ -146,9 +145,3 @@ class MatchHub:
     @property
     def running(self) -> int:
         return sum(1 for m in self.matches.values() if not m.ended)
-
-
-def _config_dict(match: Match) -> dict[str, object]:
-    import dataclasses
-
-    return dataclasses.asdict(match.config)

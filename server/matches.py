@@ -376,10 +376,13 @@ class Match:
         seat.client_name = name
         seat.with_state = with_state
         seat.ever_joined = True
-        kind = "seat_resumed" if resumed else "seat_joined"
-        self._seat_event(kind, {"role": seat.role.value, "client": name})
-        self._seats_changed.set()
         return resumed
+
+    def announce_join(self, seat: Seat, resumed: bool) -> None:
+        """After the welcome: tell everybody, and start the match if it waited for this seat."""
+        kind = "seat_resumed" if resumed else "seat_joined"
+        self._seat_event(kind, {"role": seat.role.value, "client": seat.client_name})
+        self._seats_changed.set()
 
     def leave_seat(self, seat: Seat, client: Outbox) -> None:
         if seat.client is not client:
@@ -499,6 +502,9 @@ class Match:
 
     def _agent_seeds(self) -> dict[str, int]:
         return {r.value: agent_seed(self.spec.seed, r) for r in ROLES}
+
+    def config_dict(self) -> dict[str, object]:
+        return dataclasses.asdict(self.config)
 
     def seeds(self, role: Role | None) -> Seeds:
         seeds = self._agent_seeds()

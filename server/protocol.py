@@ -87,6 +87,12 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
+class Body(BaseModel):
+    """REST request bodies: FastAPI validates the decoded JSON, so enums arrive as strings."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
 class Loose(BaseModel):
     """Server-to-client messages: the server builds them, so lax coercion is harmless."""
 
@@ -149,19 +155,19 @@ class TrialResultMsg(Loose):
 # --- REST ------------------------------------------------------------------------------
 
 
-class SeatSpec(Strict):
+class SeatSpec(Body):
     kind: SeatKind
     agent: Annotated[str, Field(min_length=1, max_length=64)] | None = Field(
         default=None, description="agent name for 'agent' (required) and 'remote_agent' (a label)"
     )
 
 
-class SensingSpec(Strict):
+class SensingSpec(Body):
     opponent_delay_s: Annotated[float, Field(ge=0.0, le=5.0, allow_inf_nan=False)] = 0.2
     full_visibility: bool = False
 
 
-class StudySpec(Strict):
+class StudySpec(Body):
     """A user-study session this match belongs to; stored with the match, never sent to seats."""
 
     participant: Annotated[str, Field(min_length=1, max_length=64)]
@@ -170,10 +176,9 @@ class StudySpec(Strict):
     notes: Annotated[str, Field(max_length=4000)] | None = None
 
 
-class MatchCreate(Strict):
+class MatchCreate(Body):
     """Body of ``POST /api/matches``."""
 
-    model_config = ConfigDict(extra="forbid", strict=False, frozen=True)
     trials: Annotated[int, Field(ge=1, le=1000)] = 5
     clock: Clock = Clock.REALTIME
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
@@ -245,7 +250,7 @@ class TrialRecord(Loose):
     recorded_at: float
 
 
-class AnnotationPatch(Strict):
+class AnnotationPatch(Body):
     """Body of ``PATCH /api/matches/{id}/trials/{index}/annotation``."""
 
     successful: bool

@@ -12,6 +12,7 @@ writer writes. The schema is documented in docs/server.md.
 from __future__ import annotations
 
 import json
+import math
 import queue
 import sqlite3
 import threading
@@ -24,7 +25,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
-from server.core.trace import Trace
+import numpy as np
+
+from server.core.trace import COLUMNS, Trace
 from server.core.types import TrialResult
 
 SCHEMA_VERSION = 1
@@ -102,6 +105,46 @@ def connect(path: Path | str) -> sqlite3.Connection:
 def successful_by_default(role: str, outcome: str) -> bool:
     """A striker's demonstration succeeds with a goal, a keeper's with anything else."""
     return outcome == "goal" if role == "striker" else outcome != "goal"
+
+
+# Integer columns of a trace row; every other column is a float, d_star possibly None.
+INT_COLUMNS = frozenset(
+    i for i, c in enumerate(COLUMNS) if c == "tick" or c.endswith(("_kick", "_dive"))
+)
+
+
+def pack_trace(trace: Trace) -> bytes:
+    """A trace as zlib(JSON header, NUL, float64 rows): cheap to write from a thread.
+
+    Turning 20 000 floats into JSON text holds the GIL for tens of milliseconds,
+    which would stall the tick loop; numpy's conversion takes about a
+    millisecond and zlib releases the GIL. None (an undefined d*) is stored as
+    NaN. ``unpack_trace`` gives back exactly ``trace.to_json()``.
+    """
+    head = trace.to_json()
+    head["rows"] = len(trace.rows)
+    text = json.dumps(head, separators=(",", ":")).encode()
+    rows = np.array(
+        [[math.nan if v is None else v for v in r] for r in trace.rows], dtype="<f8"
+    ).reshape(len(trace.rows), len(COLUMNS))
+    return zlib.compress(text + b"\0" + rows.tobytes(), 1)
+
+
+def unpack_trace(blob: bytes) -> dict[str, Any]:
+    raw = zlib.decompress(blob)
+    text, _, data = raw.partition(b"\0")
+    head: dict[str, Any] = json.loads(text)
+    rows = np.frombuffer(data, dtype="<f8").reshape(int(head["rows"]), len(head["columns"]))
+    out = []
+    for r in rows.tolist():
+        out.append(
+            [
+                None if v != v else int(v) if i in INT_COLUMNS else v  # v != v: NaN
+                for i, v in enumerate(r)
+            ]
+        )
+    head["rows"] = out
+    return head
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,10 +264,10 @@ class Records:
     def add_trial(self, row: TrialRow) -> Future[None]:
         def op(c: sqlite3.Connection) -> None:
             r = row.result
+            j = row.result.to_json()  # rounded as on the wire, so records and messages agree
             blob = None
             if row.keep_trace:
-                text = json.dumps(row.trace.to_json(), separators=(",", ":"), allow_nan=False)
-                blob = zlib.compress(text.encode(), 6)
+                blob = pack_trace(row.trace)
             now = time.time()
             c.execute(
                 "INSERT INTO trials VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -233,9 +276,9 @@ class Records:
                     r.index,
                     r.seed,
                     r.outcome.value,
-                    r.duration_s,
-                    r.kick_time_s,
-                    r.final_d_star_m,
+                    j["duration_s"],
+                    j["kick_time_s"],
+                    j["final_d_star_m"],
                     row.misses.get("striker", 0),
                     row.misses.get("keeper", 0),
                     len(row.trace.rows),
@@ -322,7 +365,7 @@ class Records:
         if row is None:
             return None
         blob = row["trace_gz"]
-        return row, None if blob is None else json.loads(zlib.decompress(blob))
+        return row, None if blob is None else unpack_trace(blob)
 
     def event_rows(self, match_id: str) -> list[sqlite3.Row]:
         with self.reading() as c:

@@ -1,13 +1,14 @@
 """The network loop of ``arena teleop``: a pad drives one seat of a match.
 
-Per ``observation`` frame the pad is polled once, mapped (``teleop.mapping``) and
-answered with an ``input`` for that tick, so inputs go at the match's control
-rate in either clock, and a pad that is unplugged sends the neutral input from
-the next tick on. Between trials (no frames) the pad is still polled at the
-control rate for the mark buttons, which set the last recorded trial's
-``successful`` annotation over REST. A dropped connection is joined again with
-the seat token within the server's grace period; Ctrl-C (``stop``) closes the
-websocket normally. Messages are the models of ``server.protocol``.
+Per ``observation`` frame the pad is polled once, mapped (``teleop.mapping``)
+and answered with an ``input`` for that tick, so inputs go at the match's
+control rate in either clock (in realtime also when frames are late), and a pad
+that is unplugged sends the neutral input from the next tick on. Between trials
+(no frames) the pad is still polled at the control rate for the mark buttons,
+which set the last recorded trial's ``successful`` annotation over REST. A
+dropped connection is joined again with the seat token within the server's
+grace period; Ctrl-C (``stop``) closes the websocket normally. Messages are the
+models of ``server.protocol``.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from server.protocol import (
     SERVER_ADAPTER,
     ActionMsg,
     AnnotationPatch,
+    Clock,
     CloseCode,
     ErrorMsg,
     EventMsg,
@@ -142,7 +144,7 @@ class TeleopClient:
         self.match_id: str | None = self.address.match_id
         self.token: str | None = options.token
         self.seq = 0
-        self.latest_tick: int | None = None  # tick of the newest observation answered
+        self.latest_tick: int | None = None  # tick of the newest observation (being) answered
         self.joins = 0  # welcomes received: 1 + the number of reconnections
         self.marks: list[tuple[int, bool]] = []  # (trial index, successful) stored by the server
         self.match_over = False
@@ -152,6 +154,7 @@ class TeleopClient:
         self._finished: int | None = None  # last trial with an outcome
         self._recorded: int | None = None  # last trial committed by the server
         self._pending_mark: bool | None = None
+        self._in_trial = False
         self._tasks: set[asyncio.Task[None]] = set()
         self._ping_id = 0
         self._grace_s = 10.0
@@ -189,6 +192,7 @@ class TeleopClient:
     # --- the connection ------------------------------------------------------------------
 
     async def run(self) -> int:
+        self.status.update(role=self.role.value, pad=self.pad.name)
         try:
             async with httpx.AsyncClient(base_url=self.address.http_base, timeout=10.0) as http:
                 self._http = http
@@ -255,6 +259,12 @@ class TeleopClient:
         join = Join(type="join", role=self.role.value, token=self.token, client=CLIENT_NAME)
         await ws.send(join.model_dump_json())
         first = SERVER_ADAPTER.validate_json(await ws.recv())
+        # The server may broadcast this seat's own ``seat_joined`` event just before
+        # the welcome; events before the welcome carry nothing the snapshot lacks.
+        for _ in range(100):
+            if not isinstance(first, EventMsg):
+                break
+            first = SERVER_ADAPTER.validate_json(await ws.recv())
         if isinstance(first, ErrorMsg):
             raise TeleopError(f"the server refused to join: {first.code.value}: {first.message}")
         if not isinstance(first, Welcome):
@@ -285,7 +295,9 @@ class TeleopClient:
 
     async def _session(self, ws: ClientConnection, welcome: Welcome) -> None:
         dt = welcome.control_dt
+        realtime = welcome.clock is Clock.REALTIME
         snap = welcome.snapshot
+        self._in_trial = snap.in_trial
         if snap.in_trial and snap.observation is not None:
             await self._answer(ws, snap.tick)
         next_poll = time.monotonic() + dt
@@ -311,14 +323,19 @@ class TeleopClient:
                 elif self._handle(msg):
                     return
             if time.monotonic() >= next_poll:
-                self._poll()  # between trials: marks, a pad unplugged, quit
+                if realtime and self._in_trial and self.latest_tick is not None:
+                    # Frames are late (a slow network): send anyway, so an unplugged
+                    # pad is neutral within a tick even then. Realtime takes the newest.
+                    await self._answer(ws, self.latest_tick)
+                else:
+                    self._poll()  # between trials: marks, a pad unplugged, quit
                 next_poll = time.monotonic() + dt
         await ws.close(CloseCode.NORMAL, "player left")
 
     async def _answer(self, ws: ClientConnection, tick: int) -> None:
+        self.latest_tick = tick
         action = self._poll().action
         self.seq += 1
-        self.latest_tick = tick
         msg = Input(type="input", seq=self.seq, tick=tick, action=ActionMsg(**action._asdict()))
         await ws.send(msg.model_dump_json())
 
@@ -335,10 +352,12 @@ class TeleopClient:
     def _event(self, ev: EventMsg) -> bool:
         d = ev.detail
         if ev.kind == "trial_start":
+            self._in_trial = True
             self.status.update(trial=ev.trial + 1, time_left_s=d.get("time_limit_s"))
         elif ev.kind == "kick_rejected":
             self.status.say(f"kick rejected: {d.get('reason', '')}")
         elif ev.kind == "outcome":
+            self._in_trial = False
             self._finished = ev.trial
             self.status.update(last_outcome=str(d.get("outcome")), last_mark=None)
         elif ev.kind == "trial_recorded":

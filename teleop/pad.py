@@ -26,6 +26,8 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 # A pad driven from a terminal has no focused window; SDL would drop its events
 # whenever a window of ours exists but is not focused.
 os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
+# Ctrl-C belongs to the client's event loop (a clean leave), not to SDL's handler.
+os.environ.setdefault("SDL_NO_SIGNAL_HANDLERS", "1")
 
 STICK_AXES = ("leftx", "lefty", "rightx", "righty")
 TRIGGER_AXES = ("lefttrigger", "righttrigger")

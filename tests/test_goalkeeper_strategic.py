@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 from agents.base import Agent
@@ -38,7 +40,7 @@ def outcomes(striker: Agent, keeper: Agent, trials: int, seed: int) -> list[str]
 def test_registered_with_full_visibility_and_variants() -> None:
     k = make_agent("strategic", Role.KEEPER)
     assert isinstance(k, StrategicGoalkeeper) and k.learning
-    assert not StrategicGoalkeeper.__dict__.get("roles", ()) == (Role.STRIKER,)
+    assert StrategicGoalkeeper.roles == (Role.KEEPER,)
     assert config_for(CornerStriker(), k).keeper_sensing.full_visibility
     assert not config_for(CornerStriker(), k).striker_sensing.full_visibility
     assert not config_for(CornerStriker(), HeuristicGoalkeeper()).keeper_sensing.full_visibility
@@ -71,8 +73,10 @@ def test_adapts_to_a_habitual_striker_over_a_set() -> None:
         late += o[4:]
         late_fixed += fixed[4:]
     rate = lambda xs: sum(x == "goal" for x in xs) / len(xs)  # noqa: E731
-    print(f"conceded: trials 1-2 {rate(first):.2f}, trials 5-8 {rate(late):.2f}, "
-          f"trials 5-8 without learning {rate(late_fixed):.2f}")
+    print(
+        f"conceded: trials 1-2 {rate(first):.2f}, trials 5-8 {rate(late):.2f}, "
+        f"trials 5-8 without learning {rate(late_fixed):.2f}"
+    )
     assert rate(late) <= rate(first) - 0.1
     assert rate(late) < rate(late_fixed)
 
@@ -126,8 +130,6 @@ def test_stays_central_until_it_has_a_reason() -> None:
     k.reset(DEFAULT_GEOMETRY, Role.KEEPER, 0)
     s.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
     cfg = config_for(s, k)
-    import dataclasses
-
     played = play_trial(s, k, 5, 0, dataclasses.replace(cfg, time_limit_s=3.0))
     ys = played.trace.column("keeper_y")
     assert max(abs(float(y)) for y in ys if y is not None) < 0.02

@@ -133,6 +133,19 @@ class TraceFrames:
                 return n
         return None
 
+    def merged_note_at(self, tick: int, role: str) -> dict[str, Any] | None:
+        """Every annotation of ``role`` up to ``tick`` merged, newest keys winning.
+
+        An agent may send a key once and leave it out later (the BIS striker
+        names its target regions only in its first annotation of a set).
+        """
+        merged: dict[str, Any] = {}
+        end = bisect.bisect_right(self._note_ticks, tick)
+        for n in self.notes[:end]:
+            if n.role == role:
+                merged.update(n.data)
+        return merged or None
+
     def d_star_series(self, upto: int | None = None) -> tuple[list[float], list[float]]:
         """Times and d* of the frames up to index ``upto`` (inclusive), where d* is defined."""
         frames = self.frames if upto is None else self.frames[: upto + 1]

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 XY = tuple[float, float]
+RegionTable = Mapping[str, Mapping[str, Any]]
 
 # Where (x, y) of each robot sit in a joint state vector of a given length,
 # when the annotation does not name its dimensions.
@@ -183,24 +184,28 @@ def _split_state(v: object, dims: object) -> tuple[XY | None, XY | None]:
 
 
 class _Reader:
-    def __init__(self, data: Mapping[str, Any], n_sigma: float) -> None:
+    def __init__(
+        self, data: Mapping[str, Any], n_sigma: float, table: RegionTable | None = None
+    ) -> None:
         self.data = data
         self.n_sigma = n_sigma
         self.dims = _first(data, "dims", "state_dims", "state_names")
+        self.by_id: dict[str, Mapping[str, Any]] = dict(table or {})
         table = _first(data, "regions", "shaping_regions")
-        self.by_id: dict[str, Mapping[str, Any]] = {}
         if isinstance(table, Sequence) and not isinstance(table, str):
             for k, r in enumerate(table):
                 if isinstance(r, Mapping):
                     self.by_id[str(_first(r, "id", "index", "name") or k)] = r
         elif isinstance(table, Mapping):
-            self.by_id = {str(k): r for k, r in table.items() if isinstance(r, Mapping)}
+            self.by_id.update({str(k): r for k, r in table.items() if isinstance(r, Mapping)})
 
     def region(self, v: object) -> RegionShape | None:
         if isinstance(v, bool):
             return None
+        ref_id = ""
         if isinstance(v, int | str):
-            ref = self.by_id.get(str(v))
+            ref_id = str(v)
+            ref = self.by_id.get(ref_id)
             if ref is None:
                 return None
             v = ref
@@ -211,7 +216,7 @@ class _Reader:
             return None
         cov = _cov(_first(v, "cov", "covariance", "sigma", "Sigma"), len(mean))
         si, ki = _layout(_first(v, "dims", "state_names") or self.dims, len(mean))
-        label = str(_first(v, "label", "name", "id", "index") or "")
+        label = str(_first(v, "label", "name", "id", "index") or v.get("id") or ref_id)
         shape = RegionShape(
             label,
             _marginal(mean, cov, si, self.n_sigma),
@@ -239,19 +244,95 @@ class _Reader:
             steps.append(PlanStep(label, s, kp))
         return tuple(steps)
 
+    def bis_current(self, data: Mapping[str, Any]) -> RegionShape | None:
+        """agents/bis/agent.py's form: ``region_mean`` with the two 2x2 (x, y) blocks."""
+        mean = _floats(data.get("region_mean"))
+        if mean is None or len(mean) < 5:
+            return None
 
-def read_bis_annotation(data: object, n_sigma: float = 2.0) -> BisOverlay:
-    """The overlay of one annotation; an empty overlay for anything unreadable."""
+        def block(key: str, i: int) -> Ellipse:
+            centre = (mean[i], mean[i + 1])
+            try:
+                return covariance_ellipse(centre, data.get(key), self.n_sigma)  # type: ignore[arg-type]
+            except (ValueError, TypeError):
+                return Ellipse(centre, 0.0, 0.0, 0.0)
+
+        label = str(data.get("region", ""))
+        return RegionShape(
+            label, block("region_cov_striker_xy", 0), block("region_cov_keeper_xy", 3)
+        )
+
+    def bis_plan(self, data: Mapping[str, Any]) -> tuple[PlanStep, ...]:
+        """``sequence`` (tactic indices) with ``expected_regions``: each step ends in a region."""
+        seq, nxt = data.get("sequence"), data.get("expected_regions")
+        if not isinstance(seq, Sequence) or isinstance(seq, str):
+            return ()
+        ends = list(nxt) if isinstance(nxt, Sequence) and not isinstance(nxt, str) else []
+        steps = []
+        for k, tactic in enumerate(seq):
+            if isinstance(tactic, Mapping):
+                return ()  # tactic objects: the generic reader's form
+            region = self.region(ends[k]) if k < len(ends) else None
+            s = region.striker.centre if region and region.striker else None
+            kp = region.keeper.centre if region and region.keeper else None
+            to = f">{ends[k]}" if k < len(ends) else ""
+            steps.append(PlanStep(f"t{tactic}{to}", s, kp))
+        return tuple(steps)
+
+
+def _bis_text(data: Mapping[str, Any]) -> str:
+    parts = []
+    if "region" in data and not isinstance(data["region"], Mapping):
+        parts.append(f"region {data['region']}" + (" (target)" if data.get("in_target") else ""))
+    if data.get("tactic") is not None and not isinstance(data["tactic"], Mapping | list):
+        parts.append(f"tactic {data['tactic']}")
+    p = data.get("posterior")
+    if isinstance(p, int | float) and not isinstance(p, bool) and math.isfinite(p):
+        parts.append(f"P {float(p):.2f}")
+    if data.get("fallback") is True:
+        parts.append("fallback")
+    return " · ".join(parts)[:200]
+
+
+def read_bis_annotation(
+    data: object, n_sigma: float = 2.0, regions: RegionTable | None = None
+) -> BisOverlay:
+    """The overlay of one annotation; an empty overlay for anything unreadable.
+
+    ``regions`` maps region ids to ``{"mean", "cov"}`` for annotations that name
+    regions by index only (the BIS agent's targets and expected regions).
+    """
     if not isinstance(data, Mapping):
         return BisOverlay()
-    r = _Reader(data, n_sigma)
+    r = _Reader(data, n_sigma, regions)
     text = _first(data, "summary", "text", "status", "phase")
+    if "region_mean" in data:
+        current = r.bis_current(data)
+    else:
+        current = r.region(_first(data, "current_region", "region", "rho_t"))
+    plan = r.plan(_first(data, "plan", "tactic_sequence"))
+    if not plan:
+        plan = r.bis_plan(data) or r.plan(_first(data, "sequence", "tactics"))
     return BisOverlay(
-        current=r.region(_first(data, "current_region", "region", "rho_t")),
+        current=current,
         targets=r.regions(_first(data, "target_regions", "targets")),
         expected_next=r.region(
             _first(data, "expected_next_region", "next_region", "expected_next")
         ),
-        plan=r.plan(_first(data, "plan", "tactic_sequence", "sequence", "tactics")),
-        text="" if text is None else str(text)[:200],
+        plan=plan,
+        text=str(text)[:200] if text is not None else _bis_text(data),
     )
+
+
+def bis_region_table() -> RegionTable | None:
+    """The default BIS templates' regions by index, if the BIS agent and its file are here."""
+    try:
+        from agents.bis.templates import load_default
+
+        t = load_default()
+    except Exception:  # the agent and its templates file are optional for the viewer
+        return None
+    return {
+        str(i): {"id": i, "mean": r.mean.tolist(), "cov": r.cov.tolist()}
+        for i, r in enumerate(t.regions)
+    }

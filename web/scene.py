@@ -25,7 +25,7 @@ STRIKER_RGB: RGB = (38, 110, 224)
 KEEPER_RGB: RGB = (226, 74, 42)
 BALL_RGB: RGB = (255, 140, 0)
 LINE_RGB: RGB = (245, 245, 245)
-GRASS_RGB: RGB = (46, 125, 60)
+GRASS_RGB: RGB = (34, 104, 48)
 BLOCK_RGB: RGB = (255, 214, 0)
 CURRENT_RGB: RGB = (0, 229, 255)
 NEXT_RGB: RGB = (255, 64, 200)
@@ -137,8 +137,8 @@ class FieldScene:
         """Behind and above the striker's start, looking at the goal mouth."""
         g = self.g
         cam = self.server.initial_camera
-        cam.position = (g.penalty_mark[0] - 2.4, -1.9, 2.3)
-        cam.look_at = (g.goal_line_x - 0.5, 0.0, 0.0)
+        cam.position = (g.penalty_mark[0] - 1.7, -1.5, 1.6)
+        cam.look_at = (g.goal_line_x - 0.6, 0.0, 0.15)
         cam.up = (0.0, 0.0, 1.0)
 
     def _draw_field(self) -> None:
@@ -320,13 +320,14 @@ class FieldScene:
     def _plan_segments(self, o: BisOverlay) -> list[np.ndarray]:
         out: list[np.ndarray] = []
         for side in ("striker", "keeper"):
-            pts = [getattr(s, side) for s in o.plan if getattr(s, side) is not None]
+            planned = [getattr(s, side) for s in o.plan if getattr(s, side) is not None]
+            pts = list(planned)
             if self.frame is not None and pts:
                 here = getattr(self.frame, side)
                 pts = [(here.x, here.y), *pts]
             if len(pts) >= 2:
                 out.append(polyline(np.array(pts), 0.025))
-            for p in pts[1:]:
+            for p in planned:
                 out.append(polyline(disc_points(p, 0.04, 12), 0.025, closed=True))
         return out
 

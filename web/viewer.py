@@ -15,6 +15,7 @@ shared state and ``close()`` stops them all before the viser server.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import threading
 import time
@@ -26,7 +27,7 @@ from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from web.archive import Archive, ArchiveError, match_label
 from web.dstar_plot import DStarPlot
 from web.frames import TraceFrames, frame_from_state_message
-from web.overlays import BisOverlay, read_bis_annotation
+from web.overlays import bis_region_table, read_bis_annotation
 from web.scene import FieldScene
 from web.spectator import Spectator
 
@@ -82,7 +83,9 @@ class Viewer:
         self.status = LiveStatus()
         self.paused = False
         self.speed = 1.0
-        self.notes: dict[str, BisOverlay] = {}
+        # Each role's annotations merged within the match (keys sent once stay known).
+        self.notes: dict[str, dict[str, Any]] = {}
+        self.regions = bis_region_table()
         self.replay: TraceFrames | None = None
         self.replay_index = 0
         self.replay_t = 0.0
@@ -116,12 +119,25 @@ class Viewer:
         return self
 
     def close(self) -> None:
+        """Stop following, stop the threads, then the viser server (it warns about late writes)."""
         self._stop.set()
         self._stop_spectator()
-        self._loop.call_soon_threadsafe(self._loop.stop)
+        if self._loop.is_running():
+
+            async def cancel_all() -> None:
+                tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+                for t in tasks:
+                    t.cancel()
+                await asyncio.gather(*tasks, return_exceptions=True)
+
+            with contextlib.suppress(Exception):
+                asyncio.run_coroutine_threadsafe(cancel_all(), self._loop).result(5)
+            self._loop.call_soon_threadsafe(self._loop.stop)
         for t in self._threads:
             if t.is_alive():
                 t.join(timeout=5)
+        if not self._loop.is_running():
+            self._loop.close()
         self.archive.close()
         self.server.stop()
 
@@ -257,8 +273,10 @@ class Viewer:
                 self._on_event(m)
             elif kind == "annotation":
                 self.annotations_received += 1
-                self.notes[str(m.get("role"))] = read_bis_annotation(m.get("data"))
-                self._redraw_overlay()
+                data = m.get("data")
+                if isinstance(data, dict):
+                    self.notes.setdefault(str(m.get("role")), {}).update(data)
+                    self._redraw_overlay()
             elif kind == "error":
                 st.detail = f"server error {m.get('code')}: {m.get('message')}"
         self._draw_status(force=kind != "state")
@@ -294,7 +312,9 @@ class Viewer:
         st, ev, detail = self.status, m.get("kind"), m.get("detail") or {}
         if ev == "trial_start":
             st.trial = int(detail.get("index", m.get("trial", st.trial)))
-            self.notes.clear()
+            for note in self.notes.values():  # keep what the agent sent once (targets)
+                for key in ("region", "region_mean", "sequence", "tactic"):
+                    note.pop(key, None)
             self.plot.clear()
             self._redraw_overlay()
         elif ev == "outcome":
@@ -317,12 +337,15 @@ class Viewer:
                 self.scene.show_overlay(None)
                 return
             if self.mode == "replay" and self.replay is not None:
-                f = self.replay.frames[self.replay_index]
-                note = self.replay.note_at(f.tick, "striker") or self.replay.note_at(f.tick)
-                overlay = read_bis_annotation(note.data) if note else None
+                tick = self.replay.frames[self.replay_index].tick
+                data = self.replay.merged_note_at(tick, "striker") or self.replay.merged_note_at(
+                    tick, "keeper"
+                )
             else:
-                overlay = self.notes.get("striker") or self.notes.get("keeper")
-            self.scene.show_overlay(overlay)
+                data = self.notes.get("striker") or self.notes.get("keeper")
+            self.scene.show_overlay(
+                read_bis_annotation(data, regions=self.regions) if data else None
+            )
 
     # --- replay -------------------------------------------------------------------
 

@@ -19,7 +19,7 @@ Grouping: complete-linkage agglomerative clustering (scipy) cut at delta, so
 every pair of tactics in a group is within delta of each other, which is the
 paper's condition. Each group's input states give mu and Sigma; Sigma is the
 sample covariance plus ``REG_FRACTION**2 * SCALES**2`` on the diagonal, so a
-one-tactic group is still a proper normal distribution, about a fifth of a
+one-tactic group is still a proper normal distribution, half a
 scale wide.
 """
 
@@ -36,8 +36,8 @@ from scipy.spatial.distance import pdist
 from agents.bis.tactics import Tactic
 
 SCALES = np.array([0.10, 0.10, 0.15, 0.10, 0.10, 0.50])
-DELTA = 1.0
-REG_FRACTION = 0.25
+DELTA = 1.5
+REG_FRACTION = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -54,6 +54,13 @@ def to_region_coords(joint: np.ndarray) -> np.ndarray:
     z[..., 2] = np.remainder(z[..., 2] + math.pi, 2.0 * math.pi) - math.pi
     z[..., 5] = np.remainder(z[..., 5], 2.0 * math.pi) - math.pi
     return z
+
+
+def wrap_coords(z: np.ndarray) -> np.ndarray:
+    """Region coordinates with both headings brought back into [-pi, pi) (after adding moves)."""
+    out = np.array(z, dtype=float, copy=True)
+    out[..., [2, 5]] = np.remainder(out[..., [2, 5]] + math.pi, 2.0 * math.pi) - math.pi
+    return out
 
 
 def distance(a: np.ndarray, b: np.ndarray, scales: np.ndarray = SCALES) -> float:
@@ -79,23 +86,28 @@ def complete_linkage_groups(
     return [np.flatnonzero(labels == k) for k in np.unique(labels)]
 
 
-def gaussian(points: np.ndarray, scales: np.ndarray = SCALES) -> tuple[np.ndarray, np.ndarray]:
+def gaussian(
+    points: np.ndarray, scales: np.ndarray = SCALES, reg_fraction: float = REG_FRACTION
+) -> tuple[np.ndarray, np.ndarray]:
     """Mean and regularised covariance of (n, 6) region-coordinate points."""
     mean = points.mean(axis=0)
     centred = points - mean
     cov = centred.T @ centred / len(points)
-    cov += np.diag((REG_FRACTION * scales) ** 2)
+    cov += np.diag((reg_fraction * scales) ** 2)
     return mean, cov
 
 
 def shaping_regions(
-    tactics: Sequence[Tactic], delta: float = DELTA, scales: np.ndarray = SCALES
+    tactics: Sequence[Tactic],
+    delta: float = DELTA,
+    scales: np.ndarray = SCALES,
+    reg_fraction: float = REG_FRACTION,
 ) -> list[Region]:
     """ISR: one region per complete-linkage group of tactic input states."""
     inputs = to_region_coords(np.array([t.input_state for t in tactics]).reshape(-1, 6))
     regions = []
     for group in complete_linkage_groups(inputs, delta, scales):
-        mean, cov = gaussian(inputs[group], scales)
+        mean, cov = gaussian(inputs[group], scales, reg_fraction)
         regions.append(Region(mean, cov, tuple(int(i) for i in group)))
     return regions
 
@@ -107,7 +119,10 @@ def satisfies_eq15(mean: np.ndarray, penalty_mark: tuple[float, float], reach: f
 
 
 def final_target_regions(
-    tactics: Sequence[Tactic], delta: float = DELTA, scales: np.ndarray = SCALES
+    tactics: Sequence[Tactic],
+    delta: float = DELTA,
+    scales: np.ndarray = SCALES,
+    reg_fraction: float = REG_FRACTION,
 ) -> list[Region]:
     """Clusters of the target states of demonstrations' last tactics (the kick states)."""
     finals = [t.target_state for t in tactics if t.last]
@@ -116,7 +131,7 @@ def final_target_regions(
     pts = to_region_coords(np.array(finals).reshape(-1, 6))
     out = []
     for group in complete_linkage_groups(pts, delta, scales):
-        mean, cov = gaussian(pts[group], scales)
+        mean, cov = gaussian(pts[group], scales, reg_fraction)
         out.append(Region(mean, cov, ()))
     return out
 
@@ -127,12 +142,14 @@ def with_targets(
     penalty_mark: tuple[float, float],
     reach: float,
 ) -> list[Region]:
-    """All regions, ISR then the final-state clusters, each marked target by equation 15.
+    """All regions, ISR then the final-state clusters; TR is the clusters that satisfy eq. 15.
 
-    A final-state cluster that fails equation 15 is still a region (the state
-    space is covered better) but not a target.
+    The paper obtains TR by clustering the target states of the last tactics
+    and characterises it by equation 15; a shaping region is not a target
+    merely because its mean satisfies equation 15 (many are states passed
+    through on the way, with the keeper barely off-centre). A final-state
+    cluster failing equation 15 is kept as an ordinary region.
     """
-    return [
-        Region(r.mean, r.cov, r.tactics, satisfies_eq15(r.mean, penalty_mark, reach))
-        for r in (*isr, *finals)
-    ]
+    out = [Region(r.mean, r.cov, r.tactics, False) for r in isr]
+    out += [Region(r.mean, r.cov, r.tactics, satisfies_eq15(r.mean, penalty_mark, reach)) for r in finals]
+    return out

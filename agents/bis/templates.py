@@ -42,6 +42,7 @@ class LearnParams:
     c: float = tac.C_BOUND
     delta: float = reg.DELTA
     scales: tuple[float, ...] = tuple(float(s) for s in reg.SCALES)
+    reg_fraction: float = reg.REG_FRACTION
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -50,6 +51,7 @@ class LearnParams:
             "c": self.c,
             "delta": self.delta,
             "scales": list(self.scales),
+            "reg_fraction": self.reg_fraction,
         }
 
 
@@ -92,8 +94,8 @@ def learn(
     start = time.perf_counter()
     scales = np.array(p.scales, dtype=float)
     tactics = tac.extract_all(demos, p.psi, p.c, p.n_bar)
-    isr = reg.shaping_regions(tactics, p.delta, scales)
-    finals = reg.final_target_regions(tactics, p.delta, scales)
+    isr = reg.shaping_regions(tactics, p.delta, scales, p.reg_fraction)
+    finals = reg.final_target_regions(tactics, p.delta, scales, p.reg_fraction)
     regions = reg.with_targets(isr, finals, geometry.penalty_mark, geometry.kick_distance)
     per_demo = [sum(1 for t in tactics if t.demo == i) for i in range(len(demos))]
     return Templates(
@@ -124,14 +126,14 @@ def to_json(t: Templates) -> dict[str, Any]:
                 "a": _r(x.action),
                 "dt": round(x.dt, 5),
                 "r": _r(x.responses),
-                "m": x.bound,
-                "demo": x.demo,
-                "last": x.last,
+                "m": int(x.bound),
+                "demo": int(x.demo),
+                "last": bool(x.last),
             }
             for x in t.tactics
         ],
         "regions": [
-            {"mu": _r(r.mean, 6), "cov": _r(r.cov, 8), "tactics": list(r.tactics), "target": r.target}
+            {"mu": _r(r.mean, 6), "cov": _r(r.cov, 8), "tactics": [int(i) for i in r.tactics], "target": bool(r.target)}
             for r in t.regions
         ],
     }
@@ -149,7 +151,7 @@ def from_json(doc: Any, where: str = "templates") -> Templates:
         p = doc["params"]
         params = LearnParams(
             float(p["psi"]), float(p["n_bar"]), float(p["c"]), float(p["delta"]),
-            tuple(float(s) for s in p["scales"]),
+            tuple(float(s) for s in p["scales"]), float(p["reg_fraction"]),
         )  # fmt: skip
         tactics = tuple(
             tac.Tactic(

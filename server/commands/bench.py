@@ -16,6 +16,8 @@ from server.commands.common import agent_for, non_negative_int, positive_int
 from server.core.field import build_field
 from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import iter_set
+from server.core.robots import Walk
+from server.core.trace import Trace
 from server.core.types import Role, TrialConfig
 
 
@@ -40,28 +42,64 @@ def bare_physics_s(ticks: int, config: TrialConfig) -> float:
     return time.perf_counter() - t0
 
 
+def walking_physics_s(traces: list[Trace], config: TrialConfig) -> float:
+    """Seconds to replay the trials' recorded actions through the walk model and pymunk.
+
+    The physics of a trial as it is played (bodies moving and colliding), without
+    sensing, referee, agents or trace.
+    """
+    lim = config.limits
+    dt = config.control_dt
+    h = dt / config.physics_substeps
+    total = 0.0
+    for trace in traces:
+        bodies = build_field(DEFAULT_GEOMETRY)
+        ws, wk = Walk(), Walk()
+        actions = [(r[6], r[7]) for r in trace.ticks]
+        t0 = time.perf_counter()
+        for sa, ka in actions:
+            ws.apply(bodies.striker, bodies.striker.angle, ws.target(sa, lim), lim, dt)
+            wk.apply(bodies.keeper, bodies.keeper.angle, wk.target(ka, lim), lim, dt)
+            for _ in range(config.physics_substeps):
+                bodies.space.step(h)
+        total += time.perf_counter() - t0
+    return total
+
+
 def run(args: argparse.Namespace) -> int:
     config = TrialConfig()
     striker = agent_for(args.striker, Role.STRIKER)
     keeper = agent_for(args.keeper, Role.KEEPER)
     ticks = 0
     sim_s = 0.0
+    traces = []
     t0 = time.perf_counter()
     for played in iter_set(striker, keeper, args.trials, args.seed, config):
-        ticks += len(played.trace.rows)
+        ticks += len(played.trace.ticks)
         sim_s += played.result.duration_s
+        traces.append(played.trace)
     full = time.perf_counter() - t0
     bare = bare_physics_s(ticks, config)
+    walking = walking_physics_s(traces, config)
     per_trial = full / args.trials
     print(
         f"{args.striker} vs {args.keeper}: {args.trials} trials, {ticks} control ticks, "
         f"{sim_s:.1f} s simulated, {config.physics_substeps} physics substeps per tick"
     )
-    print(f"bare physics:  {bare / ticks * 1e6:8.2f} us per tick  ({bare:.3f} s)")
+    print(
+        f"bare physics:  {bare / ticks * 1e6:8.2f} us per tick  ({bare:.3f} s, pymunk steps only)"
+    )
+    print(
+        f"walking physics: {walking / ticks * 1e6:6.2f} us per tick  ({walking:.3f} s, "
+        "the recorded actions through the walk model and pymunk)"
+    )
     print(
         f"full trial:    {full / ticks * 1e6:8.2f} us per tick  ({full:.3f} s, "
         f"{per_trial * 1e3:.2f} ms per trial)"
     )
-    print(f"ratio full / bare physics: {full / bare:.1f}")
+    print(
+        f"ratio full / bare physics: {full / bare:.1f}; full / walking physics: "
+        f"{full / walking:.1f} (target 3)"
+    )
     print(f"real-time factor: {sim_s / full:.0f}x (target 1000x)")
     return 0

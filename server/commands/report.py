@@ -19,17 +19,23 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         description="Run (or with --reuse, read back) the paper's three experiments, the "
         "ablations and reference strikers, and write a markdown report with plots.",
     )
-    p.add_argument("--out", default="docs/report", metavar="DIR", help="output (default: docs/report)")
+    p.add_argument(
+        "--out", default="docs/report", metavar="DIR", help="output (default: docs/report)"
+    )
     p.add_argument("--quick", action="store_true", help="a small version: 3 subjects, 2 sets of 10")
     p.add_argument(
-        "--reuse", action="store_true", help="read experiments already stored; play only what is missing"
+        "--reuse",
+        action="store_true",
+        help="read experiments already stored; play only what is missing",
     )
     p.add_argument(
         "--only",
         metavar="KEYS",
         help="comma-separated experiment keys: " + ", ".join(e.key for e in experiments(False)),
     )
-    p.add_argument("--db", default=DEFAULT_DB, metavar="PATH", help=f"database (default: {DEFAULT_DB})")
+    p.add_argument(
+        "--db", default=DEFAULT_DB, metavar="PATH", help=f"database (default: {DEFAULT_DB})"
+    )
     p.add_argument("--workers", type=positive_int, default=None, help="default: one per core")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)

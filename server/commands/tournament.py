@@ -49,12 +49,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-': stdout)")
     p.add_argument("--report", metavar="DIR", help="write a markdown report with plots to DIR")
     p.add_argument(
-        "--workers", type=positive_int, default=None, help="worker processes (default: one per core)"
+        "--workers",
+        type=positive_int,
+        default=None,
+        help="worker processes (default: one per core)",
     )
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local (default) or ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
-    p.add_argument("--db", metavar="PATH", default=DEFAULT_DB, help=f"database (default: {DEFAULT_DB})")
-    p.add_argument("--name", metavar="NAME", help="tournament name (default: derived from the spec)")
+    p.add_argument(
+        "--db", metavar="PATH", default=DEFAULT_DB, help=f"database (default: {DEFAULT_DB})"
+    )
+    p.add_argument(
+        "--name", metavar="NAME", help="tournament name (default: derived from the spec)"
+    )
     p.add_argument(
         "--resume",
         action="store_true",
@@ -91,7 +98,9 @@ def _spec(args: argparse.Namespace, records: Records) -> tuple[TournamentSpec, s
         raise UsageError("give --striker and --keeper, or --config FILE")
     if not args.striker or not args.keeper:
         raise UsageError("give both --striker and --keeper")
-    return spec_from_mapping({"strikers": args.striker, "keepers": args.keeper, **numbers}, "arguments"), None
+    return spec_from_mapping(
+        {"strikers": args.striker, "keepers": args.keeper, **numbers}, "arguments"
+    ), None
 
 
 def run(args: argparse.Namespace) -> int:

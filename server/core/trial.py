@@ -92,7 +92,8 @@ class PenaltyTrial:
             Vec2(*geometry.penalty_mark),
             Vec2(0.0, 0.0),
         )
-        self.last_d_star: float | None = d_star(s0, k0, geometry.keeper_line_x)
+        self._line_x = geometry.keeper_line_x  # a computed property: read it once
+        self.last_d_star: float | None = d_star(s0, k0, self._line_x)
 
     def set_scene(
         self,
@@ -120,7 +121,12 @@ class PenaltyTrial:
         if ball_velocity is not None:
             b.ball.velocity = (ball_velocity.x, ball_velocity.y)
         bp, bv = b.ball.position, b.ball.velocity
-        self._row = (self._pose(b.striker), self._pose(b.keeper), Vec2(bp.x, bp.y), Vec2(bv.x, bv.y))
+        self._row = (
+            self._pose(b.striker),
+            self._pose(b.keeper),
+            Vec2(bp.x, bp.y),
+            Vec2(bv.x, bv.y),
+        )
         self.last_d_star = d_star(self._row[0], self._row[1], self.geometry.keeper_line_x)
         self._obs_tick = -1
 
@@ -309,7 +315,7 @@ class PenaltyTrial:
             self.last_d_star,
         )
         self._row = (s, k, Vec2(bx, by), Vec2(vx, vy))
-        self.last_d_star = d_star(s, k, self.geometry.keeper_line_x)
+        self.last_d_star = d_star(s, k, self._line_x)
         outcome = self.referee.judge(self.t, bx, by, sp)
         if outcome is not None:
             self._pending.append(

@@ -61,7 +61,9 @@ def experiments(quick: bool) -> list[Experiment]:
             PaperRow(61, 150, 40.67, 20.60),
             per_subject=True,
         ),
-        Experiment("bis-hag", "BIS vs HAG", ("bis",), "hag", sets, trials, PaperRow(138, 250, 55.20, 5.72)),
+        Experiment(
+            "bis-hag", "BIS vs HAG", ("bis",), "hag", sets, trials, PaperRow(138, 250, 55.20, 5.72)
+        ),
         Experiment(
             "bis-strategic",
             "BIS vs strategic keeper",
@@ -71,12 +73,46 @@ def experiments(quick: bool) -> list[Experiment]:
             trials,
             PaperRow(92, 250, 36.80, 6.67),
         ),
-        Experiment("nou-hag", "BIS without belief updates vs HAG", ("bis:no-update",), "hag", sets, trials, group="ablation"),
-        Experiment("rnd-hag", "Random tactic sequences vs HAG", ("bis:random",), "hag", sets, trials, group="ablation"),
+        Experiment(
+            "nou-hag",
+            "BIS without belief updates vs HAG",
+            ("bis:no-update",),
+            "hag",
+            sets,
+            trials,
+            group="ablation",
+        ),
+        Experiment(
+            "rnd-hag",
+            "Random tactic sequences vs HAG",
+            ("bis:random",),
+            "hag",
+            sets,
+            trials,
+            group="ablation",
+        ),
         Experiment("feint-hag", "feint vs HAG", ("feint",), "hag", sets, trials, group="reference"),
-        Experiment("feint-strategic", "feint vs strategic keeper", ("feint",), "strategic", sets, trials, group="reference"),
-        Experiment("corner-hag", "corner vs HAG", ("corner",), "hag", sets, trials, group="reference"),
-        Experiment("corner-strategic", "corner vs strategic keeper", ("corner",), "strategic", sets, trials, group="reference"),
+        Experiment(
+            "feint-strategic",
+            "feint vs strategic keeper",
+            ("feint",),
+            "strategic",
+            sets,
+            trials,
+            group="reference",
+        ),
+        Experiment(
+            "corner-hag", "corner vs HAG", ("corner",), "hag", sets, trials, group="reference"
+        ),
+        Experiment(
+            "corner-strategic",
+            "corner vs strategic keeper",
+            ("corner",),
+            "strategic",
+            sets,
+            trials,
+            group="reference",
+        ),
     ]
 
 
@@ -132,9 +168,10 @@ def run_experiments(
     workers: int,
     progress: bool,
     only: Sequence[str] | None = None,
+    plan: Sequence[Experiment] | None = None,
 ) -> list[Outcome]:
     outcomes = []
-    for e in experiments(quick):
+    for e in experiments(quick) if plan is None else plan:
         if only is not None and e.key not in only:
             continue
         spec = TournamentSpec(
@@ -152,7 +189,14 @@ def run_experiments(
             outcomes.append(Outcome(e, skipped=str(err)))
             continue
         name = f"report-{'quick-' if quick else ''}{e.key}"
-        run_tournament(name, spec, records, workers=workers, resume=reuse, progress=progress)
+        try:
+            run_tournament(name, spec, records, workers=workers, resume=reuse, progress=progress)
+        except Exception as err:  # an agent that fails must not sink the whole report
+            first = str(err).splitlines()[0] if str(err) else ""
+            outcomes.append(
+                Outcome(e, skipped=f"failed while playing: {type(err).__name__}: {first}")
+            )
+            continue
         outcomes.append(Outcome(e, records.sets_of(name)))
     return outcomes
 

@@ -144,7 +144,9 @@ def _names(value: object, key: str, where: str) -> tuple[str, ...]:
     elif isinstance(value, list) and all(isinstance(v, str) for v in value):
         items = [v.strip() for v in value]
     else:
-        raise SpecError(f"{where}: {key!r} must be a list of agent names or a comma-separated string")
+        raise SpecError(
+            f"{where}: {key!r} must be a list of agent names or a comma-separated string"
+        )
     if not items or any(not v for v in items):
         raise SpecError(f"{where}: {key!r} has an empty agent name")
     return tuple(items)
@@ -199,7 +201,8 @@ def load_config(path: str) -> tuple[TournamentSpec, str | None]:
             data = tomllib.loads(raw.decode("utf-8"))
     except (ValueError, UnicodeDecodeError) as e:
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise SpecError(f"{path}: not valid {'JSON' if p.suffix == '.json' else 'TOML'}: {first}")
+        kind = "JSON" if p.suffix.lower() == ".json" else "TOML"
+        raise SpecError(f"{path}: not valid {kind}: {first}") from None
     if not isinstance(data, dict):
         raise SpecError(f"{path}: the top level must be a table of keys")
     name = data.get("name")

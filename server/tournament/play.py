@@ -67,7 +67,7 @@ def d_star_series(
     every_s: float,
     until_s: float | None,
 ) -> tuple[tuple[float, float], ...]:
-    """d* sampled every ``every_s`` seconds up to ``until_s`` (the kick), undefined ticks dropped."""
+    """d* every ``every_s`` seconds up to ``until_s`` (the kick); undefined ticks are dropped."""
     out: list[tuple[float, float]] = []
     next_t = 0.0
     for t, d in zip(ts, ds, strict=True):
@@ -99,7 +99,9 @@ def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
         if task.d_star_every_s is not None:
             tr = played.trace
             series.append(
-                d_star_series(tr.column("t"), tr.column("d_star"), task.d_star_every_s, r.kick_time_s)
+                d_star_series(
+                    tr.column("t"), tr.column("d_star"), task.d_star_every_s, r.kick_time_s
+                )
             )
     return SetRecord(
         task.tournament,

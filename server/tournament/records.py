@@ -143,7 +143,9 @@ class Records:
         for p, s, k, i, seed, outcomes, results, d_star, elapsed in rows:
             series = None
             if d_star is not None:
-                series = tuple(tuple((float(t), float(d)) for t, d in tr) for tr in json.loads(d_star))
+                series = tuple(
+                    tuple((float(t), float(d)) for t, d in tr) for tr in json.loads(d_star)
+                )
             out.append(
                 SetRecord(
                     name,

@@ -12,12 +12,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from server.tournament.plan import TournamentSpec  # noqa: E402
-from server.tournament.play import SetRecord  # noqa: E402
-from server.tournament.results import BLOCK_SIZE, block_rates, grouped, summary_json  # noqa: E402
+from server.tournament.plan import TournamentSpec
+from server.tournament.play import SetRecord
+from server.tournament.results import BLOCK_SIZE, block_rates, grouped, summary_json
+from server.tournament.stats import wilson_interval
 
 DPI = 80
 
@@ -36,9 +37,7 @@ def plot_rate_matrix(spec: TournamentSpec, sets: Sequence[SetRecord], path: Path
             m[spec.strikers.index(striker), spec.keepers.index(keeper)] = (
                 sum(s.goals for s in ss) / trials
             )
-    fig, ax = plt.subplots(
-        figsize=(1.6 + 1.3 * len(spec.keepers), 1.2 + 0.45 * len(spec.strikers))
-    )
+    fig, ax = plt.subplots(figsize=(1.6 + 1.3 * len(spec.keepers), 1.2 + 0.45 * len(spec.strikers)))
     im = ax.imshow(m * 100, cmap="viridis", vmin=0, vmax=100, aspect="auto")
     ax.set_xticks(range(len(spec.keepers)), spec.keepers)
     ax.set_yticks(range(len(spec.strikers)), spec.strikers)
@@ -84,9 +83,9 @@ def write_tournament_report(
     plot_rate_matrix(spec, sets, out / "success_rates.png")
     curves = [(f"{s} vs {k}", block_rates(ss)) for s, k, ss in grouped(spec, sets)]
     plot_learning_curves(curves, out / "learning_curves.png")
-    rows: dict[tuple[str, str], dict[str, object]] = {
-        (str(r["striker"]), str(r["keeper"])): r
-        for r in summary["pairings"]  # type: ignore[union-attr]
+    totals = {
+        (st, kp): (sum(x.goals for x in ss), sum(x.trials for x in ss))
+        for st, kp, ss in grouped(spec, sets)
     }
     lines = [
         f"# Tournament {name}",
@@ -102,11 +101,13 @@ def write_tournament_report(
     for s in spec.strikers:
         cells = []
         for k in spec.keepers:
-            r = rows[(s, k)]
-            lo, hi = r["wilson95"]  # type: ignore[misc]
+            goals, trials = totals[(s, k)]
+            if not trials:
+                cells.append("-")
+                continue
+            lo, hi = wilson_interval(goals, trials)
             cells.append(
-                f"{r['goals']}/{r['trials']} ({100 * float(r['success_rate'] or 0):.1f}%, "  # type: ignore[arg-type]
-                f"{100 * lo:.1f}-{100 * hi:.1f})"
+                f"{goals}/{trials} ({100 * goals / trials:.1f}%, {100 * lo:.1f}-{100 * hi:.1f})"
             )
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
     ratings = summary["ratings"]
@@ -125,7 +126,9 @@ def write_tournament_report(
     for role in ("strikers", "keepers"):
         for r in ratings[role]:
             lo, hi = r["ci95"]
-            lines.append(f"| {role[:-1]} | {r['name']} | {r['rating']:+.2f} | {lo:+.2f} to {hi:+.2f} |")
+            lines.append(
+                f"| {role[:-1]} | {r['name']} | {r['rating']:+.2f} | {lo:+.2f} to {hi:+.2f} |"
+            )
     lines += [
         "",
         "## Learning curves (success rate per block of 5 trials, averaged over sets)",

@@ -50,7 +50,9 @@ def block_rates(sets: Sequence[SetRecord], block: int = BLOCK_SIZE) -> list[floa
     return out
 
 
-def pairing_json(striker: str, keeper: str, seed: int, sets: Sequence[SetRecord]) -> dict[str, object]:
+def pairing_json(
+    striker: str, keeper: str, seed: int, sets: Sequence[SetRecord]
+) -> dict[str, object]:
     ordered = sorted(sets, key=lambda s: s.set_index)
     mean, std = mean_std([s.goals / s.trials for s in ordered])
     return {
@@ -58,7 +60,12 @@ def pairing_json(striker: str, keeper: str, seed: int, sets: Sequence[SetRecord]
         "keeper": keeper,
         "seed": seed,
         "sets": [
-            {"index": s.set_index, "goals": s.goals, "trials": s.trials, "outcomes": list(s.outcomes)}
+            {
+                "index": s.set_index,
+                "goals": s.goals,
+                "trials": s.trials,
+                "outcomes": list(s.outcomes),
+            }
             for s in ordered
         ],
         "success_rate_mean": round(mean, 6),
@@ -68,7 +75,9 @@ def pairing_json(striker: str, keeper: str, seed: int, sets: Sequence[SetRecord]
     }
 
 
-def grouped(spec: TournamentSpec, sets: Sequence[SetRecord]) -> list[tuple[str, str, list[SetRecord]]]:
+def grouped(
+    spec: TournamentSpec, sets: Sequence[SetRecord]
+) -> list[tuple[str, str, list[SetRecord]]]:
     by_pairing: dict[int, list[SetRecord]] = {}
     for s in sets:
         by_pairing.setdefault(s.pairing, []).append(s)

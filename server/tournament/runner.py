@@ -66,9 +66,7 @@ def _ray(work: list[list[SetTask]], workers: int, address: str | None) -> Iterat
     try:
         import ray
     except ImportError:
-        raise BackendError(
-            "the ray backend needs Ray: pip install 'shaping-arena[ray]'"
-        ) from None
+        raise BackendError("the ray backend needs Ray: pip install 'shaping-arena[ray]'") from None
     started_here = not ray.is_initialized()
     if started_here:
         try:
@@ -108,13 +106,13 @@ def run_tournament(
     done = records.done_keys(name)
     todo = [t for t in tasks_of(name, spec) if t.key not in done]
     skipped = len(tasks_of(name, spec)) - len(todo)
-    work = batches(todo, workers)
     if backend == "ray":
-        stream = _ray(work, workers, address)
-    elif workers > 1 and len(work) > 1:
-        stream = _process_pool(work, workers)
+        stream = _ray(batches(todo, workers), workers, address)
+    elif workers > 1 and len(todo) > 1:
+        stream = _process_pool(batches(todo, workers), workers)
     else:
-        stream = _sequential(work)
+        # In this process a batch buys nothing: store (and show) each set as it ends.
+        stream = _sequential([[t] for t in todo])
     bar = tqdm(
         total=spec.total_trials,
         initial=skipped * spec.trials,

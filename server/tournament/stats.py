@@ -41,7 +41,10 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     denom = 1.0 + z2 / n
     centre = (p + z2 / (2 * n)) / denom
     half = z / denom * math.sqrt(p * (1.0 - p) / n + z2 / (4.0 * n * n))
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # At 0 or n successes the bound is exactly 0 or 1; rounding would leave a speck.
+    lo = 0.0 if successes == 0 else max(0.0, centre - half)
+    hi = 1.0 if successes == n else min(1.0, centre + half)
+    return (lo, hi)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,7 +140,8 @@ def bootstrap_ratings(
     draws_k: dict[str, list[float]] = {n: [] for n in point.keepers}
     for _ in range(replicates):
         sample = {
-            pair: [v[int(i)] for i in rng.integers(0, len(v), len(v))] for pair, v in by_pair.items()
+            pair: [v[int(i)] for i in rng.integers(0, len(v), len(v))]
+            for pair, v in by_pair.items()
         }
         fit = fit_bradley_terry(games_of(sample))
         for n_, v in fit.strikers.items():

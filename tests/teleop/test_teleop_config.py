@@ -52,7 +52,8 @@ def test_a_file_changes_only_what_it_names(tmp_path: Path) -> None:
     assert to_toml(cfg) != DEFAULT_TOML
     assert load_config(write(tmp_path, to_toml(cfg))) == cfg
     a = PadMapper(Role.STRIKER, cfg).map(state({"rightx": 0.55}, ("rightshoulder",))).action
-    assert a == Action(dtheta=pytest.approx(0.5), kick=True)  # (0.55 - 0.1) / 0.9 = 0.5
+    assert a._replace(dtheta=0.0) == Action(kick=True)
+    assert a.dtheta == pytest.approx(0.5)  # (0.55 - 0.1) / 0.9
 
 
 def test_keyboard_table_replaces_the_default_keys(tmp_path: Path) -> None:

@@ -120,13 +120,17 @@ export class FieldView {
 
   resize() {
     const dpr = window.devicePixelRatio || 1;
-    const rect = this.canvas.getBoundingClientRect();
-    const w = Math.max(200, rect.width);
+    const parent = this.canvas.parentElement;
+    const avail = parent ? parent.clientWidth : this.canvas.getBoundingClientRect().width;
     const b = this.bounds();
     const along = b.xmax - b.xmin;
     const across = b.ymax - b.ymin;
     const aspect = this.orientation === "right" ? across / along : along / across;
+    // Fit the width of the column and the height of the window, whichever is tighter.
+    const maxH = Math.max(240, window.innerHeight - 90);
+    const w = Math.max(200, Math.min(avail, maxH / aspect));
     const h = Math.round(w * aspect);
+    this.canvas.style.width = `${Math.round(w)}px`;
     this.canvas.style.height = `${h}px`;
     this.canvas.width = Math.round(w * dpr);
     this.canvas.height = Math.round(h * dpr);
@@ -226,9 +230,11 @@ export class FieldView {
     }
     const [px, py] = this.toScreen(pose.x, pose.y);
     c.fillStyle = "#ffffff";
-    c.font = `${Math.round(0.12 * this.scale)}px system-ui, sans-serif`;
+    c.font = `${Math.round(0.085 * this.scale)}px system-ui, sans-serif`;
     c.textAlign = "center";
-    c.fillText(label, px, py - r * this.scale - 0.06 * this.scale);
+    // Below the robot: the ball sits in front of the striker at the start.
+    c.textBaseline = "top";
+    c.fillText(label, px, py + r * this.scale + 0.03 * this.scale);
   }
 
   drawBlocking(state) {

@@ -110,6 +110,7 @@ export class Game extends EventTarget {
         this.inTrial = true;
         this.timeLeft = m.time_left_s;
         this.buffer.push(m.trial, m.t, m.state);
+        this.answer(m.trial, m.tick);
         return;
       case "event":
         return this.onEvent(m);
@@ -143,9 +144,19 @@ export class Game extends EventTarget {
   onObservation(m) {
     this.inTrial = true;
     this.timeLeft = m.time_left_s;
+    this.answer(m.trial, m.tick);
+  }
+
+  /**
+   * One input per tick of a trial, in answer to that tick's frame (observation or
+   * state: frames are latest-wins, so either may be the one that arrives).
+   */
+  answer(trial, tick) {
     if (!this.input || this.ended) return;
+    if (this.answered && this.answered.trial === trial && this.answered.tick >= tick) return;
+    this.answered = { trial, tick };
     const action = this.input.read();
-    if (this.conn.sendInput(m.tick, action)) {
+    if (this.conn.sendInput(tick, action)) {
       this.inputsSent += 1;
       this.lastAction = action;
     }

@@ -10,7 +10,7 @@ const params = new URLSearchParams(location.search);
 const matchId = params.get("match");
 const role = params.get("role") || "spectator";
 const psi = Number(params.get("deadzone") ?? DEFAULT_DEAD_ZONE);
-const root = document.getElementById("game");
+const root = document.body; // the HUD spans the header and the side panel
 
 const frag = new URLSearchParams(location.hash.slice(1));
 if (frag.get("token") && matchId) {

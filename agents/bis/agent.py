@@ -1,0 +1,297 @@
+"""The Bayesian interaction shaping striker, ``bis`` (the paper's ISS).
+
+Per control tick it estimates the joint state from its ``Observation`` (its
+own pose, the keeper's delayed pose) and:
+  - kicks when the current region (equation 4) is a target region and the ball
+    is at its foot;
+  - otherwise runs the current tactic; when the tactic ends it records the
+    keeper's responses (equation 13) and the region reached (equation 14), and
+    every u tactics samples (Algorithm 1) and selects (equation 12) a new
+    sequence, whose first tactic it runs next.
+In a target region with the ball not yet at its foot it steps in to the ball
+along its current heading (the templates hold no tactic for that last step).
+
+Running a tactic (the paper: its mean action held for dt): the walk is driven
+towards the tactic's target striker pose, so that the demonstrated motion is
+reproduced from wherever the striker really is; the tactic ends after dt, or
+earlier once a moving tactic has reached its target pose. A tactic whose mean
+input stays below psi on every axis (a demonstrator waiting) holds still for
+its whole dt. ``execution="mean"`` holds the mean action instead, as the paper
+words it.
+
+Variants: ``bis`` (defaults), ``bis:no-update`` (no belief updates),
+``bis:random`` (a uniformly random sampled sequence instead of equation 12),
+``bis:mean`` (mean-action execution).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.base import Agent
+from agents.bis.regions import to_region_coords
+from agents.bis.shaping import Choice, ShapingModel, ShapingParams, Step
+from agents.bis.templates import Templates, load_default
+from agents.human_model import ball_at_foot
+from agents.registry import register
+from agents.striker_skills import line_up
+from server.core.geometry import FieldGeometry, wrap_angle
+from server.core.types import NEUTRAL, Action, Observation, Outcome, Role, Vec2
+
+POS_GAIN = 6.0
+TURN_GAIN = 3.0
+REACHED_POS = 0.02  # m
+REACHED_ANGLE = 0.04  # rad
+KICK_RETRY_S = 0.8  # a kick not seen within this long was rejected: carry on
+STEP_IN = 0.03  # m nearer the ball than striker_skills' kick spot, when stepping in
+
+_TEMPLATES: Templates | None = None
+
+
+def default_templates() -> Templates:
+    """The shipped templates, read once per process (they are immutable)."""
+    global _TEMPLATES
+    if _TEMPLATES is None:
+        _TEMPLATES = load_default()
+    return _TEMPLATES
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutionParams:
+    execution: str = "target"  # "target" (drive to the tactic's target pose) or "mean"
+    psi: float = 0.4
+    selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
+    # A kick needs the state inside the target region's ellipsoid, not merely
+    # nearer it than any other region: chi-square with 6 degrees of freedom.
+    inside_chi2: float = 12.59  # 95 %
+
+
+@dataclass(slots=True)
+class Running:
+    """The tactic being executed and what was seen of the keeper since it began."""
+
+    step: Step
+    started: float
+    keeper: list[np.ndarray]
+    times: list[float]
+    waiting: bool
+
+
+class BisStriker(Agent):
+    name = "bis"
+    roles = (Role.STRIKER,)
+
+    def __init__(
+        self,
+        params: ShapingParams | None = None,
+        execution: ExecutionParams | None = None,
+        templates: Templates | None = None,
+    ) -> None:
+        super().__init__()
+        self.params = params or ShapingParams()
+        self.execution = execution or ExecutionParams()
+        self._templates = templates
+        self.model: ShapingModel | None = None
+        self._note: dict[str, Any] | None = None
+        self._published: dict[str, Any] | None = None
+
+    # --- lifecycle ---------------------------------------------------------------------
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        super().reset(geometry, role, seed)
+        templates = self._templates or default_templates()
+        self.model = ShapingModel(templates, self.params)  # beliefs afresh per set
+        self._published = None
+
+    def start_trial(self, index: int) -> None:
+        self.running: Running | None = None
+        self.plan: list[Step] = []
+        self.choice: Choice | None = None
+        self.since_selection = 0
+        self.kick_t: float | None = None
+        self.region = -1
+
+    def end_trial(self, outcome: Outcome) -> None:
+        self.running = None
+
+    # --- acting ------------------------------------------------------------------------
+
+    def act(self, obs: Observation) -> Action:
+        m = self.model
+        assert m is not None, "reset() before act()"
+        if obs.kicked:
+            return NEUTRAL
+        if self.kick_t is not None:
+            if obs.t - self.kick_t < KICK_RETRY_S:
+                return NEUTRAL
+            self.kick_t = None
+        z = to_region_coords(np.array([*obs.own, *obs.opponent]))
+        self.region = m.current_region(z)
+        in_target = bool(m.is_target[self.region])
+        inside = m.gauss.mahalanobis2(z, self.region) <= self.execution.inside_chi2
+        if in_target and inside and ball_at_foot(obs, self.geometry):
+            self.kick_t = obs.t
+            self._annotate(obs)
+            return Action(kick=True)
+        if self.running is not None:
+            self._observe_keeper(obs)
+            if self._finished(obs):
+                self._complete(obs)
+        if self.running is None:
+            if in_target:
+                self._annotate(obs)
+                return self._step_in(obs)
+            self._next_tactic(obs, z)
+        self._annotate(obs)
+        if self.running is None:
+            return NEUTRAL
+        return self._drive(obs)
+
+    def _next_tactic(self, obs: Observation, z: np.ndarray) -> None:
+        m = self.model
+        assert m is not None
+        if not self.plan or self.since_selection >= self.params.u:
+            seqs = m.sample(z, self.rng)
+            if self.execution.selection == "random":
+                cands = [q for q in seqs if q]
+                self.choice = (
+                    None
+                    if not cands
+                    else Choice(cands[int(self.rng.integers(len(cands)))], 0.0, False, False)
+                )
+            else:
+                self.choice = m.select(seqs)
+            self.plan = list(self.choice.sequence) if self.choice else []
+            self.since_selection = 0
+        if not self.plan:
+            return
+        step = self.plan.pop(0)
+        a = m.templates.tactics[step.tactic].action
+        waiting = bool(np.all(np.abs(a) <= self.execution.psi))
+        keeper = np.array(obs.opponent, dtype=float)
+        self.running = Running(step, obs.t, [keeper], [obs.t], waiting)
+
+    def _observe_keeper(self, obs: Observation) -> None:
+        r = self.running
+        assert r is not None
+        if obs.t - r.times[-1] >= self.params.n_bar - 1e-9:
+            r.keeper.append(np.array(obs.opponent, dtype=float))
+            r.times.append(obs.t)
+
+    def _finished(self, obs: Observation) -> bool:
+        r = self.running
+        assert r is not None and self.model is not None
+        elapsed = obs.t - r.started
+        dt = float(self.model.dt[r.step.tactic])
+        if elapsed >= dt:
+            return True
+        if r.waiting or self.execution.execution != "target":
+            return False
+        target = self.model.templates.tactics[r.step.tactic].target_state
+        own = obs.own
+        return (
+            math.hypot(target[0] - own.x, target[1] - own.y) < REACHED_POS
+            and abs(wrap_angle(float(target[2]) - own.theta)) < REACHED_ANGLE
+        )
+
+    def _complete(self, obs: Observation) -> None:
+        """Belief updates for the finished tactic (equations 13 and 14)."""
+        m, r = self.model, self.running
+        assert m is not None and r is not None
+        if r.times[-1] < obs.t - 1e-9:
+            r.keeper.append(np.array(obs.opponent, dtype=float))
+            r.times.append(obs.t)
+        m.update_responses(r.step.tactic, r.keeper, r.times)
+        m.update_reachability(r.step.prev, r.step.tactic, r.step.nxt, self.region)
+        self.since_selection += 1
+        self.running = None
+
+    def _drive(self, obs: Observation) -> Action:
+        r, m = self.running, self.model
+        assert r is not None and m is not None
+        tactic = m.templates.tactics[r.step.tactic]
+        if self.execution.execution == "mean":
+            a = tactic.action
+            return Action(float(a[0]), float(a[1]), float(a[2]))
+        if r.waiting:
+            return NEUTRAL
+        own = obs.own
+        tx, ty, tth = (float(v) for v in tactic.target_state[:3])
+        ex, ey = tx - own.x, ty - own.y
+        c, s = math.cos(own.theta), math.sin(own.theta)
+        return Action(
+            _clip(POS_GAIN * (c * ex + s * ey)),
+            _clip(POS_GAIN * (-s * ex + c * ey)),
+            _clip(TURN_GAIN * wrap_angle(tth - own.theta)),
+        )
+
+    def _step_in(self, obs: Observation) -> Action:
+        """Walk in to the ball along the current heading (see the module doc)."""
+        aim = obs.own.theta
+        b = obs.ball
+        nearer = obs._replace(
+            ball=Vec2(b.x - STEP_IN * math.cos(aim), b.y - STEP_IN * math.sin(aim))
+        )
+        return line_up(nearer, aim, self.geometry)
+
+    # --- annotations -------------------------------------------------------------------
+
+    def _annotate(self, obs: Observation) -> None:
+        m = self.model
+        assert m is not None
+        region = m.templates.regions[self.region]
+        seq = self.choice.sequence if self.choice else ()
+        note: dict[str, Any] = {
+            "region": self.region,
+            "region_mean": [round(float(v), 3) for v in region.mean],
+            "region_cov_striker_xy": _block(region.cov, 0),
+            "region_cov_keeper_xy": _block(region.cov, 3),
+            "in_target": bool(m.is_target[self.region]),
+            "sequence": [s.tactic for s in seq],
+            "expected_regions": [s.nxt for s in seq],
+            "posterior": None if self.choice is None else round(self.choice.posterior, 4),
+            "fallback": bool(self.choice.fallback) if self.choice else False,
+            "tactic": None if self.running is None else self.running.step.tactic,
+            "expected_next_region": None if self.running is None else self.running.step.nxt,
+        }
+        if self._published is None:
+            note["targets"] = [int(i) for i in np.flatnonzero(m.is_target)]
+        self._note = note
+
+    def annotation(self) -> dict[str, object] | None:
+        note, self._note = self._note, None
+        if note is None or (self._published is not None and _same(note, self._published)):
+            return None
+        self._published = note
+        return note
+
+
+def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return all(a.get(k) == b.get(k) for k in a if k != "targets")
+
+
+def _block(cov: np.ndarray, i: int) -> list[list[float]]:
+    return [[round(float(cov[i + r, i + c]), 5) for c in (0, 1)] for r in (0, 1)]
+
+
+def _clip(v: float) -> float:
+    return max(-1.0, min(1.0, v))
+
+
+def _factory(variant: str | None) -> Agent:
+    if variant is None:
+        return BisStriker()
+    if variant == "no-update":
+        return BisStriker(ShapingParams(learn=False))
+    if variant == "random":
+        return BisStriker(execution=ExecutionParams(selection="random"))
+    if variant == "mean":
+        return BisStriker(execution=ExecutionParams(execution="mean"))
+    raise ValueError(f"unknown bis variant {variant!r}; known: no-update, random, mean")
+
+
+register("bis", _factory)

@@ -1,0 +1,66 @@
+"""The default demonstration set: human-model subjects against HAG, recorded.
+
+Each subject plays ``trials_per_subject`` trials against HAG in-process
+(``server.core.match``); every trial's trace goes through ``Trace.to_json()``
+and ``demonstrations.from_trace_json``, the path a trial played by a person on
+the server takes, and the successful ones (goals) are kept, in the order
+played, up to ``max_demos`` (the paper kept 29). ``arena learn
+--record-defaults`` writes the set and the templates learned from it into
+``agents/data``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agents.bis.demonstrations import Demonstration, from_trace_json
+from agents.human_model import HumanModelStriker
+from agents.registry import make_agent
+from server.core.match import iter_set
+
+RECORD_SEED = 2013
+SUBJECTS = 30
+TRIALS_PER_SUBJECT = 10
+MAX_DEMOS = 29
+
+
+@dataclass(frozen=True, slots=True)
+class RecordingPlan:
+    seed: int = RECORD_SEED
+    subjects: int = SUBJECTS
+    trials_per_subject: int = TRIALS_PER_SUBJECT
+    max_demos: int = MAX_DEMOS
+
+    def to_json(self) -> dict[str, int]:
+        return {
+            "seed": self.seed,
+            "subjects": self.subjects,
+            "trials_per_subject": self.trials_per_subject,
+            "max_demos": self.max_demos,
+        }
+
+
+def record(plan: RecordingPlan = RecordingPlan()) -> tuple[list[Demonstration], int]:
+    """(successful demonstrations, trials played), subjects interleaved round by round.
+
+    Rounds (trial k of every subject, then trial k + 1) spread the kept set over
+    the subjects instead of filling it with the first subjects' goals.
+    """
+    sets = []
+    for n in range(plan.subjects):
+        striker = HumanModelStriker(n)
+        sets.append(iter_set(striker, make_agent("hag"), plan.trials_per_subject, plan.seed + n))
+    kept: list[Demonstration] = []
+    played = 0
+    for _ in range(plan.trials_per_subject):
+        for n, it in enumerate(sets):
+            trial = next(it)
+            played += 1
+            doc = trial.trace.to_json()
+            doc["outcome"] = trial.result.outcome.value
+            demo = from_trace_json(doc, f"human-model:{n} trial {trial.result.index}")
+            if demo.successful:
+                kept.append(demo)
+            if len(kept) >= plan.max_demos:
+                return kept, played
+    return kept, played

@@ -1,0 +1,351 @@
+"""Online Bayesian interaction shaping (section 3.3): pure numpy, no I/O, no clock.
+
+``ShapingModel(templates, params)`` holds the learned regions and tactics with
+the beliefs that change during a set: the keeper's expected responses per
+tactic and the empirical reachability distribution RD. Per decision:
+
+  1. ``current_region(z)`` (equation 4);
+  2. ``sample(z, rng)``: Algorithm 1, tactic choice by equation 5 and iterated
+     prediction of the keeper by equation 6;
+  3. ``select(sequences)``: equations 7 to 12;
+then, after a tactic has run, ``update_responses`` (equation 13) and
+``update_reachability`` (equation 14).
+
+Joint states ``z`` given to this module are in region coordinates
+(``regions.to_region_coords``). Regions are indexed 0..R-1 over every region of
+the templates (the shaping regions and the final-state clusters); |ISR| in
+equations 5 and 14 (written |TSR| in eq. 14) is R.
+
+Choices where the paper is silent, all documented in docs/bis.md:
+  - Eq. 5 gives unnormalised weights; a tactic is drawn with probability
+    proportional to them over the region's tactics.
+  - Eq. 6 applies ceil(dt / n_bar) sampled responses, each a change per n_bar;
+    with ``partial_segments`` the last one is scaled by the fraction of n_bar
+    that the tactic's last segment lasts, so a 0.3 s tactic moves the keeper by
+    0.3 s worth of response, not a full second's.
+  - Algorithm 1 reuses j for its inner loop (a typo); the sequence length and
+    the response count are separate counters here.
+  - A region with no tactics ends a sequence early (it cannot be extended).
+  - Eq. 14 can push a probability below 0: it is clipped at 0 before the
+    normalisation the paper asks for.
+  - If the normalisation term of eq. 11 is 0 (every likelihood is 0), the
+    posterior is the prior.
+  - No sequence reaching a target (section 3.3.2): pick the sequence whose
+    last expected region is the fewest tactic-graph hops from a target region
+    (the tactic graph of figure 6(c): edges from a tactic's region to the
+    region of its target state), ties broken by the eq. 12 posterior.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.bis.regions import to_region_coords, wrap_coords
+from agents.bis.tactics import keeper_change, segment_count
+from agents.bis.templates import Templates
+
+_LOG_2PI = math.log(2.0 * math.pi)
+
+
+@dataclass(frozen=True, slots=True)
+class ShapingParams:
+    n_s: int = 20  # N_S: sequences sampled per decision
+    l_s: int = 10  # L_S: longest sequence
+    beta: float = 0.1  # penalty for sequences that do not end in a target region
+    gamma: float = 0.7  # discount of later tactics in the likelihood
+    w: float = 0.1  # reachability update weight
+    u: int = 1  # tactics between two sequence selections
+    n_bar: float = 1.0  # response interval, s
+    partial_segments: bool = True
+    learn: bool = True  # belief updates on (False: the "no-update" ablation)
+
+    def __post_init__(self) -> None:
+        if self.n_s < 1 or self.l_s < 1 or self.u < 1:
+            raise ValueError("n_s, l_s and u must be >= 1")
+        if not (0.0 < self.beta <= 1.0 and 0.0 < self.gamma <= 1.0 and 0.0 < self.w < 1.0):
+            raise ValueError("need 0 < beta <= 1, 0 < gamma <= 1, 0 < w < 1")
+        if self.n_bar <= 0:
+            raise ValueError("n_bar must be > 0")
+
+
+@dataclass(frozen=True, slots=True)
+class Step:
+    """One tactic of a sampled sequence: invoked from ``prev`` (rho_-1), expected to reach ``nxt``."""
+
+    tactic: int
+    prev: int
+    nxt: int
+
+
+@dataclass(frozen=True, slots=True)
+class Choice:
+    sequence: tuple[Step, ...]
+    posterior: float
+    reaches_target: bool
+    fallback: bool  # chosen by the section 3.3.2 fallback, no sequence reached a target
+    posteriors: tuple[float, ...] = ()
+
+
+class RegionGaussians:
+    """The regions' normal distributions, precomputed for equation 4."""
+
+    def __init__(self, means: np.ndarray, covs: np.ndarray) -> None:
+        self.means = np.asarray(means, dtype=float)
+        chol = np.linalg.cholesky(np.asarray(covs, dtype=float))
+        # ||L^-1 (z - mu)||^2 is the Mahalanobis distance; log|Sigma| = 2 sum log diag L.
+        eye = np.broadcast_to(np.eye(self.means.shape[1]), chol.shape)
+        self.whiten = np.linalg.solve(chol, eye)
+        self.log_norm = -0.5 * (
+            2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+            + self.means.shape[1] * _LOG_2PI
+        )
+
+    def log_pdf(self, z: np.ndarray) -> np.ndarray:
+        """log N(z | mu_r, Sigma_r) for (..., 6) states: shape (..., R)."""
+        d = np.asarray(z, dtype=float)[..., None, :] - self.means
+        y = np.einsum("rij,...rj->...ri", self.whiten, d)
+        return self.log_norm - 0.5 * np.einsum("...ri,...ri->...r", y, y)
+
+    def mahalanobis2(self, z: np.ndarray, r: int) -> float:
+        """Squared Mahalanobis distance of one state from region r."""
+        y = self.whiten[r] @ (np.asarray(z, dtype=float) - self.means[r])
+        return float(y @ y)
+
+    def argmax(self, z: np.ndarray) -> np.ndarray | int:
+        """Equation 4 (vectorised over leading axes)."""
+        best = np.argmax(self.log_pdf(z), axis=-1)
+        return int(best) if np.ndim(best) == 0 else best
+
+
+@dataclass(slots=True)
+class Responses:
+    """tau.{r} with its bound m: the oldest is replaced once m are held (equation 13)."""
+
+    items: deque[np.ndarray]
+    bound: int
+    cache: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+    def add(self, m: np.ndarray) -> None:
+        self.items.append(np.asarray(m, dtype=float).reshape(3))  # deque(maxlen=m) drops the oldest
+        self.cache = np.array(self.items).reshape(-1, 3)
+
+
+class ShapingModel:
+    def __init__(self, templates: Templates, params: ShapingParams | None = None) -> None:
+        self.params = params or ShapingParams()
+        self.templates = templates
+        regions = templates.regions
+        self.n_regions = len(regions)
+        self.gauss = RegionGaussians(
+            np.array([r.mean for r in regions]), np.array([r.cov for r in regions])
+        )
+        self.is_target = np.array([r.target for r in regions], dtype=bool)
+        self.region_tactics = [np.array(r.tactics, dtype=np.int64) for r in regions]
+        tactics = templates.tactics
+        self.dt = np.array([t.dt for t in tactics])
+        # The striker part of each tactic's target state, in region coordinates.
+        self.target_z = to_region_coords(np.array([t.target_state for t in tactics]))
+        self.region_of_tactic = np.full(len(tactics), -1, dtype=np.int64)
+        for r, ts in enumerate(self.region_tactics):
+            self.region_of_tactic[ts] = r
+        self.responses = [
+            Responses(deque((row.copy() for row in t.responses), maxlen=t.bound), t.bound)
+            for t in tactics
+        ]
+        for r in self.responses:
+            r.cache = np.array(r.items).reshape(-1, 3)
+        n_bar = self.params.n_bar
+        self.segments = np.array([segment_count(t.dt, n_bar) for t in tactics], dtype=np.int64)
+        last = self.dt - (self.segments - 1) * n_bar
+        self.last_weight = np.clip(last / n_bar, 0.0, 1.0) if self.params.partial_segments else None
+        # RD (equation 3), sparse: only entries that have left perfect control are stored.
+        self.rd: dict[tuple[int, int, int], np.ndarray] = {}
+        # Per (rho_1, tau): sum over rho-hat of P(rho-hat | rho_1, tau, rho-hat), for eq. 5.
+        self._diag: dict[tuple[int, int], float] = {}
+        self.hops = self._hops_to_target()
+
+    # --- equation 3 -----------------------------------------------------------------
+
+    def reach(self, rho1: int, tau: int, rho2: int) -> np.ndarray:
+        """P(. | rho1, tau, rho2) over all regions (perfect control until updated)."""
+        p = self.rd.get((rho1, tau, rho2))
+        if p is None:
+            p = np.zeros(self.n_regions)
+            p[rho2] = 1.0
+        return p
+
+    def reach_prob(self, rho3: int, rho1: int, tau: int, rho2: int) -> float:
+        p = self.rd.get((rho1, tau, rho2))
+        if p is None:
+            return 1.0 if rho3 == rho2 else 0.0
+        return float(p[rho3])
+
+    # --- equation 4 -----------------------------------------------------------------
+
+    def current_region(self, z: np.ndarray) -> int:
+        return int(self.gauss.argmax(z))
+
+    # --- equation 5 -----------------------------------------------------------------
+
+    def tactic_weights(self, rho: int) -> np.ndarray:
+        """(1/|ISR|) sum over rho-hat of P(rho-hat | rho, tau, rho-hat), per tactic of rho."""
+        ts = self.region_tactics[rho]
+        n = float(self.n_regions)
+        return np.array([self._diag.get((rho, int(t)), n) / n for t in ts])
+
+    def tactic_probabilities(self, rho: int) -> np.ndarray:
+        w = self.tactic_weights(rho)
+        total = w.sum()
+        return w / total if total > 0 else np.full(len(w), 1.0 / max(len(w), 1))
+
+    # --- Algorithm 1 with equation 6 -----------------------------------------------
+
+    def predict_keeper(self, keeper: np.ndarray, tau: int, picks: np.ndarray) -> np.ndarray:
+        """Equation 6: apply ceil(dt/n_bar) responses of ``tau`` (indices ``picks``) to s'."""
+        resp = self.responses[tau].cache[picks]
+        if self.last_weight is not None:
+            resp = resp.copy()
+            resp[-1] *= self.last_weight[tau]
+        return keeper + resp.sum(axis=0)
+
+    def sample(self, z: np.ndarray, rng: np.random.Generator) -> list[tuple[Step, ...]]:
+        """Algorithm 1 from joint state ``z``: up to N_S sequences of at most L_S tactics."""
+        p = self.params
+        rho_t = self.current_region(z)
+        out: list[tuple[Step, ...]] = []
+        for _ in range(p.n_s):
+            seq: list[Step] = []
+            rho, state = rho_t, np.array(z, dtype=float)
+            j = 1
+            while not self.is_target[rho] and j <= p.l_s:
+                ts = self.region_tactics[rho]
+                if len(ts) == 0:
+                    break
+                probs = self.tactic_probabilities(rho)
+                k = int(np.searchsorted(np.cumsum(probs), rng.random() * probs.sum(), "right"))
+                tau = int(ts[min(k, len(ts) - 1)])
+                n_resp = len(self.responses[tau].cache)
+                picks = rng.integers(0, n_resp, int(self.segments[tau]))
+                keeper = self.predict_keeper(state[3:], tau, picks)
+                state = np.concatenate([self.target_z[tau, :3], keeper])
+                state = wrap_coords(state)
+                nxt = self.current_region(state)
+                seq.append(Step(tau, rho, nxt))
+                rho = nxt
+                j += 1
+            out.append(tuple(seq))
+        return out
+
+    # --- equations 7 to 12 -----------------------------------------------------------
+
+    def beta_of(self, seq: tuple[Step, ...]) -> float:
+        return 1.0 if seq and self.is_target[seq[-1].nxt] else self.params.beta
+
+    def prior(self, seqs: list[tuple[Step, ...]]) -> np.ndarray:
+        """Equation 8: beta(tau s) * T^-1(tau s) / sum over the samples of T^-1."""
+        inv_t = np.array([1.0 / sum(self.dt[s.tactic] for s in q) if q else 0.0 for q in seqs])
+        total = inv_t.sum()
+        betas = np.array([self.beta_of(q) for q in seqs])
+        return betas * (inv_t / total if total > 0 else inv_t)
+
+    def likelihood(self, seq: tuple[Step, ...]) -> float:
+        """Equations 9 and 10: beta/|tau s| * sum gamma^(i-1) P(rho_+1 | rho_-1, tau_i, rho_+1)."""
+        if not seq:
+            return 0.0
+        g = self.params.gamma
+        total = sum(
+            g**i * self.reach_prob(s.nxt, s.prev, s.tactic, s.nxt) for i, s in enumerate(seq)
+        )
+        return self.beta_of(seq) / len(seq) * total
+
+    def posterior(self, seqs: list[tuple[Step, ...]]) -> np.ndarray:
+        """Equations 7 and 11: likelihood * prior / normalisation."""
+        prior = self.prior(seqs)
+        joint = np.array([self.likelihood(q) for q in seqs]) * prior
+        z = joint.sum()
+        if z > 0:
+            return joint / z
+        ps = prior.sum()
+        return prior / ps if ps > 0 else np.full(len(seqs), 1.0 / max(len(seqs), 1))
+
+    def select(self, seqs: list[tuple[Step, ...]]) -> Choice | None:
+        """Equation 12 (argmax posterior), or the section 3.3.2 fallback; None if nothing to do."""
+        cands = [q for q in seqs if q]
+        if not cands:
+            return None
+        post = self.posterior(cands)
+        reaching = [i for i, q in enumerate(cands) if self.is_target[q[-1].nxt]]
+        if reaching:
+            best = int(np.argmax(post))
+            fallback = False
+        else:
+            hops = np.array([self.hops[q[-1].nxt] for q in cands], dtype=float)
+            best = int(np.lexsort((-post, hops))[0])
+            fallback = True
+        return Choice(
+            cands[best],
+            float(post[best]),
+            self.is_target[cands[best][-1].nxt],
+            fallback,
+            tuple(float(x) for x in post),
+        )
+
+    # --- belief updates: equations 13 and 14 ----------------------------------------
+
+    def update_responses(self, tau: int, keeper_poses: list[np.ndarray], times: list[float]) -> None:
+        """Equation 13 for each n_bar segment: s'_{t2} - s'_{t1}, per n_bar for a short last one."""
+        if not self.params.learn:
+            return
+        n_bar = self.params.n_bar
+        for (a, ta), (b, tb) in zip(
+            zip(keeper_poses[:-1], times[:-1], strict=True),
+            zip(keeper_poses[1:], times[1:], strict=True),
+            strict=True,
+        ):
+            span = tb - ta
+            if span <= 1e-6:
+                continue
+            self.responses[tau].add(keeper_change(a, b) * (n_bar / span))
+
+    def update_reachability(self, rho_i: int, tau: int, rho_prime: int, rho_c: int) -> None:
+        """Equation 14 with weight w, then clipped at 0 and normalised."""
+        if not self.params.learn:
+            return
+        w = self.params.w
+        key = (rho_i, tau, rho_prime)
+        p = self.reach(rho_i, tau, rho_prime).copy()
+        old_diag = p[rho_prime]
+        if self.n_regions > 1:
+            p -= w / (self.n_regions - 1)
+            p[rho_c] += w + w / (self.n_regions - 1)
+        np.clip(p, 0.0, None, out=p)
+        p /= p.sum()
+        self.rd[key] = p
+        dk = (rho_i, tau)
+        self._diag[dk] = self._diag.get(dk, float(self.n_regions)) + float(p[rho_prime] - old_diag)
+
+    # --- the tactic graph, for the fallback -----------------------------------------
+
+    def _hops_to_target(self) -> np.ndarray:
+        """Fewest tactics from each region to a target region (inf when none leads there)."""
+        nxt_region = self.gauss.argmax(self.target_z)
+        edges: list[set[int]] = [set() for _ in range(self.n_regions)]
+        for r, ts in enumerate(self.region_tactics):
+            for t in ts:
+                edges[r].add(int(np.asarray(nxt_region)[t]))
+        hops = np.full(self.n_regions, np.inf)
+        hops[self.is_target] = 0.0
+        changed = True
+        while changed:
+            changed = False
+            for r in range(self.n_regions):
+                if edges[r]:
+                    h = 1.0 + min(hops[e] for e in edges[r])
+                    if h < hops[r]:
+                        hops[r] = h
+                        changed = True
+        return hops

@@ -1,0 +1,268 @@
+"""Connect any ``agents.base.Agent`` to a match over the websocket, in either clock.
+
+``await play_remote(agent, url, role, token)`` joins the seat and drives the
+agent's lifecycle from the server's messages, exactly as the in-process runner
+does: ``reset`` with the seat's ``agent_seed`` on the first welcome,
+``start_trial`` on each ``trial_start``, ``act`` on each observation (its
+``annotation`` sent before the input of the same tick), ``end_trial`` on each
+``outcome``. It returns when the match ends. A dropped connection is retried
+with the same token within the server's grace period; the agent keeps its
+state and the input numbering continues from the server's ``last_seq``.
+
+Actions are clamped as the core clamps them in-process, and the command of the
+other role (a keeper's kick, a striker's dive: ignored in-process) is left
+out, so the same agent gives the same trials here and in ``iter_set``.
+In realtime the agent acts on the newest observation only, so a slow agent
+skips ticks instead of falling behind.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import urlsplit, urlunsplit
+
+import httpx
+import websockets
+from websockets.asyncio.client import ClientConnection, connect
+
+from agents.base import Agent
+from server.core.geometry import FieldGeometry
+from server.core.types import Action, Observation, Outcome, Pose, Role, Vec2, sanitize_action
+from server.protocol import (
+    SERVER_ADAPTER,
+    CloseCode,
+    ErrorMsg,
+    EventMsg,
+    ObservationFrame,
+    ObservationMsg,
+    Welcome,
+)
+
+FINAL_CLOSES = {
+    CloseCode.NORMAL,
+    CloseCode.BAD_TOKEN,
+    CloseCode.MATCH_NOT_FOUND,
+    CloseCode.BAD_ORIGIN,
+    CloseCode.REPLACED,
+    CloseCode.JOIN_REQUIRED,
+}
+
+
+class ClientError(RuntimeError):
+    """The server refused the client for good (bad token, no such match, ...)."""
+
+
+@dataclass
+class RemoteResult:
+    results: list[dict[str, Any]] = field(default_factory=list)
+    recorded: list[int] = field(default_factory=list)  # trials acknowledged as committed
+    errors: list[str] = field(default_factory=list)
+    reconnects: int = 0
+    end_reason: str | None = None
+    next_match: str | None = None
+
+
+def ws_url(url: str) -> str:
+    """Accept a ws:// URL of the match, or its http(s)://.../api/matches/ID address."""
+    parts = urlsplit(url)
+    scheme = {"http": "ws", "https": "wss"}.get(parts.scheme, parts.scheme)
+    path = parts.path.replace("/api/matches/", "/ws/matches/", 1)
+    return urlunsplit((scheme, parts.netloc, path, parts.query, ""))
+
+
+def claim_seat(url: str, role: Role) -> str:
+    """Claim an open seat over REST (``POST /api/matches/{id}/seats/{role}``); its token."""
+    parts = urlsplit(ws_url(url))
+    scheme = "https" if parts.scheme == "wss" else "http"
+    match_id = parts.path.rstrip("/").rsplit("/", 1)[-1]
+    api = f"{scheme}://{parts.netloc}/api/matches/{match_id}/seats/{role.value}"
+    r = httpx.post(api, timeout=10.0)
+    if r.status_code != 200:
+        raise ClientError(f"cannot claim the {role.value} seat: {r.json().get('detail', r.text)}")
+    token: str = r.json()["token"]
+    return token
+
+
+def observation_from(tick: int, t: float, o: ObservationMsg) -> Observation:
+    return Observation(
+        tick,
+        t,
+        Pose(o.own.x, o.own.y, o.own.theta),
+        Pose(o.opponent.x, o.opponent.y, o.opponent.theta),
+        Vec2(o.ball.x, o.ball.y),
+        Vec2(o.ball_velocity.x, o.ball_velocity.y),
+        o.kicked,
+        o.opponent_dived,
+        o.opponent_delay_s,
+    )
+
+
+def wire_action(a: Action, role: Role) -> dict[str, Any]:
+    a = sanitize_action(a)
+    out: dict[str, Any] = {"dx": a.dx, "dy": a.dy, "dtheta": a.dtheta}
+    if role is Role.STRIKER:
+        out["kick"] = a.kick
+    else:
+        out["dive"] = a.dive
+    return out
+
+
+class RemoteSeat:
+    """One agent in one seat; ``run`` plays until the match ends."""
+
+    def __init__(
+        self,
+        agent: Agent,
+        url: str,
+        role: Role,
+        token: str,
+        client: str = "",
+        verbose: bool = False,
+    ) -> None:
+        self.agent = agent
+        self.url = ws_url(url)
+        self.role = role
+        self.token = token
+        self.client = client or f"agents.client/{agent.name}"
+        self.verbose = verbose
+        self.seq = 0
+        self.was_reset = False
+        self.trial = -1
+        self.in_trial = False
+        self.lockstep = True
+        self.result = RemoteResult()
+
+    async def run(self, retries: int = 10) -> RemoteResult:
+        attempt = 0
+        while True:
+            try:
+                async with connect(self.url, max_size=2**22, compression=None) as ws:
+                    attempt = 0
+                    if await self._session(ws):
+                        return self.result
+            except (websockets.ConnectionClosed, OSError, TimeoutError):
+                pass  # dropped or refused at the transport: try again
+            attempt += 1
+            if attempt > retries:
+                raise ClientError(f"gave up after {retries} reconnection attempts")
+            self.result.reconnects += 1
+            await asyncio.sleep(min(0.2 * attempt, 2.0))
+
+    async def _session(self, ws: ClientConnection) -> bool:
+        join = {"type": "join", "role": self.role.value, "token": self.token, "client": self.client}
+        await ws.send(json.dumps(join))
+        inbox: asyncio.Queue[str | bytes | None] = asyncio.Queue()
+        reader = asyncio.create_task(_read_into(ws, inbox))
+        try:
+            while True:
+                batch = [await inbox.get()]
+                while not inbox.empty() and len(batch) < 256:  # whatever else has arrived
+                    batch.append(inbox.get_nowait())
+                texts = [t for t in batch if t is not None]
+                msgs = [SERVER_ADAPTER.validate_json(t) for t in texts]
+                last_obs = max(
+                    (i for i, m in enumerate(msgs) if isinstance(m, ObservationFrame)), default=-1
+                )
+                for i, m in enumerate(msgs):
+                    if isinstance(m, ObservationFrame):
+                        if self.lockstep or i == last_obs:
+                            await self._act(ws, m)
+                    elif await self._handle(m):
+                        return True
+                if len(texts) < len(batch):  # the reader saw the connection close
+                    return self._closed(ws)
+        finally:
+            reader.cancel()
+
+    def _closed(self, ws: ClientConnection) -> bool:
+        """True: the match is over; False: reconnect; raises when the server refused us."""
+        code = ws.close_code
+        if code == CloseCode.NORMAL:
+            return True
+        if code in FINAL_CLOSES:
+            raise ClientError(f"closed by the server: {code} {ws.close_reason or ''}".strip())
+        return False
+
+    async def _handle(self, m: object) -> bool:
+        if isinstance(m, Welcome):
+            self._welcome(m)
+        elif isinstance(m, EventMsg):
+            return self._event(m)
+        elif isinstance(m, ErrorMsg):
+            self.result.errors.append(f"{m.code.value}: {m.message}")
+            if self.verbose:
+                print(f"server error {m.code.value}: {m.message}", file=sys.stderr)
+        return False
+
+    def _welcome(self, w: Welcome) -> None:
+        self.lockstep = w.clock.value == "lockstep"
+        snap = w.snapshot
+        if snap.last_seq is not None:
+            self.seq = max(self.seq, snap.last_seq)
+        if not self.was_reset:
+            fields = FieldGeometry.__dataclass_fields__
+            geometry = FieldGeometry(**{k: v for k, v in w.geometry.items() if k in fields})
+            assert w.seeds.agent_seed is not None
+            self.agent.reset(geometry, self.role, w.seeds.agent_seed)
+            self.was_reset = True
+            if snap.in_trial:  # joined in the middle of a trial
+                self.trial, self.in_trial = snap.trial, True
+                self.agent.start_trial(snap.trial)
+
+    def _event(self, e: EventMsg) -> bool:
+        d = e.detail
+        if e.kind == "trial_start":
+            self.trial, self.in_trial = int(d["index"]), True
+            self.agent.start_trial(self.trial)
+        elif e.kind == "outcome" and self.in_trial:
+            self.in_trial = False
+            self.agent.end_trial(Outcome(d["outcome"]))
+        elif e.kind == "trial_recorded":
+            self.result.results.append(d["result"])
+            self.result.recorded.append(e.trial)
+        elif e.kind == "match_end":
+            self.result.end_reason = d.get("reason")
+            self.result.next_match = d.get("next_match")
+            return True
+        if self.verbose and e.kind in ("outcome", "seat_freed", "input_missed"):
+            print(f"trial {e.trial} {e.kind}: {d}", file=sys.stderr)
+        return False
+
+    async def _act(self, ws: ClientConnection, f: ObservationFrame) -> None:
+        if not self.in_trial or f.trial != self.trial:
+            return
+        action = self.agent.act(observation_from(f.tick, f.t, f.obs))
+        note = self.agent.annotation()
+        if note is not None:
+            await ws.send(json.dumps({"type": "annotation", "tick": f.tick, "data": note}))
+        self.seq += 1
+        msg = {
+            "type": "input",
+            "seq": self.seq,
+            "tick": f.tick,
+            "action": wire_action(action, self.role),
+        }
+        await ws.send(json.dumps(msg))
+
+
+async def _read_into(ws: ClientConnection, inbox: asyncio.Queue[str | bytes | None]) -> None:
+    try:
+        async for text in ws:
+            inbox.put_nowait(text)
+    except websockets.ConnectionClosed:
+        pass  # the close code is on ``ws``
+    finally:
+        inbox.put_nowait(None)
+
+
+async def play_remote(
+    agent: Agent, url: str, role: Role, token: str | None = None, verbose: bool = False
+) -> RemoteResult:
+    """Play ``agent`` in the ``role`` seat of the match at ``url`` until the match ends."""
+    if token is None:
+        token = await asyncio.to_thread(claim_seat, url, role)
+    return await RemoteSeat(agent, url, role, token, verbose=verbose).run()

@@ -1,0 +1,76 @@
+"""BIS decision latency and template learning time (issue 4's performance targets).
+
+Decision = Algorithm 1 sampling + equations 7-12 selection, with the shipped
+templates and the paper's parameters (N_S = 20, L_S = 10), from joint states
+the BIS striker really meets (recorded while it plays HAG). Run on one core:
+
+    taskset -c 0 .venv/bin/python benchmarks/bench_bis.py
+
+Target: p99 under 2 ms.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from agents.bis.agent import BisStriker
+from agents.bis.demonstrations import load_demonstrations
+from agents.bis.regions import to_region_coords
+from agents.bis.shaping import ShapingModel, ShapingParams
+from agents.bis.templates import DEFAULT_DEMONSTRATIONS, data_path, learn, load_default
+from agents.registry import make_agent
+from server.core.match import iter_set
+from server.core.trace import COLUMNS
+from server.core.types import TrialConfig
+
+
+def states_met(n_trials: int = 3) -> np.ndarray:
+    cols = [COLUMNS.index(c) for c in ("striker_obs_own_x", "striker_obs_own_y",
+            "striker_obs_own_theta", "striker_obs_opp_x", "striker_obs_opp_y",
+            "striker_obs_opp_theta")]  # fmt: skip
+    rows = []
+    cfg = TrialConfig(time_limit_s=20.0)
+    for p in iter_set(BisStriker(), make_agent("hag"), n_trials, 0, cfg, keep_annotations=False):
+        rows.extend([r[i] for i in cols] for r in p.trace.rows[::10])
+    return to_region_coords(np.array(rows, dtype=float))
+
+
+def main() -> None:
+    templates = load_default()
+    model = ShapingModel(templates, ShapingParams())
+    rng = np.random.default_rng(0)
+    states = states_met()
+    for z in states[:50]:  # warm-up
+        model.select(model.sample(z, rng))
+    lat = []
+    for z in np.resize(states, (2000, 6)):
+        t0 = time.perf_counter()
+        model.select(model.sample(z, rng))
+        lat.append(time.perf_counter() - t0)
+    ms = np.array(lat) * 1000.0
+    region = []
+    for z in states[:500]:
+        t0 = time.perf_counter()
+        model.current_region(z)
+        region.append(time.perf_counter() - t0)
+    demos = load_demonstrations(data_path(DEFAULT_DEMONSTRATIONS))
+    learn_s = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        learn(demos)
+        learn_s.append(time.perf_counter() - t0)
+    s = templates.summary()
+    print(f"templates: {s['demonstrations']} demonstrations, {s['tactics']} tactics, "
+          f"{s['regions']} regions, {s['target_regions']} target regions")  # fmt: skip
+    print(f"decision (Algorithm 1 + eqs 7-12), {len(ms)} decisions: "
+          f"p50 {np.percentile(ms, 50):.3f} ms  p99 {np.percentile(ms, 99):.3f} ms  "
+          f"max {ms.max():.3f} ms  (target p99 < 2 ms)")  # fmt: skip
+    print(f"current region (eq 4): p50 {np.percentile(region, 50) * 1e6:.1f} us")
+    print(f"template learning from the shipped demonstrations: "
+          f"median {np.median(learn_s) * 1000:.1f} ms over {len(learn_s)} runs")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,338 @@
+"""The REST API under ``/api``: matches, seats, trials, traces, export, demonstrations.
+
+Live matches answer from memory; ended ones (and those of earlier runs) from
+the records. Handlers that read SQLite are plain ``def``: FastAPI runs them in
+its thread pool, off the event loop that ticks the matches.
+"""
+
+from __future__ import annotations
+
+import hmac
+import json
+import sqlite3
+from collections.abc import Iterator
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request
+from fastapi.responses import StreamingResponse
+
+from agents import registry
+from server.hub import MatchHub, SeatError
+from server.protocol import (
+    PROTOCOL_VERSION,
+    AnnotationPatch,
+    Demonstration,
+    Health,
+    MatchCreate,
+    MatchInfo,
+    MatchStatus,
+    SeatInfo,
+    SeatKind,
+    SeatToken,
+    SensingSpec,
+    TrialRecord,
+    TrialResultMsg,
+)
+
+RoleName = Literal["striker", "keeper"]
+router = APIRouter(prefix="/api")
+
+
+def hub_of(request: Request) -> MatchHub:
+    hub: MatchHub = request.app.state.hub
+    return hub
+
+
+Hub = Annotated[MatchHub, Depends(hub_of)]
+
+
+def require_admin(request: Request, authorization: Annotated[str | None, Header()] = None) -> None:
+    token = hub_of(request).settings.admin_token
+    if token is None:
+        return
+    given = (authorization or "").removeprefix("Bearer ").strip()
+    if not hmac.compare_digest(given.encode(), token.encode()):
+        raise HTTPException(401, "admin token required: Authorization: Bearer <token>")
+
+
+Admin = Depends(require_admin)
+
+
+@router.get("/health")
+def health(hub: Hub) -> Health:
+    import time
+
+    return Health(
+        status="ok",
+        protocol_version=PROTOCOL_VERSION,
+        matches=len(hub.matches),
+        running=hub.running,
+        connections=hub.stats.connections,
+        uptime_s=time.monotonic() - hub.started,
+        db=str(hub.records.path),
+    )
+
+
+@router.get("/stats")
+def stats(hub: Hub) -> dict[str, float]:
+    """Realtime tick lateness (ms after schedule) since start or the last reset."""
+    out = hub.stats.summary()
+    out["connections"] = hub.stats.connections
+    out["running"] = hub.running
+    out["overruns"] = sum(m.overruns for m in list(hub.matches.values()))
+    return out
+
+
+@router.post("/stats/reset", dependencies=[Admin])
+def reset_stats(hub: Hub) -> dict[str, str]:
+    hub.stats.clear()
+    return {"status": "ok"}
+
+
+@router.get("/agents")
+def agents() -> list[str]:
+    return registry.names()
+
+
+@router.post("/matches", status_code=201, dependencies=[Admin])
+async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
+    try:
+        match = hub.create(spec)
+    except ValueError as e:
+        raise HTTPException(422, str(e)) from None
+    return match.info(with_tokens=True)
+
+
+@router.get("/matches")
+def list_matches(hub: Hub, limit: Annotated[int, Query(ge=1, le=1000)] = 200) -> list[MatchInfo]:
+    live: dict[str, MatchInfo | None] = {m.id: m.info() for m in list(hub.matches.values())}
+    rows = hub.records.match_rows(limit)
+    out = [live.pop(r["id"], None) or info_from_row(hub, r) for r in rows]
+    out = [m for m in live.values() if m is not None] + out
+    return sorted(out, key=lambda m: m.created_at, reverse=True)[:limit]
+
+
+def _match_or_404(hub: MatchHub, match_id: str) -> MatchInfo:
+    m = hub.get(match_id)
+    if m is not None:
+        return m.info()
+    row = hub.records.match_row(match_id)
+    if row is None:
+        raise HTTPException(404, f"no match {match_id!r}")
+    return info_from_row(hub, row)
+
+
+@router.get("/matches/{match_id}")
+def get_match(match_id: str, hub: Hub) -> MatchInfo:
+    return _match_or_404(hub, match_id)
+
+
+@router.post("/matches/{match_id}/end", dependencies=[Admin])
+async def end_match(match_id: str, hub: Hub) -> MatchInfo:
+    m = hub.get(match_id)
+    if m is None:
+        raise HTTPException(404, f"no running match {match_id!r}")
+    m.next_match = None
+    m.end("ended by admin")
+    await m.wait_done()
+    return m.info()
+
+
+@router.post("/matches/{match_id}/seats/{role}")
+async def claim_seat(match_id: str, role: RoleName, request: Request, hub: Hub) -> SeatToken:
+    try:
+        token = hub.claim(match_id, role)
+    except SeatError as e:
+        raise HTTPException(e.status, str(e)) from None
+    scheme = "wss" if request.url.scheme == "https" else "ws"
+    url = f"{scheme}://{request.url.netloc}/ws/matches/{match_id}"
+    return SeatToken(match_id=match_id, role=role, token=token, ws_url=url)
+
+
+@router.get("/matches/{match_id}/trials")
+def list_trials(match_id: str, hub: Hub) -> list[TrialRecord]:
+    _match_or_404(hub, match_id)
+    return trial_records(hub, match_id)
+
+
+@router.get("/matches/{match_id}/trials/{index}/trace")
+def get_trace(match_id: str, index: int, hub: Hub) -> dict[str, Any]:
+    got = hub.records.trace(match_id, index)
+    if got is None:
+        raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
+    row, trace = got
+    if trace is None:
+        raise HTTPException(404, "this match keeps results only, not traces (an exhibition)")
+    return {
+        "match_id": match_id,
+        "index": index,
+        "result": _result(row).model_dump(),
+        "trace": trace,
+    }
+
+
+@router.get("/matches/{match_id}/export")
+def export_match(match_id: str, hub: Hub) -> StreamingResponse:
+    info = _match_or_404(hub, match_id)
+    row = hub.records.match_row(match_id)
+    study = None if row is None or row["study_json"] is None else json.loads(row["study_json"])
+
+    def lines() -> Iterator[str]:
+        yield _line({"kind": "match", "match": info.model_dump(mode="json"), "study": study})
+        for rec in trial_records(hub, match_id):
+            got = hub.records.trace(match_id, rec.index)
+            trace = None if got is None else got[1]
+            yield _line({"kind": "trial", "record": rec.model_dump(mode="json"), "trace": trace})
+        for ev in hub.records.event_rows(match_id):
+            yield _line(
+                {
+                    "kind": "event",
+                    "event": ev["kind"],
+                    "trial": ev["trial"],
+                    "tick": ev["tick"],
+                    "at": ev["at"],
+                    "detail": json.loads(ev["detail_json"]),
+                }
+            )
+
+    headers = {"Content-Disposition": f'attachment; filename="{match_id}.jsonl"'}
+    return StreamingResponse(lines(), media_type="application/x-ndjson", headers=headers)
+
+
+@router.patch("/matches/{match_id}/trials/{index}/annotation")
+def patch_annotation(match_id: str, index: int, body: AnnotationPatch, hub: Hub) -> TrialRecord:
+    recs = [r for r in trial_records(hub, match_id) if r.index == index]
+    if not recs:
+        raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
+    humans = recs[0].human_roles
+    role = body.role
+    if role is None:
+        if len(humans) != 1:
+            raise HTTPException(422, "say which human seat: 'role' is striker or keeper")
+        role = humans[0]
+    if role not in humans:
+        raise HTTPException(404, f"the {role} of trial {index} was not played by a human")
+    hub.records.set_successful(match_id, index, role, body.successful).result(timeout=30)
+    return next(r for r in trial_records(hub, match_id) if r.index == index)
+
+
+@router.get("/demonstrations")
+def demonstrations(
+    hub: Hub,
+    participant: str | None = None,
+    successful: bool | None = None,
+    role: RoleName | None = None,
+) -> list[Demonstration]:
+    out = []
+    for d in hub.records.demonstration_rows():
+        if participant is not None and d["participant"] != participant:
+            continue
+        if successful is not None and bool(d["successful"]) != successful:
+            continue
+        if role is not None and d["role"] != role:
+            continue
+        out.append(
+            Demonstration(
+                match_id=d["match_id"],
+                trial=d["trial"],
+                role=d["role"],
+                outcome=d["outcome"],
+                successful=bool(d["successful"]),
+                source=d["source"],
+                participant=d["participant"],
+                trace_url=f"/api/matches/{d['match_id']}/trials/{d['trial']}/trace",
+            )
+        )
+    return out
+
+
+@router.get("/exhibition")
+def exhibition(hub: Hub) -> dict[str, str]:
+    mid = hub.exhibition_id
+    if mid is None or (m := hub.get(mid)) is None or m.ended:
+        raise HTTPException(404, "no exhibition match is running")
+    return {"match_id": mid}
+
+
+# --- records to models ------------------------------------------------------------------
+
+
+def _line(obj: object) -> str:
+    return json.dumps(obj, separators=(",", ":")) + "\n"
+
+
+def _result(row: sqlite3.Row) -> TrialResultMsg:
+    return TrialResultMsg(
+        index=row["idx"],
+        seed=row["seed"],
+        outcome=row["outcome"],
+        duration_s=row["duration_s"],
+        kick_time_s=row["kick_time_s"],
+        final_d_star_m=row["final_d_star_m"],
+    )
+
+
+def trial_records(hub: MatchHub, match_id: str) -> list[TrialRecord]:
+    demos: dict[int, dict[str, bool]] = {}
+    for d in hub.records.demonstration_rows(match_id):
+        demos.setdefault(d["trial"], {})[d["role"]] = bool(d["successful"])
+    out = []
+    for r in hub.records.trial_rows(match_id):
+        humans = [
+            role for role in ("striker", "keeper") if r[f"{role}_kind"] == SeatKind.HUMAN.value
+        ]
+        out.append(
+            TrialRecord(
+                match_id=match_id,
+                index=r["idx"],
+                seed=r["seed"],
+                outcome=r["outcome"],
+                duration_s=r["duration_s"],
+                kick_time_s=r["kick_time_s"],
+                final_d_star_m=r["final_d_star_m"],
+                misses={"striker": r["striker_misses"], "keeper": r["keeper_misses"]},
+                human_roles=humans,  # type: ignore[arg-type]
+                successful=demos.get(r["idx"], {}),  # type: ignore[arg-type]
+                recorded_at=r["recorded_at"],
+            )
+        )
+    return out
+
+
+def info_from_row(hub: MatchHub, row: sqlite3.Row) -> MatchInfo:
+    spec = MatchCreate.model_validate_json(row["config_json"])
+    cfg = json.loads(row["trial_config_json"])
+    trials = hub.records.trial_rows(row["id"])
+
+    def seat(role: str) -> SeatInfo:
+        return SeatInfo(
+            kind=row[f"{role}_kind"], agent=row[f"{role}_agent"], claimed=False, connected=False
+        )
+
+    return MatchInfo(
+        id=row["id"],
+        label=row["label"],
+        status=MatchStatus(row["status"]),
+        clock=spec.clock,
+        trials=spec.trials,
+        seed=spec.seed,
+        time_limit_s=spec.time_limit_s,
+        control_dt=cfg["control_dt"],
+        sensing=SensingSpec.model_validate(spec.sensing.model_dump()),
+        seats={"striker": seat("striker"), "keeper": seat("keeper")},
+        trial=len(trials),
+        results=[_result(t) for t in trials],
+        lockstep_deadline_s=spec.lockstep_deadline_s,
+        intermission_s=spec.intermission_s if spec.intermission_s is not None else 0.0,
+        hold_s=hub.settings.hold_s,
+        grace_s=hub.settings.grace_s,
+        created_at=row["created_at"],
+        ended_at=row["ended_at"],
+        end_reason=row["end_reason"],
+        misses={
+            "striker": sum(t["striker_misses"] for t in trials),
+            "keeper": sum(t["keeper_misses"] for t in trials),
+        },
+        has_study=row["study_json"] is not None,
+        ws_path=f"/ws/matches/{row['id']}",
+    )

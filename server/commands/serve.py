@@ -1,0 +1,102 @@
+"""``arena serve``: the match server under uvicorn, with an exhibition match to watch."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import logging
+import socket
+import sys
+from pathlib import Path
+
+import uvicorn
+
+from server.cli import UsageError
+from server.settings import DEFAULT_DB, DEFAULT_STATIC, ServerSettings
+
+TRANSPORT_MAX_BYTES = 1024 * 1024  # frames above this are refused by the transport (1009)
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser("serve", help="run the match server (REST, websockets, browser client)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8000, help="port (default: 8000; 0: any free)")
+    p.add_argument(
+        "--db", type=Path, default=DEFAULT_DB, help=f"SQLite file (default: {DEFAULT_DB})"
+    )
+    p.add_argument(
+        "--admin-token", metavar="T", help="require 'Authorization: Bearer T' to create/end matches"
+    )
+    p.add_argument("--no-exhibition", action="store_true", help="no looping agent exhibition match")
+    p.add_argument("--exhibition-striker", metavar="AGENT", help="default: bis, else feint")
+    p.add_argument("--exhibition-keeper", metavar="AGENT", default="hag", help="default: hag")
+    p.add_argument("--grace", type=float, default=10.0, help="seat grace period, s (default: 10)")
+    p.add_argument(
+        "--allow-origin", action="append", default=[], metavar="ORIGIN", help="extra browser Origin"
+    )
+    p.add_argument("--static", type=Path, default=DEFAULT_STATIC, help="browser client directory")
+    p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
+    p.set_defaults(func=run)
+
+
+def settings_from(args: argparse.Namespace) -> ServerSettings:
+    if not 0 <= args.port <= 65535:
+        raise UsageError(f"--port must be in 0..65535: {args.port}")
+    if not 0 < args.grace <= 3600:
+        raise UsageError(f"--grace must be in (0, 3600] seconds: {args.grace}")
+    if args.db.exists() and args.db.is_dir():
+        raise UsageError(f"--db is a directory: {args.db}")
+    from agents.registry import names
+
+    known = names()
+    for name in (args.exhibition_striker, args.exhibition_keeper):
+        if name is not None and name.partition(":")[0] not in known:
+            raise UsageError(f"unknown agent {name!r}; known: {', '.join(known)}")
+    return ServerSettings(
+        db_path=args.db,
+        admin_token=args.admin_token,
+        static_dir=args.static,
+        grace_s=args.grace,
+        allowed_origins=tuple(args.allow_origin),
+        exhibition=not args.no_exhibition,
+        exhibition_striker=args.exhibition_striker,
+        exhibition_keeper=args.exhibition_keeper,
+    )
+
+
+def uvicorn_config(app: object, log_level: str = "warning") -> uvicorn.Config:
+    return uvicorn.Config(
+        app,  # type: ignore[arg-type]
+        log_level=log_level,
+        ws="websockets-sansio",
+        ws_max_size=TRANSPORT_MAX_BYTES,
+        ws_per_message_deflate=False,
+        lifespan="on",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from server.app import create_app
+
+    settings = settings_from(args)
+    try:
+        sock = socket.socket(socket.AF_INET6 if ":" in args.host else socket.AF_INET)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((args.host, args.port))
+    except OSError as e:
+        raise UsageError(f"cannot listen on {args.host}:{args.port}: {e.strerror}") from None
+    port = sock.getsockname()[1]
+    logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    host = f"[{args.host}]" if ":" in args.host else args.host
+    shown = "127.0.0.1" if args.host in ("0.0.0.0", "") else host
+    url = f"http://{shown}:{port}/"
+    print(f"Shaping Arena server on {url}  (records: {settings.db_path})", flush=True)
+    if settings.exhibition:
+        print(f"  open {url} to watch the exhibition match or play one", flush=True)
+    print(f"  API docs: {url}docs   protocol: docs/protocol.md   stop: Ctrl-C", flush=True)
+    server = uvicorn.Server(uvicorn_config(create_app(settings), args.log_level))
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(server.serve(sockets=[sock]))
+    sys.stdout.flush()
+    return 0

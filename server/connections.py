@@ -1,0 +1,240 @@
+"""One websocket connection: checks, the join, then each client message routed to its match.
+
+The handler only reads: everything it sends goes through the connection's
+``Outbox``. Every failure a client can cause ends in an ``error`` message
+(and, where the connection cannot go on, a close code from
+``protocol.CloseCode``); none reaches the match loop.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import logging
+import time
+from urllib.parse import urlsplit
+
+from starlette.websockets import WebSocket
+
+from server.core.types import Role
+from server.hub import MatchHub
+from server.matches import Match
+from server.outbox import ConnState, Outbox
+from server.protocol import (
+    ClientAnnotation,
+    CloseCode,
+    ErrorCode,
+    ErrorMsg,
+    Input,
+    Join,
+    Ping,
+    Pong,
+    SeatKind,
+    Welcome,
+    encode,
+    parse_client_message,
+)
+from server.seats import Seat
+
+log = logging.getLogger("arena.ws")
+JOIN_TIMEOUT_S = 30.0
+
+
+def origin_allowed(ws: WebSocket, allowed: tuple[str, ...]) -> bool:
+    """Programs send no Origin; a browser's must be this server's own, or a listed one."""
+    origin = ws.headers.get("origin")
+    if origin is None:
+        return True
+    if origin in allowed:
+        return True
+    host = ws.headers.get("host", "")
+    parts = urlsplit(origin)
+    return parts.scheme in ("http", "https") and parts.netloc == host
+
+
+class Connection:
+    def __init__(self, ws: WebSocket, hub: MatchHub) -> None:
+        self.ws = ws
+        self.hub = hub
+        self.settings = hub.settings
+        self.out = Outbox(ws, self.settings.outbox_limit)
+        self.errors = 0
+        self.match: Match | None = None
+        self.seat: Seat | None = None
+        self._pings = self.settings.max_pings_per_s
+        self._ping_at = time.monotonic()
+
+    def error(self, err: ErrorMsg, close: int | None = None) -> None:
+        self.out.event(encode(err))
+        self.errors += 1
+        if close is not None:
+            self.out.close(close, err.code.value)
+        elif self.errors >= self.settings.max_errors:
+            self.out.event(
+                encode(ErrorMsg(code=ErrorCode.TOO_MANY_ERRORS, message="too many errors"))
+            )
+            self.out.close(CloseCode.TOO_MANY_ERRORS, "too many errors")
+
+    def fail(self, code: ErrorCode, message: str, close: int) -> None:
+        self.error(ErrorMsg(code=code, message=message), close)
+
+    async def receive(self) -> str | bytes | None:
+        msg = await self.ws.receive()
+        if msg["type"] == "websocket.disconnect":
+            return None
+        data: str | bytes | None = msg.get("text")
+        if data is None:
+            data = msg.get("bytes") or b""
+        return data
+
+    async def serve(self, match_id: str) -> None:
+        await self.ws.accept()
+        self.out.start()
+        stats = self.hub.stats
+        stats.connections += 1
+        try:
+            await self._serve(match_id)
+        except Exception:
+            log.exception("connection to %s failed", match_id)
+            self.out.close(CloseCode.INTERNAL, "server error")
+        finally:
+            stats.connections -= 1
+            self._leave()
+            self.out.close(CloseCode.NORMAL)
+            await self.out.wait_closed(2.0)
+            self.out.cancel()
+
+    async def _serve(self, match_id: str) -> None:
+        if not origin_allowed(self.ws, self.settings.allowed_origins):
+            return self.fail(ErrorCode.BAD_ORIGIN, "origin not allowed", CloseCode.BAD_ORIGIN)
+        match = self.hub.get(match_id)
+        if match is None or match.ended:
+            return self.fail(
+                ErrorCode.MATCH_NOT_FOUND,
+                f"no running match {match_id!r}",
+                CloseCode.MATCH_NOT_FOUND,
+            )
+        total = self.hub.stats.connections
+        if total > self.settings.max_connections or (
+            len(match.clients()) >= self.settings.max_connections_per_match
+        ):
+            return self.fail(
+                ErrorCode.TOO_MANY_CONNECTIONS,
+                "connection limit reached",
+                CloseCode.TOO_MANY_CONNECTIONS,
+            )
+        try:
+            first = await asyncio.wait_for(self.receive(), JOIN_TIMEOUT_S)
+        except TimeoutError:
+            return self.fail(ErrorCode.JOIN_REQUIRED, "no join in time", CloseCode.JOIN_REQUIRED)
+        if first is None:
+            return None
+        msg = parse_client_message(first)
+        if isinstance(msg, ErrorMsg):
+            return self.error(msg, CloseCode.JOIN_REQUIRED)
+        if not isinstance(msg, Join):
+            return self.fail(
+                ErrorCode.JOIN_REQUIRED, "the first message must be a join", CloseCode.JOIN_REQUIRED
+            )
+        if not self._join(match, msg):
+            return None
+        while self.out.open:
+            data = await self.receive()
+            if data is None:
+                return None
+            self._dispatch(parse_client_message(data))
+        return None
+
+    def _join(self, match: Match, msg: Join) -> bool:
+        if msg.role == "spectator":
+            match.spectators.add(self.out)
+            self.match = match
+            self._welcome(match, None, False, False)
+            return True
+        role = Role(msg.role)
+        seat = match.seats[role]
+        if seat.kind is SeatKind.AGENT:
+            self.fail(ErrorCode.BAD_TOKEN, f"the {role.value} is played by the server", 4001)
+            return False
+        if (
+            msg.token is None
+            or seat.token is None
+            or not hmac.compare_digest(msg.token.encode(), seat.token.encode())
+        ):
+            self.fail(ErrorCode.BAD_TOKEN, "missing or wrong seat token", CloseCode.BAD_TOKEN)
+            return False
+        seat.claimed = True
+        self.match, self.seat = match, seat
+        resumed = match.join_seat(seat, self.out, msg.client, msg.with_state)
+        self._welcome(match, role, resumed, msg.with_state)
+        match.announce_join(seat, resumed)
+        return True
+
+    def _welcome(self, match: Match, role: Role | None, resumed: bool, with_state: bool) -> None:
+        self.out.state = ConnState.JOINED
+        w = Welcome(
+            role="spectator" if role is None else role.value,
+            resumed=resumed,
+            match=match.info(),
+            geometry=match.geometry.to_dict(),
+            trial_config=match.config_dict(),
+            clock=match.spec.clock,
+            control_dt=match.config.control_dt,
+            seeds=match.seeds(role),
+            snapshot=match.snapshot(role, with_state),
+        )
+        self.out.event(encode(w))
+
+    def _dispatch(self, msg: object) -> None:
+        match = self.match
+        assert match is not None
+        if isinstance(msg, ErrorMsg):
+            return self.error(msg)
+        if isinstance(msg, Ping):
+            return self._pong(match, msg)
+        if isinstance(msg, Join):
+            return self.error(ErrorMsg(code=ErrorCode.ALREADY_JOINED, message="joined already"))
+        seat = self.seat
+        if seat is None or seat.client is not self.out:
+            kind = "input" if isinstance(msg, Input) else "annotation"
+            return self.error(
+                ErrorMsg(code=ErrorCode.WRONG_ROLE, message="spectators only watch", ref=kind)
+            )
+        now = asyncio.get_running_loop().time()
+        err: ErrorMsg | None = None
+        if isinstance(msg, Input):
+            err = match.take_input(seat, msg, now)
+        elif isinstance(msg, ClientAnnotation):
+            err = match.take_annotation(seat, msg, now)
+        if err is not None:
+            self.error(err)
+        return None
+
+    def _pong(self, match: Match, msg: Ping) -> None:
+        now = time.monotonic()
+        rate = self.settings.max_pings_per_s
+        self._pings = min(rate, self._pings + (now - self._ping_at) * rate)
+        self._ping_at = now
+        if self._pings < 1.0:
+            return self.error(
+                ErrorMsg(code=ErrorCode.RATE_LIMITED, message="too many pings", ref="ping")
+            )
+        self._pings -= 1.0
+        trial = match.trial
+        pong = Pong(
+            id=msg.id,
+            client_time=msg.client_time,
+            server_time=time.time(),
+            tick=trial.tick if trial is not None else 0,
+        )
+        self.out.event(encode(pong))
+        return None
+
+    def _leave(self) -> None:
+        match = self.match
+        if match is None:
+            return
+        if self.seat is not None:
+            match.leave_seat(self.seat, self.out)
+        else:
+            match.spectators.discard(self.out)

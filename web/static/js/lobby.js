@@ -1,0 +1,179 @@
+// The lobby: running matches with seats and score, quick matches, a custom match form.
+
+import { api, playUrl, saveToken, startMatch } from "./api.js";
+
+const QUICK = {
+  "striker-hag": [{ striker: { kind: "human" }, keeper: { kind: "agent", agent: "hag" }, label: "striker v HAG" }, "striker"],
+  "keeper-bis": [{ striker: { kind: "agent", agent: "bis" }, keeper: { kind: "human" }, label: "keeper v BIS" }, "keeper"],
+  "watch-bis-hag": [{ striker: { kind: "agent", agent: "bis" }, keeper: { kind: "agent", agent: "hag" }, label: "BIS v HAG" }, "spectator"],
+};
+
+let agents = [];
+
+function showError(id, text) {
+  const p = document.getElementById(id);
+  p.textContent = text;
+  p.hidden = !text;
+}
+
+function td(text, cls) {
+  const e = document.createElement("td");
+  e.textContent = text;
+  if (cls) e.className = cls;
+  return e;
+}
+
+function seatText(s) {
+  if (!s) return "?";
+  if (s.kind === "agent") return `${s.agent} (agent)`;
+  const who = s.kind === "human" ? "human" : `${s.agent || "remote"} (remote)`;
+  return `${who}${s.connected ? " ●" : s.claimed ? " ○" : " open"}`;
+}
+
+async function takeSeat(m, role) {
+  try {
+    const t = await api.claimSeat(m.id, role);
+    saveToken(m.id, role, t.token);
+    location.href = playUrl(m.id, role);
+  } catch (e) {
+    showError("quick-error", `cannot take the ${role} seat: ${e.message}`);
+  }
+}
+
+function matchRow(m) {
+  const tr = document.createElement("tr");
+  tr.dataset.match = m.id;
+  tr.dataset.status = m.status;
+  const goals = (m.results || []).filter((r) => r.outcome === "goal").length;
+  const played = (m.results || []).length;
+  tr.append(
+    td(m.label ? `${m.id} · ${m.label}` : m.id),
+    td(seatText(m.seats.striker)),
+    td(seatText(m.seats.keeper)),
+    td(m.status, `status-${m.status}`),
+    td(m.status === "ended" ? `${played} / ${m.trials}` : `${Math.min(m.trial + 1, m.trials)} / ${m.trials}`),
+    td(`${goals} goals / ${played}`),
+  );
+  const actions = document.createElement("td");
+  if (m.status !== "ended") {
+    const watch = document.createElement("a");
+    watch.href = playUrl(m.id, "spectator");
+    watch.textContent = "watch";
+    actions.append(watch);
+    for (const role of ["striker", "keeper"]) {
+      const s = m.seats[role];
+      if (s && s.kind !== "agent" && !s.claimed) {
+        const b = document.createElement("button");
+        b.className = "small";
+        b.textContent = `take ${role} seat`;
+        b.onclick = () => takeSeat(m, role);
+        actions.append(" ", b);
+      }
+    }
+  }
+  tr.append(actions);
+  return tr;
+}
+
+async function refresh() {
+  const body = document.querySelector("#matches tbody");
+  try {
+    const ms = await api.matches();
+    const rows = ms.slice(0, 40).map(matchRow);
+    if (!rows.length) {
+      const tr = document.createElement("tr");
+      tr.append(td("No matches yet: start one above.", "muted"));
+      tr.firstChild.colSpan = 7;
+      rows.push(tr);
+    }
+    body.replaceChildren(...rows);
+    const h = await api.health();
+    document.getElementById("health").textContent = `server ok · ${h.running} running · protocol v${h.protocol_version}`;
+  } catch (e) {
+    document.getElementById("health").textContent = `server unreachable: ${e.message}`;
+  }
+}
+
+async function quick(kind) {
+  const [spec, role] = QUICK[kind];
+  showError("quick-error", "");
+  for (const seat of [spec.striker, spec.keeper]) {
+    if (seat.kind === "agent" && agents.length && !agents.includes(seat.agent)) {
+      showError("quick-error", `this server has no '${seat.agent}' agent (it has: ${agents.join(", ")})`);
+      return;
+    }
+  }
+  try {
+    const [, url] = await startMatch({ trials: 5, clock: "realtime", ...spec }, role);
+    location.href = url;
+  } catch (e) {
+    showError("quick-error", `cannot start the match: ${e.message}`);
+  }
+}
+
+function customSpec(form) {
+  const f = new FormData(form);
+  const me = f.get("me");
+  const opponent = { kind: "agent", agent: f.get("opponent") };
+  const spec = {
+    trials: Number(f.get("trials")),
+    time_limit_s: Number(f.get("time_limit_s")),
+    clock: f.get("clock"),
+    seed: Number(f.get("seed")),
+    sensing: { opponent_delay_s: Number(f.get("delay")), full_visibility: f.get("full") === "on" },
+    label: String(f.get("label") || ""),
+  };
+  if (me === "striker") Object.assign(spec, { striker: { kind: "human" }, keeper: opponent });
+  else if (me === "keeper") Object.assign(spec, { striker: opponent, keeper: { kind: "human" } });
+  else Object.assign(spec, { striker: opponent, keeper: { kind: "agent", agent: f.get("second") } });
+  return [spec, me];
+}
+
+function fillAgents() {
+  for (const name of ["opponent", "second"]) {
+    const sel = document.querySelector(`#custom select[name=${name}]`);
+    sel.replaceChildren(
+      ...agents.map((a) => {
+        const o = document.createElement("option");
+        o.value = a;
+        o.textContent = a;
+        return o;
+      }),
+    );
+    const preferred = name === "second" ? "hag" : "hag";
+    if (agents.includes(preferred)) sel.value = preferred;
+  }
+}
+
+document.querySelectorAll("[data-quick]").forEach((b) => {
+  b.addEventListener("click", () => quick(b.dataset.quick));
+});
+
+document.getElementById("custom").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  showError("custom-error", "");
+  const [spec, me] = customSpec(e.target);
+  try {
+    const [, url] = await startMatch(spec, me);
+    location.href = url;
+  } catch (err) {
+    showError("custom-error", `cannot start the match: ${err.message}`);
+  }
+});
+
+document.querySelector("#custom select[name=me]").addEventListener("change", (e) => {
+  // Watching: the first agent is the striker; playing keeper: the opponent is a striker.
+  const sel = document.querySelector("#custom select[name=opponent]");
+  if (e.target.value !== "striker" && agents.includes("bis")) sel.value = "bis";
+  if (e.target.value === "striker" && agents.includes("hag")) sel.value = "hag";
+});
+
+api
+  .agents()
+  .then((a) => {
+    agents = Array.isArray(a) ? a : [];
+    fillAgents();
+  })
+  .catch((e) => showError("custom-error", `cannot list agents: ${e.message}`));
+refresh();
+setInterval(refresh, 2000);
