@@ -250,7 +250,9 @@ class HumanModelStriker(Agent):
                 self.phase += 1
                 self.lined_up_t = None
                 self.side = (
-                    self._decide_side(obs) if self.phase == len(self.plan) - 1 else self.plan[self.phase]
+                    self._decide_side(obs)
+                    if self.phase == len(self.plan) - 1
+                    else self.plan[self.phase]
                 )
                 aim = self._aim(obs)
         want = line_up(obs, aim, g)

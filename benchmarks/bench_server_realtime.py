@@ -1,6 +1,6 @@
 """Realtime tick lateness with 32 concurrent realtime matches and 64 spectators.
 
-    .venv/bin/python benchmarks/bench_server_realtime.py [--matches 32] [--spectators 64] [--seconds 20]
+    .venv/bin/python benchmarks/bench_server_realtime.py [--matches 32] [--spectators 64]
 
 The server runs in its own process (``arena serve``); the matches are agent vs
 agent (feint vs HAG, in-process on the server) at 50 Hz; the spectators, in

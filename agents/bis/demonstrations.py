@@ -107,7 +107,8 @@ class Demonstration:
 
     def to_json(self) -> dict[str, Any]:
         def r(a: np.ndarray) -> list[Any]:
-            return np.round(a, 4).tolist()  # type: ignore[no-any-return]
+            out: list[Any] = np.round(a, 4).tolist()
+            return out
 
         return {
             "times": r(self.times),

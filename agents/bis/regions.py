@@ -151,5 +151,8 @@ def with_targets(
     cluster failing equation 15 is kept as an ordinary region.
     """
     out = [Region(r.mean, r.cov, r.tactics, False) for r in isr]
-    out += [Region(r.mean, r.cov, r.tactics, satisfies_eq15(r.mean, penalty_mark, reach)) for r in finals]
+    out += [
+        Region(r.mean, r.cov, r.tactics, satisfies_eq15(r.mean, penalty_mark, reach))
+        for r in finals
+    ]
     return out

@@ -74,7 +74,7 @@ class ShapingParams:
 
 @dataclass(frozen=True, slots=True)
 class Step:
-    """One tactic of a sampled sequence: invoked from ``prev`` (rho_-1), expected to reach ``nxt``."""
+    """A tactic of a sampled sequence, from ``prev`` (rho_-1), expected to reach ``nxt``."""
 
     tactic: int
     prev: int
@@ -104,11 +104,17 @@ class RegionGaussians:
             + self.means.shape[1] * _LOG_2PI
         )
 
+        # All regions' whitening stacked into one matrix: one BLAS product per batch.
+        r, k = self.means.shape
+        self._w_flat = self.whiten.reshape(r * k, k)
+        self._w_mu = np.einsum("rij,rj->ri", self.whiten, self.means).reshape(r * k)
+
     def log_pdf(self, z: np.ndarray) -> np.ndarray:
         """log N(z | mu_r, Sigma_r) for (..., 6) states: shape (..., R)."""
-        d = np.asarray(z, dtype=float)[..., None, :] - self.means
-        y = np.einsum("rij,...rj->...ri", self.whiten, d)
-        return self.log_norm - 0.5 * np.einsum("...ri,...ri->...r", y, y)
+        z = np.asarray(z, dtype=float)
+        r, k = self.means.shape
+        y = (z @ self._w_flat.T - self._w_mu).reshape(*z.shape[:-1], r, k)
+        return self.log_norm - 0.5 * np.square(y).sum(axis=-1)
 
     def mahalanobis2(self, z: np.ndarray, r: int) -> float:
         """Squared Mahalanobis distance of one state from region r."""
@@ -156,8 +162,8 @@ class ShapingModel:
             Responses(deque((row.copy() for row in t.responses), maxlen=t.bound), t.bound)
             for t in tactics
         ]
-        for r in self.responses:
-            r.cache = np.array(r.items).reshape(-1, 3)
+        for resp in self.responses:
+            resp.cache = np.array(resp.items).reshape(-1, 3)
         n_bar = self.params.n_bar
         self.segments = np.array([segment_count(t.dt, n_bar) for t in tactics], dtype=np.int64)
         last = self.dt - (self.segments - 1) * n_bar
@@ -167,6 +173,7 @@ class ShapingModel:
         # Per (rho_1, tau): sum over rho-hat of P(rho-hat | rho_1, tau, rho-hat), for eq. 5.
         self._diag: dict[tuple[int, int], float] = {}
         self.hops = self._hops_to_target()
+        self._build_caches()
 
     # --- equation 3 -----------------------------------------------------------------
 
@@ -213,32 +220,77 @@ class ShapingModel:
         return keeper + resp.sum(axis=0)
 
     def sample(self, z: np.ndarray, rng: np.random.Generator) -> list[tuple[Step, ...]]:
-        """Algorithm 1 from joint state ``z``: up to N_S sequences of at most L_S tactics."""
+        """Algorithm 1 from joint state ``z``: N_S sequences of at most L_S tactics.
+
+        The N_S sequences are independent; they are advanced in lockstep, one
+        tactic each per pass, so that equation 4 runs once per pass for all of
+        them (vectorised) instead of once per predicted tactic.
+        """
         p = self.params
-        rho_t = self.current_region(z)
-        out: list[tuple[Step, ...]] = []
-        for _ in range(p.n_s):
-            seq: list[Step] = []
-            rho, state = rho_t, np.array(z, dtype=float)
-            j = 1
-            while not self.is_target[rho] and j <= p.l_s:
-                ts = self.region_tactics[rho]
-                if len(ts) == 0:
-                    break
-                probs = self.tactic_probabilities(rho)
-                k = int(np.searchsorted(np.cumsum(probs), rng.random() * probs.sum(), "right"))
-                tau = int(ts[min(k, len(ts) - 1)])
-                n_resp = len(self.responses[tau].cache)
-                picks = rng.integers(0, n_resp, int(self.segments[tau]))
-                keeper = self.predict_keeper(state[3:], tau, picks)
-                state = np.concatenate([self.target_z[tau, :3], keeper])
-                state = wrap_coords(state)
-                nxt = self.current_region(state)
-                seq.append(Step(tau, rho, nxt))
-                rho = nxt
-                j += 1
-            out.append(tuple(seq))
-        return out
+        n, kmax = p.n_s, self._resp_pad.shape[1]
+        u_tactic = rng.random((p.l_s, n))
+        u_resp = rng.random((p.l_s, n, self._max_segments))
+        rho = np.full(n, self.current_region(z), dtype=np.int64)
+        states = np.tile(np.asarray(z, dtype=float), (n, 1))
+        steps: list[list[Step]] = [[] for _ in range(n)]
+        active = ~self.is_target[rho] & (self._n_tactics[rho] > 0)
+        seg_index = np.arange(self._max_segments)
+        for j in range(p.l_s):
+            idx = np.flatnonzero(active)
+            if len(idx) == 0:
+                break
+            r = rho[idx]
+            # Equation 5: inverse-CDF draw over each region's tactics.
+            k = (self._tactic_cdf[r] < u_tactic[j, idx, None]).sum(axis=1)
+            tau = self._tactic_ids[r, np.minimum(k, self._n_tactics[r] - 1)]
+            # Equation 6: ceil(dt / n_bar) responses drawn from tau.{r}, summed (weighted).
+            counts = self._resp_count[tau]
+            picks = np.minimum(
+                (u_resp[j, idx] * counts[:, None]).astype(np.int64), counts[:, None] - 1
+            )
+            picks = np.minimum(picks, kmax - 1)
+            resp = self._resp_pad[tau[:, None], picks]
+            segs = self.segments[tau]
+            weight = (seg_index[None, :] < segs[:, None]).astype(float)
+            if self.last_weight is not None:
+                weight[np.arange(len(idx)), segs - 1] = self.last_weight[tau]
+            keeper = states[idx, 3:] + np.einsum("ak,akc->ac", weight, resp)
+            new = wrap_coords(np.hstack([self.target_z[tau, :3], keeper]))
+            nxt = np.asarray(self.gauss.argmax(new), dtype=np.int64).reshape(-1)
+            for a, i in enumerate(idx):
+                steps[i].append(Step(int(tau[a]), int(r[a]), int(nxt[a])))
+            states[idx] = new
+            rho[idx] = nxt
+            active[idx] = ~self.is_target[nxt] & (self._n_tactics[nxt] > 0)
+        return [tuple(q) for q in steps]
+
+    def _build_caches(self) -> None:
+        """Padded arrays behind the vectorised sampler (rebuilt rows on every update)."""
+        n_t = np.array([len(t) for t in self.region_tactics], dtype=np.int64)
+        width = max(1, int(n_t.max()))
+        self._n_tactics = n_t
+        self._tactic_ids = np.zeros((self.n_regions, width), dtype=np.int64)
+        self._tactic_cdf = np.full((self.n_regions, width), 2.0)
+        for r, ts in enumerate(self.region_tactics):
+            self._tactic_ids[r, : len(ts)] = ts
+            self._refresh_cdf(r)
+        bound_max = max(r.bound for r in self.responses)
+        self._max_segments = int(self.segments.max())
+        self._resp_pad = np.zeros((len(self.responses), max(bound_max, 1), 3))
+        self._resp_count = np.zeros(len(self.responses), dtype=np.int64)
+        for t in range(len(self.responses)):
+            self._refresh_responses(t)
+
+    def _refresh_cdf(self, r: int) -> None:
+        n = len(self.region_tactics[r])
+        if n:
+            self._tactic_cdf[r, :n] = np.cumsum(self.tactic_probabilities(r))
+            self._tactic_cdf[r, n - 1] = 1.0 + 1e-12  # a draw in [0, 1) always lands
+
+    def _refresh_responses(self, t: int) -> None:
+        c = self.responses[t].cache
+        self._resp_pad[t, : len(c)] = c
+        self._resp_count[t] = len(c)
 
     # --- equations 7 to 12 -----------------------------------------------------------
 
@@ -296,7 +348,9 @@ class ShapingModel:
 
     # --- belief updates: equations 13 and 14 ----------------------------------------
 
-    def update_responses(self, tau: int, keeper_poses: list[np.ndarray], times: list[float]) -> None:
+    def update_responses(
+        self, tau: int, keeper_poses: list[np.ndarray], times: list[float]
+    ) -> None:
         """Equation 13 for each n_bar segment: s'_{t2} - s'_{t1}, per n_bar for a short last one."""
         if not self.params.learn:
             return
@@ -310,6 +364,7 @@ class ShapingModel:
             if span <= 1e-6:
                 continue
             self.responses[tau].add(keeper_change(a, b) * (n_bar / span))
+        self._refresh_responses(tau)
 
     def update_reachability(self, rho_i: int, tau: int, rho_prime: int, rho_c: int) -> None:
         """Equation 14 with weight w, then clipped at 0 and normalised."""
@@ -327,6 +382,8 @@ class ShapingModel:
         self.rd[key] = p
         dk = (rho_i, tau)
         self._diag[dk] = self._diag.get(dk, float(self.n_regions)) + float(p[rho_prime] - old_diag)
+        if 0 <= rho_i < self.n_regions:
+            self._refresh_cdf(rho_i)
 
     # --- the tactic graph, for the fallback -----------------------------------------
 

@@ -23,6 +23,7 @@ exceeds the bound.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -109,7 +110,7 @@ def extract_tactics(
     cuts = boundaries(d.inputs, psi)
     joint = d.joint
     out = []
-    for k, (s, e) in enumerate(zip(cuts[:-1], cuts[1:], strict=True)):
+    for k, (s, e) in enumerate(itertools.pairwise(cuts)):
         t_s, t_e = float(d.times[s]), float(d.times[e])
         dt = t_e - t_s
         out.append(

@@ -109,7 +109,8 @@ def learn(
 
 
 def _r(a: np.ndarray, nd: int = 5) -> list[Any]:
-    return np.round(np.asarray(a, dtype=float), nd).tolist()  # type: ignore[no-any-return]
+    out: list[Any] = np.round(np.asarray(a, dtype=float), nd).tolist()
+    return out
 
 
 def to_json(t: Templates) -> dict[str, Any]:
@@ -133,7 +134,12 @@ def to_json(t: Templates) -> dict[str, Any]:
             for x in t.tactics
         ],
         "regions": [
-            {"mu": _r(r.mean, 6), "cov": _r(r.cov, 8), "tactics": [int(i) for i in r.tactics], "target": bool(r.target)}
+            {
+                "mu": _r(r.mean, 6),
+                "cov": _r(r.cov, 8),
+                "tactics": [int(i) for i in r.tactics],
+                "target": bool(r.target),
+            }
             for r in t.regions
         ],
     }

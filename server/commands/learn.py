@@ -1,9 +1,9 @@
 """``arena learn``: shaping templates from demonstrations (section 3.2).
 
-  arena learn --out templates.json.gz                 # from the shipped demonstrations
-  arena learn --demos traces/ --out mine.json.gz      # a directory of trace JSON files
-  arena learn --demos records.sqlite --out mine.json  # trials stored by the server
-  arena learn --record-defaults                       # re-record and re-learn agents/data
+arena learn --out templates.json.gz                 # from the shipped demonstrations
+arena learn --demos traces/ --out mine.json.gz      # a directory of trace JSON files
+arena learn --demos records.sqlite --out mine.json  # trials stored by the server
+arena learn --record-defaults                       # re-record and re-learn agents/data
 """
 
 from __future__ import annotations
@@ -100,8 +100,10 @@ def _record_defaults(params: tpl.LearnParams) -> int:
     plan = RecordingPlan()
     start = time.perf_counter()
     demos, played = record(plan)
-    print(f"recorded {played} human-model trials against hag in {time.perf_counter() - start:.1f} s;"
-          f" kept {len(demos)} goals")  # fmt: skip
+    took = time.perf_counter() - start
+    print(
+        f"recorded {played} human-model trials against hag in {took:.1f} s; kept {len(demos)} goals"
+    )
     demo_path = tpl.data_path(tpl.DEFAULT_DEMONSTRATIONS)
     doc = demonstration_set_json(demos, {"recording": plan.to_json(), "trials_played": played})
     text = json.dumps(doc, separators=(",", ":")).encode("utf-8")

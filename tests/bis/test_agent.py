@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import pytest
@@ -44,7 +45,7 @@ def test_plays_a_set_against_hag_and_learns() -> None:
     # Annotations: small, JSON-able, published only on change.
     assert notes and all(len(json.dumps(n)) < 2000 for n in notes)
     assert "targets" in notes[0]
-    assert all(a != b for a, b in zip(notes, notes[1:], strict=False))
+    assert all(a != b for a, b in itertools.pairwise(notes))
     first = notes[0]
     for key in ("region", "region_mean", "region_cov_striker_xy", "sequence", "posterior"):
         assert key in first

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -160,7 +161,7 @@ def test_algorithm1_from_region0() -> None:
     for q in seqs:
         # Eq. 10's chain: each tactic is invoked from the previous one's expected region.
         assert q[0].prev == 0
-        assert all(b.prev == a.nxt for a, b in zip(q, q[1:], strict=False))
+        assert all(b.prev == a.nxt for a, b in itertools.pairwise(q))
         # Sampling stops at the first target region.
         assert all(not m.is_target[s.nxt] for s in q[:-1])
     assert {q[0].tactic for q in seqs} == {0, 1}

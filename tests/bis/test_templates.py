@@ -58,7 +58,7 @@ def test_directory_and_sqlite_sources(
     db = tmp_path / "records.sqlite"
     con = sqlite3.connect(db)
     con.execute("CREATE TABLE trials (id INTEGER PRIMARY KEY, outcome TEXT, trace_json TEXT)")
-    for doc, outcome in played:
+    for doc, _outcome in played:
         con.execute("INSERT INTO trials (outcome, trace_json) VALUES (?, ?)",
                     ("goal", json.dumps(doc)))  # fmt: skip
     con.commit()
@@ -69,7 +69,7 @@ def test_directory_and_sqlite_sources(
 def test_bad_files_name_the_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
-    with pytest.raises(DemonstrationError, match="bad.json"):
+    with pytest.raises(DemonstrationError, match=r"bad\.json"):
         load_demonstrations(bad)
     wrong = tmp_path / "wrong.json"
     wrong.write_text(json.dumps({"columns": ["t"], "rows": [[0.0]]}))
@@ -77,7 +77,7 @@ def test_bad_files_name_the_file(tmp_path: Path) -> None:
         load_demonstrations(wrong)
     gz = tmp_path / "cut.json.gz"
     gz.write_bytes(gzip.compress(b'{"a": 1}')[:-6])
-    with pytest.raises(DemonstrationError, match="cut.json.gz"):
+    with pytest.raises(DemonstrationError, match=r"cut\.json\.gz"):
         load_demonstrations(gz)
     with pytest.raises(DemonstrationError, match="no such file"):
         load_demonstrations(tmp_path / "missing")
@@ -109,7 +109,7 @@ def test_wrong_version_and_corrupt_templates(tmp_path: Path) -> None:
         tpl.load(p)
     q = tmp_path / "broken.json.gz"
     q.write_bytes(b"\x1f\x8b garbage")
-    with pytest.raises(tpl.TemplateError, match="broken.json.gz"):
+    with pytest.raises(tpl.TemplateError, match=r"broken\.json\.gz"):
         tpl.load(q)
 
 

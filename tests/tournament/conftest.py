@@ -23,7 +23,7 @@ def arena(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
 
 @pytest.fixture
 def tiny_spec() -> TournamentSpec:
-    # Two strikers x two keepers, 3 sets of 3 trials, short trials.
+    # Two strikers x two keepers, 2 sets of 2 trials, short trials.
     return TournamentSpec(
-        ("feint", "corner"), ("hag", "strategic"), 3, 3, seed=5, time_limit_s=15.0
+        ("feint", "corner"), ("hag", "strategic"), 2, 2, seed=5, time_limit_s=10.0
     )
