@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as e:
         raise UsageError(f"cannot listen on {args.host}:{args.port}: {e.strerror}") from None
     port = sock.getsockname()[1]
+    app = create_app(settings)  # imports everything first, so the URL answers once printed
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
     host = f"[{args.host}]" if ":" in args.host else args.host
     shown = "127.0.0.1" if args.host in ("0.0.0.0", "") else host
@@ -95,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
     if settings.exhibition:
         print(f"  open {url} to watch the exhibition match or play one", flush=True)
     print(f"  API docs: {url}docs   protocol: docs/protocol.md   stop: Ctrl-C", flush=True)
-    server = uvicorn.Server(uvicorn_config(create_app(settings), args.log_level))
+    server = uvicorn.Server(uvicorn_config(app, args.log_level))
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(server.serve(sockets=[sock]))
     sys.stdout.flush()
