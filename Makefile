@@ -14,8 +14,21 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e '.[dev,ray]'
 	@touch $(STAMP)
 
+# The server on :8000 (lobby, API, exhibition match) and the 3D viewer on
+# :8080 following it; Ctrl-C stops both.
 run: $(STAMP)
+	@$(BIN)/arena view --url http://127.0.0.1:8000 --port 8080 & viewer=$$!; \
+	trap 'kill $$viewer 2>/dev/null' EXIT INT TERM; \
 	$(BIN)/arena serve
+
+templates: $(STAMP)
+	$(BIN)/arena learn --record-defaults
+
+report: $(STAMP)
+	$(BIN)/arena report
+
+schema: $(STAMP)
+	$(BIN)/python -m server.protocol_schema
 
 test: $(STAMP)
 	$(BIN)/ruff check .

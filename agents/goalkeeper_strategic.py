@@ -2,22 +2,34 @@
 
 Section 5.2 names what makes the expert harder than HAG: he sees the field with
 his own eyes (full visibility), and he learns to anticipate the striker's moves
-over the trials of a set. This keeper models both, plus the expert's patience:
+over the trials of a set. Yet he is a person at a gamepad, and the paper's
+striker still scored 36.8% against him. This keeper models both sides:
 
+Strengths
 - Full visibility: ``wants_full_visibility`` asks the runner for exact,
   undelayed sensing (``SensingConfig(full_visibility=True)``).
 - Anticipation: the shot line is read from the striker's heading pushed ahead
-  by its turning rate, blended with the bearing from the striker to the ball (a
-  striker walking round the ball shows where it will kick before it faces
-  there), and the kick's wind-up is read when the striker stops dead behind the
-  ball.
+  by its turning rate, blended with the bearing from the striker to the ball,
+  and the kick's wind-up is read when the striker stands still behind the ball.
 - Reluctance to commit: the keeper goes to the read side only as far as its
   belief that this side is the real one, so with no knowledge it stays central.
 - Adaptation: a trial is cut into *episodes*, maximal spells in which the read
   side stays the same. The keeper learns, per episode number (1st, 2nd, 3rd or
   later), how often the striker shot from it (Beta counts), how long the
   abandoned episodes (the feints) lasted, and how wide it shoots. ``reset``
-  forgets all of it. docs/strategic_keeper.md gives the model in full.
+  forgets all of it.
+
+Human limits (``Operator``, every figure drawn from the keeper's own rng)
+- Reaction time: each decision (a new read side or episode, the wind-up seen, a
+  correction) acts on what was seen a reaction time ago, drawn per decision.
+- A gamepad: stick tremor (noise), a dead zone, and over/undershoot: each move
+  goes a random fraction too far or too short, and is corrected only after the
+  robot has settled and the operator has reacted again.
+- The wind-up is recognised only once the striker has stood still a while.
+- The dive reacts to the ball after a (short, trained) reaction time.
+- Conservatism: learned beliefs move the keeper only part of the way (``trust``).
+
+docs/strategic_keeper.md gives the model and every parameter in full.
 
 Frame: the field frame of server/core/geometry.py; the keeper faces theta = pi.
 """
@@ -28,11 +40,12 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from agents.base import Agent
 from server.core.geometry import FieldGeometry, wrap_angle
 from server.core.types import Action, Observation, Outcome, Role
 
-REACTION_S = 0.2  # a human operator's perception-to-action delay on reading the striker
 GAIN = 6.0  # walk fraction per metre of position error
 ANTICIPATION_S = 0.4  # how far ahead the striker's turn is extrapolated
 MAX_TURN_LEAD = 0.6  # rad: cap on the extrapolated turn
@@ -45,6 +58,8 @@ PRIOR_WIDTH = 0.43  # m: crossing of a corner shot at the keeper line, before an
 COMMIT = 0.9  # fraction of the expected crossing the keeper goes to
 STILL_EPS = 1e-9  # m per tick: a striker this still is frozen in its kick wind-up
 MIN_BALL_SPEED = 0.3  # m/s towards the goal that counts as a shot
+SETTLED = 0.03  # m from its aimed point at which the operator sees a move as done
+CORRECT_TOL = 0.05  # m of error left after a move that prompts a correction
 
 
 @dataclass(slots=True)
@@ -53,6 +68,7 @@ class Episode:
     side: int  # +1 left (+y), -1 right
     start_t: float
     end_t: float
+    guess: float = 0.5  # the operator's draw for this episode: follows the side if belief >= it
 
 
 @dataclass(slots=True)
@@ -63,11 +79,14 @@ class Habits:
     left: list[int] = field(default_factory=lambda: [0] * MAX_EPISODE)
     feint_holds: list[list[float]] = field(default_factory=lambda: [[] for _ in range(MAX_EPISODE)])
     widths: list[float] = field(default_factory=list)
+    prior_real: float = 1.0  # Beta prior pseudo-counts: shots from an episode,
+    prior_feint: float = 1.0  # and episodes abandoned
 
     def p_real(self, number: int) -> float:
-        """Posterior mean that episode ``number`` is the one shot from (Beta(1, 1) prior)."""
+        """Posterior mean that episode ``number`` is the one shot from (Beta prior)."""
         i = number - 1
-        return (self.shot_from[i] + 1.0) / (self.shot_from[i] + self.left[i] + 2.0)
+        a = self.shot_from[i] + self.prior_real
+        return a / (a + self.left[i] + self.prior_feint)
 
     def p_real_after(self, number: int, held_s: float) -> float:
         """``p_real`` given that the episode has lasted ``held_s`` so far.
@@ -86,21 +105,80 @@ class Habits:
         return (PRIOR_WIDTH + sum(self.widths)) / (1 + len(self.widths))
 
 
+@dataclass(frozen=True, slots=True)
+class Operator:
+    """A human operator's limits at the gamepad (docs/strategic_keeper.md, section 5).
+
+    Seconds, metres, and stick fractions (the Action's [-1, 1] scale).
+    """
+
+    reaction_min_s: float = 0.20  # reaction time to a change of the striker's heading:
+    reaction_max_s: float = 0.35  # drawn uniformly in [min, max] at each decision
+    notice_still_s: float = 0.10  # the striker must stand still this long to read a wind-up
+    dive_reaction_s: float = 0.15  # from the ball struck (as seen) to pressing dive
+    stick_noise: float = 0.15  # standard deviation of the operator's stick tremor
+    stick_noise_tau_s: float = 0.30  # correlation time of the tremor
+    dead_zone: float = 0.15  # stick deflections below this read as zero
+    correction_sd: float = 0.25  # each move goes (1 + N(0, sd)) of the way: over/undershoot
+    trust: float = 0.6  # how far a learned belief moves away from 1/2 (1 = fully)
+    prior_real: float = 1.0  # before any evidence the operator believes what he sees
+    prior_feint: float = 1.0  # by these Beta pseudo-counts
+    guessing: bool = True  # per episode, follow the side with probability = belief
+
+    def validate(self) -> None:
+        checks = {
+            "reaction_min_s": self.reaction_min_s >= 0.0,
+            "reaction_max_s": self.reaction_max_s >= self.reaction_min_s,
+            "notice_still_s": self.notice_still_s >= 0.0,
+            "dive_reaction_s": self.dive_reaction_s >= 0.0,
+            "stick_noise": self.stick_noise >= 0.0,
+            "stick_noise_tau_s": self.stick_noise_tau_s > 0.0,
+            "dead_zone": 0.0 <= self.dead_zone < 1.0,
+            "correction_sd": self.correction_sd >= 0.0,
+            "trust": 0.0 <= self.trust <= 1.0,
+            "prior_real": self.prior_real > 0.0,
+            "prior_feint": self.prior_feint > 0.0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(float(value))):
+                raise ValueError(f"Operator.{name} out of range: {value!r}")
+
+
+# The keeper with none of a person's limits: instant, exact, fully trusting.
+# Kept for tests and ablations; it is what the keeper was before it was made human.
+MACHINE = Operator(
+    reaction_min_s=0.0,
+    reaction_max_s=0.0,
+    notice_still_s=0.0,
+    dive_reaction_s=0.0,
+    stick_noise=0.0,
+    dead_zone=0.0,
+    correction_sd=0.0,
+    trust=1.0,
+    guessing=False,
+)
+
+
 class StrategicGoalkeeper(Agent):
     name = "strategic"
     roles = (Role.KEEPER,)
     wants_full_visibility = True
 
-    def __init__(self, learning: bool = True, reaction_s: float = REACTION_S) -> None:
+    def __init__(self, learning: bool = True, operator: Operator | None = None) -> None:
         super().__init__()
         self.learning = learning
-        self.reaction_s = reaction_s
-        self.habits = Habits()
+        self.operator = operator or Operator()
+        self.operator.validate()
+        self.habits = self._fresh_habits()
         self._begin_trial()
+
+    def _fresh_habits(self) -> Habits:
+        return Habits(prior_real=self.operator.prior_real, prior_feint=self.operator.prior_feint)
 
     def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
         super().reset(geometry, role, seed)
-        self.habits = Habits()
+        self.habits = self._fresh_habits()
         self._begin_trial()
 
     def start_trial(self, index: int) -> None:
@@ -109,6 +187,7 @@ class StrategicGoalkeeper(Agent):
     def _begin_trial(self) -> None:
         self._prev: Observation | None = None
         self._seen: deque[Observation] = deque()
+        self._perceived_t = -math.inf
         self._omega = 0.0
         self._read_side = 0
         self._episodes: list[Episode] = []
@@ -117,6 +196,16 @@ class StrategicGoalkeeper(Agent):
         self._belief = 0.5
         self._target_y = 0.0
         self._windup = False
+        self._still_since: float | None = None
+        # The operator's current decision: its reaction time, its over/undershoot
+        # factor, where the robot stood when it was taken, and the point aimed at.
+        self._decision: tuple[int, int, bool] = (0, 0, False)
+        self._reaction_s = self.operator.reaction_min_s
+        self._stroke = 1.0
+        self._anchor_y = 0.0
+        self._aim_y = 0.0
+        self._hold_until = -math.inf
+        self._tremor = np.zeros(2)
 
     # --- reading the striker -------------------------------------------------------
 
@@ -140,7 +229,6 @@ class StrategicGoalkeeper(Agent):
 
     def _update_kinematics(self, obs: Observation) -> None:
         prev = self._prev
-        self._windup = False
         if prev is not None and obs.t > prev.t:
             dt = obs.t - prev.t
             w = wrap_angle(obs.opponent.theta - prev.opponent.theta) / dt
@@ -148,8 +236,15 @@ class StrategicGoalkeeper(Agent):
             moved = abs(obs.opponent.x - prev.opponent.x) + abs(obs.opponent.y - prev.opponent.y)
             turned = abs(obs.opponent.theta - prev.opponent.theta)
             near = math.hypot(obs.ball.x - obs.opponent.x, obs.ball.y - obs.opponent.y)
-            self._windup = moved < STILL_EPS and turned < STILL_EPS and near < NEAR_BALL
-        self._prev = obs
+            if moved < STILL_EPS and turned < STILL_EPS and near < NEAR_BALL:
+                if self._still_since is None:
+                    self._still_since = prev.t
+            else:
+                self._still_since = None
+        if obs is not prev:
+            self._prev = obs
+        since = self._still_since
+        self._windup = since is not None and obs.t - since >= self.operator.notice_still_s - 1e-9
 
     def _update_episodes(self, obs: Observation, cross: float) -> None:
         side = self._read_side
@@ -159,25 +254,62 @@ class StrategicGoalkeeper(Agent):
             side = 0 if cross * side >= -SIDE_ENTER else -side
         if side != 0 and side != self._read_side:
             n = min(len(self._episodes) + 1, MAX_EPISODE)
-            self._episodes.append(Episode(n, side, obs.t, obs.t))
+            guess = float(self.rng.random()) if self.operator.guessing else 0.5
+            self._episodes.append(Episode(n, side, obs.t, obs.t, guess))
         if self._episodes and side != 0:
             self._episodes[-1].end_t = obs.t
         self._read_side = side
 
+    # --- the operator ------------------------------------------------------------
+
+    def _perceive(self, now: float) -> Observation:
+        """The newest observation at least one reaction time old, never older than the last.
+
+        A longer reaction time drawn for a new decision does not make the operator
+        see the past again: he keeps what he saw until the lag has caught up.
+        """
+        cutoff = now - self._reaction_s + 1e-9
+        keep = self.operator.reaction_max_s + self.operator.dive_reaction_s + 0.1
+        while len(self._seen) > 1 and self._seen[1].t <= cutoff:
+            self._seen.popleft()
+        while len(self._seen) > 1 and self._seen[0].t < now - keep:
+            self._seen.popleft()
+        seen = self._seen[0]
+        if seen.t < self._perceived_t and self._prev is not None:
+            return self._prev
+        self._perceived_t = seen.t
+        return seen
+
+    def _decide(self, own_y: float, now: float, pause: bool) -> None:
+        """A new decision: draw its reaction time and how far off the move will be."""
+        op = self.operator
+        self._reaction_s = float(self.rng.uniform(op.reaction_min_s, op.reaction_max_s))
+        self._stroke = 1.0 + op.correction_sd * float(self.rng.standard_normal())
+        self._stroke = max(0.3, min(1.7, self._stroke))
+        self._anchor_y = own_y
+        if pause:
+            # A correction starts only once the operator has noticed the error.
+            self._hold_until = now + self._reaction_s
+
+    def _stick(self, a: Action, dt: float) -> Action:
+        """What the pad sends for the intended walk: tremor added, then the dead zone."""
+        op = self.operator
+        if op.stick_noise > 0.0 and dt > 0.0:
+            decay = math.exp(-dt / op.stick_noise_tau_s)
+            shock = op.stick_noise * math.sqrt(1.0 - decay * decay)
+            self._tremor = decay * self._tremor + shock * self.rng.standard_normal(2)
+        dx = _dead(_clip(a.dx + float(self._tremor[0])), op.dead_zone)
+        dy = _dead(_clip(a.dy + float(self._tremor[1])), op.dead_zone)
+        return Action(dx, dy, _dead(a.dtheta, op.dead_zone), a.kick, a.dive)
+
     # --- acting ------------------------------------------------------------------
 
-    def _perceived(self, obs: Observation) -> Observation:
-        """The observation of ``reaction_s`` ago: what the operator is acting on now."""
-        self._seen.append(obs)
-        while len(self._seen) > 1 and self._seen[1].t <= obs.t - self.reaction_s + 1e-9:
-            self._seen.popleft()
-        return self._seen[0]
-
     def act(self, obs: Observation) -> Action:
-        seen = self._perceived(obs)
+        dt = obs.t - self._seen[-1].t if self._seen else 0.0
+        self._seen.append(obs)
         if obs.kicked:
-            # The dive reacts to the ball itself: a trained reflex, on current sight.
-            return self._after_kick(obs)
+            return self._after_kick(obs, dt)
+        seen = self._perceive(obs.t)
         self._update_kinematics(seen)
         aim = self.read_aim(seen)
         cross = self._crossing(seen, aim)
@@ -189,33 +321,64 @@ class StrategicGoalkeeper(Agent):
             self._target_y = self._crossing(seen, seen.opponent.theta)
         elif self._read_side != 0 and self._episodes:
             ep = self._episodes[-1]
-            p = self.habits.p_real_after(ep.number, obs.t - ep.start_t)
-            self._belief = p
-            self._target_y = COMMIT * ep.side * self.habits.width() * (2.0 * p - 1.0)
+            p = self.habits.p_real_after(ep.number, seen.t - ep.start_t)
+            b = 0.5 + self.operator.trust * (p - 0.5)
+            self._belief = b
+            if self.operator.guessing:
+                # Probability matching: the side is followed if the belief beats this
+                # episode's draw, else the operator goes the other way, as far as he is sure.
+                side = ep.side if b >= min(ep.guess, 0.5) else -ep.side
+                reach = side * abs(2.0 * b - 1.0)
+            else:
+                reach = ep.side * (2.0 * b - 1.0)
+            self._target_y = COMMIT * self.habits.width() * reach
         else:
             self._belief = 0.5
             self._target_y = 0.0
         self._target_y = max(-limit, min(limit, self._target_y))
-        return self._walk_to(obs, self._target_y)
+        decision = (self._read_side, len(self._episodes), self._windup)
+        own_y = obs.own.y
+        if decision != self._decision:
+            self._decision = decision
+            self._decide(own_y, obs.t, pause=False)
+        elif (
+            obs.t >= self._hold_until
+            and abs(self._aim_y - own_y) < SETTLED
+            and abs(self._target_y - own_y) > CORRECT_TOL
+        ):
+            self._decide(own_y, obs.t, pause=True)
+        if obs.t >= self._hold_until:
+            self._aim_y = self._anchor_y + self._stroke * (self._target_y - self._anchor_y)
+            self._aim_y = max(-limit, min(limit, self._aim_y))
+        return self._stick(self._walk_to(obs, self._aim_y), dt)
 
-    def _after_kick(self, obs: Observation) -> Action:
+    def _after_kick(self, obs: Observation, dt: float) -> Action:
         if self._shot_episode is None and self._episodes:
             self._shot_episode = self._episodes[-1]
-        vx, vy = obs.ball_velocity
-        if vx < MIN_BALL_SPEED:
-            return self._walk_to(obs, self._target_y)
-        cross = obs.ball.y + vy / vx * (obs.own.x - obs.ball.x)
-        if self._shot_width is None:
-            self._shot_width = abs(
-                obs.ball.y + vy / vx * (self.geometry.keeper_line_x - obs.ball.x)
-            )
+        if self._shot_width is None and obs.ball_velocity.x >= MIN_BALL_SPEED:
+            vx, vy = obs.ball_velocity
+            line_x = self.geometry.keeper_line_x
+            self._shot_width = abs(obs.ball.y + vy / vx * (line_x - obs.ball.x))
+        # The operator sees the shot a dive reaction time late (the line is the same).
+        seen = next(
+            (
+                o
+                for o in reversed(self._seen)
+                if o.t <= obs.t - self.operator.dive_reaction_s + 1e-9
+            ),
+            self._seen[0],
+        )
+        vx, vy = seen.ball_velocity
+        if not seen.kicked or vx < MIN_BALL_SPEED:
+            return self._stick(self._walk_to(obs, self._aim_y), dt)
+        cross = seen.ball.y + vy / vx * (obs.own.x - seen.ball.x)
         g = self.geometry
         off = cross - obs.own.y
         if g.robot_radius * 0.5 <= abs(off) <= g.robot_radius + g.dive_reach + 0.1:
             side_field = 1.0 if off > 0 else -1.0
             return Action(dive=1 if side_field * math.cos(obs.own.theta) > 0 else -1)
-        self._target_y = cross
-        return self._walk_to(obs, cross)
+        self._aim_y = cross
+        return self._stick(self._walk_to(obs, cross), dt)
 
     def _walk_to(self, obs: Observation, y: float) -> Action:
         own = obs.own
@@ -247,12 +410,18 @@ class StrategicGoalkeeper(Agent):
             "episode": None if ep is None else ep.number,
             "belief_real": round(self._belief, 4),
             "target_y": round(self._target_y, 4),
+            "aim_y": round(self._aim_y, 4),
+            "reaction_s": round(self._reaction_s, 3),
             "windup": self._windup,
         }
 
 
 def _clip(v: float) -> float:
     return max(-1.0, min(1.0, v))
+
+
+def _dead(v: float, zone: float) -> float:
+    return 0.0 if abs(v) < zone else v
 
 
 def _register() -> None:

@@ -37,7 +37,7 @@ from server.core.geometry import FieldGeometry
 from server.core.types import Action, Observation, Pose, Role, Vec2
 
 SUBJECTS = 30
-STYLES = ("one-turn", "double-feint", "wait-and-shoot", "slow", "fast")
+STYLES = ("one-turn", "double-feint", "hesitant", "slow", "fast")
 DEADZONE = 0.12  # desired fractions below this: thumb off the stick
 HOLD_SLACK = 2.0  # a feint counts as lined up at this multiple of the kick tolerances
 KICK_PRESS_S = 0.1  # how long the button stays down
@@ -60,37 +60,62 @@ class Subject:
     reads_keeper: float  # probability of shooting away from the keeper's side
     anticipation: float  # fraction of the robot's motion over a reaction interval foreseen
     closer: float  # m: how much nearer the ball than striker_skills' kick spot it stands
+    double_p: float = 0.0  # probability that a trial is a double feint
+    hesitate_p: float = 0.0  # probability of pausing after the switch, before the shot
+    hesitate_s: float = 0.0  # how long such a pause lasts
 
     @staticmethod
     def of(n: int) -> Subject:
+        """Subject n. Everyone knows the trick (feint one corner, switch, shoot); skill
+        sets how quickly and cleanly they do it.
+
+        Skill is spread evenly over the population (a shuffled stratified draw),
+        so that 30 subjects range from novices to the best. Skill drives reaction
+        time, how far into the corner and how precisely they aim, how tightly
+        they line up, how firmly they push and how often they hesitate; the style
+        (n mod 5) adds a habit: double feints, hesitation after the switch, a
+        gentle push, or a short hold at full push.
+        """
         r = np.random.default_rng(np.random.SeedSequence([n, 0x48554D]))
         style = STYLES[n % len(STYLES)]
-        skill = float(r.uniform(0.0, 1.0))
-        push = float(r.uniform(0.65, 1.0))
-        hold_lo = float(r.uniform(0.5, 2.0))
-        hold = (hold_lo, hold_lo + float(r.uniform(0.3, 1.5)))
+        # Stratified: subject n's skill lies in its own thirtieth of [0, 1].
+        order = np.random.default_rng(0x534B494C).permutation(SUBJECTS)
+        k = int(order[n % SUBJECTS])
+        skill = float(np.clip((k + r.uniform(0.0, 1.0)) / SUBJECTS, 0.0, 1.0))
+        u = 1.0 - skill
+        push = float(np.clip(0.8 + 0.2 * skill + r.uniform(-0.05, 0.05), 0.45, 1.0))
+        hold_lo = float(r.uniform(0.4, 1.5))
+        hold = (hold_lo, hold_lo + float(r.uniform(0.3, 1.2)))
+        double_p = float(r.uniform(0.0, 0.15))
+        hesitate_p = 0.4 * u * float(r.uniform(0.5, 1.0))
+        hesitate_s = float(r.uniform(0.3, 0.6)) + 0.8 * u
         if style == "slow":
-            push = float(r.uniform(0.5, 0.65))
+            push = float(r.uniform(0.6, 0.75))
         elif style == "fast":
             push = 1.0
-            hold = (float(r.uniform(0.3, 1.0)), float(r.uniform(1.2, 2.0)))
-        elif style == "wait-and-shoot":
-            hold = (float(r.uniform(1.0, 2.0)), float(r.uniform(2.5, 4.0)))
+            hold = (float(r.uniform(0.2, 0.6)), float(r.uniform(0.8, 1.5)))
+        elif style == "double-feint":
+            double_p = float(r.uniform(0.5, 0.9))
+        elif style == "hesitant":
+            hesitate_p = float(r.uniform(0.4, 0.8))
         return Subject(
             index=n,
             style=style,
             skill=skill,
-            reaction_s=0.06 + 0.14 * (1.0 - skill) + float(r.uniform(0.0, 0.04)),
+            reaction_s=0.05 + 0.12 * u + float(r.uniform(0.0, 0.03)),
             stick_noise=float(r.uniform(0.01, 0.05)),
             push=push,
             hold_s=hold,
-            corner_inset=float(r.uniform(0.08, 0.30)),
-            aim_noise=0.02 + 0.10 * (1.0 - skill),
-            tol_pos=0.03 + 0.03 * (1.0 - skill),
-            tol_angle=0.04 + 0.08 * (1.0 - skill),
-            reads_keeper=0.3 + 0.7 * skill,
-            anticipation=0.3 * skill,
-            closer=float(r.uniform(0.01, 0.03)),
+            corner_inset=0.05 + 0.16 * u * float(r.uniform(0.5, 1.0)),
+            aim_noise=0.01 + 0.06 * u,
+            tol_pos=0.03 + 0.03 * u,
+            tol_angle=0.05 + 0.07 * u,
+            reads_keeper=0.6 + 0.4 * skill,
+            anticipation=0.35 * skill,
+            closer=float(r.uniform(0.02, 0.04)),
+            double_p=double_p,
+            hesitate_p=hesitate_p,
+            hesitate_s=hesitate_s,
         )
 
 
@@ -165,12 +190,13 @@ class HumanModelStriker(Agent):
     def start_trial(self, index: int) -> None:
         s, rng = self.subject, self.rng
         first = 1 if rng.random() < 0.5 else -1
-        if s.style == "double-feint":
+        if rng.random() < s.double_p:
             self.plan = [first, -first, first]
-        elif s.style == "wait-and-shoot":
-            self.plan = [0, 2]  # 2: decided at the time, away from the keeper
         else:
             self.plan = [first, -first]
+        # A pause after the last switch (the robot stands facing the shot's corner).
+        self.pause_s = s.hesitate_s if rng.random() < s.hesitate_p else 0.0
+        self.switched_t: float | None = None
         self.holds = [float(rng.uniform(*s.hold_s)) for _ in self.plan]
         self.aim_jitter = [float(rng.normal(0.0, s.aim_noise)) for _ in self.plan]
         self.phase = 0
@@ -184,15 +210,12 @@ class HumanModelStriker(Agent):
 
     def _aim(self, obs: Observation) -> float:
         g, s = self.geometry, self.subject
-        if self.side == 0:
-            target = (g.goal_line_x, 0.0)
-        else:
-            target = (g.goal_line_x + 0.2, self.side * (g.half_goal - s.corner_inset))
+        target = (g.goal_line_x + 0.2, self.side * (g.half_goal - s.corner_inset))
         return aim_at(obs, target) + self.aim_jitter[self.phase]
 
     def _decide_side(self, obs: Observation) -> int:
         planned = self.plan[self.phase]
-        if planned != 2 and self.rng.random() >= self.subject.reads_keeper:
+        if self.rng.random() >= self.subject.reads_keeper:
             return planned
         # Reading the keeper: shoot to the side it is not on (its y, as seen).
         return -1 if obs.opponent.y > 0 else 1
@@ -239,6 +262,12 @@ class HumanModelStriker(Agent):
         obs = _ball_nearer(obs, aim, s.closer)
         last = self.phase == len(self.plan) - 1
         if last and ready_to_kick(obs, aim, g, s.tol_pos, s.tol_angle) and ball_at_foot(seen, g):
+            # A hesitant subject, lined up on the shot, waits a moment before pressing.
+            if self.switched_t is None:
+                self.switched_t = obs.t
+            if obs.t - self.switched_t < self.pause_s:
+                self.held = (0.0, 0.0, 0.0)
+                return
             self.kick_until = obs.t + KICK_PRESS_S
             self.held = (0.0, 0.0, 0.0)
             return

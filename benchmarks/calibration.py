@@ -10,7 +10,6 @@ than a feint.
 from __future__ import annotations
 
 import argparse
-import time
 from collections import Counter
 
 from agents.registry import make_agent
@@ -27,11 +26,11 @@ def main() -> None:
     p.add_argument("--keeper", default="hag")
     args = p.parse_args()
     print(
-        f"| striker vs {args.keeper} | trials | goals | saved | missed | timeout | success rate | 95% interval |"
+        f"| striker vs {args.keeper} | trials | goals | saved | missed | timeout "
+        "| success rate | 95% interval |"
     )
     print("|---|---:|---:|---:|---:|---:|---:|---|")
     for name in STRIKERS:
-        t0 = time.perf_counter()
         results = play_set(make_agent(name), make_agent(args.keeper), args.trials, args.seed)
         c = Counter(r.outcome.value for r in results)
         lo, hi = wilson_interval(c["goal"], args.trials)
@@ -40,7 +39,6 @@ def main() -> None:
             f"{c['timeout']} | {c['goal'] / args.trials:.1%} | {lo:.1%} - {hi:.1%} |",
             flush=True,
         )
-        _ = time.perf_counter() - t0
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ from server.protocol import (
     ErrorMsg,
     Input,
     Join,
+    Leave,
     Ping,
     Pong,
     SeatKind,
@@ -63,6 +64,7 @@ class Connection:
         self.seat: Seat | None = None
         self._pings = self.settings.max_pings_per_s
         self._ping_at = time.monotonic()
+        self.left: str | None = None  # why a player gave its seat up on purpose, if it did
 
     def error(self, err: ErrorMsg, close: int | None = None) -> None:
         self.out.event(encode(err))
@@ -81,6 +83,9 @@ class Connection:
     async def receive(self) -> str | bytes | None:
         msg = await self.ws.receive()
         if msg["type"] == "websocket.disconnect":
+            # a normal close (1000) is the player leaving; anything else is a drop
+            if msg.get("code") == CloseCode.NORMAL and self.left is None:
+                self.left = "closed"
             return None
         data: str | bytes | None = msg.get("text")
         if data is None:
@@ -165,9 +170,13 @@ class Connection:
             return False
         seat.claimed = True
         self.match, self.seat = match, seat
-        resumed = match.join_seat(seat, self.out, msg.client, msg.with_state)
-        self._welcome(match, role, resumed, msg.with_state)
-        match.announce_join(seat, resumed)
+        match.join_seat(
+            seat,
+            self.out,
+            msg.client,
+            msg.with_state,
+            lambda resumed: self._welcome(match, role, resumed, msg.with_state),
+        )
         return True
 
     def _welcome(self, match: Match, role: Role | None, resumed: bool, with_state: bool) -> None:
@@ -194,6 +203,8 @@ class Connection:
             return self._pong(match, msg)
         if isinstance(msg, Join):
             return self.error(ErrorMsg(code=ErrorCode.ALREADY_JOINED, message="joined already"))
+        if isinstance(msg, Leave):
+            return self._leave_now(match)
         seat = self.seat
         if seat is None or seat.client is not self.out:
             kind = "input" if isinstance(msg, Input) else "annotation"
@@ -230,11 +241,22 @@ class Connection:
         self.out.event(encode(pong))
         return None
 
+    def _leave_now(self, match: Match) -> None:
+        """``leave``: free the seat (a spectator just goes), then close normally."""
+        self.left = "left"
+        if self.seat is not None:
+            match.release_seat(self.seat, self.out, "left")
+        else:
+            match.spectators.discard(self.out)
+        self.out.close(CloseCode.NORMAL, "left")
+
     def _leave(self) -> None:
         match = self.match
         if match is None:
             return
-        if self.seat is not None:
-            match.leave_seat(self.seat, self.out)
-        else:
+        if self.seat is None:
             match.spectators.discard(self.out)
+        elif self.left is not None:
+            match.release_seat(self.seat, self.out, self.left)
+        else:
+            match.leave_seat(self.seat, self.out)

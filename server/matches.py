@@ -18,16 +18,18 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import functools
 import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
 
+from agents import registry
 from server import encoding
 from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import agent_seed, trial_seed
 from server.core.trial import PenaltyTrial
-from server.core.types import Action, Role, TrialConfig, TrialResult
+from server.core.types import Action, Role, SensingConfig, TrialConfig, TrialResult
 from server.outbox import Outbox
 from server.protocol import (
     ClientAnnotation,
@@ -40,6 +42,7 @@ from server.protocol import (
     MatchInfo,
     MatchStatus,
     SeatKind,
+    SeatSpec,
     Seeds,
     SensingSpec,
     Snapshot,
@@ -56,18 +59,42 @@ ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
 
 
+@functools.lru_cache(maxsize=256)
+def agent_wants_full_visibility(name: str) -> bool:
+    """Whether the agent ``name`` (``NAME[:VARIANT]``) declares ``wants_full_visibility``.
+
+    The in-process runner (``server/tournament/play.py``) gives such an agent
+    exact sensing; the server does the same for a seat it plays or a
+    ``remote_agent`` seat naming it, so lockstep over the network equals
+    in-process. A remote seat's name is only a label: an unknown one is False.
+    """
+    try:
+        agent = registry.make_agent(name)
+    except Exception:  # a label that names no agent, or a variant its factory refuses
+        return False
+    return bool(getattr(agent, "wants_full_visibility", False))
+
+
+def _seat_full_visibility(seat: SeatSpec) -> bool:
+    if seat.kind is SeatKind.HUMAN or seat.agent is None:
+        return False
+    return agent_wants_full_visibility(seat.agent)
+
+
 def trial_config_for(spec: MatchCreate) -> TrialConfig:
+    """The core's config of a match: its sensing for both robots, exact for an agent asking."""
     base = TrialConfig()
     delay, full = spec.sensing.opponent_delay_s, spec.sensing.full_visibility
+
+    def sensing(cfg: SensingConfig, seat: SeatSpec) -> SensingConfig:
+        exact = full or _seat_full_visibility(seat)
+        return dataclasses.replace(cfg, opponent_delay_s=delay, full_visibility=exact)
+
     cfg = dataclasses.replace(
         base,
         time_limit_s=spec.time_limit_s,
-        striker_sensing=dataclasses.replace(
-            base.striker_sensing, opponent_delay_s=delay, full_visibility=full
-        ),
-        keeper_sensing=dataclasses.replace(
-            base.keeper_sensing, opponent_delay_s=delay, full_visibility=full
-        ),
+        striker_sensing=sensing(base.striker_sensing, spec.striker),
+        keeper_sensing=sensing(base.keeper_sensing, spec.keeper),
     )
     cfg.validate()
     return cfg
@@ -362,29 +389,41 @@ class Match:
 
     # --- seats and clients --------------------------------------------------------------
 
-    def join_seat(self, seat: Seat, client: Outbox, name: str, with_state: bool) -> bool:
-        """Give ``seat`` to ``client`` (taking it over from an older connection); resumed?"""
+    def join_seat(
+        self,
+        seat: Seat,
+        client: Outbox,
+        name: str,
+        with_state: bool,
+        welcome: Callable[[bool], None],
+    ) -> bool:
+        """Give ``seat`` to ``client`` (taking it over from an older connection); resumed?
+
+        ``welcome(resumed)`` queues the client's welcome before the seat's
+        outbox is attached, so the welcome is always the first message the
+        client gets; its own ``seat_joined`` / ``seat_resumed`` follows.
+        """
         old = seat.client
         if old is not None and old is not client:
             old.event(_replaced())
             old.close(CloseCode.REPLACED, "replaced")
+            seat.client = None
         resumed = seat.ever_joined
         if seat.grace is not None:
             seat.grace.cancel()
             seat.grace = None
-        seat.client = client
         seat.client_name = name
         seat.with_state = with_state
         seat.ever_joined = True
+        welcome(resumed)
+        seat.client = client
+        kind = "seat_resumed" if resumed else "seat_joined"
+        self._seat_event(kind, {"role": seat.role.value, "client": name})
+        self._seats_changed.set()
         return resumed
 
-    def announce_join(self, seat: Seat, resumed: bool) -> None:
-        """After the welcome: tell everybody, and start the match if it waited for this seat."""
-        kind = "seat_resumed" if resumed else "seat_joined"
-        self._seat_event(kind, {"role": seat.role.value, "client": seat.client_name})
-        self._seats_changed.set()
-
     def leave_seat(self, seat: Seat, client: Outbox) -> None:
+        """The connection dropped: neutral at once, the seat kept for the grace period."""
         if seat.client is not client:
             return  # replaced already
         seat.drop()
@@ -395,12 +434,28 @@ class Match:
         loop = asyncio.get_running_loop()
         seat.grace = loop.call_later(self.settings.grace_s, self._free_seat, seat)
 
+    def release_seat(self, seat: Seat, client: Outbox, reason: str) -> None:
+        """The player left on purpose (``leave``, or a normal close): free the seat at once."""
+        if seat.client is not client:
+            return  # replaced already
+        seat.drop()
+        self._wake_lockstep()
+        if self.ended:
+            return
+        seat.free()
+        self._seat_event(
+            "seat_freed", {"role": seat.role.value, "client": seat.client_name, "reason": reason}
+        )
+
     def _free_seat(self, seat: Seat) -> None:
         seat.grace = None
         if seat.client is not None or self.ended:
             return
         seat.free()
-        self._seat_event("seat_freed", {"role": seat.role.value})
+        self._seat_event(
+            "seat_freed",
+            {"role": seat.role.value, "client": seat.client_name, "reason": "grace_expired"},
+        )
 
     def _seat_event(self, kind: str, detail: dict[str, object]) -> None:
         trial = self.trial
@@ -482,15 +537,16 @@ class Match:
             c.frame(
                 encoding.observation_frame(
                     self.trial_index, trial.observation(role), left, seat.ack_seq
-                )
+                ),
+                "observation",
             )
             if seat.with_state:
                 state_text = state_text or self._state_text(trial, left)
-                c.frame(state_text)
+                c.frame(state_text, "state")
         if self.spectators:
             state_text = state_text or self._state_text(trial, left)
             for c in self.spectators:
-                c.frame(state_text)
+                c.frame(state_text, "state")
 
     def _state_text(self, trial: PenaltyTrial, left: float) -> str:
         s, k = self.seats[Role.STRIKER], self.seats[Role.KEEPER]

@@ -2,9 +2,11 @@
 
 The match loop never awaits a client. It hands each connection an encoded
 message and moves on; the connection's own sender task writes to the socket.
-A frame (``observation`` / ``state``) replaces an unsent frame, so a slow
-reader skips frames. Events are never dropped and keep their order relative to
-frames: an event first pushes the pending frame into the ordered queue. When
+A frame replaces an unsent frame of the same kind (``observation`` or
+``state``), so a slow reader skips frames, and a player that also watches the
+state still gets every observation it has time to read: at most one pending
+frame per kind. Events are never dropped and keep their order relative to
+frames: an event first pushes the pending frames into the ordered queue. When
 the ordered queue passes its bound the client is not reading at all; it is
 closed (4011) rather than let it hold memory.
 """
@@ -34,7 +36,7 @@ class Outbox:
         self.limit = limit
         self.state = ConnState.OPEN
         self._queue: deque[str] = deque()
-        self._frame: str | None = None
+        self._frames: dict[str, str] = {}  # kind -> newest unsent frame, in arrival order
         self._wake = asyncio.Event()
         self._close: tuple[int, str] | None = None
         self._task: asyncio.Task[None] | None = None
@@ -49,18 +51,21 @@ class Outbox:
     def event(self, text: str) -> None:
         if not self.open:
             return
-        if self._frame is not None:
-            self._queue.append(self._frame)
-            self._frame = None
+        if self._frames:
+            self._queue.extend(self._frames.values())
+            self._frames.clear()
         self._queue.append(text)
         if len(self._queue) > self.limit:
             self._abandon()
             return
         self._wake.set()
 
-    def frame(self, text: str) -> None:
+    def frame(self, text: str, kind: str) -> None:
+        """Latest-wins per ``kind``: replaces the unsent frame of that kind only."""
         if self.open:
-            self._frame = text
+            frames = self._frames
+            frames.pop(kind, None)  # re-inserted last: frames go out in arrival order
+            frames[kind] = text
             self._wake.set()
 
     def close(self, code: int, reason: str = "") -> None:
@@ -74,7 +79,7 @@ class Outbox:
     def _abandon(self) -> None:
         """The sender is stuck on a peer that does not read: stop it and close from aside."""
         self._queue.clear()
-        self._frame = None
+        self._frames.clear()
         self.state = ConnState.CLOSING
         if self._task is not None:
             self._task.cancel()
@@ -91,12 +96,12 @@ class Outbox:
             while True:
                 await self._wake.wait()
                 self._wake.clear()
-                while self._queue or self._frame is not None:
+                while self._queue or self._frames:
                     if self._queue:
                         text = self._queue.popleft()
                     else:
-                        text = self._frame or ""
-                        self._frame = None
+                        kind = next(iter(self._frames))
+                        text = self._frames.pop(kind)
                     await ws.send_text(text)
                 if self._close is not None:
                     code, reason = self._close

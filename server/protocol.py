@@ -52,7 +52,7 @@ class ErrorCode(StrEnum):
 class CloseCode:
     """Websocket close codes; 4xxx are this protocol's own (RFC 6455 section 7.4.2)."""
 
-    NORMAL = 1000  # the match is over, or the client left
+    NORMAL = 1000  # the match is over, or the client left (a player's seat is freed at once)
     GOING_AWAY = 1001  # the server shuts down
     TOO_BIG = 1009  # a frame above the transport limit (1 MiB): the transport closes
     INTERNAL = 1011
@@ -315,7 +315,15 @@ class Ping(Strict):
     client_time: Finite | None = None
 
 
-ClientMessage = Annotated[Join | Input | ClientAnnotation | Ping, Field(discriminator="type")]
+class Leave(Strict):
+    """A player gives its seat up now (freed at once, unlike a drop); then the server closes."""
+
+    type: Literal["leave"]
+
+
+ClientMessage = Annotated[
+    Join | Input | ClientAnnotation | Ping | Leave, Field(discriminator="type")
+]
 
 
 # --- websocket: server to client -------------------------------------------------------
@@ -434,7 +442,9 @@ ServerMessage = Annotated[
     Field(discriminator="type"),
 ]
 
-CLIENT_ADAPTER: TypeAdapter[Join | Input | ClientAnnotation | Ping] = TypeAdapter(ClientMessage)
+CLIENT_ADAPTER: TypeAdapter[Join | Input | ClientAnnotation | Ping | Leave] = TypeAdapter(
+    ClientMessage
+)
 SERVER_ADAPTER: TypeAdapter[
     Welcome | ObservationFrame | StateFrame | EventMsg | AnnotationFrame | Pong | ErrorMsg
 ] = TypeAdapter(ServerMessage)
@@ -447,7 +457,9 @@ _RANGE_ERRORS = frozenset(
 )
 
 
-def parse_client_message(data: str | bytes) -> Join | Input | ClientAnnotation | Ping | ErrorMsg:
+def parse_client_message(
+    data: str | bytes,
+) -> Join | Input | ClientAnnotation | Ping | Leave | ErrorMsg:
     """A valid client message, or the ``error`` to answer it with; never raises."""
     size = len(data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data)
     if size > MAX_MESSAGE_BYTES:

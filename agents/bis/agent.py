@@ -65,9 +65,10 @@ class ExecutionParams:
     execution: str = "target"  # "target" (drive to the tactic's target pose) or "mean"
     psi: float = 0.4
     selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
-    # A kick needs the state inside the target region's ellipsoid, not merely
-    # nearer it than any other region: chi-square with 6 degrees of freedom.
-    inside_chi2: float = 12.59  # 95 %
+    # The keeper part of a target region (see BisStriker._keeper_in_target).
+    keeper_sd: float = 1.0
+    # The striker part: its heading within this of the region's mean heading.
+    heading_tol: float = 0.08  # rad
 
 
 @dataclass(slots=True)
@@ -132,30 +133,54 @@ class BisStriker(Agent):
         z = to_region_coords(np.array([*obs.own, *obs.opponent]))
         self.region = m.current_region(z)
         in_target = bool(m.is_target[self.region])
-        inside = m.gauss.mahalanobis2(z, self.region) <= self.execution.inside_chi2
-        if in_target and inside and ball_at_foot(obs, self.geometry):
-            self.kick_t = obs.t
+        keeper_ok = in_target and self._keeper_in_target(z, self.region)
+        if keeper_ok:
+            # The joint state is in a target region with the keeper where the
+            # demonstrators' keepers were: finish the line-up and shoot.
+            if self.running is not None:
+                self._observe_keeper(obs)
+                self._complete(obs)
+            aim = float(m.templates.regions[self.region].mean[2])
             self._annotate(obs)
-            return Action(kick=True)
+            if self._heading_ok(obs, aim) and ball_at_foot(obs, self.geometry):
+                self.kick_t = obs.t
+                return Action(kick=True)
+            return self._line_up(obs, aim)
         if self.running is not None:
             self._observe_keeper(obs)
             if self._finished(obs):
                 self._complete(obs)
         if self.running is None:
-            if in_target:
-                self._annotate(obs)
-                return self._step_in(obs)
-            self._next_tactic(obs, z)
+            start = m.nearest_shaping_region(z) if in_target else None
+            self._next_tactic(obs, z, start)
         self._annotate(obs)
         if self.running is None:
             return NEUTRAL
         return self._drive(obs)
 
-    def _next_tactic(self, obs: Observation, z: np.ndarray) -> None:
+    def _keeper_in_target(self, z: np.ndarray, region: int) -> bool:
+        """The keeper part of a target region, one-sided on the keeper's lateral offset.
+
+        Equation 15 asks for the keeper on the side opposite the striker's aim;
+        the region's mean says how far off the demonstrators' keepers were when
+        they scored. A keeper further out than that is at least as good, so
+        only the near side is bounded: y' on the region's side and no more than
+        ``keeper_sd`` standard deviations nearer the centre than the mean.
+        """
+        r = self.model.templates.regions[region] if self.model else None
+        assert r is not None
+        mu, sd = float(r.mean[4]), math.sqrt(float(r.cov[4, 4]))
+        side = math.copysign(1.0, mu)
+        return side * float(z[4]) >= abs(mu) - self.execution.keeper_sd * sd
+
+    def _heading_ok(self, obs: Observation, aim: float) -> bool:
+        return abs(wrap_angle(aim - obs.own.theta)) <= self.execution.heading_tol
+
+    def _next_tactic(self, obs: Observation, z: np.ndarray, start: int | None = None) -> None:
         m = self.model
         assert m is not None
         if not self.plan or self.since_selection >= self.params.u:
-            seqs = m.sample(z, self.rng)
+            seqs = m.sample(z, self.rng, start)
             if self.execution.selection == "random":
                 cands = [q for q in seqs if q]
                 self.choice = (
@@ -229,9 +254,8 @@ class BisStriker(Agent):
             _clip(TURN_GAIN * wrap_angle(tth - own.theta)),
         )
 
-    def _step_in(self, obs: Observation) -> Action:
-        """Walk in to the ball along the current heading (see the module doc)."""
-        aim = obs.own.theta
+    def _line_up(self, obs: Observation, aim: float) -> Action:
+        """The short last move: to the ball's kick spot for heading ``aim`` (the region's)."""
         b = obs.ball
         nearer = obs._replace(
             ball=Vec2(b.x - STEP_IN * math.cos(aim), b.y - STEP_IN * math.sin(aim))

@@ -196,6 +196,11 @@ class ShapingModel:
     def current_region(self, z: np.ndarray) -> int:
         return int(self.gauss.argmax(z))
 
+    def nearest_shaping_region(self, z: np.ndarray) -> int:
+        """Equation 4 restricted to regions that hold tactics (the paper's ISR)."""
+        lp = self.gauss.log_pdf(z)
+        return int(np.argmax(np.where(self._n_tactics > 0, lp, -np.inf)))
+
     # --- equation 5 -----------------------------------------------------------------
 
     def tactic_weights(self, rho: int) -> np.ndarray:
@@ -219,18 +224,23 @@ class ShapingModel:
             resp[-1] *= self.last_weight[tau]
         return keeper + resp.sum(axis=0)
 
-    def sample(self, z: np.ndarray, rng: np.random.Generator) -> list[tuple[Step, ...]]:
+    def sample(
+        self, z: np.ndarray, rng: np.random.Generator, start: int | None = None
+    ) -> list[tuple[Step, ...]]:
         """Algorithm 1 from joint state ``z``: N_S sequences of at most L_S tactics.
 
         The N_S sequences are independent; they are advanced in lockstep, one
         tactic each per pass, so that equation 4 runs once per pass for all of
-        them (vectorised) instead of once per predicted tactic.
+        them (vectorised) instead of once per predicted tactic. ``start``
+        overrides the current region (the agent passes the nearest shaping
+        region when it stands in a target region it may not kick from yet).
         """
         p = self.params
         n, kmax = p.n_s, self._resp_pad.shape[1]
         u_tactic = rng.random((p.l_s, n))
         u_resp = rng.random((p.l_s, n, self._max_segments))
-        rho = np.full(n, self.current_region(z), dtype=np.int64)
+        first = self.current_region(z) if start is None else start
+        rho = np.full(n, first, dtype=np.int64)
         states = np.tile(np.asarray(z, dtype=float), (n, 1))
         steps: list[list[Step]] = [[] for _ in range(n)]
         active = ~self.is_target[rho] & (self._n_tactics[rho] > 0)

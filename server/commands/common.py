@@ -41,7 +41,7 @@ def agent_for(spec: str, role: Role) -> Agent:
 
 
 def write_json(path: str, data: Any) -> None:
-    """Write ``data`` to ``path``, or to stdout for ``-``; stable key order, so reruns diff clean."""
+    """Write ``data`` to ``path``, or to stdout for ``-``, in a stable key order."""
     text = json.dumps(data, indent=2, sort_keys=False) + "\n"
     if path == "-":
         sys.stdout.write(text)

@@ -2,7 +2,10 @@
 
 Records go to the SQLite database (``--db``, the server's file by default)
 under the tournament's name, so an interrupted run continues with
-``--resume`` and a finished one is read back rather than replayed.
+``--resume`` and a finished one is read back rather than replayed. With
+``--via URL`` every set is a lockstep match on a running server instead,
+with the same outcomes. An agent that crashes ends the run with one line
+(``arena: error: ...``, status 1); the sets finished by then stay stored.
 """
 
 from __future__ import annotations
@@ -16,7 +19,13 @@ from server.commands.common import non_negative_int, positive_int, write_json
 from server.tournament.plan import SpecError, TournamentSpec, load_config, spec_from_mapping
 from server.tournament.records import DEFAULT_DB, RecordError, Records
 from server.tournament.results import grouped, tournament_json
-from server.tournament.runner import BACKENDS, BackendError, default_workers, run_tournament
+from server.tournament.runner import (
+    BACKENDS,
+    BackendError,
+    SetFailed,
+    default_workers,
+    run_tournament,
+)
 from server.tournament.stats import wilson_interval
 
 
@@ -56,6 +65,17 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local (default) or ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")
+    p.add_argument(
+        "--via",
+        metavar="URL",
+        help="play every set as a lockstep match on the server at URL (http://HOST:PORT), "
+        "the agents joining from here; --workers matches at a time",
+    )
+    p.add_argument(
+        "--admin-token",
+        metavar="T",
+        help="the server's admin token, to create matches (with --via)",
+    )
     p.add_argument(
         "--db", metavar="PATH", default=DEFAULT_DB, help=f"database (default: {DEFAULT_DB})"
     )
@@ -106,6 +126,10 @@ def _spec(args: argparse.Namespace, records: Records) -> tuple[TournamentSpec, s
 def run(args: argparse.Namespace) -> int:
     if args.address and args.backend != "ray":
         raise UsageError("--address needs --backend ray")
+    if args.via and args.backend != "local":
+        raise UsageError("--via plays through a server; it does not combine with --backend ray")
+    if args.admin_token and not args.via:
+        raise UsageError("--admin-token needs --via")
     try:
         records = Records(args.db)
     except RecordError as e:
@@ -128,9 +152,15 @@ def run(args: argparse.Namespace) -> int:
                 address=args.address,
                 resume=args.resume,
                 progress=not args.no_progress,
+                via=args.via,
+                admin_token=args.admin_token,
             )
-        except (RecordError, BackendError) as e:
+        except (RecordError, BackendError) as e:  # BackendError: also --via's
             raise UsageError(str(e)) from None
+        except SetFailed as e:
+            # Not a usage error: the tournament ran and an agent failed. One line, status 1.
+            print(f"arena: error: {e}; tournament {name} in {args.db}", file=sys.stderr)
+            return 1
         sets = records.sets_of(name)
     out = sys.stderr if args.json == "-" else sys.stdout
     print(

@@ -14,7 +14,7 @@ Exactly one outcome per trial; once given it never changes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from server.core.geometry import FieldGeometry
 from server.core.types import Outcome, TrialConfig
@@ -30,6 +30,22 @@ class Referee:
     post_hit: bool = False
     outcome: Outcome | None = None
     reason: str = ""
+    # Lines of the field the judgement needs, read once from the geometry's properties.
+    _line: float = field(init=False, default=0.0)  # x past which the whole ball is over
+    _half_goal: float = field(init=False, default=0.0)
+    _half_width: float = field(init=False, default=0.0)
+    _back: float = field(init=False, default=0.0)
+    _far: float = field(init=False, default=0.0)
+    _goal_x: float = field(init=False, default=0.0)
+
+    def __post_init__(self) -> None:
+        g = self.geometry
+        self._goal_x = g.goal_line_x
+        self._line = g.goal_line_x + g.ball_radius
+        self._half_goal = g.half_goal
+        self._half_width = g.field_width / 2.0
+        self._back = -g.field_length / 2.0
+        self._far = g.goal_line_x + g.goal_depth + 0.5
 
     def _decide(self, outcome: Outcome, reason: str) -> Outcome:
         self.outcome = outcome
@@ -45,19 +61,16 @@ class Referee:
         """Call once per control tick after the physics; returns the outcome once decided."""
         if self.outcome is not None:
             return self.outcome
-        g = self.geometry
-        gl = g.goal_line_x
         kicked = self.contact_t is not None
-        over_line = bx - g.ball_radius > gl
-        if over_line and abs(by) < g.half_goal:
+        if bx > self._line and abs(by) < self._half_goal:
             if kicked:
                 return self._decide(Outcome.GOAL, "ball over the goal line")
             return self._decide(Outcome.MISSED, "ball in the goal without a kick")
         out_of_field = (
-            abs(by) > g.field_width / 2.0
-            or bx < -g.field_length / 2.0
-            or bx > gl + g.goal_depth + 0.5
-            or (bx > gl and abs(by) >= g.half_goal)
+            abs(by) > self._half_width
+            or bx < self._back
+            or bx > self._far
+            or (bx > self._goal_x and abs(by) >= self._half_goal)
         )
         if out_of_field:
             return self._not_scored("ball out of play" if kicked else "ball out before the kick")

@@ -27,6 +27,7 @@ from server.core.geometry import wrap_angle
 from server.core.types import Observation, Pose, SensingConfig, Vec2
 
 _BLOCK = 256
+_PI = math.pi
 _WHITE = 7  # opponent x, y, theta; ball x, y; ball vx, vy
 
 
@@ -83,8 +84,9 @@ class Sensor:
         if self.cfg.full_visibility:
             est = true_pose
         else:
+            a = true_pose.theta + row[9]
             est = Pose(
-                true_pose.x + row[7], true_pose.y + row[8], wrap_angle(true_pose.theta + row[9])
+                true_pose.x + row[7], true_pose.y + row[8], a if -_PI < a <= _PI else wrap_angle(a)
             )
         self.estimates.append(est)
         return est

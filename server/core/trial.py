@@ -135,7 +135,8 @@ class PenaltyTrial:
     @staticmethod
     def _pose(body: pymunk.Body) -> Pose:
         x, y = body.position
-        return Pose(x, y, wrap_angle(body.angle))
+        a = body.angle
+        return Pose(x, y, a if -math.pi < a <= math.pi else wrap_angle(a))
 
     def _poses(self) -> tuple[Pose, Pose]:
         return self._row[0], self._row[1]
@@ -265,8 +266,10 @@ class PenaltyTrial:
             self._observe_all()
         sa = sanitize_action(striker_action)
         ka = sanitize_action(keeper_action)
-        self._command_kick(sa.kick)
-        self._command_dive(ka.dive)
+        if sa.kick or self._kick_pressed:
+            self._command_kick(sa.kick)
+        if ka.dive:
+            self._command_dive(ka.dive)
         cfg = self.config
         lim = cfg.limits
         dt = cfg.control_dt

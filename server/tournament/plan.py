@@ -56,6 +56,11 @@ class TournamentSpec:
                     make_agent(name, role)
                 except ValueError as e:
                     raise SpecError(str(e)) from None
+                except Exception as e:  # a factory that fails: the agent's fault, one line
+                    first = str(e).splitlines()[0] if str(e) else ""
+                    raise SpecError(
+                        f"{role.value} {name!r} could not be built: {type(e).__name__}: {first}"
+                    ) from None
         if self.sets < 1 or self.trials < 1:
             raise SpecError("sets and trials must be >= 1")
         if self.seed < 0:

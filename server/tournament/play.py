@@ -2,19 +2,23 @@
 
 ``play_batch`` is what a worker (a pool process or a Ray task) runs: it builds
 fresh agents for each set by name, so nothing but the small ``SetTask`` and
-``SetRecord`` crosses a process boundary.
+``SetRecord`` crosses a process boundary. An agent that raises stops its batch:
+the batch returns the sets it finished and a ``SetFailure`` naming the agent,
+the set and the message, so the runner stores what was played and reports one
+line instead of a traceback from a worker.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from agents.base import Agent
 from agents.registry import make_agent
+from server.core.geometry import FieldGeometry
 from server.core.match import iter_set
-from server.core.types import Role, SensingConfig, TrialConfig
+from server.core.types import Action, Observation, Outcome, Role, SensingConfig, TrialConfig
 from server.tournament.plan import SetTask
 
 
@@ -31,6 +35,110 @@ def config_for(striker: Agent, keeper: Agent, base: TrialConfig | None = None) -
     if wants_full_visibility(keeper):
         cfg = dataclasses.replace(cfg, keeper_sensing=SensingConfig(full_visibility=True))
     return cfg
+
+
+def set_config(
+    task: SetTask, striker: Agent, keeper: Agent, base: TrialConfig | None = None
+) -> TrialConfig:
+    """The trial config of a set: the pairing's sensing and the tournament's time limit."""
+    cfg = config_for(striker, keeper, base)
+    if task.time_limit_s is not None:
+        cfg = dataclasses.replace(cfg, time_limit_s=task.time_limit_s)
+    return cfg
+
+
+class AgentCrash(Exception):
+    """An agent raised: the message names the role, the agent and the trial."""
+
+
+def _reason(e: BaseException) -> str:
+    first = str(e).splitlines()[0] if str(e) else ""
+    return f"{type(e).__name__}: {first}" if first else type(e).__name__
+
+
+class GuardedAgent(Agent):
+    """An agent whose exceptions become ``AgentCrash`` naming it.
+
+    The core and the client only see an exception; this wrapper is where we
+    still know which of the two agents raised and in which trial.
+    """
+
+    def __init__(self, agent: Agent, label: str, role: Role) -> None:
+        super().__init__()
+        self.agent = agent
+        self.roles = agent.roles
+        self.label = label
+        self.role = role
+        self.name = agent.name
+        self.trial: int | None = None
+
+    def _crash(self, e: Exception) -> AgentCrash:
+        where = "" if self.trial is None else f" in trial {self.trial}"
+        return AgentCrash(f"{self.role.value} {self.label!r} crashed{where}: {_reason(e)}")
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        try:
+            self.agent.reset(geometry, role, seed)
+        except Exception as e:
+            raise self._crash(e) from e
+
+    def start_trial(self, index: int) -> None:
+        self.trial = index
+        try:
+            self.agent.start_trial(index)
+        except Exception as e:
+            raise self._crash(e) from e
+
+    def act(self, obs: Observation) -> Action:
+        try:
+            return self.agent.act(obs)
+        except Exception as e:
+            raise self._crash(e) from e
+
+    def end_trial(self, outcome: Outcome) -> None:
+        try:
+            self.agent.end_trial(outcome)
+        except Exception as e:
+            raise self._crash(e) from e
+
+    def annotation(self) -> dict[str, object] | None:
+        try:
+            return self.agent.annotation()
+        except Exception as e:
+            raise self._crash(e) from e
+
+
+def guarded(name: str, role: Role) -> GuardedAgent:
+    """A fresh agent of the registry for one set, guarded; building it counts as its crash."""
+    try:
+        agent = make_agent(name, role)
+    except Exception as e:
+        raise AgentCrash(f"{role.value} {name!r} could not be built: {_reason(e)}") from e
+    return GuardedAgent(agent, name, role)
+
+
+@dataclass(frozen=True, slots=True)
+class SetFailure:
+    """Why a set could not be played (plain data: it crosses process boundaries)."""
+
+    pairing: int
+    striker: str
+    keeper: str
+    set_index: int
+    seed: int
+    reason: str
+
+    @classmethod
+    def of(cls, task: SetTask, e: BaseException, plain: bool = False) -> SetFailure:
+        """``plain``: the exception's message is a sentence for the user already."""
+        reason = str(e) if plain or isinstance(e, AgentCrash) else _reason(e)
+        return cls(task.pairing, task.striker, task.keeper, task.set_index, task.seed, reason)
+
+    def line(self) -> str:
+        return (
+            f"set {self.set_index} of {self.striker} vs {self.keeper} (seed {self.seed}): "
+            f"{self.reason}"
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -83,12 +191,11 @@ def d_star_series(
 
 
 def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
+    """Play one set in this process; an agent that raises gives ``AgentCrash``."""
     start = time.perf_counter()
-    striker = make_agent(task.striker, Role.STRIKER)
-    keeper = make_agent(task.keeper, Role.KEEPER)
-    cfg = config_for(striker, keeper, base)
-    if task.time_limit_s is not None:
-        cfg = dataclasses.replace(cfg, time_limit_s=task.time_limit_s)
+    striker = guarded(task.striker, Role.STRIKER)
+    keeper = guarded(task.keeper, Role.KEEPER)
+    cfg = set_config(task, striker.agent, keeper.agent, base)
     outcomes: list[str] = []
     results: list[dict[str, object]] = []
     series: list[tuple[tuple[float, float], ...]] = []
@@ -117,5 +224,19 @@ def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
     )
 
 
-def play_batch(tasks: list[SetTask]) -> list[SetRecord]:
-    return [play_set(t) for t in tasks]
+@dataclass(frozen=True, slots=True)
+class BatchResult:
+    """The sets a batch finished, and why it stopped early if it did."""
+
+    records: list[SetRecord] = field(default_factory=list)
+    failure: SetFailure | None = None
+
+
+def play_batch(tasks: list[SetTask]) -> BatchResult:
+    done: list[SetRecord] = []
+    for t in tasks:
+        try:
+            done.append(play_set(t))
+        except Exception as e:  # one line for the user; the sets before it still count
+            return BatchResult(done, SetFailure.of(t, e))
+    return BatchResult(done)

@@ -11,14 +11,22 @@ Backends:
   - ``local`` with N > 1 workers: a process pool (``concurrent.futures``);
   - ``ray``: one Ray task per batch, retried by Ray when it fails
     (``max_retries``); a retried batch's sets hit the UNIQUE key and are
-    stored once.
+    stored once;
+  - ``via`` (``--via URL``): every set a lockstep match on a running server,
+    both agents playing from this process over the protocol
+    (``server.tournament.via``).
+
+An agent that raises ends the run: the sets finished by then (and those
+already running elsewhere) are stored, nothing more is started, and
+``SetFailed`` carries one line naming the agent, the set and the message.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Any
@@ -26,7 +34,7 @@ from typing import Any
 from tqdm import tqdm
 
 from server.tournament.plan import SetTask, TournamentSpec, batches, tasks_of
-from server.tournament.play import SetRecord, play_batch
+from server.tournament.play import BatchResult, SetFailure, SetRecord, play_batch
 from server.tournament.records import Records
 
 BACKENDS = ("local", "ray")
@@ -35,6 +43,14 @@ RAY_RETRIES = 3
 
 class BackendError(RuntimeError):
     """The backend cannot run here (Ray missing, no cluster at the address): one line."""
+
+
+class SetFailed(RuntimeError):
+    """A set could not be played (an agent crashed): one line; the finished sets are stored."""
+
+    def __init__(self, failure: SetFailure, stored: int, total: int) -> None:
+        super().__init__(f"{failure.line()} ({stored} of {total} sets stored)")
+        self.failure = failure
 
 
 @dataclass(frozen=True, slots=True)
@@ -48,21 +64,37 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def _sequential(work: list[list[SetTask]]) -> Iterator[list[SetRecord]]:
+def _sequential(work: list[list[SetTask]]) -> Generator[BatchResult, None, None]:
     for batch in work:
-        yield play_batch(batch)
+        result = play_batch(batch)
+        yield result
+        if result.failure is not None:
+            return
 
 
-def _process_pool(work: list[list[SetTask]], workers: int) -> Iterator[list[SetRecord]]:
+def _process_pool(work: list[list[SetTask]], workers: int) -> Generator[BatchResult, None, None]:
     with ProcessPoolExecutor(max_workers=workers) as pool:
         pending = {pool.submit(play_batch, b) for b in work}
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                yield f.result()
+        try:
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    if f.cancelled():
+                        continue
+                    result = f.result()
+                    if result.failure is not None:
+                        # Start nothing more; batches already running finish and are stored.
+                        for other in pending:
+                            other.cancel()
+                    yield result
+        finally:
+            for f in pending:
+                f.cancel()
 
 
-def _ray(work: list[list[SetTask]], workers: int, address: str | None) -> Iterator[list[SetRecord]]:
+def _ray(
+    work: list[list[SetTask]], workers: int, address: str | None
+) -> Generator[BatchResult, None, None]:
     try:
         import ray
     except ImportError:
@@ -82,7 +114,12 @@ def _ray(work: list[list[SetTask]], workers: int, address: str | None) -> Iterat
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
-                yield ray.get(ref)
+                result = ray.get(ref)
+                yield result
+                if result.failure is not None:
+                    for other in pending:
+                        ray.cancel(other)
+                    return
     finally:
         if started_here:
             ray.shutdown()
@@ -98,21 +135,29 @@ def run_tournament(
     resume: bool = True,
     progress: bool = True,
     on_batch: Callable[[list[SetRecord]], None] | None = None,
+    via: str | None = None,
+    admin_token: str | None = None,
 ) -> RunStats:
-    """Play the sets of ``spec`` not yet stored under ``name``; ``resume=False`` starts over."""
+    """Play the sets of ``spec`` not yet stored under ``name``; ``resume=False`` starts over.
+
+    ``via``: the base URL of a running server to play every set through (lockstep
+    matches, ``workers`` of them at a time). Raises ``SetFailed`` when a set could
+    not be played, after storing every set that was.
+    """
     if backend not in BACKENDS:
         raise BackendError(f"unknown backend {backend!r}; known: {', '.join(BACKENDS)}")
+    if via is not None:
+        if backend != "local":
+            raise BackendError("--via plays through a server; it does not combine with ray")
+        from server.tournament import via as through
+
+        through.check_spec(spec)  # before anything is stored: a spec the server cannot play
+        through.check_server(via, admin_token)
     records.begin(name, spec, fresh=not resume)
     done = records.done_keys(name)
     todo = [t for t in tasks_of(name, spec) if t.key not in done]
-    skipped = len(tasks_of(name, spec)) - len(todo)
-    if backend == "ray":
-        stream = _ray(batches(todo, workers), workers, address)
-    elif workers > 1 and len(todo) > 1:
-        stream = _process_pool(batches(todo, workers), workers)
-    else:
-        # In this process a batch buys nothing: store (and show) each set as it ends.
-        stream = _sequential([[t] for t in todo])
+    total = len(tasks_of(name, spec))
+    skipped = total - len(todo)
     bar = tqdm(
         total=spec.total_trials,
         initial=skipped * spec.trials,
@@ -123,10 +168,31 @@ def run_tournament(
         dynamic_ncols=True,
     )
     stored = 0
+    failure: SetFailure | None = None
+
+    def take(result: BatchResult) -> None:
+        nonlocal stored, failure
+        stored += records.store(result.records)
+        bar.update(sum(r.trials for r in result.records))
+        if on_batch is not None and result.records:
+            on_batch(result.records)
+        if failure is None:
+            failure = result.failure
+
     with bar:
-        for batch in stream:
-            stored += records.store(batch)
-            bar.update(sum(r.trials for r in batch))
-            if on_batch is not None:
-                on_batch(batch)
+        if via is not None:
+            through.play_all(todo, via, workers, take, admin_token)
+        else:
+            if backend == "ray":
+                stream = _ray(batches(todo, workers), workers, address)
+            elif workers > 1 and len(todo) > 1:
+                stream = _process_pool(batches(todo, workers), workers)
+            else:
+                # In this process a batch buys nothing: store (and show) each set as it ends.
+                stream = _sequential([[t] for t in todo])
+            with contextlib.closing(stream):
+                for result in stream:
+                    take(result)
+    if failure is not None:
+        raise SetFailed(failure, skipped + stored, total)
     return RunStats(len(todo), skipped, stored)

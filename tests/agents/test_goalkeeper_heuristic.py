@@ -9,16 +9,37 @@ from agents.registry import make_agent
 from server.core.geometry import DEFAULT_GEOMETRY as G
 from server.core.match import play_set
 from server.core.trial import PenaltyTrial
-from server.core.types import Action, Observation, Outcome, Pose, Role, SensingConfig, TrialConfig, Vec2
+from server.core.types import (
+    Action,
+    Observation,
+    Outcome,
+    Pose,
+    Role,
+    SensingConfig,
+    TrialConfig,
+    Vec2,
+)
 
 EXACT = SensingConfig(full_visibility=True)
 
 
-def obs(striker_theta: float, keeper: Pose | None = None, kicked: bool = False, ball_v: Vec2 = Vec2(0, 0)) -> Observation:
+def obs(
+    striker_theta: float,
+    keeper: Pose | None = None,
+    kicked: bool = False,
+    ball_v: Vec2 = Vec2(0.0, 0.0),  # noqa: B008 (an immutable tuple)
+) -> Observation:
     mx, my = G.penalty_mark
     return Observation(
-        0, 0.0, keeper or Pose(*G.keeper_start), Pose(mx - 0.2, 0.0, striker_theta),
-        Vec2(mx, my), ball_v, kicked, False, 0.0,
+        0,
+        0.0,
+        keeper or Pose(*G.keeper_start),
+        Pose(mx - 0.2, 0.0, striker_theta),
+        Vec2(mx, my),
+        ball_v,
+        kicked,
+        False,
+        0.0,
     )
 
 

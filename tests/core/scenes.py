@@ -27,7 +27,10 @@ def shoot(trial: PenaltyTrial, speed: float, heading: float) -> None:
 
 
 def run(
-    trial: PenaltyTrial, striker: Action = NEUTRAL, keeper: Action = NEUTRAL, max_ticks: int = 10_000
+    trial: PenaltyTrial,
+    striker: Action = NEUTRAL,
+    keeper: Action = NEUTRAL,
+    max_ticks: int = 10_000,
 ) -> list[Event]:
     events: list[Event] = []
     for _ in range(max_ticks):

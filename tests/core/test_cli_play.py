@@ -14,7 +14,19 @@ def arena(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_play_json_is_complete_and_identical_across_runs() -> None:
-    args = ("play", "--striker", "feint", "--keeper", "hag", "--trials", "3", "--seed", "7", "--json", "-")
+    args = (
+        "play",
+        "--striker",
+        "feint",
+        "--keeper",
+        "hag",
+        "--trials",
+        "3",
+        "--seed",
+        "7",
+        "--json",
+        "-",
+    )
     first, second = arena(*args), arena(*args)
     assert first.returncode == 0, first.stderr
     assert first.stdout == second.stdout
@@ -22,7 +34,12 @@ def test_play_json_is_complete_and_identical_across_runs() -> None:
     assert (data["striker"], data["keeper"], data["seed"]) == ("feint", "hag", 7)
     assert [t["index"] for t in data["trials"]] == [0, 1, 2]
     assert set(data["trials"][0]) == {
-        "index", "seed", "outcome", "duration_s", "kick_time_s", "final_d_star_m"
+        "index",
+        "seed",
+        "outcome",
+        "duration_s",
+        "kick_time_s",
+        "final_d_star_m",
     }
     assert data["goals"] == sum(t["outcome"] == "goal" for t in data["trials"])
     assert data["success_rate"] == pytest.approx(data["goals"] / 3)

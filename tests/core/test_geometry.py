@@ -42,7 +42,13 @@ def test_to_dict_carries_derived_points_for_the_wire() -> None:
 
 @pytest.mark.parametrize(
     ("a", "wrapped"),
-    [(0.0, 0.0), (math.pi, math.pi), (-math.pi, math.pi), (3 * math.pi / 2, -math.pi / 2), (7.0, 7.0 - 2 * math.pi)],
+    [
+        (0.0, 0.0),
+        (math.pi, math.pi),
+        (-math.pi, math.pi),
+        (3 * math.pi / 2, -math.pi / 2),
+        (7.0, 7.0 - 2 * math.pi),
+    ],
 )
 def test_wrap_angle(a: float, wrapped: float) -> None:
     assert wrap_angle(a) == pytest.approx(wrapped)

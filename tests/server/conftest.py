@@ -112,6 +112,12 @@ def ws_connect(url: str, **kw: Any) -> Any:
     return connect(url, compression=None, open_timeout=5, close_timeout=1, **kw)
 
 
+async def drop(ws: ClientConnection) -> None:
+    """Cut the TCP connection without a closing handshake: a network drop (close code 1006)."""
+    ws.transport.abort()
+    await asyncio.wait_for(ws.wait_closed(), 5)
+
+
 async def assert_still_ticking(live: LiveServer, match_id: str, frames: int = 5) -> None:
     """A spectator of ``match_id`` sees ``frames`` state frames with rising ticks in time."""
     async with ws_connect(live.ws(match_id)) as ws:

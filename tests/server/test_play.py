@@ -14,6 +14,7 @@ from server.core.match import agent_seed, iter_set
 from server.core.types import Role, TrialConfig
 from server.matches import trial_config_for
 from server.protocol import MatchCreate
+from server.tournament.play import config_for
 from tests.server.conftest import LiveServer, recv_json, recv_until, send, ws_connect
 
 QUICK = {"time_limit_s": 12.0}
@@ -50,8 +51,11 @@ def test_lockstep_over_the_network_equals_in_process(live: LiveServer) -> None:
         return await asyncio.gather(s.run(), k.run())
 
     s_res, k_res = asyncio.run(asyncio.wait_for(play(), 60))
-    config = trial_config_for(MatchCreate(**QUICK))
-    local = list(iter_set(make_agent("feint"), make_agent("strategic"), trials, seed, config))
+    # the in-process runner's config: exact sensing for the strategic keeper, which asks for it
+    striker, keeper = make_agent("feint"), make_agent("strategic")
+    config = config_for(striker, keeper, trial_config_for(MatchCreate(**QUICK)))
+    assert config.keeper_sensing.full_visibility and not config.striker_sensing.full_visibility
+    local = list(iter_set(striker, keeper, trials, seed, config))
     want = [p.result.to_json() for p in local]
     assert s_res.results == want and k_res.results == want
     assert s_res.recorded == [0, 1, 2]
@@ -246,3 +250,37 @@ def test_seeds_in_welcome(live: LiveServer) -> None:
     assert w["seeds"]["agent_seeds"]["keeper"] == agent_seed(11, Role.KEEPER)
     assert w["resumed"] is False and w["snapshot"]["last_seq"] is None
     httpx.post(f"{live.http}/api/matches/{m['id']}/end")
+
+
+def test_sensing_exact_for_an_agent_that_asks_and_explicit_settings_kept() -> None:
+    """The strategic keeper declares wants_full_visibility; its seat senses exactly."""
+    for kind in ("agent", "remote_agent"):
+        spec = MatchCreate(
+            striker={"kind": "remote_agent", "agent": "feint"},  # type: ignore[arg-type]
+            keeper={"kind": kind, "agent": "strategic"},  # type: ignore[arg-type]
+            sensing={"opponent_delay_s": 0.3},  # type: ignore[arg-type]
+        )
+        cfg = trial_config_for(spec)
+        assert cfg.keeper_sensing.full_visibility, kind
+        assert (
+            not cfg.striker_sensing.full_visibility and cfg.striker_sensing.opponent_delay_s == 0.3
+        )
+    # equal to the in-process runner's config for the same pairing and base config
+    base = trial_config_for(MatchCreate())
+    spec = MatchCreate(keeper={"kind": "agent", "agent": "strategic"})  # type: ignore[arg-type]
+    runner = config_for(make_agent("feint"), make_agent("strategic"), base)
+    assert (
+        trial_config_for(spec).keeper_sensing.full_visibility
+        == runner.keeper_sensing.full_visibility
+    )
+    # a HAG keeper, a human keeper and an unknown remote label keep the match's sensing
+    for seat in (
+        {"kind": "agent", "agent": "hag"},
+        {"kind": "human"},
+        {"kind": "remote_agent", "agent": "no-such-bot"},
+    ):
+        cfg = trial_config_for(MatchCreate(keeper=seat))  # type: ignore[arg-type]
+        assert not cfg.keeper_sensing.full_visibility, seat
+    # an explicit full_visibility still applies to both robots
+    cfg = trial_config_for(MatchCreate(sensing={"full_visibility": True}))  # type: ignore[arg-type]
+    assert cfg.keeper_sensing.full_visibility and cfg.striker_sensing.full_visibility

@@ -8,7 +8,7 @@ from typing import Any
 
 import httpx
 
-from tests.server.conftest import LiveServer, recv_json, recv_until, send, ws_connect
+from tests.server.conftest import LiveServer, drop, recv_json, recv_until, send, ws_connect
 
 
 def _match(live: LiveServer, clock: str = "lockstep") -> dict[str, Any]:
@@ -37,7 +37,7 @@ def test_reconnect_within_grace_resumes_with_snapshot(live: LiveServer) -> None:
                 obs, _ = await recv_until(ws, lambda x: x["type"] == "observation")
                 await send(ws, type="input", seq=seq, tick=obs["tick"], action={"dx": 1.0})
             await recv_until(ws, lambda x: x["type"] == "observation")
-            await ws.close()
+            await drop(ws)
             dropped, _ = await recv_until(spec, lambda x: x.get("kind") == "seat_dropped")
             assert dropped["detail"]["role"] == "striker"
             ws = await ws_connect(live.ws(m["id"]))
@@ -70,19 +70,20 @@ def test_after_grace_the_seat_is_freed_once(live: LiveServer) -> None:
             ws = await ws_connect(live.ws(m["id"]))
             await send(ws, type="join", role="striker", token=token)
             await recv_json(ws)
-            await ws.close()
+            await drop(ws)
             freed, _ = await recv_until(spec, lambda x: x.get("kind") == "seat_freed", 5)
-            assert freed["detail"] == {"role": "striker"}
+            assert freed["detail"] == {"role": "striker", "client": "", "reason": "grace_expired"}
             async with ws_connect(live.ws(m["id"])) as late:
                 await send(late, type="join", role="striker", token=token)
                 err = await recv_json(late)
                 assert err["code"] == "bad_token"
             claim = httpx.post(f"{live.http}/api/matches/{m['id']}/seats/striker")
             assert claim.status_code == 200 and claim.json()["token"] != token
-            async with ws_connect(live.ws(m["id"])) as again:
-                await send(again, type="join", role="striker", token=claim.json()["token"])
-                w = await recv_json(again)
-                assert w["type"] == "welcome" and w["resumed"] is False
+            again = await ws_connect(live.ws(m["id"]))
+            await send(again, type="join", role="striker", token=claim.json()["token"])
+            w = await recv_json(again)
+            assert w["type"] == "welcome" and w["resumed"] is False
+            await drop(again)
             await asyncio.sleep(live.hub.settings.grace_s + 0.3)  # a second drop, a second freeing
 
     asyncio.run(asyncio.wait_for(go(), 20))
