@@ -120,8 +120,8 @@ class Operator:
     stick_noise_tau_s: float = 0.30  # correlation time of the tremor
     dead_zone: float = 0.15  # stick deflections below this read as zero
     correction_sd: float = 0.25  # each move goes (1 + N(0, sd)) of the way: over/undershoot
-    trust: float = 0.6  # how far a learned belief moves away from 1/2 (1 = fully)
-    prior_real: float = 1.0  # before any evidence the operator believes what he sees
+    trust: float = 1.0  # how far a learned belief moves away from 1/2 (1 = fully)
+    prior_real: float = 6.0  # before any evidence the operator believes what he sees
     prior_feint: float = 1.0  # by these Beta pseudo-counts
     guessing: bool = True  # per episode, follow the side with probability = belief
 

@@ -59,18 +59,21 @@ def main(args: argparse.Namespace) -> None:
             )
             for agent, role in (("feint", "striker"), ("hag", "keeper"))
         ]
-        # the match starts when both have joined; time from there to its end
+        # the match starts when both have joined; time from there to its end. One
+        # kept-alive HTTP connection polled every 10 ms: a new connection every few
+        # milliseconds would load the server it measures.
         info = {}
-        while True:
-            info = httpx.get(f"{srv.http}/api/matches/{m['id']}").json()
-            if info["status"] != "waiting":
-                break
-            time.sleep(0.002)
-        t0 = time.perf_counter()
-        while info["status"] != "ended":
-            time.sleep(0.005)
-            info = httpx.get(f"{srv.http}/api/matches/{m['id']}").json()
-        wall = time.perf_counter() - t0
+        with httpx.Client(base_url=srv.http) as http:
+            while True:
+                info = http.get(f"/api/matches/{m['id']}").json()
+                if info["status"] != "waiting":
+                    break
+                time.sleep(0.002)
+            t0 = time.perf_counter()
+            while info["status"] != "ended":
+                time.sleep(0.01)
+                info = http.get(f"/api/matches/{m['id']}").json()
+            wall = time.perf_counter() - t0
         outs = [json.loads(p.communicate(timeout=60)[0]) for p in procs]
     finally:
         srv.close()

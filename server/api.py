@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request
 from fastapi.responses import StreamingResponse
+from starlette.concurrency import run_in_threadpool
 
 from agents import registry
 from server.hub import MatchHub, SeatError
@@ -58,8 +59,13 @@ def require_admin(request: Request, authorization: Annotated[str | None, Header(
 Admin = Depends(require_admin)
 
 
+# Handlers that only read the live matches are ``async def``: they run on the event
+# loop, between ticks, instead of in a worker thread that would read the matches
+# while the loop changes them and take the GIL from the tick loop (clients poll them).
+
+
 @router.get("/health")
-def health(hub: Hub) -> Health:
+async def health(hub: Hub) -> Health:
     import time
 
     return Health(
@@ -74,7 +80,7 @@ def health(hub: Hub) -> Health:
 
 
 @router.get("/stats")
-def stats(hub: Hub) -> dict[str, float]:
+async def stats(hub: Hub) -> dict[str, float]:
     """Realtime tick lateness (ms after schedule) since start or the last reset."""
     out = hub.stats.summary()
     out["connections"] = hub.stats.connections
@@ -123,8 +129,11 @@ def _match_or_404(hub: MatchHub, match_id: str) -> MatchInfo:
 
 
 @router.get("/matches/{match_id}")
-def get_match(match_id: str, hub: Hub) -> MatchInfo:
-    return _match_or_404(hub, match_id)
+async def get_match(match_id: str, hub: Hub) -> MatchInfo:
+    m = hub.get(match_id)
+    if m is not None:
+        return m.info()
+    return await run_in_threadpool(_match_or_404, hub, match_id)  # from SQLite
 
 
 @router.post("/matches/{match_id}/end", dependencies=[Admin])

@@ -7,6 +7,7 @@ match, closes the connections (1001) and finishes the queued writes.
 
 from __future__ import annotations
 
+import gc
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -15,6 +16,7 @@ from fastapi import FastAPI, WebSocket
 from fastapi.responses import HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
+from agents import registry
 from server import api
 from server.connections import Connection
 from server.hub import MatchHub
@@ -41,6 +43,13 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         records.open()
         hub = MatchHub(settings, records)
         app.state.hub = hub
+        registry.names()  # import the optional agents now, not in the first match's tick
+        # A full collection walks every object alive; after start-up that is some
+        # 100 000 objects of imported modules and schemas (about 30 ms, a stall of
+        # the tick loop each time the oldest generation is collected). Frozen, the
+        # collector walks only what the matches allocate.
+        gc.collect()
+        gc.freeze()
         if settings.exhibition:
             hub.start_exhibition()
         try:

@@ -6,7 +6,7 @@ import pytest
 
 from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
-from agents.goalkeeper_strategic import Habits, StrategicGoalkeeper
+from agents.goalkeeper_strategic import MACHINE, Habits, Operator, StrategicGoalkeeper
 from agents.registry import make_agent
 from agents.striker_skills import aim_at, line_up, ready_to_kick
 from agents.strikers_baseline import CornerStriker, FeintStriker
@@ -52,33 +52,62 @@ def test_registered_with_full_visibility_and_variants() -> None:
         make_agent("strategic", Role.STRIKER)
 
 
-def test_beats_hag_against_the_feint_striker_by_a_clear_margin() -> None:
-    # 6 sets of 10 trials on fixed seeds, the same seeds for both keepers.
-    hag = sum(outcomes(FeintStriker(), HeuristicGoalkeeper(), 10, s).count("goal") for s in SEEDS)
-    strat = sum(outcomes(FeintStriker(), StrategicGoalkeeper(), 10, s).count("goal") for s in SEEDS)
-    print(f"feint's goals: vs HAG {hag}/60, vs strategic {strat}/60")
-    assert strat <= hag - 15, (hag, strat)
+def test_harder_than_hag_against_the_feint_striker_yet_beatable() -> None:
+    # 4 sets of 25 trials (the paper's set length) on fixed seeds, the same for both keepers.
+    seeds = range(100, 104)
+    hag = sum(outcomes(FeintStriker(), HeuristicGoalkeeper(), 25, s).count("goal") for s in seeds)
+    strat = sum(outcomes(FeintStriker(), StrategicGoalkeeper(), 25, s).count("goal") for s in seeds)
+    print(f"feint's goals: vs HAG {hag}/100, vs strategic {strat}/100")
+    assert strat <= 0.75 * hag, (hag, strat)
+    # A human can be deceived: the feint still scores against him.
+    assert strat >= 5, (hag, strat)
 
 
-def test_adapts_to_a_habitual_striker_over_a_set() -> None:
-    # Against a striker that always shoots tight to a post, the keeper starts
-    # central (it does not know the striker's habit) and concedes some; once it
-    # has learned that this striker's first side is its real one, it goes there
-    # early. The same keeper without learning shows the rise is learned.
+def test_human_limits_make_it_beatable() -> None:
+    # The same keeper with none of a person's limits hardly concedes to the feint.
+    seeds = range(100, 104)
+    human = sum(outcomes(FeintStriker(), StrategicGoalkeeper(), 25, s).count("goal") for s in seeds)
+    machine = sum(
+        outcomes(FeintStriker(), StrategicGoalkeeper(operator=MACHINE), 25, s).count("goal")
+        for s in seeds
+    )
+    print(f"feint's goals: vs human operator {human}/100, vs machine operator {machine}/100")
+    assert machine < human
+
+
+def test_adapts_to_the_feint_striker_over_a_set() -> None:
+    # The operator starts out believing the side the striker shows (prior 6:1), so
+    # the feint fools him early in a set; he learns that this striker's first side
+    # is a feint and stops biting. Without learning he keeps biting.
     first, late, late_fixed = [], [], []
-    for s in range(16):
-        o = outcomes(WideCornerStriker(), StrategicGoalkeeper(), 8, 500 + s)
-        fixed = outcomes(WideCornerStriker(), StrategicGoalkeeper(learning=False), 8, 500 + s)
-        first += o[:2]
-        late += o[4:]
-        late_fixed += fixed[4:]
+    for s in range(8):
+        o = outcomes(FeintStriker(), StrategicGoalkeeper(), 12, 700 + s)
+        fixed = outcomes(FeintStriker(), StrategicGoalkeeper(learning=False), 12, 700 + s)
+        first += o[:4]
+        late += o[6:]
+        late_fixed += fixed[6:]
     rate = lambda xs: sum(x == "goal" for x in xs) / len(xs)  # noqa: E731
     print(
-        f"conceded: trials 1-2 {rate(first):.2f}, trials 5-8 {rate(late):.2f}, "
-        f"trials 5-8 without learning {rate(late_fixed):.2f}"
+        f"conceded to feint: trials 1-4 {rate(first):.2f}, trials 7-12 {rate(late):.2f}, "
+        f"trials 7-12 without learning {rate(late_fixed):.2f}"
     )
     assert rate(late) <= rate(first) - 0.1
-    assert rate(late) < rate(late_fixed)
+    assert rate(late) < rate(late_fixed) - 0.1
+
+
+def test_operator_limits_are_validated() -> None:
+    Operator().validate()
+    MACHINE.validate()
+    for bad in (
+        {"reaction_min_s": -0.1},
+        {"reaction_min_s": 0.4, "reaction_max_s": 0.3},
+        {"dead_zone": 1.0},
+        {"trust": 1.5},
+        {"stick_noise": float("nan")},
+        {"prior_feint": 0.0},
+    ):
+        with pytest.raises(ValueError, match="Operator"):
+            StrategicGoalkeeper(operator=Operator(**bad))  # type: ignore[arg-type]
 
 
 def test_learns_feint_habits_and_reset_forgets() -> None:
@@ -87,10 +116,11 @@ def test_learns_feint_habits_and_reset_forgets() -> None:
     h = k.habits
     # The feint striker shoots from its second side: episode 1 is abandoned, episode 2 real.
     assert h.left[0] >= 4 and h.shot_from[1] >= 4
-    assert h.p_real(1) < 0.3 and h.p_real(2) > 0.7
+    # From the credulous prior 6/7: 6 feints give p_1 = 6 / 13, 6 shots p_2 = 12 / 13.
+    assert h.p_real(1) < 0.5 < 0.9 < h.p_real(2)
     assert len(h.feint_holds[0]) == h.left[0] and h.widths
     k.reset(DEFAULT_GEOMETRY, Role.KEEPER, 1)
-    assert k.habits == Habits()
+    assert k.habits == StrategicGoalkeeper().habits and k.habits.left == [0, 0, 0]
     # After reset it plays a trial exactly as a fresh keeper does on the same seeds.
     fresh = StrategicGoalkeeper()
     fresh.reset(DEFAULT_GEOMETRY, Role.KEEPER, 1)
@@ -117,6 +147,12 @@ def test_belief_from_counts_and_feint_timing_hand_checked() -> None:
     # width: one pseudo-shot at the prior 0.43 plus shots at 0.5 and 0.6 -> 1.53 / 3 = 0.51
     h.widths = [0.5, 0.6]
     assert h.width() == pytest.approx(0.51)
+    # the operator's credulous prior 6:1, no evidence: p = 6 / (6 + 1) = 0.857...;
+    # after 3 feints and no shot: p = 6 / (6 + 3 + 1) = 0.6
+    op = StrategicGoalkeeper().habits
+    assert op.p_real(2) == pytest.approx(6 / 7)
+    op.left[1] = 3
+    assert op.p_real(2) == pytest.approx(0.6)
 
 
 def test_stays_central_until_it_has_a_reason() -> None:

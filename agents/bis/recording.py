@@ -1,6 +1,7 @@
 """The default demonstration set: human-model subjects against HAG, recorded.
 
-Each subject plays ``trials_per_subject`` trials against HAG in-process
+The demonstrators are the most skilled ``demonstrators`` of the 30 subjects
+(the paper's had prior experience with the robots). Each plays ``trials_per_subject`` trials against HAG in-process
 (``server.core.match``); every trial's trace goes through ``Trace.to_json()``
 and ``demonstrations.from_trace_json``, the path a trial played by a person on
 the server takes, and the successful ones (goals) are kept, in the order
@@ -14,7 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from agents.bis.demonstrations import Demonstration, from_trace_json
-from agents.human_model import HumanModelStriker
+from agents.human_model import HumanModelStriker, Subject
 from agents.registry import make_agent
 from server.core.match import iter_set
 
@@ -22,12 +23,22 @@ RECORD_SEED = 2013
 SUBJECTS = 30
 TRIALS_PER_SUBJECT = 10
 MAX_DEMOS = 29
+# The paper's demonstrators had "prior experience of the NAO robots" (section
+# 5.1), unlike the varied 30 subjects it evaluated: the most skilled third.
+DEMONSTRATORS = 10
+
+
+def experienced_subjects(count: int = DEMONSTRATORS, population: int = SUBJECTS) -> list[int]:
+    """The ``count`` most skilled of subjects 0..population-1, in subject order."""
+    ranked = sorted(range(population), key=lambda n: -Subject.of(n).skill)
+    return sorted(ranked[:count])
 
 
 @dataclass(frozen=True, slots=True)
 class RecordingPlan:
     seed: int = RECORD_SEED
     subjects: int = SUBJECTS
+    demonstrators: int = DEMONSTRATORS
     trials_per_subject: int = TRIALS_PER_SUBJECT
     max_demos: int = MAX_DEMOS
 
@@ -35,6 +46,7 @@ class RecordingPlan:
         return {
             "seed": self.seed,
             "subjects": self.subjects,
+            "demonstrators": experienced_subjects(self.demonstrators, self.subjects),
             "trials_per_subject": self.trials_per_subject,
             "max_demos": self.max_demos,
         }
@@ -46,14 +58,15 @@ def record(plan: RecordingPlan = RecordingPlan()) -> tuple[list[Demonstration], 
     Rounds (trial k of every subject, then trial k + 1) spread the kept set over
     the subjects instead of filling it with the first subjects' goals.
     """
+    who = experienced_subjects(plan.demonstrators, plan.subjects)
     sets = []
-    for n in range(plan.subjects):
+    for n in who:
         striker = HumanModelStriker(n)
         sets.append(iter_set(striker, make_agent("hag"), plan.trials_per_subject, plan.seed + n))
     kept: list[Demonstration] = []
     played = 0
     for _ in range(plan.trials_per_subject):
-        for n, it in enumerate(sets):
+        for n, it in zip(who, sets, strict=True):
             trial = next(it)
             played += 1
             doc = trial.trace.to_json()

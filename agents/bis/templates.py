@@ -24,6 +24,7 @@ from agents.bis import regions as reg
 from agents.bis import tactics as tac
 from agents.bis.demonstrations import Demonstration
 from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from server.core.types import KickConfig
 
 FORMAT = "shaping-arena-templates"
 FORMAT_VERSION = 1
@@ -43,9 +44,20 @@ class LearnParams:
     delta: float = reg.DELTA
     scales: tuple[float, ...] = tuple(float(s) for s in reg.SCALES)
     reg_fraction: float = reg.REG_FRACTION
+    # Equation 15's kicking distance (the paper: 190 mm, the NAO's). None: the
+    # core's real foot reach, robot radius + ball radius + KickConfig.reach
+    # (0.2525 m): the demonstrators' scoring states lie 0.16-0.23 m from the
+    # mark (localisation noise), so 0.19 m rejected half of them.
+    target_reach: float | None = None
+
+    def reach(self, geometry: FieldGeometry) -> float:
+        if self.target_reach is not None:
+            return self.target_reach
+        return geometry.robot_radius + geometry.ball_radius + KickConfig().reach
 
     def to_json(self) -> dict[str, Any]:
         return {
+            "target_reach": self.target_reach,
             "psi": self.psi,
             "n_bar": self.n_bar,
             "c": self.c,
@@ -96,7 +108,7 @@ def learn(
     tactics = tac.extract_all(demos, p.psi, p.c, p.n_bar)
     isr = reg.shaping_regions(tactics, p.delta, scales, p.reg_fraction)
     finals = reg.final_target_regions(tactics, p.delta, scales, p.reg_fraction)
-    regions = reg.with_targets(isr, finals, geometry.penalty_mark, geometry.kick_distance)
+    regions = reg.with_targets(isr, finals, geometry.penalty_mark, p.reach(geometry))
     per_demo = [sum(1 for t in tactics if t.demo == i) for i in range(len(demos))]
     return Templates(
         tuple(tactics),
@@ -158,6 +170,7 @@ def from_json(doc: Any, where: str = "templates") -> Templates:
         params = LearnParams(
             float(p["psi"]), float(p["n_bar"]), float(p["c"]), float(p["delta"]),
             tuple(float(s) for s in p["scales"]), float(p["reg_fraction"]),
+            None if p.get("target_reach") is None else float(p["target_reach"]),
         )  # fmt: skip
         tactics = tuple(
             tac.Tactic(

@@ -61,7 +61,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--workers",
         type=positive_int,
         default=None,
-        help="worker processes (default: one per core)",
+        help="worker processes, or with --via matches at a time (default: one per core)",
     )
     p.add_argument("--backend", choices=BACKENDS, default="local", help="local (default) or ray")
     p.add_argument("--address", metavar="ADDR", help="Ray cluster address (with --backend ray)")

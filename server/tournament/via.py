@@ -281,9 +281,13 @@ async def _play_all(
         while not failed.is_set() and (task := next(todo, None)) is not None:
             try:
                 record = await play_set_via(http, base, task)
-            except (ViaError, ClientError) as e:
+            except ViaError as e:
                 failed.set()
                 take(BatchResult([], SetFailure.of(task, e, plain=True)))
+                return
+            except ClientError as e:
+                failed.set()
+                take(BatchResult([], SetFailure.of(task, ViaError(f"server: {e}"), plain=True)))
                 return
             except Exception as e:  # an agent's crash, or the server gone: one line each
                 failed.set()
