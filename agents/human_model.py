@@ -112,7 +112,7 @@ class Subject:
             tol_angle=0.05 + 0.07 * u,
             reads_keeper=0.6 + 0.4 * skill,
             anticipation=0.35 * skill,
-            closer=float(r.uniform(0.02, 0.04)),
+            closer=float(r.uniform(0.0, 0.02)),
             double_p=double_p,
             hesitate_p=hesitate_p,
             hesitate_s=hesitate_s,
@@ -140,8 +140,9 @@ def _ball_nearer(obs: Observation, aim: float, by: float) -> Observation:
     """The observation with the ball moved ``by`` towards the striker along ``aim``.
 
     ``striker_skills`` lines up with the body 5 cm off the ball, 0.20 m from its
-    centre; people stand closer, within the 0.19 m of equation 15 (the foot's
-    window reaches 0.13 m), so the skills are given a ball that much nearer.
+    centre; a person stands up to 2 cm closer (nearer still, the line-up
+    nudges the ball and the shot suffers), so the skills are given a ball that
+    much nearer.
     """
     b = obs.ball
     return obs._replace(ball=Vec2(b.x - by * math.cos(aim), b.y - by * math.sin(aim)))

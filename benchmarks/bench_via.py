@@ -2,7 +2,7 @@
 
 Starts ``arena serve`` in a process of its own on a free loopback port, plays
 the same tournament in-process (1 worker) and through the server (``--via``,
-1 and 2 matches at a time), prints the trials per second of each, the ratios,
+1, 2 and 4 matches at a time), prints the trials per second of each, the ratios,
 and whether the outcomes are identical (they must be).
 Run: .venv/bin/python benchmarks/bench_via.py [--sets N] [--trials T]
 """
@@ -79,17 +79,17 @@ def main() -> None:
         proc, url = start_server(d / "server.sqlite3")
         try:
             local, want = timed(spec, d / "local.sqlite3", 1, None)
-            one, got_one = timed(spec, d / "via1.sqlite3", 1, url)
-            two, got_two = timed(spec, d / "via2.sqlite3", 2, url)
+            via = {w: timed(spec, d / f"via{w}.sqlite3", w, url) for w in (1, 2, 4)}
         finally:
             proc.terminate()
             proc.wait(timeout=15)
-    print(f"in-process, 1 worker:      {local:7.2f} s  {n / local:7.1f} trials/s")
-    print(f"--via, 1 match at a time:  {one:7.2f} s  {n / one:7.1f} trials/s")
-    print(f"--via, 2 matches at a time:{two:7.2f} s  {n / two:7.1f} trials/s")
-    print(f"--via (1) vs in-process: {local / one:.2f}x the throughput")
-    print(f"--via 2 vs 1 matches at a time: {one / two:.2f}x")
-    print(f"identical outcomes: {want == got_one == got_two}")
+    print(f"in-process, 1 worker:        {local:7.2f} s  {n / local:7.1f} trials/s")
+    for w, (t, _) in via.items():
+        print(f"--via, {w} match(es) at a time: {t:7.2f} s  {n / t:7.1f} trials/s")
+    one = via[1][0]
+    print(f"--via (1 at a time) vs in-process: {local / one:.3f}x the throughput")
+    print(f"--via 2 vs 1 at a time: {one / via[2][0]:.2f}x; 4 vs 1: {one / via[4][0]:.2f}x")
+    print(f"identical outcomes: {all(got == want for _, got in via.values())}")
 
 
 if __name__ == "__main__":

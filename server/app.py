@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gc
 import logging
+import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -34,6 +35,28 @@ and <a href="/api/exhibition">the exhibition match</a>.</p>
 """
 
 
+# Full collections of the cyclic garbage collector stop every match at once: with
+# 32 realtime matches some 150 000 objects are alive (the traces of the trials in
+# play hold tuple subclasses, which the collector never untracks), so each one took
+# 70-150 ms and came every few seconds. Finished trials are freed by reference
+# counting (server/core/trial.py keeps no cycle), so full collections are made rare:
+# one per 1000 collections of the middle generation (a few minutes of play) instead
+# of 10. The objects of the imported modules are frozen out of every collection.
+FULL_COLLECTION_EVERY = 1000
+# The record writer thread packs traces in Python; a shorter switch interval than
+# the default 5 ms lets the tick loop take the GIL back within a millisecond.
+SWITCH_INTERVAL_S = 0.001
+
+
+def tune_runtime() -> None:
+    """Garbage collector and GIL settings for the tick loop (process-wide)."""
+    gen0, gen1, _ = gc.get_threshold()
+    gc.set_threshold(gen0, gen1, FULL_COLLECTION_EVERY)
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    gc.collect()
+    gc.freeze()
+
+
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
     settings = settings or ServerSettings()
 
@@ -44,12 +67,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         hub = MatchHub(settings, records)
         app.state.hub = hub
         registry.names()  # import the optional agents now, not in the first match's tick
-        # A full collection walks every object alive; after start-up that is some
-        # 100 000 objects of imported modules and schemas (about 30 ms, a stall of
-        # the tick loop each time the oldest generation is collected). Frozen, the
-        # collector walks only what the matches allocate.
-        gc.collect()
-        gc.freeze()
+        tune_runtime()
         if settings.exhibition:
             hub.start_exhibition()
         try:

@@ -59,3 +59,15 @@ def test_same_seed_same_trial() -> None:
         return next(iter_set(make_agent("human-model:7"), make_agent("hag"), 1, 9)).trace.rows
 
     assert rows() == rows()
+
+
+def test_skill_is_spread_over_the_population() -> None:
+    # Stratified: the k-th least skilled subject's skill lies in [k/30, (k+1)/30].
+    skills = sorted(Subject.of(n).skill for n in range(30))
+    for k, s in enumerate(skills):
+        assert k / 30 <= s <= (k + 1) / 30
+    # Skill shows in the parameters: the best react faster and aim deeper in the corner.
+    best = max(range(30), key=lambda n: Subject.of(n).skill)
+    worst = min(range(30), key=lambda n: Subject.of(n).skill)
+    assert Subject.of(best).reaction_s < Subject.of(worst).reaction_s
+    assert Subject.of(best).aim_noise < Subject.of(worst).aim_noise

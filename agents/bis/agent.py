@@ -44,9 +44,8 @@ from server.core.types import NEUTRAL, Action, Observation, Outcome, Role, Vec2
 
 POS_GAIN = 6.0
 TURN_GAIN = 3.0
-REACHED_POS = 0.02  # m
-REACHED_ANGLE = 0.04  # rad
 KICK_RETRY_S = 0.8  # a kick not seen within this long was rejected: carry on
+VELOCITY_WINDOW_S = 0.2  # the keeper's velocity is measured over this much of its track
 STEP_IN = 0.03  # m nearer the ball than striker_skills' kick spot, when stepping in
 
 _TEMPLATES: Templates | None = None
@@ -66,9 +65,19 @@ class ExecutionParams:
     psi: float = 0.4
     selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
     # The keeper part of a target region (see BisStriker._keeper_in_target).
-    keeper_sd: float = 1.0
+    keeper_sd: float = 0.0
+    # Bring the keeper's delayed pose forward to now (see BisStriker._keeper_now).
+    predict_keeper: bool = True
     # The striker part: its heading within this of the region's mean heading.
     heading_tol: float = 0.08  # rad
+    # A moving tactic ends early once its target pose is this near.
+    reached_pos: float = 0.04  # m
+    reached_angle: float = 0.08  # rad
+    # A waiting tactic (mean input below psi): hold still, or drive to its target pose.
+    hold_still: bool = False
+    feed_forward: float = 1.0  # weight of the tactic's mean input added to the feedback
+    # Fallback along the tactic graph when no sampled sequence reaches a target.
+    descend: bool = True
 
 
 @dataclass(slots=True)
@@ -115,6 +124,7 @@ class BisStriker(Agent):
         self.since_selection = 0
         self.kick_t: float | None = None
         self.region = -1
+        self._keeper_seen: list[tuple[float, float, float]] = []
 
     def end_trial(self, outcome: Outcome) -> None:
         self.running = None
@@ -130,7 +140,7 @@ class BisStriker(Agent):
             if obs.t - self.kick_t < KICK_RETRY_S:
                 return NEUTRAL
             self.kick_t = None
-        z = to_region_coords(np.array([*obs.own, *obs.opponent]))
+        z = to_region_coords(np.array([*obs.own, *self._keeper_now(obs)]))
         self.region = m.current_region(z)
         in_target = bool(m.is_target[self.region])
         keeper_ok = in_target and self._keeper_in_target(z, self.region)
@@ -142,7 +152,7 @@ class BisStriker(Agent):
                 self._complete(obs)
             aim = float(m.templates.regions[self.region].mean[2])
             self._annotate(obs)
-            if self._heading_ok(obs, aim) and ball_at_foot(obs, self.geometry):
+            if self._heading_ok(obs.own.theta, aim) and ball_at_foot(obs, self.geometry):
                 self.kick_t = obs.t
                 return Action(kick=True)
             return self._line_up(obs, aim)
@@ -157,6 +167,28 @@ class BisStriker(Agent):
         if self.running is None:
             return NEUTRAL
         return self._drive(obs)
+
+    def _keeper_now(self, obs: Observation) -> tuple[float, float, float]:
+        """The keeper's pose now: its exchanged pose is ``opponent_delay_s`` old.
+
+        The templates hold true joint states (the demonstrations' poses), so
+        the delayed pose is brought forward by the keeper's velocity over the
+        last ``VELOCITY_WINDOW_S`` of observations (equation 4 then compares
+        like with like). ``predict_keeper=False`` uses the pose as received.
+        """
+        k = obs.opponent
+        if not self.execution.predict_keeper:
+            return (k.x, k.y, k.theta)
+        seen = self._keeper_seen
+        seen.append((obs.t, k.x, k.y))
+        while len(seen) > 2 and obs.t - seen[1][0] >= VELOCITY_WINDOW_S:
+            seen.pop(0)
+        t0, x0, y0 = seen[0]
+        span = obs.t - t0
+        if span <= 0.0:
+            return (k.x, k.y, k.theta)
+        lead = obs.opponent_delay_s / span
+        return (k.x + (k.x - x0) * lead, k.y + (k.y - y0) * lead, k.theta)
 
     def _keeper_in_target(self, z: np.ndarray, region: int) -> bool:
         """The keeper part of a target region, one-sided on the keeper's lateral offset.
@@ -173,8 +205,16 @@ class BisStriker(Agent):
         side = math.copysign(1.0, mu)
         return side * float(z[4]) >= abs(mu) - self.execution.keeper_sd * sd
 
-    def _heading_ok(self, obs: Observation, aim: float) -> bool:
-        return abs(wrap_angle(aim - obs.own.theta)) <= self.execution.heading_tol
+    def _heading_ok(self, theta: float, aim: float) -> bool:
+        """The striker part of a target region: its heading, about the region's mean.
+
+        Within ``heading_tol`` of the region's mean heading (``aim``) on the
+        corner's side, and ``heading_tol / 2`` on the centre's side, where a
+        shot is easier to save.
+        """
+        off = math.copysign(1.0, aim) * wrap_angle(theta - aim)
+        tol = self.execution.heading_tol
+        return -0.5 * tol <= off <= tol
 
     def _next_tactic(self, obs: Observation, z: np.ndarray, start: int | None = None) -> None:
         m = self.model
@@ -190,6 +230,12 @@ class BisStriker(Agent):
                 )
             else:
                 self.choice = m.select(seqs)
+                if self.execution.descend and (self.choice is None or self.choice.fallback):
+                    rho = m.current_region(z) if start is None else start
+                    step = m.descend(rho)
+                    last = None if self.choice is None else self.choice.sequence[-1].nxt
+                    if step is not None and (last is None or m.hops[step.nxt] < m.hops[last]):
+                        self.choice = Choice((step,), 0.0, bool(m.is_target[step.nxt]), True)
             self.plan = list(self.choice.sequence) if self.choice else []
             self.since_selection = 0
         if not self.plan:
@@ -219,8 +265,8 @@ class BisStriker(Agent):
         target = self.model.templates.tactics[r.step.tactic].target_state
         own = obs.own
         return (
-            math.hypot(target[0] - own.x, target[1] - own.y) < REACHED_POS
-            and abs(wrap_angle(float(target[2]) - own.theta)) < REACHED_ANGLE
+            math.hypot(target[0] - own.x, target[1] - own.y) < self.execution.reached_pos
+            and abs(wrap_angle(float(target[2]) - own.theta)) < self.execution.reached_angle
         )
 
     def _complete(self, obs: Observation) -> None:
@@ -242,16 +288,20 @@ class BisStriker(Agent):
         if self.execution.execution == "mean":
             a = tactic.action
             return Action(float(a[0]), float(a[1]), float(a[2]))
-        if r.waiting:
+        if r.waiting and self.execution.hold_still:
             return NEUTRAL
         own = obs.own
         tx, ty, tth = (float(v) for v in tactic.target_state[:3])
         ex, ey = tx - own.x, ty - own.y
         c, s = math.cos(own.theta), math.sin(own.theta)
+        # Feed-forward of the demonstrated input on a moving tactic keeps the
+        # demonstrator's pace through a chain of tactics (a P-controller alone
+        # brakes at every intermediate target); the feedback term steers.
+        ff = np.zeros(3) if r.waiting else self.execution.feed_forward * tactic.action
         return Action(
-            _clip(POS_GAIN * (c * ex + s * ey)),
-            _clip(POS_GAIN * (-s * ex + c * ey)),
-            _clip(TURN_GAIN * wrap_angle(tth - own.theta)),
+            _clip(ff[0] + POS_GAIN * (c * ex + s * ey)),
+            _clip(ff[1] + POS_GAIN * (-s * ex + c * ey)),
+            _clip(ff[2] + TURN_GAIN * wrap_angle(tth - own.theta)),
         )
 
     def _line_up(self, obs: Observation, aim: float) -> Action:

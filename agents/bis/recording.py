@@ -1,7 +1,8 @@
 """The default demonstration set: human-model subjects against HAG, recorded.
 
 The demonstrators are the most skilled ``demonstrators`` of the 30 subjects
-(the paper's had prior experience with the robots). Each plays ``trials_per_subject`` trials against HAG in-process
+(the paper's had prior experience with the robots). Each plays
+``trials_per_subject`` trials against HAG in-process
 (``server.core.match``); every trial's trace goes through ``Trace.to_json()``
 and ``demonstrations.from_trace_json``, the path a trial played by a person on
 the server takes, and the successful ones (goals) are kept, in the order
@@ -42,7 +43,7 @@ class RecordingPlan:
     trials_per_subject: int = TRIALS_PER_SUBJECT
     max_demos: int = MAX_DEMOS
 
-    def to_json(self) -> dict[str, int]:
+    def to_json(self) -> dict[str, int | list[int]]:
         return {
             "seed": self.seed,
             "subjects": self.subjects,

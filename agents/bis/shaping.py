@@ -397,9 +397,28 @@ class ShapingModel:
 
     # --- the tactic graph, for the fallback -----------------------------------------
 
+    def descend(self, rho: int) -> Step | None:
+        """The tactic of ``rho`` whose recorded target region is fewest hops from TR.
+
+        Section 3.3.2's fallback, taken along the tactic graph instead of only
+        among the sampled sequences: the shortest such tactic, or None when no
+        tactic of ``rho`` gets nearer a target than ``rho`` itself is.
+        """
+        ts = self.region_tactics[rho] if 0 <= rho < self.n_regions else np.zeros(0, np.int64)
+        if len(ts) == 0:
+            return None
+        h = self.hops[self.graph_next[ts]]
+        best = float(h.min())
+        if not np.isfinite(best) or best >= self.hops[rho]:
+            return None
+        cands = ts[h == best]
+        t = int(cands[np.argmin(self.dt[cands])])
+        return Step(t, rho, int(self.graph_next[t]))
+
     def _hops_to_target(self) -> np.ndarray:
         """Fewest tactics from each region to a target region (inf when none leads there)."""
-        nxt_region = self.gauss.argmax(self.target_z)
+        nxt_region = np.asarray(self.gauss.argmax(self.target_z), dtype=np.int64).reshape(-1)
+        self.graph_next = nxt_region
         edges: list[set[int]] = [set() for _ in range(self.n_regions)]
         for r, ts in enumerate(self.region_tactics):
             for t in ts:

@@ -13,6 +13,8 @@ seed and the same actions give a bit-identical trace.
 from __future__ import annotations
 
 import math
+import weakref
+from collections.abc import Callable
 
 import numpy as np
 import pymunk
@@ -69,8 +71,8 @@ class PenaltyTrial:
             Role.KEEPER: Sensor(self.config.keeper_sensing, dt, np.random.default_rng(keeper_ss)),
         }
         self.bodies = build_field(geometry)
-        self.bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=self._on_keeper_touch)
-        self.bodies.space.on_collision(CT_BALL, CT_POST, begin=self._on_post)
+        self.bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=_weakly(self._on_keeper_touch))
+        self.bodies.space.on_collision(CT_BALL, CT_POST, begin=_weakly(self._on_post))
         self._walk = {Role.STRIKER: Walk(), Role.KEEPER: Walk()}
         self.tick = 0
         self.t = 0.0
@@ -347,3 +349,19 @@ class PenaltyTrial:
             if v is not None:
                 return float(v)
         return None
+
+
+def _weakly(
+    method: Callable[[pymunk.Arbiter, pymunk.Space, object], None],
+) -> Callable[[pymunk.Arbiter, pymunk.Space, object], None]:
+    """A contact callback that does not keep its trial alive: with the bound method
+    itself the space and the trial form a cycle, and a finished trial (its trace, some
+    thousands of objects) waits for the cyclic collector instead of being freed at once."""
+    ref = weakref.WeakMethod(method)
+
+    def callback(arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        m = ref()
+        if m is not None:
+            m(arbiter, space, data)
+
+    return callback

@@ -16,9 +16,10 @@ Backends:
     both agents playing from this process over the protocol
     (``server.tournament.via``).
 
-An agent that raises ends the run: the sets finished by then (and those
-already running elsewhere) are stored, nothing more is started, and
-``SetFailed`` carries one line naming the agent, the set and the message.
+An agent that raises ends the run: the sets finished by then are stored (in a
+process pool, the batches already running finish and are stored too; Ray's
+unfinished tasks are cancelled), nothing more is started, and ``SetFailed``
+carries one line naming the agent, the set and the message.
 """
 
 from __future__ import annotations

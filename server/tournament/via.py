@@ -11,14 +11,16 @@ mode's for the same seeds, and the records, the JSON and the report are the
 same.
 
 What keeps them equal:
-  - the match's trial config must be the one the in-process runner would use.
-    The server gives both robots the same sensing (``MatchCreate.sensing``),
-    so a pairing where only one side asks for exact sensing
-    (``wants_full_visibility``, the ``strategic`` keeper) cannot be played
-    this way and is refused before anything is played;
+  - the match's trial config is the one the in-process runner uses. The
+    server gives a seat whose agent name declares ``wants_full_visibility``
+    (the ``strategic`` keeper) exact sensing, as ``play.config_for`` does;
+    each set checks the config the server itself reports (the ``trial_config``
+    of a spectator's ``welcome``) before its seats join, and a set the server
+    would play otherwise is an error rather than a different result (an agent
+    registered only in this process, say, is a mere label to the server);
   - the lockstep deadline is the protocol's longest (30 s): a missed input
     would change the trial, and a set the server reports misses for is an
-    error rather than a silently different result.
+    error too.
 ``workers`` matches are in flight at once; the agents all run on this
 process's event loop, the server ticks in its own.
 """
@@ -27,6 +29,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
+import json
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -34,10 +38,12 @@ from urllib.parse import urlsplit, urlunsplit
 
 import httpx
 from pydantic import ValidationError
+from websockets.asyncio.client import connect
 
-from agents.client import ClientError, RemoteSeat
+from agents.base import Agent
+from agents.client import ClientError, RemoteSeat, ws_url
 from agents.registry import make_agent
-from server.core.types import Role
+from server.core.types import Role, TrialConfig
 from server.matches import trial_config_for
 from server.protocol import PROTOCOL_VERSION, Clock, MatchCreate, SeatKind, SeatSpec, SensingSpec
 from server.tournament.plan import SetTask, TournamentSpec, tasks_of
@@ -72,52 +78,82 @@ def _headers(admin_token: str | None) -> dict[str, str]:
     return {} if admin_token is None else {"Authorization": f"Bearer {admin_token}"}
 
 
-def match_spec(task: SetTask, label: str = "") -> MatchCreate:
-    """The lockstep match of one set; ViaError if the server cannot reproduce its config."""
-    striker = make_agent(task.striker, Role.STRIKER)
-    keeper = make_agent(task.keeper, Role.KEEPER)
+def match_spec(task: SetTask, striker: Agent, keeper: Agent, label: str = "") -> MatchCreate:
+    """The lockstep match of one set; ViaError if the server cannot reproduce its config.
+
+    The check is against this code's ``trial_config_for``: a server of another
+    version could derive another config from the same body.
+    """
     want = set_config(task, striker, keeper)
-    sensing = want.striker_sensing
-    if want.keeper_sensing != sensing:
-        asks = [
-            f"{role} {name!r}"
-            for role, name, s in (
-                ("striker", task.striker, want.striker_sensing),
-                ("keeper", task.keeper, want.keeper_sensing),
-            )
-            if s.full_visibility
-        ]
-        raise ViaError(
-            f"{' and '.join(asks) or 'one side'} asks for exact sensing and its opponent does "
-            f"not; the server gives both robots the same sensing, so --via cannot play "
-            f"{task.striker} vs {task.keeper} with the in-process outcomes"
-        )
+    for name in (task.striker, task.keeper):
+        if len(name) > 64:  # the seat label is how the server knows the agent
+            raise ViaError(f"agent name too long for a match seat (64 characters): {name!r}")
     try:
         spec = MatchCreate(
             trials=task.trials,
             clock=Clock.LOCKSTEP,
             seed=task.seed,
             time_limit_s=want.time_limit_s,
+            # Exact sensing comes per seat, from the agent names, never for both robots.
             sensing=SensingSpec(
-                opponent_delay_s=sensing.opponent_delay_s,
-                full_visibility=sensing.full_visibility,
+                opponent_delay_s=want.striker_sensing.opponent_delay_s, full_visibility=False
             ),
-            striker=SeatSpec(kind=SeatKind.REMOTE_AGENT, agent=task.striker[:64]),
-            keeper=SeatSpec(kind=SeatKind.REMOTE_AGENT, agent=task.keeper[:64]),
+            striker=SeatSpec(kind=SeatKind.REMOTE_AGENT, agent=task.striker),
+            keeper=SeatSpec(kind=SeatKind.REMOTE_AGENT, agent=task.keeper),
             label=label[:200],
             lockstep_deadline_s=LOCKSTEP_DEADLINE_S,
             intermission_s=0.0,
         )
     except ValidationError as e:
         raise ViaError(f"set {task.set_index}: not a valid match: {e.errors()[0]['msg']}") from None
-    if trial_config_for(spec) != want:
-        # The match body does not say everything a trial depends on: other noise levels per
-        # role, say. Refuse rather than play different trials.
+    # The body does not say everything a trial depends on (noise levels per role, say):
+    # refuse early what this code's server would play otherwise; ``_server_config`` then
+    # checks the running server itself.
+    diff = config_difference(want, _as_json(dataclasses.asdict(trial_config_for(spec))))
+    if diff is not None:
         raise ViaError(
-            f"the server's trial config for {task.striker} vs {task.keeper} would differ from "
-            "the in-process one"
+            f"the server would play {task.striker} vs {task.keeper} with another trial "
+            f"config than in-process ({diff})"
         )
     return spec
+
+
+def _as_json(obj: object) -> Any:
+    return json.loads(json.dumps(obj))
+
+
+def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
+    if isinstance(obj, dict):
+        out: dict[str, Any] = {}
+        for k, v in obj.items():
+            out.update(_flat(v, f"{prefix}{k}."))
+        return out
+    return {prefix.rstrip("."): obj}
+
+
+def config_difference(want: TrialConfig, got: dict[str, Any]) -> str | None:
+    """The first setting where the server's trial config (JSON) differs from ``want``."""
+    mine, theirs = _flat(_as_json(dataclasses.asdict(want))), _flat(got)
+    for key in sorted(set(mine) | set(theirs)):
+        if mine.get(key, "(none)") != theirs.get(key, "(none)"):
+            return (
+                f"{key}: server {theirs.get(key, '(none)')}, in-process {mine.get(key, '(none)')}"
+            )
+    return None
+
+
+async def _server_config(base: str, match_id: str) -> dict[str, Any]:
+    """The trial config the server will play a match with, from a spectator's welcome."""
+    url = ws_url(f"{base}/api/matches/{match_id}")
+    async with connect(url, compression=None, open_timeout=HTTP_TIMEOUT_S) as ws:
+        await ws.send(
+            json.dumps({"type": "join", "role": "spectator", "client": "arena-tournament"})
+        )
+        welcome = json.loads(await asyncio.wait_for(ws.recv(), HTTP_TIMEOUT_S))
+    if welcome.get("type") != "welcome" or not isinstance(welcome.get("trial_config"), dict):
+        raise ViaError(f"match {match_id}: no welcome from the server: {str(welcome)[:200]}")
+    config: dict[str, Any] = welcome["trial_config"]
+    return config
 
 
 def check_spec(spec: TournamentSpec) -> None:
@@ -126,7 +162,9 @@ def check_spec(spec: TournamentSpec) -> None:
     for task in tasks_of("check", spec):
         if (task.striker, task.keeper) not in seen:
             seen.add((task.striker, task.keeper))
-            match_spec(task)
+            match_spec(
+                task, make_agent(task.striker, Role.STRIKER), make_agent(task.keeper, Role.KEEPER)
+            )
 
 
 def check_server(url: str, admin_token: str | None = None) -> None:
@@ -201,16 +239,26 @@ async def _d_star(
 async def play_set_via(http: httpx.AsyncClient, base: str, task: SetTask) -> SetRecord:
     """One set as a lockstep match on the server, both agents played from here."""
     start = time.perf_counter()
-    spec = match_spec(
-        task, f"tournament {task.tournament} pairing {task.pairing} set {task.set_index}"
-    )
     striker = guarded(task.striker, Role.STRIKER)
     keeper = guarded(task.keeper, Role.KEEPER)
+    label = f"tournament {task.tournament} pairing {task.pairing} set {task.set_index}"
+    spec = match_spec(task, striker.agent, keeper.agent, label)
+    spec_config = set_config(task, striker.agent, keeper.agent)
     r = await http.post("/api/matches", json=spec.model_dump(mode="json", exclude_none=True))
     if r.status_code != 201:
         raise ViaError(f"the server refused the match: {_detail(r)}")
     info = r.json()
     match_id = info["id"]
+    try:
+        diff = config_difference(spec_config, await _server_config(base, match_id))
+        if diff is not None:
+            raise ViaError(
+                f"the server would play this set with another trial config than in-process "
+                f"({diff}); does it know the agents {task.striker!r} and {task.keeper!r}?"
+            )
+    except BaseException:
+        await asyncio.shield(_end(http, match_id))
+        raise
     url = f"{base}/api/matches/{match_id}"  # agents.client turns it into the ws:// address
     seats = [
         RemoteSeat(

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 
+import numpy as np
 import pytest
 
-from agents.bis.agent import BisStriker
+from agents.bis.agent import BisStriker, ExecutionParams
 from agents.registry import make_agent, names
+from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import iter_set
-from server.core.types import Outcome, TrialConfig
+from server.core.types import Observation, Outcome, Pose, Role, TrialConfig, Vec2
+from tests.bis.small import small_templates
 
 SHORT = TrialConfig(time_limit_s=15.0)
 
@@ -64,3 +68,43 @@ def test_no_update_variant_does_not_learn() -> None:
         pass
     assert isinstance(agent, BisStriker) and agent.model is not None
     assert agent.model.rd == {}
+
+
+def _obs(t: float, keeper_y: float, delay: float = 0.2) -> Observation:
+    return Observation(
+        int(round(t / 0.02)), t, Pose(3.0, 0.0, 0.0), Pose(4.3, keeper_y, math.pi),
+        Vec2(3.2, 0.0), Vec2(0.0, 0.0), False, False, delay,
+    )  # fmt: skip
+
+
+def test_keeper_pose_is_brought_forward_by_the_delay() -> None:
+    agent = BisStriker(templates=small_templates())
+    agent.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+    agent.start_trial(0)
+    # The keeper is seen moving at +0.25 m/s; 0.2 s of delay puts it 0.05 m further.
+    for k in range(11):
+        now = agent._keeper_now(_obs(0.02 * k, 0.25 * 0.02 * k))
+    assert now[1] == pytest.approx(0.05 + 0.05, abs=1e-9)  # seen at 0.05 after 0.2 s
+    still = BisStriker(templates=small_templates(), execution=ExecutionParams(predict_keeper=False))
+    still.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+    still.start_trial(0)
+    assert still._keeper_now(_obs(0.2, 0.05))[1] == 0.05
+
+
+def test_target_region_parts() -> None:
+    agent = BisStriker(templates=small_templates())
+    agent.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+    # Region 2: keeper y' mean -0.5, standard deviation 0.1. keeper_sd = 0: at least 0.5 out.
+    z = np.array([2.0, 0.0, 0.2, 0.0, -0.6, 0.0])
+    assert agent._keeper_in_target(z, 2)
+    z[4] = -0.45
+    assert not agent._keeper_in_target(z, 2)
+    loose = BisStriker(templates=small_templates(), execution=ExecutionParams(keeper_sd=1.0))
+    loose.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+    assert loose._keeper_in_target(z, 2)  # 0.45 >= 0.5 - 0.1
+    z[4] = -0.35
+    assert not loose._keeper_in_target(z, 2)
+    # Heading: aim 0.4, tolerance 0.08 towards the corner, 0.04 towards the centre.
+    assert agent._heading_ok(0.37, 0.4) and agent._heading_ok(0.47, 0.4)
+    assert not agent._heading_ok(0.35, 0.4) and not agent._heading_ok(0.49, 0.4)
+    assert agent._heading_ok(-0.37, -0.4) and not agent._heading_ok(-0.35, -0.4)

@@ -215,3 +215,27 @@ def test_params_are_validated() -> None:
     with pytest.raises(ValueError):
         ShapingParams(n_s=0)
     assert ShapingParams() == ShapingParams(20, 10, 0.1, 0.7, 0.1, 1)
+
+
+def test_descend_along_the_tactic_graph() -> None:
+    m = model()
+    # Region 0: tactics 0 (to striker [1, 0, 0]: region 1) and 1 (to [2, 0, 0.2]
+    # with the keeper at 0: region 1 again, as N(.|region 2) puts y' = 0 five
+    # standard deviations off). Both reach hops 1 < hops[0] = 2; the shorter
+    # (tactic 0, dt 1.0 against 2.0) is taken.
+    assert m.descend(0) == Step(0, 0, 1)
+    # Region 1: tactic 2's recorded target is in the target region (hops 0).
+    assert m.descend(1) == Step(2, 1, 2)
+    # The target region holds no tactics.
+    assert m.descend(2) is None
+
+
+def test_nearest_shaping_region_and_sampling_from_it() -> None:
+    m = model()
+    z = np.array([2.0, 0.0, 0.2, 0.0, -0.5, 0.0])  # the target region's mean
+    assert m.current_region(z) == 2
+    # log N(z | region 1) = -3 log(2 pi 0.25) - (1 + 0.04 + 0.25) / 0.5, far above region 0's.
+    assert m.nearest_shaping_region(z) == 1
+    assert m.sample(z, np.random.default_rng(0)) == [()] * m.params.n_s
+    seqs = m.sample(z, np.random.default_rng(0), start=1)
+    assert all(q and q[0].prev == 1 for q in seqs)

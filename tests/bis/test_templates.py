@@ -16,10 +16,13 @@ from agents.bis.demonstrations import (
     from_trace_json,
     load_demonstrations,
 )
+from agents.bis.recording import experienced_subjects
+from agents.human_model import Subject
 from agents.registry import make_agent
 from server.cli import main
+from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import iter_set
-from server.core.types import Outcome
+from server.core.types import Outcome, TrialConfig
 
 
 @pytest.fixture(scope="module")
@@ -157,3 +160,18 @@ def test_from_trace_in_process() -> None:
     d = from_trace(p.trace, p.result.outcome)
     assert d.successful == (p.result.outcome is Outcome.GOAL)
     assert len(d.times) == len(p.trace.rows)
+
+
+def test_eq15_reach_is_the_foot_reach_unless_given() -> None:
+    # robot radius 0.12 + ball radius 0.0325 + KickConfig.reach 0.10 = 0.2525 m.
+    g = DEFAULT_GEOMETRY
+    expected = g.robot_radius + g.ball_radius + TrialConfig().kick.reach
+    assert tpl.LearnParams().reach(g) == pytest.approx(expected)
+    assert tpl.LearnParams(target_reach=0.19).reach(g) == 0.19
+
+
+def test_demonstrators_are_the_most_skilled_subjects() -> None:
+    who = experienced_subjects(10, 30)
+    assert len(who) == 10 and who == sorted(who)
+    skills = {n: Subject.of(n).skill for n in range(30)}
+    assert min(skills[n] for n in who) > max(s for n, s in skills.items() if n not in who)

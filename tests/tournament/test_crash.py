@@ -17,7 +17,8 @@ from server.core.types import Action, Observation, Role
 from server.tournament.plan import TournamentSpec, set_seed, tasks_of
 from server.tournament.play import AgentCrash, play_batch, play_set
 from server.tournament.records import Records
-from tests.server.conftest import start_server
+
+from .conftest import ServerProcess
 
 SEED = 21
 CRASH_SET = 1  # sets 0 and 2 play through; set 1 crashes in its trial 1
@@ -104,23 +105,26 @@ def test_local_crash_is_one_line_and_keeps_the_finished_sets(
 
 
 def test_via_crash_is_one_line_and_ends_the_match(
-    crashy: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    crashy: str,
+    arena_server: ServerProcess,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    server = start_server(tmp_path / "server.sqlite3")
-    try:
-        db = tmp_path / "r.sqlite3"
-        assert cli.main(_args(db, "--workers", "1", "--via", server.http)) == 1
-        _assert_one_line(capsys.readouterr().err)
-        assert _stored_sets(db) == [0]
-        played = httpx.get(f"{server.http}/api/matches", timeout=10).json()
-        by_set = {m["label"].rsplit(" ", 1)[-1]: m for m in played}
-        assert sorted(by_set) == ["0", "1"]  # set 2 was never started
-        assert by_set["0"]["end_reason"] == "set complete"
-        # The crashed set's match was ended, not left playing on with neutral inputs.
-        assert (by_set["1"]["status"], by_set["1"]["end_reason"]) == ("ended", "ended by admin")
-        assert len(by_set["1"]["results"]) == 1
-    finally:
-        server.stop()
+    db = tmp_path / "r.sqlite3"
+    assert cli.main(_args(db, "--workers", "1", "--via", arena_server.http)) == 1
+    _assert_one_line(capsys.readouterr().err)
+    assert _stored_sets(db) == [0]
+    played = httpx.get(f"{arena_server.http}/api/matches", timeout=10).json()
+    by_set = {
+        m["label"].rsplit(" ", 1)[-1]: m
+        for m in played
+        if m["label"].startswith("tournament crash ")
+    }
+    assert sorted(by_set) == ["0", "1"]  # set 2 was never started
+    assert by_set["0"]["end_reason"] == "set complete"
+    # The crashed set's match was ended, not left playing on with neutral inputs.
+    assert (by_set["1"]["status"], by_set["1"]["end_reason"]) == ("ended", "ended by admin")
+    assert len(by_set["1"]["results"]) == 1
 
 
 def test_an_agent_that_cannot_be_built_is_one_line(

@@ -2,44 +2,48 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
 
+from agents import registry
+from agents.registry import make_agent
+from agents.strikers_baseline import FeintStriker
 from server import cli
-from server.tournament.plan import TournamentSpec, set_seed
+from server.core.types import TrialConfig
+from server.tournament.plan import TournamentSpec, set_seed, tasks_of
+from server.tournament.play import set_config
 from server.tournament.records import Records
 from server.tournament.report import write_tournament_report
 from server.tournament.results import tournament_json
 from server.tournament.runner import run_tournament
-from server.tournament.via import ViaError, base_url, match_spec
-from tests.server.conftest import LiveServer, start_server
+from server.tournament.via import ViaError, base_url, config_difference, match_spec
 
-from .conftest import arena
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    s = start_server(tmp_path_factory.mktemp("via") / "server.sqlite3")
-    yield s
-    s.stop()
+from .conftest import ServerProcess, arena
 
 
-def _matches(server: LiveServer, tournament: str) -> list[dict[str, object]]:
+def _matches(server: ServerProcess, tournament: str) -> list[dict[str, Any]]:
     every = httpx.get(f"{server.http}/api/matches", timeout=10).json()
     return [m for m in every if m["label"].startswith(f"tournament {tournament} ")]
 
 
-def test_cli_via_the_server_equals_in_process(server: LiveServer, tmp_path: Path) -> None:
-    """The key test: feint,corner vs hag, 2 sets of 3, both ways: same JSON, same report."""
-    spec = TournamentSpec(("feint", "corner"), ("hag",), sets=2, trials=3, seed=4, time_limit_s=15)
+def test_cli_via_the_server_equals_in_process(arena_server: ServerProcess, tmp_path: Path) -> None:
+    """The key test: feint,corner vs hag,strategic, 2 sets of 2, both ways: same JSON and report.
+
+    The strategic keeper asks for exact sensing: the server must give it to that seat alone.
+    """
+    spec = TournamentSpec(
+        ("feint", "corner"), ("hag", "strategic"), sets=2, trials=2, seed=4, time_limit_s=15
+    )
     res = arena(
-        "tournament", "--striker", "feint,corner", "--keeper", "hag", "--sets", "2",
-        "--trials", "3", "--seed", "4", "--time-limit", "15", "--workers", "2",
-        "--via", server.http, "--name", "via-cli", "--db", str(tmp_path / "via.sqlite3"),
+        "tournament", "--striker", "feint,corner", "--keeper", "hag,strategic", "--sets", "2",
+        "--trials", "2", "--seed", "4", "--time-limit", "15", "--workers", "4",
+        "--via", arena_server.http, "--name", "via-cli", "--db", str(tmp_path / "via.sqlite3"),
         "--json", str(tmp_path / "via.json"), "--report", str(tmp_path / "via-report"),
         "--no-progress",
     )  # fmt: skip
@@ -47,35 +51,34 @@ def test_cli_via_the_server_equals_in_process(server: LiveServer, tmp_path: Path
     with Records(tmp_path / "local.sqlite3") as rec:
         run_tournament("via-cli", spec, rec, workers=1, progress=False)
         local = rec.sets_of("via-cli")
-    want = tournament_json(spec, local)
     got = json.loads((tmp_path / "via.json").read_text())
-    assert got == json.loads(json.dumps(want))
-    outcomes = [o for p in got["pairings"] for s in p["sets"] for o in s["outcomes"]]
-    assert len(outcomes) == 12
+    assert got == json.loads(json.dumps(tournament_json(spec, local)))
+    assert sum(len(s["outcomes"]) for p in got["pairings"] for s in p["sets"]) == 16
     local_report = write_tournament_report(tmp_path / "local-report", "via-cli", spec, local)
     assert (tmp_path / "via-report" / local_report.name).read_text() == local_report.read_text()
     # The server played one lockstep match per set, seeded with the set's seed, nothing missed.
-    played = _matches(server, "via-cli")
-    assert len(played) == 4
+    played = _matches(arena_server, "via-cli")
+    assert len(played) == 8
     assert {m["seed"] for m in played} == {set_seed(4, 0), set_seed(4, 1)}
     for m in played:
         assert (m["clock"], m["status"], m["end_reason"]) == ("lockstep", "ended", "set complete")
         assert m["misses"] == {"striker": 0, "keeper": 0}
-        assert tuple(r["outcome"] for r in m["results"]) == next(
-            s.outcomes
-            for s in local
-            if s.seed == m["seed"] and s.striker == m["seats"]["striker"]["agent"]
-        )
+        seats = (m["seats"]["striker"]["agent"], m["seats"]["keeper"]["agent"])
+        (mine,) = [s for s in local if s.seed == m["seed"] and (s.striker, s.keeper) == seats]
+        assert tuple(r["outcome"] for r in m["results"]) == mine.outcomes
 
 
-def test_via_records_equal_in_process_with_d_star(server: LiveServer, tmp_path: Path) -> None:
+def test_via_records_equal_in_process_with_d_star(
+    arena_server: ServerProcess, tmp_path: Path
+) -> None:
     """Per-trial results and the d* series (read from the server's traces) match too."""
     spec = TournamentSpec(
         ("feint",), ("hag",), sets=1, trials=2, seed=11, time_limit_s=15, d_star_every_s=0.5
     )
     with Records(tmp_path / "r.sqlite3") as rec:
         run_tournament("local", spec, rec, workers=1, progress=False)
-        stats = run_tournament("via", spec, rec, workers=1, progress=False, via=server.http + "/")
+        url = arena_server.http + "/"
+        stats = run_tournament("via", spec, rec, workers=1, progress=False, via=url)
         local, via = rec.sets_of("local"), rec.sets_of("via")
     assert (stats.played_sets, stats.stored_sets) == (1, 1)
     assert [(s.key, s.outcomes, s.results, s.d_star) for s in via] == [
@@ -84,30 +87,48 @@ def test_via_records_equal_in_process_with_d_star(server: LiveServer, tmp_path: 
     assert via[0].d_star is not None and all(via[0].d_star), "a d* series for every trial"
 
 
-def test_a_keeper_with_exact_sensing_is_refused_before_anything_runs(
-    server: LiveServer, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+class ExactFeint(FeintStriker):
+    """Registered in this process only: to the server its name is a mere label."""
+
+    name = "exact-feint"
+    wants_full_visibility = True
+
+
+@pytest.fixture
+def exact_feint() -> Iterator[str]:
+    registry.register("exact-feint", lambda variant: ExactFeint())
+    yield "exact-feint"
+    registry._REGISTRY.pop("exact-feint", None)
+
+
+def test_a_set_the_server_would_play_otherwise_is_an_error(
+    arena_server: ServerProcess,
+    exact_feint: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
-    # The server gives both robots the same sensing; the strategic keeper alone gets exact
-    # sensing in-process, so its outcomes through the server would differ.
-    before = len(httpx.get(f"{server.http}/api/matches", timeout=10).json())
+    # Here the striker gets exact sensing; the server, which does not know the agent, would
+    # give it the noisy one. The welcome's trial config shows it before any trial is played.
     db = tmp_path / "r.sqlite3"
-    args = ["tournament", "--striker", "feint", "--keeper", "hag,strategic", "--sets", "1"]
-    with pytest.raises(SystemExit) as exc:
-        cli.main([*args, "--via", server.http, "--db", str(db), "--no-progress"])
-    assert exc.value.code == 2
+    args = ["tournament", "--striker", exact_feint, "--keeper", "hag", "--sets", "2",
+            "--name", "exact", "--via", arena_server.http, "--db", str(db), "--no-progress",
+            "--workers", "1"]  # fmt: skip
+    assert cli.main(args) == 1
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "keeper 'strategic' asks for exact sensing" in err
-    assert len(httpx.get(f"{server.http}/api/matches", timeout=10).json()) == before
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "set 0 of exact-feint vs hag" in err
+    assert "striker_sensing.full_visibility: server False, in-process True" in err
     with Records(db) as rec:
-        assert rec.db.execute("SELECT COUNT(*) FROM tournament_runs").fetchone() == (0,)
+        assert rec.sets_of("exact") == []
+    (m,) = _matches(arena_server, "exact")  # set 1 was never started
+    assert (m["status"], m["end_reason"], m["results"]) == ("ended", "ended by admin", [])
 
 
-def test_match_spec_carries_the_set(server: LiveServer) -> None:
-    spec = TournamentSpec(("corner",), ("hag",), sets=1, trials=7, seed=3, time_limit_s=20)
-    from server.tournament.plan import tasks_of
-
+def test_match_spec_carries_the_set() -> None:
+    spec = TournamentSpec(("corner",), ("strategic",), sets=1, trials=7, seed=3, time_limit_s=20)
     task = tasks_of("t", spec)[0]
-    m = match_spec(task)
+    striker, keeper = make_agent("corner"), make_agent("strategic")
+    m = match_spec(task, striker, keeper)
     assert (m.trials, m.seed, m.time_limit_s, m.clock.value) == (
         7,
         set_seed(3, 0),
@@ -115,7 +136,20 @@ def test_match_spec_carries_the_set(server: LiveServer) -> None:
         "lockstep",
     )
     assert (m.striker.kind.value, m.keeper.kind.value) == ("remote_agent", "remote_agent")
+    assert (m.striker.agent, m.keeper.agent) == ("corner", "strategic")
+    # exact sensing comes per seat from the keeper's name, never for both robots
     assert m.lockstep_deadline_s == 30.0 and not m.sensing.full_visibility
+    want = set_config(task, striker, keeper)
+    assert want.keeper_sensing.full_visibility and not want.striker_sensing.full_visibility
+
+
+def test_config_difference_names_the_first_setting() -> None:
+    want = TrialConfig(time_limit_s=20.0)
+    same = json.loads(json.dumps(dataclasses.asdict(want)))
+    assert config_difference(want, same) is None
+    same["keeper_sensing"]["ball_noise"] = 0.5
+    same["time_limit_s"] = 60.0
+    assert config_difference(want, same) == "keeper_sensing.ball_noise: server 0.5, in-process 0.01"
 
 
 @pytest.mark.parametrize(
