@@ -13,6 +13,9 @@ from dataclasses import dataclass, field
 from server.core.types import Action, Event, Observation, Pose, Vec2
 
 POSE = ("x", "y", "theta")
+ACTION = ("dx", "dy", "dtheta", "kick", "dive")
+OBS = ("own_x", "own_y", "own_theta", "opp_x", "opp_y", "opp_theta")
+OBS += ("ball_x", "ball_y", "ball_vx", "ball_vy")
 COLUMNS: tuple[str, ...] = (
     "tick",
     "t",
@@ -22,38 +25,8 @@ COLUMNS: tuple[str, ...] = (
     "ball_y",
     "ball_vx",
     "ball_vy",
-    *(f"striker_action_{c}" for c in ("dx", "dy", "dtheta", "kick", "dive")),
-    *(f"keeper_action_{c}" for c in ("dx", "dy", "dtheta", "kick", "dive")),
-    *(
-        f"striker_obs_{c}"
-        for c in (
-            "own_x",
-            "own_y",
-            "own_theta",
-            "opp_x",
-            "opp_y",
-            "opp_theta",
-            "ball_x",
-            "ball_y",
-            "ball_vx",
-            "ball_vy",
-        )
-    ),
-    *(
-        f"keeper_obs_{c}"
-        for c in (
-            "own_x",
-            "own_y",
-            "own_theta",
-            "opp_x",
-            "opp_y",
-            "opp_theta",
-            "ball_x",
-            "ball_y",
-            "ball_vx",
-            "ball_vy",
-        )
-    ),
+    *(f"{role}_action_{c}" for role in ("striker", "keeper") for c in ACTION),
+    *(f"{role}_obs_{c}" for role in ("striker", "keeper") for c in OBS),
     "d_star",
 )
 

@@ -72,7 +72,7 @@ def test_no_update_variant_does_not_learn() -> None:
 
 def _obs(t: float, keeper_y: float, delay: float = 0.2) -> Observation:
     return Observation(
-        int(round(t / 0.02)), t, Pose(3.0, 0.0, 0.0), Pose(4.3, keeper_y, math.pi),
+        round(t / 0.02), t, Pose(3.0, 0.0, 0.0), Pose(4.3, keeper_y, math.pi),
         Vec2(3.2, 0.0), Vec2(0.0, 0.0), False, False, delay,
     )  # fmt: skip
 
