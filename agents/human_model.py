@@ -5,12 +5,15 @@ trials each against HAG) were people with an Xbox pad. This project has no
 recordings of people, so these players stand in for them. Each subject N has
 its own parameters, drawn deterministically from N (``Subject.of(N)``):
 
-  - a style (N mod 5): ``one-turn`` (line up on one corner, hold, turn to the
-    other, shoot), ``double-feint`` (one corner, the other, back again),
-    ``wait-and-shoot`` (face the centre, wait, shoot away from the keeper),
-    ``slow`` (one turn at a gentle push) and ``fast`` (one quick turn, full push);
-  - skill in [0, 1]: how precisely the subject lines up before kicking, how
-    well it aims, how often it reads the keeper;
+  - everyone knows the trick: line up on one corner, hold while the keeper
+    follows, switch to the other corner and shoot;
+  - a style (N mod 5): ``one-turn``, ``double-feint`` (one corner, the other,
+    back again, in most trials), ``hesitant`` (often pauses, lined up on the
+    shot, before pressing kick), ``slow`` (a gentle push) and ``fast`` (full
+    push, short hold); any subject double-feints now and then;
+  - skill in [0, 1], spread evenly over the 30 subjects: reaction time, how
+    deep in the corner and how precisely it aims, how tightly it lines up,
+    how firmly it pushes, how often it reads the keeper and hesitates;
   - reaction time: the stick is re-decided only every reaction interval, so
     inputs are piecewise constant, as a thumb on a stick is;
   - push levels: a full push (above the activity threshold psi = 0.4) and a
@@ -87,10 +90,10 @@ class Subject:
         hold_lo = float(r.uniform(0.4, 1.5))
         hold = (hold_lo, hold_lo + float(r.uniform(0.3, 1.2)))
         double_p = float(r.uniform(0.0, 0.15))
-        hesitate_p = 0.4 * u * float(r.uniform(0.5, 1.0))
+        hesitate_p = 0.3 * u * float(r.uniform(0.5, 1.0))
         hesitate_s = float(r.uniform(0.3, 0.6)) + 0.8 * u
         if style == "slow":
-            push = float(r.uniform(0.6, 0.75))
+            push = float(r.uniform(0.7, 0.85))
         elif style == "fast":
             push = 1.0
             hold = (float(r.uniform(0.2, 0.6)), float(r.uniform(0.8, 1.5)))

@@ -21,7 +21,13 @@ from server import protocol as p
 
 SCHEMA_DIR = Path(__file__).resolve().parents[1] / "docs" / "schema"
 
-CLIENT_MESSAGES: tuple[type[BaseModel], ...] = (p.Join, p.Input, p.ClientAnnotation, p.Ping)
+CLIENT_MESSAGES: tuple[type[BaseModel], ...] = (
+    p.Join,
+    p.Input,
+    p.ClientAnnotation,
+    p.Ping,
+    p.Leave,
+)
 SERVER_MESSAGES: tuple[type[BaseModel], ...] = (
     p.Welcome,
     p.ObservationFrame,
@@ -45,6 +51,7 @@ SUMMARIES = {
     "Input": "A player's control input for a tick.",
     "ClientAnnotation": "An agent's annotation (beliefs, tactic) for a tick.",
     "Ping": "Round-trip probe; answered by pong.",
+    "Leave": "Give the seat up now (freed at once); the server then closes with 1000.",
     "Welcome": "Answer to join: protocol version, match, geometry, seeds, snapshot.",
     "ObservationFrame": "A player's own observation at a tick (latest-wins).",
     "StateFrame": "The true state at a tick, for spectators (latest-wins).",

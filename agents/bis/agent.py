@@ -1,23 +1,27 @@
 """The Bayesian interaction shaping striker, ``bis`` (the paper's ISS).
 
 Per control tick it estimates the joint state from its ``Observation`` (its
-own pose, the keeper's delayed pose) and:
-  - kicks when the current region (equation 4) is a target region and the ball
-    is at its foot;
+own pose, the keeper's delayed pose brought forward by the keeper's velocity)
+and:
+  - when the current region (equation 4) is a target region and the keeper
+    is at least as far out as that region's keepers were, makes the short
+    last move (line up for the region's mean heading) and kicks once the
+    heading matches and the ball is at its foot;
   - otherwise runs the current tactic; when the tactic ends it records the
     keeper's responses (equation 13) and the region reached (equation 14), and
     every u tactics samples (Algorithm 1) and selects (equation 12) a new
-    sequence, whose first tactic it runs next.
-In a target region with the ball not yet at its foot it steps in to the ball
-along its current heading (the templates hold no tactic for that last step).
+    sequence, whose first tactic it runs next (from the nearest region with
+    tactics when it stands in a target region it may not kick from yet);
+  - when no sampled sequence reaches a target, and the tactic graph offers a
+    tactic nearer one, runs that tactic (section 3.3.2's fallback).
 
-Running a tactic (the paper: its mean action held for dt): the walk is driven
-towards the tactic's target striker pose, so that the demonstrated motion is
-reproduced from wherever the striker really is; the tactic ends after dt, or
-earlier once a moving tactic has reached its target pose. A tactic whose mean
-input stays below psi on every axis (a demonstrator waiting) holds still for
-its whole dt. ``execution="mean"`` holds the mean action instead, as the paper
-words it.
+Running a tactic (the paper: its action followed for dt, after which the
+striker expects to be at the tactic's target state): the demonstrated mean
+input is fed forward and a proportional term steers towards the tactic's
+target striker pose, so the demonstrator's pace is kept and the noisy walk is
+corrected. A moving tactic ends after dt or once its target pose is reached; a
+tactic whose mean input stays below psi on every axis runs its whole dt.
+``execution="mean"`` holds the mean action instead, as the paper words it.
 
 Variants: ``bis`` (defaults), ``bis:no-update`` (no belief updates),
 ``bis:random`` (a uniformly random sampled sequence instead of equation 12),

@@ -41,14 +41,16 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-from agents.bis.regions import to_region_coords, wrap_coords
+from agents.bis.regions import to_region_coords
 from agents.bis.tactics import keeper_change, segment_count
 from agents.bis.templates import Templates
 
 _LOG_2PI = math.log(2.0 * math.pi)
+_HEADINGS = [2, 5]  # the heading columns of region coordinates
 
 
 @dataclass(frozen=True, slots=True)
@@ -72,9 +74,12 @@ class ShapingParams:
             raise ValueError("n_bar must be > 0")
 
 
-@dataclass(frozen=True, slots=True)
-class Step:
-    """A tactic of a sampled sequence, from ``prev`` (rho_-1), expected to reach ``nxt``."""
+class Step(NamedTuple):
+    """A tactic of a sampled sequence, from ``prev`` (rho_-1), expected to reach ``nxt``.
+
+    A NamedTuple, not a dataclass: Algorithm 1 makes up to N_S * L_S of them per
+    decision, and a tuple is several times cheaper to build.
+    """
 
     tactic: int
     prev: int
@@ -236,19 +241,20 @@ class ShapingModel:
         region when it stands in a target region it may not kick from yet).
         """
         p = self.params
-        n, kmax = p.n_s, self._resp_pad.shape[1]
+        n = p.n_s
         u_tactic = rng.random((p.l_s, n))
         u_resp = rng.random((p.l_s, n, self._max_segments))
         first = self.current_region(z) if start is None else start
         rho = np.full(n, first, dtype=np.int64)
         states = np.tile(np.asarray(z, dtype=float), (n, 1))
-        steps: list[list[Step]] = [[] for _ in range(n)]
+        hist = np.full((3, p.l_s, n), -1, dtype=np.int64)  # tau, rho_-1, rho_+1 per pass
         active = ~self.is_target[rho] & (self._n_tactics[rho] > 0)
-        seg_index = np.arange(self._max_segments)
+        passes = 0
         for j in range(p.l_s):
             idx = np.flatnonzero(active)
             if len(idx) == 0:
                 break
+            passes = j + 1
             r = rho[idx]
             # Equation 5: inverse-CDF draw over each region's tactics.
             k = (self._tactic_cdf[r] < u_tactic[j, idx, None]).sum(axis=1)
@@ -258,20 +264,21 @@ class ShapingModel:
             picks = np.minimum(
                 (u_resp[j, idx] * counts[:, None]).astype(np.int64), counts[:, None] - 1
             )
-            picks = np.minimum(picks, kmax - 1)
             resp = self._resp_pad[tau[:, None], picks]
-            segs = self.segments[tau]
-            weight = (seg_index[None, :] < segs[:, None]).astype(float)
-            if self.last_weight is not None:
-                weight[np.arange(len(idx)), segs - 1] = self.last_weight[tau]
-            keeper = states[idx, 3:] + np.einsum("ak,akc->ac", weight, resp)
-            new = wrap_coords(np.hstack([self.target_z[tau, :3], keeper]))
+            keeper = states[idx, 3:] + (self._seg_weight[tau][:, None, :] @ resp)[:, 0, :]
+            new = np.empty((len(idx), 6))
+            new[:, :3] = self.target_z[tau, :3]
+            new[:, 3:] = keeper
+            new[:, _HEADINGS] = np.remainder(new[:, _HEADINGS] + math.pi, 2.0 * math.pi) - math.pi
             nxt = np.asarray(self.gauss.argmax(new), dtype=np.int64).reshape(-1)
-            for a, i in enumerate(idx):
-                steps[i].append(Step(int(tau[a]), int(r[a]), int(nxt[a])))
+            hist[0, j, idx] = tau
+            hist[1, j, idx] = r
+            hist[2, j, idx] = nxt
             states[idx] = new
             rho[idx] = nxt
             active[idx] = ~self.is_target[nxt] & (self._n_tactics[nxt] > 0)
+        cols = hist[:, :passes].transpose(2, 1, 0).tolist()  # (n, passes, 3)
+        steps = [[Step(*c) for c in seq if c[0] >= 0] for seq in cols]
         return [tuple(q) for q in steps]
 
     def _build_caches(self) -> None:
@@ -286,6 +293,12 @@ class ShapingModel:
             self._refresh_cdf(r)
         bound_max = max(r.bound for r in self.responses)
         self._max_segments = int(self.segments.max())
+        # Equation 6's weights per tactic: 1 per full segment, the last one's fraction.
+        seg_index = np.arange(self._max_segments)
+        self._seg_weight = (seg_index[None, :] < self.segments[:, None]).astype(float)
+        if self.last_weight is not None:
+            rows = np.arange(len(self.segments))
+            self._seg_weight[rows, self.segments - 1] = self.last_weight
         self._resp_pad = np.zeros((len(self.responses), max(bound_max, 1), 3))
         self._resp_count = np.zeros(len(self.responses), dtype=np.int64)
         for t in range(len(self.responses)):

@@ -14,8 +14,10 @@ from server.core.types import Action, Event, Observation, Pose, Vec2
 
 POSE = ("x", "y", "theta")
 ACTION = ("dx", "dy", "dtheta", "kick", "dive")
-OBS = ("own_x", "own_y", "own_theta", "opp_x", "opp_y", "opp_theta")
-OBS += ("ball_x", "ball_y", "ball_vx", "ball_vy")
+OBS = (
+    *("own_x", "own_y", "own_theta", "opp_x", "opp_y", "opp_theta"),
+    *("ball_x", "ball_y", "ball_vx", "ball_vy"),
+)
 COLUMNS: tuple[str, ...] = (
     "tick",
     "t",

@@ -3,8 +3,16 @@
 from __future__ import annotations
 
 import json
+from typing import get_args
 
-from server.protocol_schema import SCHEMA_DIR, differences, generated
+from server.protocol import ClientMessage, ServerMessage
+from server.protocol_schema import (
+    CLIENT_MESSAGES,
+    SCHEMA_DIR,
+    SERVER_MESSAGES,
+    differences,
+    generated,
+)
 
 
 def test_checked_in_schema_matches_the_models() -> None:
@@ -16,6 +24,13 @@ def test_asyncapi_document_names_every_message() -> None:
     doc = json.loads((SCHEMA_DIR / "asyncapi.json").read_text())
     assert doc["asyncapi"].startswith("3.")
     names = set(doc["components"]["messages"])
+    # every message of the client and server unions is described
+    union = {m.__name__ for m in CLIENT_MESSAGES + SERVER_MESSAGES}
+    assert union == {
+        arg.__name__
+        for arg in get_args(get_args(ClientMessage)[0]) + get_args(get_args(ServerMessage)[0])
+    }
+    assert union <= names and "Leave" in names
     assert {"Join", "Input", "Welcome", "StateFrame", "ErrorMsg"} <= names
     for name in names:
         assert f"{name}.json" in generated()
