@@ -55,7 +55,7 @@ def walking_physics_s(traces: list[Trace], config: TrialConfig) -> float:
     for trace in traces:
         bodies = build_field(DEFAULT_GEOMETRY)
         ws, wk = Walk(), Walk()
-        actions = [(r[6], r[7]) for r in trace.ticks]
+        actions = list(zip(trace.actions("striker"), trace.actions("keeper"), strict=True))
         t0 = time.perf_counter()
         for sa, ka in actions:
             ws.apply(bodies.striker, bodies.striker.angle, ws.target(sa, lim), lim, dt)
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     traces = []
     t0 = time.perf_counter()
     for played in iter_set(striker, keeper, args.trials, args.seed, config):
-        ticks += len(played.trace.ticks)
+        ticks += len(played.trace.rows)
         sim_s += played.result.duration_s
         traces.append(played.trace)
     full = time.perf_counter() - t0

@@ -35,44 +35,19 @@ COLUMNS: tuple[str, ...] = (
 Row = tuple[float | int | bool | None, ...]
 
 
-def obs_fields(o: Observation) -> tuple[float, ...]:
-    return (*o.own, *o.opponent, *o.ball, *o.ball_velocity)
-
-
-def action_fields(a: Action) -> tuple[float | int | bool, ...]:
-    return (a.dx, a.dy, a.dtheta, int(a.kick), a.dive)
-
-
-TickRecord = tuple[
-    int, float, Pose, Pose, Vec2, Vec2, Action, Action, Observation, Observation, float | None
-]
-
-
-def flatten(r: TickRecord) -> Row:
-    tick, t, s, k, ball, ball_v, sa, ka, so, ko, d = r
-    return (
-        tick,
-        t,
-        *s,
-        *k,
-        *ball,
-        *ball_v,
-        *action_fields(sa),
-        *action_fields(ka),
-        *obs_fields(so),
-        *obs_fields(ko),
-        d,
-    )
-
-
 @dataclass(slots=True)
 class Trace:
-    """``ticks`` keeps the tick loop's objects as they are; ``rows`` flattens them on demand."""
+    """Rows of plain floats, flattened as each tick is appended.
 
-    ticks: list[TickRecord] = field(default_factory=list)
+    Flat tuples of numbers are what the garbage collector can untrack; keeping
+    the tick loop's NamedTuples alive instead would leave tens of thousands of
+    tracked objects per trial for every full collection to walk (seen as
+    100 ms pauses in the server's realtime loop).
+    """
+
+    rows: list[Row] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
     annotations: list[tuple[int, str, dict[str, object]]] = field(default_factory=list)
-    _rows: list[Row] = field(default_factory=list)
 
     def append(
         self,
@@ -88,14 +63,40 @@ class Trace:
         ko: Observation,
         d_star: float | None,
     ) -> None:
-        self.ticks.append((tick, t, striker, keeper, ball, ball_v, sa, ka, so, ko, d_star))
+        self.rows.append(
+            (
+                tick,
+                t,
+                *striker,
+                *keeper,
+                *ball,
+                *ball_v,
+                sa.dx,
+                sa.dy,
+                sa.dtheta,
+                int(sa.kick),
+                sa.dive,
+                ka.dx,
+                ka.dy,
+                ka.dtheta,
+                int(ka.kick),
+                ka.dive,
+                *so.own,
+                *so.opponent,
+                *so.ball,
+                *so.ball_velocity,
+                *ko.own,
+                *ko.opponent,
+                *ko.ball,
+                *ko.ball_velocity,
+                d_star,
+            )
+        )
 
-    @property
-    def rows(self) -> list[Row]:
-        """One flat row per tick, in ``COLUMNS`` order."""
-        if len(self._rows) < len(self.ticks):
-            self._rows.extend(flatten(r) for r in self.ticks[len(self._rows) :])
-        return self._rows
+    def actions(self, role: str) -> list[Action]:
+        """The actions ``role`` ("striker" or "keeper") applied, tick by tick."""
+        i = COLUMNS.index(f"{role}_action_dx")
+        return [Action(r[i], r[i + 1], r[i + 2], bool(r[i + 3]), r[i + 4]) for r in self.rows]  # type: ignore[arg-type]
 
     def column(self, name: str) -> list[float | int | bool | None]:
         i = COLUMNS.index(name)
