@@ -22,7 +22,7 @@ import asyncio
 import json
 import sys
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 from urllib.parse import urlsplit, urlunsplit
 
 import httpx
@@ -37,7 +37,6 @@ from server.protocol import (
     CloseCode,
     ErrorMsg,
     EventMsg,
-    ObservationFrame,
     ObservationMsg,
     Welcome,
 )
@@ -99,6 +98,50 @@ def observation_from(tick: int, t: float, o: ObservationMsg) -> Observation:
         o.opponent_dived,
         o.opponent_delay_s,
     )
+
+
+class ObsFrame(NamedTuple):
+    """An observation frame, decoded without pydantic (it arrives every tick)."""
+
+    trial: int
+    tick: int
+    obs: Observation
+
+
+def _pose(d: dict[str, Any]) -> Pose:
+    return Pose(float(d["x"]), float(d["y"]), float(d["theta"]))
+
+
+def _vec(d: dict[str, Any]) -> Vec2:
+    return Vec2(float(d["x"]), float(d["y"]))
+
+
+def decode_server_message(text: str | bytes) -> object:
+    """A server message: observation frames by hand (hot path), the rest through pydantic.
+
+    An observation frame that lacks a field or has one of the wrong type goes
+    through the protocol's model too, which raises its usual validation error.
+    """
+    d = json.loads(text)
+    if isinstance(d, dict) and d.get("type") == "observation":
+        try:
+            o = d["obs"]
+            tick = int(d["tick"])
+            obs = Observation(
+                tick,
+                float(d["t"]),
+                _pose(o["own"]),
+                _pose(o["opponent"]),
+                _vec(o["ball"]),
+                _vec(o["ball_velocity"]),
+                bool(o["kicked"]),
+                bool(o["opponent_dived"]),
+                float(o["opponent_delay_s"]),
+            )
+            return ObsFrame(int(d["trial"]), tick, obs)
+        except (KeyError, TypeError, ValueError):
+            pass
+    return SERVER_ADAPTER.validate_python(d)
 
 
 def wire_action(a: Action, role: Role) -> dict[str, Any]:
@@ -163,12 +206,12 @@ class RemoteSeat:
                 while not inbox.empty() and len(batch) < 256:  # whatever else has arrived
                     batch.append(inbox.get_nowait())
                 texts = [t for t in batch if t is not None]
-                msgs = [SERVER_ADAPTER.validate_json(t) for t in texts]
+                msgs = [decode_server_message(t) for t in texts]
                 last_obs = max(
-                    (i for i, m in enumerate(msgs) if isinstance(m, ObservationFrame)), default=-1
+                    (i for i, m in enumerate(msgs) if isinstance(m, ObsFrame)), default=-1
                 )
                 for i, m in enumerate(msgs):
-                    if isinstance(m, ObservationFrame):
+                    if isinstance(m, ObsFrame):
                         if self.lockstep or i == last_obs:
                             await self._act(ws, m)
                     elif await self._handle(m):
@@ -232,10 +275,10 @@ class RemoteSeat:
             print(f"trial {e.trial} {e.kind}: {d}", file=sys.stderr)
         return False
 
-    async def _act(self, ws: ClientConnection, f: ObservationFrame) -> None:
+    async def _act(self, ws: ClientConnection, f: ObsFrame) -> None:
         if not self.in_trial or f.trial != self.trial:
             return
-        action = self.agent.act(observation_from(f.tick, f.t, f.obs))
+        action = self.agent.act(f.obs)
         note = self.agent.annotation()
         if note is not None:
             await ws.send(json.dumps({"type": "annotation", "tick": f.tick, "data": note}))

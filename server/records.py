@@ -12,7 +12,6 @@ writer writes. The schema is documented in docs/server.md.
 from __future__ import annotations
 
 import json
-import math
 import queue
 import sqlite3
 import threading
@@ -113,21 +112,40 @@ INT_COLUMNS = frozenset(
 )
 
 
+# Rows converted per numpy call: one call holds the GIL throughout (it cannot be
+# preempted), so the tick loop waits at most one chunk (~0.1 ms) for the writer.
+PACK_CHUNK_ROWS = 256
+
+
+def trace_header(trace: Trace) -> dict[str, Any]:
+    """``trace.to_json()`` without its rows (which it would copy into 3 000 new lists)."""
+    return {
+        "columns": list(COLUMNS),
+        "rows": len(trace.rows),
+        "events": [
+            {"tick": e.tick, "t": e.t, "kind": e.kind, "detail": e.detail} for e in trace.events
+        ],
+        "annotations": [
+            {"tick": k, "role": role, "data": data} for k, role, data in trace.annotations
+        ],
+    }
+
+
 def pack_trace(trace: Trace) -> bytes:
     """A trace as zlib(JSON header, NUL, float64 rows): cheap to write from a thread.
 
     Turning 20 000 floats into JSON text holds the GIL for tens of milliseconds,
-    which would stall the tick loop; numpy's conversion takes about a
-    millisecond and zlib releases the GIL. None (an undefined d*) is stored as
-    NaN. ``unpack_trace`` gives back exactly ``trace.to_json()``.
+    which would stall the tick loop. numpy converts the row tuples (None, an
+    undefined d*, becomes NaN) in chunks, so the GIL is free between them, and
+    zlib releases it. ``unpack_trace`` gives back exactly ``trace.to_json()``.
     """
-    head = trace.to_json()
-    head["rows"] = len(trace.rows)
-    text = json.dumps(head, separators=(",", ":")).encode()
-    rows = np.array(
-        [[math.nan if v is None else v for v in r] for r in trace.rows], dtype="<f8"
-    ).reshape(len(trace.rows), len(COLUMNS))
-    return zlib.compress(text + b"\0" + rows.tobytes(), 1)
+    text = json.dumps(trace_header(trace), separators=(",", ":")).encode()
+    rows = trace.rows
+    n, width = len(rows), len(COLUMNS)
+    out = np.empty((n, width), dtype="<f8")
+    for i in range(0, n, PACK_CHUNK_ROWS):
+        out[i : i + PACK_CHUNK_ROWS] = np.array(rows[i : i + PACK_CHUNK_ROWS], dtype="<f8")
+    return zlib.compress(text + b"\0" + out.tobytes(), 1)
 
 
 def unpack_trace(blob: bytes) -> dict[str, Any]:
