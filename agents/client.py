@@ -198,6 +198,33 @@ class RemoteSeat:
     async def _session(self, ws: ClientConnection) -> bool:
         join = {"type": "join", "role": self.role.value, "token": self.token, "client": self.client}
         await ws.send(json.dumps(join))
+        # The first message (the welcome, or an error) says which clock the match runs.
+        # Lockstep reads each message straight off the connection: every observation
+        # is answered, and a reader task would add a task switch to each round trip.
+        try:
+            first = await ws.recv()
+        except websockets.ConnectionClosed:
+            return self._closed(ws)
+        if await self._handle(decode_server_message(first)):
+            return True
+        if self.lockstep:
+            return await self._lockstep_session(ws)
+        return await self._realtime_session(ws)
+
+    async def _lockstep_session(self, ws: ClientConnection) -> bool:
+        while True:
+            try:
+                text = await ws.recv()
+            except websockets.ConnectionClosed:
+                return self._closed(ws)
+            m = decode_server_message(text)
+            if isinstance(m, ObsFrame):
+                await self._act(ws, m)
+            elif await self._handle(m):
+                return True
+
+    async def _realtime_session(self, ws: ClientConnection) -> bool:
+        """Realtime: of the observations that arrived together, act on the newest only."""
         inbox: asyncio.Queue[str | bytes | None] = asyncio.Queue()
         reader = asyncio.create_task(_read_into(ws, inbox))
         try:
@@ -212,7 +239,7 @@ class RemoteSeat:
                 )
                 for i, m in enumerate(msgs):
                     if isinstance(m, ObsFrame):
-                        if self.lockstep or i == last_obs:
+                        if i == last_obs:
                             await self._act(ws, m)
                     elif await self._handle(m):
                         return True

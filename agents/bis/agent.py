@@ -74,7 +74,8 @@ class ExecutionParams:
     predict_keeper: bool = True
     # The striker part: its heading within this of the region's mean heading.
     heading_tol: float = 0.08  # rad
-    # A moving tactic ends early once its target pose is this near.
+    # A moving tactic ends after dt or, with end_early, once its target pose is this near.
+    end_early: bool = True
     reached_pos: float = 0.04  # m
     reached_angle: float = 0.08  # rad
     # A waiting tactic (mean input below psi): hold still, or drive to its target pose.
@@ -82,6 +83,9 @@ class ExecutionParams:
     feed_forward: float = 1.0  # weight of the tactic's mean input added to the feedback
     # Fallback along the tactic graph when no sampled sequence reaches a target.
     descend: bool = True
+    # Equation 13 measures the keeper on the pose estimate equation 4 uses
+    # ("estimate": brought forward to now) or on the pose as received ("received").
+    respond_on: str = "estimate"
 
 
 @dataclass(slots=True)
@@ -129,6 +133,7 @@ class BisStriker(Agent):
         self.kick_t: float | None = None
         self.region = -1
         self._keeper_seen: list[tuple[float, float, float]] = []
+        self._keeper_est = np.zeros(3)  # the keeper pose eq. 13 measures, set per tick
 
     def end_trial(self, outcome: Outcome) -> None:
         self.running = None
@@ -144,7 +149,15 @@ class BisStriker(Agent):
             if obs.t - self.kick_t < KICK_RETRY_S:
                 return NEUTRAL
             self.kick_t = None
-        z = to_region_coords(np.array([*obs.own, *self._keeper_now(obs)]))
+        keeper_now = self._keeper_now(obs)
+        # Equation 13's responses are moves of R' in the state space of the
+        # regions, so they are measured on the same keeper estimate as eq. 4.
+        self._keeper_est = (
+            np.array(keeper_now, dtype=float)
+            if self.execution.respond_on == "estimate"
+            else np.array(obs.opponent, dtype=float)
+        )
+        z = to_region_coords(np.array([*obs.own, *keeper_now]))
         self.region = m.current_region(z)
         in_target = bool(m.is_target[self.region])
         keeper_ok = in_target and self._keeper_in_target(z, self.region)
@@ -247,14 +260,13 @@ class BisStriker(Agent):
         step = self.plan.pop(0)
         a = m.templates.tactics[step.tactic].action
         waiting = bool(np.all(np.abs(a) <= self.execution.psi))
-        keeper = np.array(obs.opponent, dtype=float)
-        self.running = Running(step, obs.t, [keeper], [obs.t], waiting)
+        self.running = Running(step, obs.t, [self._keeper_est.copy()], [obs.t], waiting)
 
     def _observe_keeper(self, obs: Observation) -> None:
         r = self.running
         assert r is not None
         if obs.t - r.times[-1] >= self.params.n_bar - 1e-9:
-            r.keeper.append(np.array(obs.opponent, dtype=float))
+            r.keeper.append(self._keeper_est.copy())
             r.times.append(obs.t)
 
     def _finished(self, obs: Observation) -> bool:
@@ -264,7 +276,7 @@ class BisStriker(Agent):
         dt = float(self.model.dt[r.step.tactic])
         if elapsed >= dt:
             return True
-        if r.waiting or self.execution.execution != "target":
+        if r.waiting or self.execution.execution != "target" or not self.execution.end_early:
             return False
         target = self.model.templates.tactics[r.step.tactic].target_state
         own = obs.own
@@ -278,7 +290,7 @@ class BisStriker(Agent):
         m, r = self.model, self.running
         assert m is not None and r is not None
         if r.times[-1] < obs.t - 1e-9:
-            r.keeper.append(np.array(obs.opponent, dtype=float))
+            r.keeper.append(self._keeper_est.copy())
             r.times.append(obs.t)
         m.update_responses(r.step.tactic, r.keeper, r.times)
         m.update_reachability(r.step.prev, r.step.tactic, r.step.nxt, self.region)

@@ -63,6 +63,10 @@ class ShapingParams:
     u: int = 1  # tactics between two sequence selections
     n_bar: float = 1.0  # response interval, s
     partial_segments: bool = True
+    # Eq. 13: a segment shorter than the tactic's demonstrated last segment is
+    # held and merged with the next segment(s) of the same tactic until the
+    # merged span is as long, instead of being scaled up on its own.
+    merge_short: bool = True
     learn: bool = True  # belief updates on (False: the "no-update" ablation)
 
     def __post_init__(self) -> None:
@@ -177,6 +181,10 @@ class ShapingModel:
         self.rd: dict[tuple[int, int, int], np.ndarray] = {}
         # Per (rho_1, tau): sum over rho-hat of P(rho-hat | rho_1, tau, rho-hat), for eq. 5.
         self._diag: dict[tuple[int, int], float] = {}
+        # Eq. 13 with merge_short: the demonstrated last-segment length per tactic
+        # and the keeper change and span held so far (a pending merged segment).
+        self.min_span = self.dt - (self.segments - 1) * n_bar
+        self._pending: dict[int, tuple[np.ndarray, float]] = {}
         self.hops = self._hops_to_target()
         self._build_caches()
 
@@ -386,7 +394,14 @@ class ShapingModel:
             span = tb - ta
             if span <= 1e-6:
                 continue
-            self.responses[tau].add(keeper_change(a, b) * (n_bar / span))
+            change = keeper_change(a, b)
+            if self.params.merge_short:
+                held, held_span = self._pending.pop(tau, (np.zeros(3), 0.0))
+                change, span = held + change, held_span + span
+                if span < self.min_span[tau] - 1e-9:
+                    self._pending[tau] = (change, span)
+                    continue
+            self.responses[tau].add(change * (n_bar / span))
         self._refresh_responses(tau)
 
     def update_reachability(self, rho_i: int, tau: int, rho_prime: int, rho_c: int) -> None:

@@ -124,12 +124,12 @@ async def assert_still_ticking(live: LiveServer, match_id: str, frames: int = 5)
         await send(ws, type="join", role="spectator")
         welcome = await recv_json(ws)
         assert welcome["type"] == "welcome"
-        ticks: list[int] = []
+        ticks: list[tuple[int, int]] = []  # (trial, tick): a trial may end meanwhile
         t0 = time.monotonic()
         while len(ticks) < frames:
             m = await recv_json(ws, 3.0)
             if m["type"] == "state":
-                ticks.append(m["tick"])
+                ticks.append((m["trial"], m["tick"]))
         elapsed = time.monotonic() - t0
     assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
     # realtime at 50 Hz: five frames take about 0.1 s; a stalled loop would take far longer
