@@ -35,7 +35,7 @@ import numpy as np
 
 from agents.base import Agent
 from agents.registry import register
-from agents.striker_skills import aim_at, line_up, ready_to_kick
+from agents.striker_skills import aim_at, ball_at_foot, line_up, ready_to_kick
 from server.core.geometry import FieldGeometry
 from server.core.types import Action, Observation, Pose, Role, Vec2
 
@@ -120,23 +120,6 @@ class Subject:
             hesitate_p=hesitate_p,
             hesitate_s=hesitate_s,
         )
-
-
-FOOT_MARGIN = 0.02  # m kept inside the foot's window when judging "at my foot"
-
-
-def ball_at_foot(obs: Observation, g: FieldGeometry) -> bool:
-    """Whether the ball looks kickable: in front, 0 to 8 cm off the body, 5 cm sideways.
-
-    A player's judgement, from its own (noisy) observation: a little inside the
-    core's foot window (``KickConfig``: 10 cm reach, 7 cm half width), since an
-    agent is not told the referee's exact figures.
-    """
-    dx, dy = obs.ball.x - obs.own.x, obs.ball.y - obs.own.y
-    c, s = math.cos(obs.own.theta), math.sin(obs.own.theta)
-    lx, ly = c * dx + s * dy, -s * dx + c * dy
-    near = g.robot_radius + g.ball_radius
-    return near - 0.01 <= lx <= near + 0.10 - FOOT_MARGIN and abs(ly) <= 0.07 - FOOT_MARGIN
 
 
 def _ball_nearer(obs: Observation, aim: float, by: float) -> Observation:

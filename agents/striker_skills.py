@@ -62,3 +62,20 @@ def ready_to_kick(
 
 def _clip(v: float) -> float:
     return max(-1.0, min(1.0, v))
+
+
+FOOT_MARGIN = 0.02  # m kept inside the foot's window when judging "at my foot"
+
+
+def ball_at_foot(obs: Observation, g: FieldGeometry) -> bool:
+    """Whether the ball looks kickable: in front, 0 to 8 cm off the body, 5 cm sideways.
+
+    A player's judgement, from its own (noisy) observation: a little inside the
+    core's foot window (``KickConfig``: 10 cm reach, 7 cm half width), since an
+    agent is not told the referee's exact figures.
+    """
+    dx, dy = obs.ball.x - obs.own.x, obs.ball.y - obs.own.y
+    c, s = math.cos(obs.own.theta), math.sin(obs.own.theta)
+    lx, ly = c * dx + s * dy, -s * dx + c * dy
+    near = g.robot_radius + g.ball_radius
+    return near - 0.01 <= lx <= near + 0.10 - FOOT_MARGIN and abs(ly) <= 0.07 - FOOT_MARGIN

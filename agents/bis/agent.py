@@ -8,7 +8,8 @@ and:
     last move (line up for the region's mean heading) and kicks once the
     heading matches and the ball is at its foot;
   - otherwise runs the current tactic; when the tactic ends it records the
-    keeper's responses (equation 13) and the region reached (equation 14), and
+    keeper's responses (equation 13, measured on the same keeper estimate as
+    equation 4) and the region reached (equation 14), and
     every u tactics samples (Algorithm 1) and selects (equation 12) a new
     sequence, whose first tactic it runs next (from the nearest region with
     tactics when it stands in a target region it may not kick from yet);
@@ -40,9 +41,8 @@ from agents.base import Agent
 from agents.bis.regions import to_region_coords
 from agents.bis.shaping import Choice, ShapingModel, ShapingParams, Step
 from agents.bis.templates import Templates, load_default
-from agents.human_model import ball_at_foot
 from agents.registry import register
-from agents.striker_skills import line_up
+from agents.striker_skills import ball_at_foot, line_up
 from server.core.geometry import FieldGeometry, wrap_angle
 from server.core.types import NEUTRAL, Action, Observation, Outcome, Role, Vec2
 

@@ -26,6 +26,11 @@ Choices where the paper is silent, all documented in docs/bis.md:
   - Algorithm 1 reuses j for its inner loop (a typo); the sequence length and
     the response count are separate counters here.
   - A region with no tactics ends a sequence early (it cannot be extended).
+  - Eq. 13 with ``merge_short``: a segment shorter than the tactic's
+    demonstrated last segment (the agent ends a moving tactic once its target
+    pose is reached) is merged with the tactic's next segment(s) until the
+    span is as long, so a response is measured over as long a span as the
+    learned ones instead of a 0.1 s change scaled up tenfold.
   - Eq. 14 can push a probability below 0: it is clipped at 0 before the
     normalisation the paper asks for.
   - If the normalisation term of eq. 11 is 0 (every likelihood is 0), the

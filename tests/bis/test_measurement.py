@@ -60,6 +60,7 @@ def test_eq13_response_is_the_estimates_change_per_n_bar() -> None:
 
 
 def test_eq13_merges_short_segments_of_a_tactic() -> None:
+    assert ShapingParams().merge_short and ExecutionParams().end_early  # the defaults
     # Tactic 2: dt 0.5 s, so its demonstrated segment is 0.5 s long; m = 1.
     m = ShapingModel(small_templates(), ShapingParams(merge_short=True))
     k = [np.array([4.3, y, math.pi]) for y in (0.0, 0.02, 0.05, 0.09)]
@@ -75,7 +76,7 @@ def test_eq13_merges_short_segments_of_a_tactic() -> None:
     np.testing.assert_allclose(m.responses[2].cache, [[0, 0.09 / 0.52, 0]], atol=1e-12)
     assert 2 not in m._pending
     # Without merging, the first 0.12 s segment alone is scaled up: 0.02 / 0.12 = 0.1667.
-    plain = ShapingModel(small_templates(), ShapingParams())
+    plain = ShapingModel(small_templates(), ShapingParams(merge_short=False))
     plain.update_responses(2, k[:2], [0.0, 0.12])
     np.testing.assert_allclose(plain.responses[2].cache, [[0, 0.02 / 0.12, 0]], atol=1e-12)
 

@@ -121,7 +121,8 @@ def test_fallback_when_no_sequence_reaches_a_target() -> None:
 
 
 def test_eq13_responses_bounded_oldest_replaced() -> None:
-    m = model()
+    # The literal eq. 13, each segment scaled on its own (merging: test_measurement.py).
+    m = model(merge_short=False)
     pi = math.pi
     poses = [np.array(p) for p in ([0, 0, pi], [0, 0.1, pi], [0, 0.3, pi], [0, 0.35, pi])]
     # Segments of 1, 1 and 0.5 s: m = [0, 0.1, 0], [0, 0.2, 0], and 0.05 per 0.5 s = [0, 0.1, 0].
