@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -18,9 +17,9 @@ import uvicorn
 from websockets.asyncio.client import ClientConnection, connect
 
 from server.app import create_app
-from server.commands.serve import uvicorn_config
 from server.hub import MatchHub
 from server.settings import ServerSettings
+from tests.loopback import serve_in_thread
 
 TEST_SETTINGS = ServerSettings(
     static_dir=None,
@@ -64,16 +63,7 @@ class LiveServer:
 
 def start_server(db: Path, settings: ServerSettings = TEST_SETTINGS) -> LiveServer:
     app = create_app(replace(settings, db_path=db))
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn_config(app))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 15
-    while not server.started:
-        assert time.monotonic() < deadline, "server did not start"
-        time.sleep(0.02)
+    port, server, thread = serve_in_thread(app)
     return LiveServer(port, server, thread, db, app)
 
 

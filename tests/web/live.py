@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import socket
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -16,8 +15,8 @@ import httpx
 import uvicorn
 
 from server.app import create_app
-from server.commands.serve import uvicorn_config
 from server.settings import ServerSettings
+from tests.loopback import serve_in_thread
 from web import STATIC_DIR
 
 CHROMIUM = "/usr/bin/chromium"
@@ -87,16 +86,7 @@ def start_server(db: Path, **overrides: Any) -> LiveServer:
         **overrides,
     )
     app = create_app(settings)
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn_config(app))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 15
-    while not server.started:
-        assert time.monotonic() < deadline, "server did not start"
-        time.sleep(0.02)
+    port, server, thread = serve_in_thread(app)
     return LiveServer(port, server, thread)
 
 
