@@ -2,14 +2,21 @@
 
 from __future__ import annotations
 
+import re
 import socket
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
+import httpx
 import uvicorn
 
 from server.commands.serve import uvicorn_config
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def serve_in_thread(
@@ -30,3 +37,38 @@ def serve_in_thread(
         assert thread.is_alive() and time.monotonic() < deadline, "server did not start"
         time.sleep(0.02)
     return port, server, thread
+
+
+def start_serve_process(
+    db: Path, log: Path, timeout_s: float = 60.0
+) -> tuple[subprocess.Popen[bytes], str]:
+    """Run ``arena serve --port 0`` as a process of its own, as a user runs it.
+
+    Returns the process and its base URL once ``/api/health`` answers. The
+    caller ends it (``terminate``, or ``SIGKILL`` for the crash test).
+    """
+    with log.open("w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "server.cli", "serve", "--port", "0", "--db", str(db),
+             "--no-exhibition", "--log-level", "warning"],
+            cwd=REPO,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    deadline = time.monotonic() + timeout_s
+    url = None
+    while url is None or not _answers(url):
+        assert proc.poll() is None, f"arena serve exited: {log.read_text()}"
+        assert time.monotonic() < deadline, f"arena serve did not start: {log.read_text()}"
+        # "Shaping Arena server on http://127.0.0.1:PORT/ ..." once the port is bound
+        found = re.search(r"(http://127\.0\.0\.1:\d+)/", log.read_text())
+        url = found.group(1) if found else None
+        time.sleep(0.05)
+    return proc, url
+
+
+def _answers(url: str) -> bool:
+    try:
+        return httpx.get(f"{url}/api/health", timeout=2).status_code == 200
+    except httpx.HTTPError:
+        return False

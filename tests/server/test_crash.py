@@ -5,11 +5,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
-import re
 import signal
 import sqlite3
-import subprocess
-import sys
 from pathlib import Path
 
 import httpx
@@ -17,38 +14,13 @@ import httpx
 from agents.client import RemoteSeat
 from agents.registry import make_agent
 from server.core.types import Role
+from tests.loopback import start_serve_process
 
 
 def test_sigkill_keeps_every_acknowledged_trial(tmp_path: Path) -> None:
     db = tmp_path / "crash.sqlite3"
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "server.cli",
-            "serve",
-            "--port",
-            "0",
-            "--db",
-            str(db),
-            "--no-exhibition",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        cwd=Path(__file__).resolve().parents[2],
-    )
+    proc, base = start_serve_process(db, tmp_path / "serve.log")
     try:
-        assert proc.stdout is not None
-        line = proc.stdout.readline()
-        port = int(re.search(r":(\d+)/", line).group(1))  # type: ignore[union-attr]
-        base = f"http://127.0.0.1:{port}"
-        for _ in range(200):
-            try:
-                httpx.get(f"{base}/api/health", timeout=1)
-                break
-            except httpx.TransportError:
-                asyncio.run(asyncio.sleep(0.05))
         m = httpx.post(
             f"{base}/api/matches",
             json={
@@ -61,7 +33,7 @@ def test_sigkill_keeps_every_acknowledged_trial(tmp_path: Path) -> None:
         ).json()
         seat = RemoteSeat(
             make_agent("corner"),
-            f"ws://127.0.0.1:{port}/ws/matches/{m['id']}",
+            f"ws{base.removeprefix('http')}/ws/matches/{m['id']}",
             Role.STRIKER,
             m["seats"]["striker"]["token"],
         )
@@ -82,8 +54,6 @@ def test_sigkill_keeps_every_acknowledged_trial(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
         proc.wait(10)
-        if proc.stdout is not None:
-            proc.stdout.close()
     assert len(acked) >= 4
     conn = sqlite3.connect(db)
     try:

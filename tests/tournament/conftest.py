@@ -1,17 +1,15 @@
 from __future__ import annotations
 
-import re
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import httpx
 import pytest
 
 from server.tournament.plan import TournamentSpec
+from tests.loopback import start_serve_process
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -45,33 +43,10 @@ class ServerProcess:
 @pytest.fixture(scope="session")
 def arena_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
     tmp = tmp_path_factory.mktemp("via")
-    db, log = tmp / "server.sqlite3", tmp / "serve.log"
-    with log.open("w") as out:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--port", "0", "--db", str(db),
-             "--no-exhibition", "--log-level", "warning"],
-            cwd=REPO,
-            stdout=out,
-            stderr=subprocess.STDOUT,
-        )  # fmt: skip
+    db = tmp / "server.sqlite3"
+    proc, url = start_serve_process(db, tmp / "serve.log")
     try:
-        deadline = time.monotonic() + 60
-        url = None
-        while url is None or not _answers(url):
-            assert proc.poll() is None, f"arena serve exited: {log.read_text()}"
-            assert time.monotonic() < deadline, f"arena serve did not start: {log.read_text()}"
-            # "Shaping Arena server on http://127.0.0.1:PORT/ ..." once the port is bound
-            found = re.search(r"(http://127\.0\.0\.1:\d+)/", log.read_text())
-            url = found.group(1) if found else None
-            time.sleep(0.05)
         yield ServerProcess(url, db)
     finally:
         proc.terminate()
         proc.wait(timeout=15)
-
-
-def _answers(url: str) -> bool:
-    try:
-        return httpx.get(f"{url}/api/health", timeout=2).status_code == 200
-    except httpx.HTTPError:
-        return False
