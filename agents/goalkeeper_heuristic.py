@@ -10,6 +10,7 @@ goal line and predicts that the ball passes beside it within its dive's reach.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 from agents.base import Agent
 from server.core.geometry import FieldGeometry, wrap_angle
@@ -17,6 +18,9 @@ from server.core.types import Action, Observation, Role
 
 GAIN = 6.0  # proportional gain, per metre of error, on the walk fraction
 MIN_BALL_SPEED = 0.3  # m/s towards the goal line that counts as a shot
+DIVE_LEFT, DIVE_RIGHT = Action(dive=1), Action(dive=-1)
+_cos, _sin, _tan, _PI = math.cos, math.sin, math.tan, math.pi
+_new: Any = tuple.__new__  # an Action without its Python-level __new__: the tick loop's cost
 
 
 class HeuristicGoalkeeper(Agent):
@@ -38,26 +42,27 @@ class HeuristicGoalkeeper(Agent):
         self.limit = g.box_half_width - g.robot_radius
 
     def target_y(self, obs: Observation) -> float:
-        s = obs.opponent
-        if math.cos(s.theta) <= 1e-3:
-            y = obs.ball.y
-        else:
-            y = obs.ball.y + math.tan(s.theta) * (self.line_x - obs.ball.x)
-        return max(-self.limit, min(self.limit, y))
+        theta = obs.opponent[2]
+        bx, by = obs.ball
+        y = by if _cos(theta) <= 1e-3 else by + _tan(theta) * (self.line_x - bx)
+        lim = self.limit
+        m = y if y < lim else lim  # max(-lim, min(lim, y)) without the calls
+        return m if m > -lim else -lim
 
     def act(self, obs: Observation) -> Action:
-        own = obs.own
-        dive = self._dive(obs)
-        if dive:
-            return Action(dive=dive)
-        ey = self.target_y(obs) - own.y
-        ex = self.line_x - own.x
+        ox, oy, oth = obs.own
+        if obs.kicked:
+            dive = self._dive(obs)
+            if dive:
+                return DIVE_LEFT if dive > 0 else DIVE_RIGHT
+        ey = self.target_y(obs) - oy
+        ex = self.line_x - ox
         # Errors in the field frame into the keeper's own frame.
-        c, s = math.cos(own.theta), math.sin(own.theta)
+        c, s = _cos(oth), _sin(oth)
         lx = c * ex + s * ey
         ly = -s * ex + c * ey
-        turn = wrap_angle(math.pi - own.theta)
-        return Action(_clip(GAIN * lx), _clip(GAIN * ly), _clip(2.0 * turn))
+        turn = wrap_angle(_PI - oth)
+        return _new(Action, (_clip(GAIN * lx), _clip(GAIN * ly), _clip(2.0 * turn), False, 0))
 
     def _dive(self, obs: Observation) -> int:
         if not obs.kicked:
@@ -77,4 +82,6 @@ class HeuristicGoalkeeper(Agent):
 
 
 def _clip(v: float) -> float:
-    return max(-1.0, min(1.0, v))
+    # max(-1.0, min(1.0, v)) without the two calls, NaN included (it gives 1.0).
+    m = v if v < 1.0 else 1.0
+    return m if m > -1.0 else -1.0

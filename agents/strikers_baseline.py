@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 from agents.base import Agent
-from agents.striker_skills import aim_at, line_up, ready_to_kick
+from agents.striker_skills import aim_at, approach, line_up
 from server.core.types import NEUTRAL, Action, Observation, Role
 
 CORNER_INSET = 0.10  # m inside the post: where a corner shot is aimed
@@ -21,19 +21,21 @@ def corner_target(geometry_goal_x: float, half_goal: float, side: int) -> tuple[
     return (geometry_goal_x + 0.2, side * (half_goal - CORNER_INSET))
 
 
+KICK = Action(kick=True)
+
+
 class CornerStriker(Agent):
     name = "corner"
     roles = (Role.STRIKER,)
 
     def start_trial(self, index: int) -> None:
         self.side = 1 if self.rng.random() < 0.5 else -1
+        g = self.geometry
+        self.target = corner_target(g.goal_line_x, g.half_goal, self.side)
 
     def act(self, obs: Observation) -> Action:
-        g = self.geometry
-        aim = aim_at(obs, corner_target(g.goal_line_x, g.half_goal, self.side))
-        if ready_to_kick(obs, aim, g):
-            return Action(kick=True)
-        return line_up(obs, aim, g)
+        _ready, walk = approach(obs, aim_at(obs, self.target), self.geometry)
+        return KICK if walk is None else walk
 
 
 class FeintStriker(Agent):
@@ -48,21 +50,22 @@ class FeintStriker(Agent):
         self.switched = False
         self.lined_up_t: float | None = None
         self.wait_s = float(self.rng.uniform(0.0, self.max_wait_s))
+        g = self.geometry
+        self.first = corner_target(g.goal_line_x, g.half_goal, self.side)
+        self.second = corner_target(g.goal_line_x, g.half_goal, -self.side)
 
     def act(self, obs: Observation) -> Action:
         g = self.geometry
-        side = -self.side if self.switched else self.side
-        aim = aim_at(obs, corner_target(g.goal_line_x, g.half_goal, side))
-        ready = ready_to_kick(obs, aim, g)
         if not self.switched:
+            aim = aim_at(obs, self.first)
+            ready, walk = approach(obs, aim, g)
             if ready and self.lined_up_t is None:
                 self.lined_up_t = obs.t
             if self.lined_up_t is not None and obs.t - self.lined_up_t >= self.wait_s:
                 self.switched = True
-            return line_up(obs, aim, g)
-        if ready:
-            return Action(kick=True)
-        return line_up(obs, aim, g)
+            return line_up(obs, aim, g) if walk is None else walk
+        ready, walk = approach(obs, aim_at(obs, self.second), g)
+        return KICK if walk is None else walk
 
 
 class RandomStriker(Agent):

@@ -13,6 +13,7 @@ import argparse
 import time
 
 from server.commands.common import agent_for, non_negative_int, positive_int
+from server.core import chipmunk
 from server.core.field import build_field
 from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import iter_set
@@ -34,7 +35,7 @@ def bare_physics_s(ticks: int, config: TrialConfig) -> float:
     """Seconds to step a fresh field ``ticks`` control ticks with physics only."""
     bodies = build_field(DEFAULT_GEOMETRY)
     h = config.control_dt / config.physics_substeps
-    step = bodies.space.step
+    step = chipmunk.stepper(bodies.space)
     n = ticks * config.physics_substeps
     t0 = time.perf_counter()
     for _ in range(n):
@@ -51,17 +52,21 @@ def walking_physics_s(traces: list[Trace], config: TrialConfig) -> float:
     lim = config.limits
     dt = config.control_dt
     h = dt / config.physics_substeps
+    substeps = range(config.physics_substeps)
+    angle = chipmunk.get_angle
     total = 0.0
     for trace in traces:
         bodies = build_field(DEFAULT_GEOMETRY)
-        ws, wk = Walk(), Walk()
+        hs, hk = chipmunk.handle(bodies.striker), chipmunk.handle(bodies.keeper)
+        ws, wk = Walk(hs, lim, dt), Walk(hk, lim, dt)
+        step = chipmunk.stepper(bodies.space)
         actions = list(zip(trace.actions("striker"), trace.actions("keeper"), strict=True))
         t0 = time.perf_counter()
         for sa, ka in actions:
-            ws.apply(bodies.striker, bodies.striker.angle, ws.target(sa, lim), lim, dt)
-            wk.apply(bodies.keeper, bodies.keeper.angle, wk.target(ka, lim), lim, dt)
-            for _ in range(config.physics_substeps):
-                bodies.space.step(h)
+            ws.drive(angle(hs), sa)
+            wk.drive(angle(hk), ka)
+            for _ in substeps:
+                step(h)
         total += time.perf_counter() - t0
     return total
 

@@ -62,15 +62,21 @@ def play_trial(
     striker.start_trial(index)
     keeper.start_trial(index)
     notes = trial.trace.annotations
-    while not trial.done:
-        sa = striker.act(trial.observation(Role.STRIKER))
-        ka = keeper.act(trial.observation(Role.KEEPER))
+    # Bound methods read once: this loop runs every control tick.
+    observe, step, referee = trial.observation, trial.step, trial.referee
+    s_act, k_act = striker.act, keeper.act
+    s_note, k_note = striker.annotation, keeper.annotation
+    while referee.outcome is None:
+        sa = s_act(observe(Role.STRIKER))
+        ka = k_act(observe(Role.KEEPER))
         if keep_annotations:
-            for role, agent in ((Role.STRIKER, striker), (Role.KEEPER, keeper)):
-                note = agent.annotation()
-                if note is not None:
-                    notes.append((trial.tick, role.value, note))
-        trial.step(sa, ka)
+            note = s_note()
+            if note is not None:
+                notes.append((trial.tick, "striker", note))
+            note = k_note()
+            if note is not None:
+                notes.append((trial.tick, "keeper", note))
+        step(sa, ka)
     outcome = trial.referee.outcome
     assert outcome is not None
     striker.end_trial(outcome)

@@ -14,6 +14,7 @@ import math
 from server.core.types import Pose
 
 _MIN_COS = 1e-6
+_cos, _tan, _hypot = math.cos, math.tan, math.hypot
 
 
 def blocking_point(striker: Pose, keeper_line_x: float) -> tuple[float, float] | None:
@@ -25,7 +26,8 @@ def blocking_point(striker: Pose, keeper_line_x: float) -> tuple[float, float] |
 
 
 def d_star(striker: Pose, keeper: Pose, keeper_line_x: float) -> float | None:
-    p = blocking_point(striker, keeper_line_x)
-    if p is None:
+    # blocking_point inlined (the tick loop computes d* every tick): the same operations.
+    sx, sy, theta = striker
+    if _cos(theta) <= _MIN_COS:
         return None
-    return math.hypot(keeper.x - p[0], keeper.y - p[1])
+    return _hypot(keeper[0] - keeper_line_x, keeper[1] - (sy + _tan(theta) * (keeper_line_x - sx)))

@@ -11,66 +11,95 @@ velocity of the robot's pymunk body, in the field frame.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import pymunk
 
+from server.core.chipmunk import set_angular_velocity, set_velocity
 from server.core.types import Action, RobotLimits
 
 
-@dataclass(slots=True)
 class Walk:
-    """Current walking velocity of one robot, in its own frame."""
+    """Current walking velocity of one robot, in its own frame.
 
-    vx: float = 0.0
-    vy: float = 0.0
-    w: float = 0.0
-    frozen: bool = False  # kicking or lying after a dive: no walking
+    Built for one robot of one trial: ``handle`` is its body as
+    ``chipmunk.handle`` gives it, and the limits and the control step are read
+    once here, since ``drive`` runs every control tick.
+    """
 
-    def target(self, a: Action, lim: RobotLimits) -> tuple[float, float, float]:
+    __slots__ = ("_back", "_dv", "_dw", "_fwd", "_h", "_side", "_turn", "frozen", "vx", "vy", "w")
+
+    def __init__(self, handle: object, lim: RobotLimits, dt: float) -> None:
+        self.vx = 0.0
+        self.vy = 0.0
+        self.w = 0.0
+        self.frozen = False  # kicking or lying after a dive: no walking
+        self._h = handle
+        self._fwd, self._back, self._side, self._turn = (
+            lim.forward,
+            lim.backward,
+            lim.sideways,
+            lim.turn,
+        )
+        self._dv = lim.accel * dt
+        self._dw = lim.turn_accel * dt
+
+    def target(self, a: Action) -> tuple[float, float, float]:
+        """The requested velocity (forward, left, turn), scaled into the speed ellipse."""
         if self.frozen:
             return 0.0, 0.0, 0.0
-        fx = a.dx * (lim.forward if a.dx >= 0.0 else lim.backward)
-        fy = a.dy * lim.sideways
-        fw = a.dtheta * lim.turn
+        dx, dy, dth = a.dx, a.dy, a.dtheta
+        fx = dx * (self._fwd if dx >= 0.0 else self._back)
+        fy = dy * self._side
+        fw = dth * self._turn
         # Into the speed ellipse: sum of squared fractions at most one.
-        n = a.dx * a.dx + a.dy * a.dy + a.dtheta * a.dtheta
+        n = dx * dx + dy * dy + dth * dth
         if n > 1.0:
             s = 1.0 / math.sqrt(n)
             fx, fy, fw = fx * s, fy * s, fw * s
         return fx, fy, fw
 
-    def apply(
-        self,
-        body: pymunk.Body,
-        heading: float,
-        target: tuple[float, float, float],
-        lim: RobotLimits,
-        dt: float,
-    ) -> None:
-        """Approach ``target`` within the acceleration limits; set the body's velocity.
+    def drive(self, heading: float, a: Action) -> None:
+        """Approach the velocity ``a`` asks for within the acceleration limits and
+        set it on the body.
 
-        ``heading`` is the body's current angle (the caller has it already; reading
-        it from pymunk again costs more than the rest of this method).
+        ``heading`` is the body's current angle (the caller has it already).
         """
         if self.frozen:
             vx = vy = w = 0.0
         else:
-            dv = lim.accel * dt
-            vx = _approach(self.vx, target[0], dv)
-            vy = _approach(self.vy, target[1], dv)
-            w = _approach(self.w, target[2], lim.turn_accel * dt)
+            tx, ty, tw = self.target(a)
+            dv = self._dv
+            v = self.vx
+            if v < tx:
+                v += dv
+                vx = tx if v > tx else v
+            else:
+                v -= dv
+                vx = tx if v < tx else v
+            v = self.vy
+            if v < ty:
+                v += dv
+                vy = ty if v > ty else v
+            else:
+                v -= dv
+                vy = ty if v < ty else v
+            v = self.w
+            dw = self._dw
+            if v < tw:
+                v += dw
+                w = tw if v > tw else v
+            else:
+                v -= dw
+                w = tw if v < tw else v
         if w != self.w or w != 0.0:
-            body.angular_velocity = w  # a body of infinite moment keeps it otherwise
+            set_angular_velocity(self._h, w)  # a body of infinite moment keeps it otherwise
         self.vx, self.vy, self.w = vx, vy, w
         c, s = math.cos(heading), math.sin(heading)
-        body.velocity = (c * vx - s * vy, s * vx + c * vy)
+        set_velocity(self._h, (c * vx - s * vy, s * vx + c * vy))
 
-
-def _approach(v: float, target: float, step: float) -> float:
-    if v < target:
-        return min(v + step, target)
-    return max(v - step, target)
+    def stop(self) -> None:
+        """Stand still (a robot moved by ``set_scene``); the body is set on the next ``drive``."""
+        self.vx = self.vy = self.w = 0.0
 
 
 def ball_in_reach(

@@ -19,6 +19,7 @@ order, and so the trace, depends only on the seed and the number of ticks.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy.signal import lfilter
@@ -28,6 +29,13 @@ from server.core.types import Observation, Pose, SensingConfig, Vec2
 
 _BLOCK = 256
 _PI = math.pi
+_TWO_PI = 2.0 * math.pi
+_fmod = math.fmod
+# ``tuple.__new__(Pose, (x, y, theta))`` builds the same NamedTuple as
+# ``Pose(x, y, theta)`` without the Python-level ``__new__``: half the cost, and
+# the sensors build five per robot per tick.
+_new: Any = tuple.__new__
+wrap = wrap_angle
 _WHITE = 7  # opponent x, y, theta; ball x, y; ball vx, vy
 
 
@@ -51,14 +59,8 @@ class Sensor:
         self._block: list[list[float]] = []
         self._i = _BLOCK
         self._row: list[float] = []
+        self._exact = cfg.full_visibility
         self.estimates: list[Pose] = []  # own pose estimate at each tick, as broadcast
-
-    def _next_row(self) -> list[float]:
-        if self._i >= _BLOCK:
-            self._draw_block()
-        row = self._block[self._i]
-        self._i += 1
-        return row
 
     def _draw_block(self) -> None:
         n = self._rng.standard_normal((_BLOCK, _WHITE + 3))
@@ -79,14 +81,17 @@ class Sensor:
 
     def localise(self, true_pose: Pose) -> Pose:
         """This tick's own pose estimate; call exactly once per tick, before ``observe``."""
-        row = self._next_row()
-        self._row = row
-        if self.cfg.full_visibility:
+        if self._i >= _BLOCK:
+            self._draw_block()
+        row = self._row = self._block[self._i]
+        self._i += 1
+        if self._exact:
             est = true_pose
         else:
-            a = true_pose.theta + row[9]
-            est = Pose(
-                true_pose.x + row[7], true_pose.y + row[8], a if -_PI < a <= _PI else wrap_angle(a)
+            a = true_pose[2] + row[9]
+            est = _new(
+                Pose,
+                (true_pose[0] + row[7], true_pose[1] + row[8], a if -_PI < a <= _PI else wrap(a)),
             )
         self.estimates.append(est)
         return est
@@ -104,20 +109,28 @@ class Sensor:
         opponent_dived: bool,
     ) -> Observation:
         """Call after both robots' ``localise`` for this tick; ``own`` is the true pose."""
-        if self.cfg.full_visibility:
-            return Observation(
-                tick, t, own, opponent_true, ball, ball_velocity, kicked, opponent_dived, 0.0
+        if self._exact:
+            return _new(
+                Observation,
+                (tick, t, own, opponent_true, ball, ball_velocity, kicked, opponent_dived, 0.0),
             )
         n = self._row
-        opp = opponent.estimates[max(0, tick - self.delay_ticks)]
-        return Observation(
-            tick,
-            t,
-            self.estimates[-1],
-            Pose(opp.x + n[0], opp.y + n[1], wrap_angle(opp.theta + n[2])),
-            Vec2(ball.x + n[3], ball.y + n[4]),
-            Vec2(ball_velocity.x + n[5], ball_velocity.y + n[6]),
-            kicked,
-            opponent_dived,
-            self.delay_s,
+        k = tick - self.delay_ticks
+        ox, oy, ot = opponent.estimates[k if k > 0 else 0]
+        a = _fmod(ot + n[2] + _PI, _TWO_PI)  # wrap_angle, inlined: the same operations
+        if a <= 0.0:
+            a += _TWO_PI
+        return _new(
+            Observation,
+            (
+                tick,
+                t,
+                self.estimates[-1],
+                _new(Pose, (ox + n[0], oy + n[1], a - _PI)),
+                _new(Vec2, (ball[0] + n[3], ball[1] + n[4])),
+                _new(Vec2, (ball_velocity[0] + n[5], ball_velocity[1] + n[6])),
+                kicked,
+                opponent_dived,
+                self.delay_s,
+            ),
         )

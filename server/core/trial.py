@@ -15,10 +15,12 @@ from __future__ import annotations
 import math
 import weakref
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pymunk
 
+from server.core import chipmunk
 from server.core.field import CT_BALL, CT_KEEPER, CT_POST, add_dive_leg, build_field
 from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry, wrap_angle
 from server.core.metrics import d_star
@@ -42,6 +44,13 @@ from server.core.types import (
 )
 
 KICK_FOLLOW_THROUGH_S = 0.4
+_PI = math.pi
+_new: Any = tuple.__new__  # NamedTuples without their Python-level __new__ (see sensing.py)
+get_position = chipmunk.get_position
+get_angle = chipmunk.get_angle
+get_velocity = chipmunk.get_velocity
+set_velocity = chipmunk.set_velocity
+set_angular_velocity = chipmunk.set_angular_velocity
 
 
 class TrialOver(RuntimeError):
@@ -73,12 +82,23 @@ class PenaltyTrial:
         self.bodies = build_field(geometry)
         self.bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=_weakly(self._on_keeper_touch))
         self.bodies.space.on_collision(CT_BALL, CT_POST, begin=_weakly(self._on_post))
-        self._walk = {Role.STRIKER: Walk(), Role.KEEPER: Walk()}
+        b = self.bodies
+        lim = self.config.limits
+        self._hs = chipmunk.handle(b.striker)
+        self._hk = chipmunk.handle(b.keeper)
+        self._hb = chipmunk.handle(b.ball)
+        self._space_step = chipmunk.stepper(b.space)
+        self._walk = {Role.STRIKER: Walk(self._hs, lim, dt), Role.KEEPER: Walk(self._hk, lim, dt)}
+        self._ws, self._wk = self._walk[Role.STRIKER], self._walk[Role.KEEPER]
+        self._ss, self._ks = self._sensors[Role.STRIKER], self._sensors[Role.KEEPER]
+        self._substep_dt = dt / self.config.physics_substeps
+        self._substeps = range(self.config.physics_substeps)
         self.tick = 0
         self.t = 0.0
         self.referee = Referee(geometry, self.config)
         self.trace = Trace()
-        self._obs: dict[Role, Observation] = {}
+        self._obs_s: Observation | None = None  # this tick's observations, made once
+        self._obs_k: Observation | None = None
         self._obs_tick = -1
         self._kick_contact_t: float | None = None
         self._kick_heading = 0.0
@@ -116,8 +136,7 @@ class PenaltyTrial:
                 body.velocity = (0.0, 0.0)
         for role, pose in ((Role.STRIKER, striker), (Role.KEEPER, keeper)):
             if pose is not None:
-                w = self._walk[role]
-                w.vx = w.vy = w.w = 0.0
+                self._walk[role].stop()
         if ball is not None:
             b.ball.position = (ball.x, ball.y)
         if ball_velocity is not None:
@@ -136,9 +155,7 @@ class PenaltyTrial:
 
     @staticmethod
     def _pose(body: pymunk.Body) -> Pose:
-        x, y = body.position
-        a = body.angle
-        return Pose(x, y, a if -math.pi < a <= math.pi else wrap_angle(a))
+        return _pose_of(chipmunk.handle(body))
 
     def _poses(self) -> tuple[Pose, Pose]:
         return self._row[0], self._row[1]
@@ -169,20 +186,20 @@ class PenaltyTrial:
         """What ``role`` senses at the current tick; the same object however often asked."""
         if self._obs_tick != self.tick:
             self._observe_all()
-        return self._obs[role]
+        obs = self._obs_s if role is Role.STRIKER else self._obs_k
+        assert obs is not None
+        return obs
 
     def _observe_all(self) -> None:
         s, k, ball, vel = self._row
         kicked = self.referee.contact_t is not None
-        ss, ks = self._sensors[Role.STRIKER], self._sensors[Role.KEEPER]
+        ss, ks = self._ss, self._ks
         ss.localise(s)
         ks.localise(k)
-        dived = self.dive_side != 0
-        self._obs = {
-            Role.STRIKER: ss.observe(self.tick, self.t, s, k, ks, ball, vel, kicked, dived),
-            Role.KEEPER: ks.observe(self.tick, self.t, k, s, ss, ball, vel, kicked, False),
-        }
-        self._obs_tick = self.tick
+        tick, t = self.tick, self.t
+        self._obs_s = ss.observe(tick, t, s, k, ks, ball, vel, kicked, self.dive_side != 0)
+        self._obs_k = ks.observe(tick, t, k, s, ss, ball, vel, kicked, False)
+        self._obs_tick = tick
 
     # --- contacts ----------------------------------------------------------------
 
@@ -262,8 +279,9 @@ class PenaltyTrial:
         self, striker_action: Action = NEUTRAL, keeper_action: Action = NEUTRAL
     ) -> list[Event]:
         """Advance one control tick; returns the events of this tick (the outcome last)."""
-        if self.done:
-            raise TrialOver(f"trial {self.index} is over: {self.referee.outcome}")
+        referee = self.referee
+        if referee.outcome is not None:
+            raise TrialOver(f"trial {self.index} is over: {referee.outcome}")
         if self._obs_tick != self.tick:
             self._observe_all()
         sa = sanitize_action(striker_action)
@@ -273,67 +291,64 @@ class PenaltyTrial:
         if ka.dive:
             self._command_dive(ka.dive)
         cfg = self.config
-        lim = cfg.limits
         dt = cfg.control_dt
-        h = dt / cfg.physics_substeps
-        ws, wk = self._walk[Role.STRIKER], self._walk[Role.KEEPER]
-        bodies = self.bodies
-        ball = bodies.ball
         tick_start = self.t
+        row = self._row
         # The walk's velocity is set once per control tick: a walking engine
         # changes its step request at the control rate, not within a step.
-        s0, k0 = self._row[0], self._row[1]
-        ws.apply(bodies.striker, s0.theta, ws.target(sa, lim), lim, dt)
-        wk.apply(bodies.keeper, k0.theta, wk.target(ka, lim), lim, dt)
-        space_step = bodies.space.step
-        timed = (
-            (self._kick_contact_t is not None and self.referee.contact_t is None)
+        self._ws.drive(row[0][2], sa)
+        self._wk.drive(row[1][2], ka)
+        space_step = self._space_step
+        h = self._substep_dt
+        if (
+            (self._kick_contact_t is not None and referee.contact_t is None)
             or self._dive_land_t is not None
             or self._striker_unfreeze_t is not None
-        )
-        for i in range(cfg.physics_substeps):
-            if timed:
+        ):
+            for i in self._substeps:
                 self._timed_commands(tick_start + i * h)
-            space_step(h)
+                space_step(h)
+        else:
+            for _ in self._substeps:
+                space_step(h)
         # Rolling friction: a constant deceleration, applied at the control rate.
-        vx, vy = ball.velocity
+        hb = self._hb
+        v = get_velocity(hb)
+        vx, vy = v.x, v.y
         sp = math.hypot(vx, vy)
         if sp > 0.0:
             f = max(0.0, sp - cfg.ball_deceleration * dt) / sp
             vx, vy, sp = vx * f, vy * f, sp * f
-            ball.velocity = (vx, vy)
-            ball.angular_velocity = 0.0
-        self.tick += 1
+            set_velocity(hb, (vx, vy))
+            set_angular_velocity(hb, 0.0)
+        tick = self.tick
+        self.tick = tick + 1
         self.t = self.tick * dt
-        s, k = self._pose(bodies.striker), self._pose(bodies.keeper)
-        bx, by = ball.position
+        s, k = _pose_of(self._hs), _pose_of(self._hk)
+        p = get_position(hb)
+        bx, by = p.x, p.y
         # A row holds the state the tick's actions were applied to.
-        obs = self._obs
-        self.trace.append(
-            self.tick - 1,
-            tick_start,
-            *self._row,
-            sa,
-            ka,
-            obs[Role.STRIKER],
-            obs[Role.KEEPER],
-            self.last_d_star,
-        )
-        self._row = (s, k, Vec2(bx, by), Vec2(vx, vy))
+        so, ko = self._obs_s, self._obs_k
+        assert so is not None and ko is not None
+        self.trace.append(tick, tick_start, *row, sa, ka, so, ko, self.last_d_star)
+        self._row = (s, k, _new(Vec2, (bx, by)), _new(Vec2, (vx, vy)))
         self.last_d_star = d_star(s, k, self._line_x)
-        outcome = self.referee.judge(self.t, bx, by, sp)
+        outcome = referee.judge(self.t, bx, by, sp)
         if outcome is not None:
             self._pending.append(
                 Event(
                     self.tick,
                     self.t,
                     "outcome",
-                    {"outcome": outcome.value, "reason": self.referee.reason},
+                    {"outcome": outcome.value, "reason": referee.reason},
                 )
             )
-        events, self._pending = self._pending, []
-        self.trace.events.extend(events)
-        return events
+        events = self._pending
+        if events:
+            self._pending = []
+            self.trace.events.extend(events)
+            return events
+        return []
 
     def result(self) -> TrialResult:
         if self.referee.outcome is None:
@@ -349,6 +364,13 @@ class PenaltyTrial:
             if v is not None:
                 return float(v)
         return None
+
+
+def _pose_of(h: object) -> Pose:
+    """The pose of the body behind chipmunk handle ``h``, theta in (-pi, pi]."""
+    p = get_position(h)
+    a = get_angle(h)
+    return _new(Pose, (p.x, p.y, a if -_PI < a <= _PI else wrap_angle(a)))
 
 
 def _weakly(
