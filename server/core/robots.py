@@ -17,6 +17,8 @@ import pymunk
 from server.core.chipmunk import set_angular_velocity, set_velocity
 from server.core.types import Action, RobotLimits
 
+_cos, _sin, _sqrt = math.cos, math.sin, math.sqrt
+
 
 class Walk:
     """Current walking velocity of one robot, in its own frame.
@@ -43,21 +45,6 @@ class Walk:
         self._dv = lim.accel * dt
         self._dw = lim.turn_accel * dt
 
-    def target(self, a: Action) -> tuple[float, float, float]:
-        """The requested velocity (forward, left, turn), scaled into the speed ellipse."""
-        if self.frozen:
-            return 0.0, 0.0, 0.0
-        dx, dy, dth = a.dx, a.dy, a.dtheta
-        fx = dx * (self._fwd if dx >= 0.0 else self._back)
-        fy = dy * self._side
-        fw = dth * self._turn
-        # Into the speed ellipse: sum of squared fractions at most one.
-        n = dx * dx + dy * dy + dth * dth
-        if n > 1.0:
-            s = 1.0 / math.sqrt(n)
-            fx, fy, fw = fx * s, fy * s, fw * s
-        return fx, fy, fw
-
     def drive(self, heading: float, a: Action) -> None:
         """Approach the velocity ``a`` asks for within the acceleration limits and
         set it on the body.
@@ -67,7 +54,16 @@ class Walk:
         if self.frozen:
             vx = vy = w = 0.0
         else:
-            tx, ty, tw = self.target(a)
+            # The request, scaled into the speed ellipse (sum of squared fractions
+            # at most one).
+            dx, dy, dth = a[0], a[1], a[2]
+            tx = dx * (self._fwd if dx >= 0.0 else self._back)
+            ty = dy * self._side
+            tw = dth * self._turn
+            n = dx * dx + dy * dy + dth * dth
+            if n > 1.0:
+                r = 1.0 / _sqrt(n)
+                tx, ty, tw = tx * r, ty * r, tw * r
             dv = self._dv
             v = self.vx
             if v < tx:
@@ -94,7 +90,7 @@ class Walk:
         if w != self.w or w != 0.0:
             set_angular_velocity(self._h, w)  # a body of infinite moment keeps it otherwise
         self.vx, self.vy, self.w = vx, vy, w
-        c, s = math.cos(heading), math.sin(heading)
+        c, s = _cos(heading), _sin(heading)
         set_velocity(self._h, (c * vx - s * vy, s * vx + c * vy))
 
     def stop(self) -> None:

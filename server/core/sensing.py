@@ -37,6 +37,7 @@ _fmod = math.fmod
 _new: Any = tuple.__new__
 wrap = wrap_angle
 _WHITE = 7  # opponent x, y, theta; ball x, y; ball vx, vy
+_COLS = _WHITE + 3  # then the own pose's AR(1) error: x, y, theta
 
 
 class Sensor:
@@ -56,14 +57,17 @@ class Sensor:
             + [cfg.ball_velocity_noise] * 2
         )
         self._state: np.ndarray | None = None  # the AR(1) filter's state between blocks
-        self._block: list[list[float]] = []
-        self._i = _BLOCK
-        self._row: list[float] = []
+        # A block of noise as one flat list, _COLS floats per tick, and the offset of
+        # this tick's row. Flat, because a list per row would be 256 objects per block
+        # for the garbage collector to track (its collections showed up as a tenth of
+        # a trial's cost); the estimates are flat for the same reason.
+        self._block: list[float] = []
+        self._j = _BLOCK * _COLS
         self._exact = cfg.full_visibility
-        self.estimates: list[Pose] = []  # own pose estimate at each tick, as broadcast
+        self._est: list[float] = []  # own pose estimates so far, as broadcast: x, y, theta per tick
 
     def _draw_block(self) -> None:
-        n = self._rng.standard_normal((_BLOCK, _WHITE + 3))
+        n = self._rng.standard_normal((_BLOCK, _COLS))
         white = n[:, :_WHITE] * self._white_scale
         a = self._a
         b = math.sqrt(1.0 - a * a)
@@ -76,24 +80,23 @@ class Sensor:
             drive = n[:, _WHITE:] * (b * self._sigma)
             err, _ = lfilter([1.0], [1.0, -a], drive, axis=0, zi=(a * self._state)[None, :])
         self._state = err[-1]
-        self._block = np.hstack([white, err]).tolist()
-        self._i = 0
+        self._block = np.hstack([white, err]).ravel().tolist()
 
     def localise(self, true_pose: Pose) -> Pose:
         """This tick's own pose estimate; call exactly once per tick, before ``observe``."""
-        if self._i >= _BLOCK:
+        j = self._j + _COLS
+        if j >= _BLOCK * _COLS:
             self._draw_block()
-        row = self._row = self._block[self._i]
-        self._i += 1
+            j = 0
+        self._j = j
         if self._exact:
             est = true_pose
         else:
-            a = true_pose[2] + row[9]
-            est = _new(
-                Pose,
-                (true_pose[0] + row[7], true_pose[1] + row[8], a if -_PI < a <= _PI else wrap(a)),
-            )
-        self.estimates.append(est)
+            n = self._block
+            x, y, a = true_pose
+            a += n[j + 9]
+            est = _new(Pose, (x + n[j + 7], y + n[j + 8], a if -_PI < a <= _PI else wrap(a)))
+        self._est.extend(est)
         return est
 
     def observe(
@@ -114,10 +117,13 @@ class Sensor:
                 Observation,
                 (tick, t, own, opponent_true, ball, ball_velocity, kicked, opponent_dived, 0.0),
             )
-        n = self._row
-        k = tick - self.delay_ticks
-        ox, oy, ot = opponent.estimates[k if k > 0 else 0]
-        a = _fmod(ot + n[2] + _PI, _TWO_PI)  # wrap_angle, inlined: the same operations
+        n = self._block
+        j = self._j
+        e = self._est
+        k = 3 * (tick - self.delay_ticks)
+        if k < 0:
+            k = 0
+        a = _fmod(opponent._est[k + 2] + n[j + 2] + _PI, _TWO_PI)  # wrap_angle, inlined
         if a <= 0.0:
             a += _TWO_PI
         return _new(
@@ -125,10 +131,10 @@ class Sensor:
             (
                 tick,
                 t,
-                self.estimates[-1],
-                _new(Pose, (ox + n[0], oy + n[1], a - _PI)),
-                _new(Vec2, (ball[0] + n[3], ball[1] + n[4])),
-                _new(Vec2, (ball_velocity[0] + n[5], ball_velocity[1] + n[6])),
+                _new(Pose, (e[-3], e[-2], e[-1])),
+                _new(Pose, (opponent._est[k] + n[j], opponent._est[k + 1] + n[j + 1], a - _PI)),
+                _new(Vec2, (ball[0] + n[j + 3], ball[1] + n[j + 4])),
+                _new(Vec2, (ball_velocity[0] + n[j + 5], ball_velocity[1] + n[j + 6])),
                 kicked,
                 opponent_dived,
                 self.delay_s,

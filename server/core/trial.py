@@ -330,7 +330,7 @@ class PenaltyTrial:
         # A row holds the state the tick's actions were applied to.
         so, ko = self._obs_s, self._obs_k
         assert so is not None and ko is not None
-        self.trace.append(tick, tick_start, *row, sa, ka, so, ko, self.last_d_star)
+        self.trace.append(tick, tick_start, row, sa, ka, so, ko, self.last_d_star)
         self._row = (s, k, _new(Vec2, (bx, by)), _new(Vec2, (vx, vy)))
         self.last_d_star = d_star(s, k, self._line_x)
         outcome = referee.judge(self.t, bx, by, sp)
