@@ -16,9 +16,10 @@ from server.commands.common import agent_for, non_negative_int, positive_int
 from server.core import chipmunk
 from server.core.field import build_field
 from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import iter_set
+from server.core.match import iter_set, trial_seed
 from server.core.robots import Walk
 from server.core.trace import Trace
+from server.core.trial import PenaltyTrial
 from server.core.types import Role, TrialConfig
 
 
@@ -28,6 +29,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--keeper", default="hag")
     p.add_argument("--trials", type=positive_int, default=100)
     p.add_argument("--seed", type=non_negative_int, default=0)
+    p.add_argument(
+        "--repeat", type=positive_int, default=3, help="runs of the whole bench; best figures"
+    )
     p.set_defaults(func=run)
 
 
@@ -71,36 +75,73 @@ def walking_physics_s(traces: list[Trace], config: TrialConfig) -> float:
     return total
 
 
+def core_replay_s(traces: list[Trace], config: TrialConfig, set_seed: int) -> float:
+    """Seconds to replay the trials' recorded actions through ``PenaltyTrial.step``.
+
+    Everything of a full trial but the agents: physics, sensing, referee, trace.
+    The replayed trials are the same trials (same seeds, same actions), so their
+    outcomes must match; a mismatch is a determinism bug and stops the bench.
+    """
+    total = 0.0
+    for i, trace in enumerate(traces):
+        actions = list(zip(trace.actions("striker"), trace.actions("keeper"), strict=True))
+        t0 = time.perf_counter()
+        trial = PenaltyTrial(config, trial_seed(set_seed, i), i)
+        step = trial.step
+        for sa, ka in actions:
+            step(sa, ka)
+        total += time.perf_counter() - t0
+        if trial.trace.rows != trace.rows:
+            raise RuntimeError(f"trial {i} replayed differently: the core is not deterministic")
+    return total
+
+
 def run(args: argparse.Namespace) -> int:
     config = TrialConfig()
-    striker = agent_for(args.striker, Role.STRIKER)
-    keeper = agent_for(args.keeper, Role.KEEPER)
+    best: dict[str, float] = {}
     ticks = 0
     sim_s = 0.0
-    traces = []
-    t0 = time.perf_counter()
-    for played in iter_set(striker, keeper, args.trials, args.seed, config):
-        ticks += len(played.trace.rows)
-        sim_s += played.result.duration_s
-        traces.append(played.trace)
-    full = time.perf_counter() - t0
-    bare = bare_physics_s(ticks, config)
-    walking = walking_physics_s(traces, config)
+    for _ in range(args.repeat):
+        # Every figure is the best of the repeats: on a shared machine the least
+        # disturbed run is the closest to the code's own cost.
+        striker = agent_for(args.striker, Role.STRIKER)
+        keeper = agent_for(args.keeper, Role.KEEPER)
+        ticks = 0
+        sim_s = 0.0
+        traces = []
+        t0 = time.perf_counter()
+        for played in iter_set(striker, keeper, args.trials, args.seed, config):
+            ticks += len(played.trace.rows)
+            sim_s += played.result.duration_s
+            traces.append(played.trace)
+        run_s = {
+            "full": time.perf_counter() - t0,
+            "core": core_replay_s(traces, config, args.seed),
+            "bare": bare_physics_s(ticks, config),
+            "walking": walking_physics_s(traces, config),
+        }
+        for k, v in run_s.items():
+            best[k] = min(best.get(k, v), v)
+    full, core, bare, walking = best["full"], best["core"], best["bare"], best["walking"]
     per_trial = full / args.trials
+
+    def us(x: float) -> str:
+        return f"{x / ticks * 1e6:7.2f} us per tick"
+
     print(
         f"{args.striker} vs {args.keeper}: {args.trials} trials, {ticks} control ticks, "
-        f"{sim_s:.1f} s simulated, {config.physics_substeps} physics substeps per tick"
+        f"{sim_s:.1f} s simulated, {config.physics_substeps} physics substeps per tick; "
+        f"best of {args.repeat}"
     )
+    print(f"bare physics:    {us(bare)}  (pymunk steps only)")
     print(
-        f"bare physics:  {bare / ticks * 1e6:8.2f} us per tick  ({bare:.3f} s, pymunk steps only)"
+        f"walking physics: {us(walking)}  (the recorded actions through the walk model and pymunk)"
     )
+    print(f"core, no agents: {us(core)}  (the recorded actions through PenaltyTrial: physics,")
+    print("                                     sensing, referee, trace)")
     print(
-        f"walking physics: {walking / ticks * 1e6:6.2f} us per tick  ({walking:.3f} s, "
-        "the recorded actions through the walk model and pymunk)"
-    )
-    print(
-        f"full trial:    {full / ticks * 1e6:8.2f} us per tick  ({full:.3f} s, "
-        f"{per_trial * 1e3:.2f} ms per trial)"
+        f"full trial:      {us(full)}  ({per_trial * 1e3:.2f} ms per trial; agents "
+        f"{(full - core) / ticks * 1e6:.2f} us per tick)"
     )
     print(
         f"ratio full / bare physics: {full / bare:.1f}; full / walking physics: "

@@ -63,12 +63,13 @@ def play_trial(
     keeper.start_trial(index)
     notes = trial.trace.annotations
     # Bound methods read once: this loop runs every control tick.
-    observe, step, referee = trial.observation, trial.step, trial.referee
+    observe, step, referee = trial.observations, trial.step, trial.referee
     s_act, k_act = striker.act, keeper.act
     s_note, k_note = striker.annotation, keeper.annotation
     while referee.outcome is None:
-        sa = s_act(observe(Role.STRIKER))
-        ka = k_act(observe(Role.KEEPER))
+        so, ko = observe()
+        sa = s_act(so)
+        ka = k_act(ko)
         if keep_annotations:
             note = s_note()
             if note is not None:

@@ -27,7 +27,7 @@ from scipy.signal import lfilter
 from server.core.geometry import wrap_angle
 from server.core.types import Observation, Pose, SensingConfig, Vec2
 
-_BLOCK = 256
+_BLOCK = 64
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
 _fmod = math.fmod

@@ -190,6 +190,14 @@ class PenaltyTrial:
         assert obs is not None
         return obs
 
+    def observations(self) -> tuple[Observation, Observation]:
+        """Both robots' observations at the current tick: (striker's, keeper's)."""
+        if self._obs_tick != self.tick:
+            self._observe_all()
+        so, ko = self._obs_s, self._obs_k
+        assert so is not None and ko is not None
+        return so, ko
+
     def _observe_all(self) -> None:
         s, k, ball, vel = self._row
         kicked = self.referee.contact_t is not None
