@@ -19,6 +19,7 @@ skips ticks instead of falling behind.
 from __future__ import annotations
 
 import asyncio
+import gc
 import json
 import sys
 from dataclasses import dataclass, field
@@ -26,6 +27,7 @@ from typing import Any, NamedTuple
 from urllib.parse import urlsplit, urlunsplit
 
 import httpx
+import msgspec
 import websockets
 from websockets.asyncio.client import ClientConnection, connect
 
@@ -116,13 +118,21 @@ def _vec(d: dict[str, Any]) -> Vec2:
     return Vec2(float(d["x"]), float(d["y"]))
 
 
+_DECODER = msgspec.json.Decoder()  # JSON to plain Python values, several times json's speed
+_ENCODER = msgspec.json.Encoder()
+
+
 def decode_server_message(text: str | bytes) -> object:
     """A server message: observation frames by hand (hot path), the rest through pydantic.
 
     An observation frame that lacks a field or has one of the wrong type goes
-    through the protocol's model too, which raises its usual validation error.
+    through the protocol's model too, which raises its usual validation error,
+    and so does text that is not JSON.
     """
-    d = json.loads(text)
+    try:
+        d = _DECODER.decode(text)
+    except msgspec.DecodeError:
+        return SERVER_ADAPTER.validate_json(text)  # raises the model's json_invalid error
     if isinstance(d, dict) and d.get("type") == "observation":
         try:
             o = d["obs"]
@@ -316,7 +326,18 @@ class RemoteSeat:
             "tick": f.tick,
             "action": wire_action(action, self.role),
         }
-        await ws.send(json.dumps(msg))
+        await ws.send(_ENCODER.encode(msg), text=True)  # UTF-8 bytes in a text frame
+
+
+def settle_heap() -> None:
+    """Freeze what start-up allocated (modules, the agent) out of the garbage collector.
+
+    A client process holds the objects of numpy, scipy and the agent's tables;
+    a full collection walking them all is a pause of tens of milliseconds in the
+    middle of a lockstep round trip. Frozen, they are never scanned again.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 async def _read_into(ws: ClientConnection, inbox: asyncio.Queue[str | bytes | None]) -> None:

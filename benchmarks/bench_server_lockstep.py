@@ -1,11 +1,18 @@
 """Real-time factor of a lockstep agent-vs-agent match over the network.
 
-    .venv/bin/python benchmarks/bench_server_lockstep.py [--trials 10]
+    .venv/bin/python benchmarks/bench_server_lockstep.py [--trials 5] [--rounds 2]
+        [--loops uvloop,asyncio]
 
 Server, striker and keeper are three processes: ``arena serve`` and two
 ``arena agent`` clients (feint, HAG) over loopback websockets. Real-time factor
-= simulated seconds played / wall-clock seconds from the start of the match to
-its end. Target: 50x or faster.
+= simulated seconds played / wall-clock seconds from the start of the match
+(both seats joined) to its end. Target: 50x or faster.
+
+Each event loop named in ``--loops`` (``--loop`` of both commands) plays one
+match per round, alternately, so their figures come from the same minutes of a
+shared machine. The match is not polled while it plays (that loaded the server
+it measured): its start is seen by polling while it waits for its seats, its
+end is the server's ``ended_at``, read once the clients have exited.
 """
 
 from __future__ import annotations
@@ -13,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -23,73 +31,76 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from server_process import CHECKOUT, ServerProcess
 
 
-def main(args: argparse.Namespace) -> None:
-    srv = ServerProcess()
+def one_match(trials: int, loop: str) -> tuple[float, float, dict[str, object]]:
+    """(simulated s, wall s, final MatchInfo) of one feint-vs-hag lockstep match."""
+    srv = ServerProcess(["--loop", loop])
     try:
         m = srv.create(
-            trials=args.trials,
+            trials=trials,
             clock="lockstep",
             seed=0,
             striker={"kind": "remote_agent", "agent": "feint"},
             keeper={"kind": "remote_agent", "agent": "hag"},
         )
         url = srv.ws(str(m["id"]))
-        seats = m["seats"]
+        seats: dict[str, dict[str, str]] = m["seats"]  # type: ignore[assignment]
         procs = [
             subprocess.Popen(
-                [
-                    sys.executable,
-                    "-m",
-                    "server.cli",
-                    "agent",
-                    "--agent",
-                    agent,
-                    "--role",
-                    role,
-                    "--url",
-                    url,
-                    "--token",
-                    seats[role]["token"],
-                    "--json",
-                    "-",
-                ],  # type: ignore[index]
+                [sys.executable, "-m", "server.cli", "agent", "--agent", agent, "--role", role,
+                 "--url", url, "--token", seats[role]["token"], "--json", "-", "--loop", loop],
                 stdout=subprocess.PIPE,
+                stderr=subprocess.DEVNULL,
                 cwd=CHECKOUT,
                 text=True,
             )
             for agent, role in (("feint", "striker"), ("hag", "keeper"))
-        ]
-        # the match starts when both have joined; time from there to its end. One
-        # kept-alive HTTP connection polled every 10 ms: a new connection every few
-        # milliseconds would load the server it measures.
-        info = {}
+        ]  # fmt: skip
         with httpx.Client(base_url=srv.http) as http:
             while True:
                 info = http.get(f"/api/matches/{m['id']}").json()
                 if info["status"] != "waiting":
                     break
                 time.sleep(0.002)
-            t0 = time.perf_counter()
-            while info["status"] != "ended":
-                time.sleep(0.01)
-                info = http.get(f"/api/matches/{m['id']}").json()
-            wall = time.perf_counter() - t0
-        outs = [json.loads(p.communicate(timeout=60)[0]) for p in procs]
+            t0 = time.time()  # the server's ended_at is time.time() too
+            outs = [json.loads(p.communicate(timeout=600)[0]) for p in procs]
+            info = http.get(f"/api/matches/{m['id']}").json()
     finally:
         srv.close()
+    if info["end_reason"] != "set complete" or any(len(o["trials"]) != trials for o in outs):
+        raise RuntimeError(f"the match did not complete: {info['end_reason']}")
     simulated = sum(r["duration_s"] for r in info["results"])
+    return simulated, info["ended_at"] - t0, info
+
+
+def main(args: argparse.Namespace) -> None:
+    loops = args.loops.split(",")
+    factors: dict[str, list[float]] = {loop: [] for loop in loops}
     print(
-        f"lockstep over the network: {len(info['results'])} trials feint vs hag, "
-        f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores"
+        f"lockstep over the network: feint vs hag, {args.trials} trials a match, "
+        f"3 processes, {os.cpu_count()} cores"
     )
-    print(
-        f"  simulated {simulated:.1f} s in {wall:.2f} s wall: real-time factor "
-        f"{simulated / wall:.1f}x (target >= 50x); ticks/s {simulated / 0.02 / wall:.0f}"
-    )
-    print(f"  misses {info['misses']}; both clients saw {[len(o['trials']) for o in outs]} trials")
+    for r in range(args.rounds):
+        for loop in loops:
+            load = os.getloadavg()[0]
+            simulated, wall, info = one_match(args.trials, loop)
+            factors[loop].append(simulated / wall)
+            ticks = simulated / 0.02  # 50 Hz control
+            print(
+                f"  round {r + 1} --loop {loop:7s}: simulated {simulated:.1f} s in {wall:.2f} s "
+                f"wall: real-time factor {simulated / wall:5.1f}x, "
+                f"{ticks / wall:5.0f} ticks/s, {wall / ticks * 1e6:5.0f} us a tick; "
+                f"misses {info['misses']}; load average {load:.2f}"
+            )
+    for loop, f in factors.items():
+        print(
+            f"  --loop {loop}: median real-time factor {statistics.median(f):.1f}x over "
+            f"{len(f)} matches (target >= 50x)"
+        )
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--trials", type=int, default=10)
+    ap.add_argument("--trials", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=2, help="matches per event loop")
+    ap.add_argument("--loops", default="uvloop,asyncio", help="comma-separated --loop values")
     main(ap.parse_args())

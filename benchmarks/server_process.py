@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 import httpx
@@ -15,7 +17,7 @@ CHECKOUT = Path(__file__).resolve().parents[1]
 
 
 class ServerProcess:
-    def __init__(self) -> None:
+    def __init__(self, extra: Sequence[str] = ()) -> None:
         self.tmp = tempfile.TemporaryDirectory(prefix="arena-bench-")
         self.db = Path(self.tmp.name) / "bench.sqlite3"
         self.proc = subprocess.Popen(
@@ -29,6 +31,7 @@ class ServerProcess:
                 "--db",
                 str(self.db),
                 "--no-exhibition",
+                *extra,
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -69,3 +72,56 @@ class ServerProcess:
         if self.proc.stdout is not None:
             self.proc.stdout.close()
         self.tmp.cleanup()
+
+
+# --- a bare sleeper: what this machine's scheduling alone does to a 50 Hz loop ---------
+
+SLEEPER_CODE = """
+import asyncio, json, sys, time
+sys.path.insert(0, {checkout!r})
+from server.commands.serve import loop_factory
+from server.matches import EARLY_RESLEEP_S
+
+async def main(seconds):
+    late = []
+    start = time.monotonic()
+    k = 0
+    while k * 0.02 < seconds:
+        k += 1
+        due = start + k * 0.02
+        while (delay := due - time.monotonic()) > 0:
+            await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
+        late.append(time.monotonic() - due)
+    print(json.dumps(late))
+
+with asyncio.Runner(loop_factory=loop_factory(sys.argv[2])) as r:
+    r.run(main(float(sys.argv[1])))
+"""
+
+
+class Sleeper:
+    """A process that only runs the server's realtime schedule (50 Hz, same loop, no work).
+
+    Its lateness, measured over the same seconds as the server's, is the part of
+    the server's that this machine's scheduling causes whatever the server does.
+    """
+
+    def __init__(self, seconds: float, loop: str) -> None:
+        code = SLEEPER_CODE.format(checkout=str(CHECKOUT))
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", code, str(seconds), loop], stdout=subprocess.PIPE, text=True
+        )
+
+    def lateness(self) -> list[float]:
+        out, _ = self.proc.communicate(timeout=600)
+        late: list[float] = json.loads(out)
+        return late
+
+
+def percentiles_ms(late: Sequence[float]) -> dict[str, float]:
+    """p50, p99, p99.9 and max of a lateness sample in milliseconds, as /api/stats gives them."""
+    import numpy as np
+
+    a = np.asarray(late) * 1e3
+    p50, p99, p999 = np.percentile(a, [50, 99, 99.9])
+    return {"p50_ms": p50, "p99_ms": p99, "p999_ms": p999, "max_ms": a.max(), "ticks": a.size}

@@ -211,7 +211,7 @@ class Connection:
             return self.error(
                 ErrorMsg(code=ErrorCode.WRONG_ROLE, message="spectators only watch", ref=kind)
             )
-        now = asyncio.get_running_loop().time()
+        now = time.monotonic()  # the match loop's clock (matches.py)
         err: ErrorMsg | None = None
         if isinstance(msg, Input):
             err = match.take_input(seat, msg, now)

@@ -57,6 +57,9 @@ from server.stats import TickStats
 log = logging.getLogger("arena.match")
 ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
+# A timer that woke before the tick was due sleeps at least this long again: less
+# would spin the loop, since uvloop's timers count whole milliseconds.
+EARLY_RESLEEP_S = 0.001
 
 
 @functools.lru_cache(maxsize=256)
@@ -278,7 +281,10 @@ class Match:
             )
         )
         self._send_frames(trial)
-        loop = asyncio.get_running_loop()
+        # The clock of the schedule and of the inputs' arrival (connections.py) is
+        # time.monotonic, not loop.time: under uvloop the latter counts whole
+        # milliseconds, and its timers may fire up to a millisecond early.
+        clock = time.monotonic
         if self.lockstep:
             n = 0
             while not trial.done and not self._end.is_set():
@@ -286,18 +292,17 @@ class Match:
                 n += 1
                 if not waited and n % 16 == 0:
                     await asyncio.sleep(0)  # in-process agents only: let others run
-                self._tick(trial, loop.time())
+                self._tick(trial, clock())
         else:
             dt = self.config.control_dt
-            start = loop.time()
+            start = clock()
             k = 0
             while not trial.done and not self._end.is_set():
                 k += 1
                 due = start + k * dt
-                delay = due - loop.time()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                now = loop.time()
+                while (delay := due - clock()) > 0:  # a timer that fired early sleeps again
+                    await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
+                now = clock()
                 late = now - due
                 self.stats.lateness(late)
                 if late > MAX_BEHIND_TICKS * dt:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import socket
 import subprocess
 import sys
 import threading
@@ -14,7 +13,7 @@ from typing import Any
 import httpx
 import uvicorn
 
-from server.commands.serve import uvicorn_config
+from server.commands.serve import listen_socket, uvicorn_config
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -26,8 +25,7 @@ def serve_in_thread(
 
     Stop it with ``server.should_exit = True`` then ``thread.join()``.
     """
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
+    sock = listen_socket("127.0.0.1", 0)  # as arena serve makes it (TCP_NODELAY)
     port = sock.getsockname()[1]
     server = uvicorn.Server(uvicorn_config(app))
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)

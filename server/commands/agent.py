@@ -6,9 +6,10 @@ import argparse
 import asyncio
 import sys
 
-from agents.client import ClientError, play_remote
+from agents.client import ClientError, play_remote, settle_heap
 from server.cli import UsageError
 from server.commands.common import agent_for, write_json
+from server.commands.serve import add_loop_option, loop_factory
 from server.core.types import Role
 
 
@@ -24,6 +25,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--token", help="seat token (default: claim the open seat over REST)")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-': stdout)")
     p.add_argument("--verbose", action="store_true", help="print outcomes and server errors")
+    add_loop_option(p)
     p.set_defaults(func=run)
 
 
@@ -32,8 +34,10 @@ def run(args: argparse.Namespace) -> int:
     agent = agent_for(args.agent, role)
     if "/matches/" not in args.url:
         raise UsageError(f"--url must name a match (.../matches/ID): {args.url}")
+    settle_heap()
     try:
-        result = asyncio.run(play_remote(agent, args.url, role, args.token, args.verbose))
+        with asyncio.Runner(loop_factory=loop_factory(args.loop)) as runner:
+            result = runner.run(play_remote(agent, args.url, role, args.token, args.verbose))
     except ClientError as e:
         raise UsageError(str(e)) from None
     except OSError as e:

@@ -8,6 +8,7 @@ import contextlib
 import logging
 import socket
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import uvicorn
@@ -37,7 +38,37 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--static", type=Path, default=DEFAULT_STATIC, help="browser client directory")
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
+    add_loop_option(p)
     p.set_defaults(func=run)
+
+
+LOOPS = ("auto", "uvloop", "asyncio")
+
+
+def add_loop_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--loop",
+        default="auto",
+        choices=LOOPS,
+        help="event loop: uvloop (the default when installed, 'auto') or asyncio's own",
+    )
+
+
+def loop_factory(name: str) -> Callable[[], asyncio.AbstractEventLoop]:
+    """The event loop to run under: uvloop, when installed, unless ``asyncio`` is asked.
+
+    uvloop's transports and callbacks cost a fraction of asyncio's pure-Python
+    ones, which is most of a lockstep round trip (docs/server.md, Performance).
+    """
+    if name != "asyncio":
+        try:
+            import uvloop
+        except ImportError:
+            if name == "uvloop":
+                raise UsageError("--loop uvloop: uvloop is not installed") from None
+        else:
+            return uvloop.new_event_loop
+    return asyncio.new_event_loop
 
 
 def settings_from(args: argparse.Namespace) -> ServerSettings:
@@ -76,14 +107,32 @@ def uvicorn_config(app: object, log_level: str = "warning") -> uvicorn.Config:
     )
 
 
+def listen_socket(host: str, port: int) -> socket.socket:
+    """The server's bound TCP socket, made so that every accepted connection has TCP_NODELAY.
+
+    asyncio sets TCP_NODELAY on an accepted connection only when the socket's
+    protocol says TCP (``IPPROTO_TCP``); a socket made with the default protocol 0
+    left Nagle's algorithm on, and a frame written right after another waited for
+    the client's delayed ACK: 40 ms on Linux, in the middle of a lockstep tick.
+    """
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM, socket.IPPROTO_TCP)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # inherited on Linux too
+        sock.bind((host, port))
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
 def run(args: argparse.Namespace) -> int:
     from server.app import create_app
 
     settings = settings_from(args)
     try:
-        sock = socket.socket(socket.AF_INET6 if ":" in args.host else socket.AF_INET)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        sock.bind((args.host, args.port))
+        sock = listen_socket(args.host, args.port)
     except OSError as e:
         raise UsageError(f"cannot listen on {args.host}:{args.port}: {e.strerror}") from None
     port = sock.getsockname()[1]
@@ -97,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  open {url} to watch the exhibition match or play one", flush=True)
     print(f"  API docs: {url}docs   protocol: docs/protocol.md   stop: Ctrl-C", flush=True)
     server = uvicorn.Server(uvicorn_config(app, args.log_level))
-    with contextlib.suppress(KeyboardInterrupt):
-        asyncio.run(server.serve(sockets=[sock]))
+    factory = loop_factory(args.loop)
+    with contextlib.suppress(KeyboardInterrupt), asyncio.Runner(loop_factory=factory) as runner:
+        runner.run(server.serve(sockets=[sock]))
     sys.stdout.flush()
     return 0

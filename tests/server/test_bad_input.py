@@ -10,6 +10,7 @@ from typing import Any
 import httpx
 import pytest
 import websockets
+from websockets.exceptions import ConnectionClosed
 
 from tests.server.conftest import (
     LiveServer,
@@ -124,7 +125,11 @@ def test_size_limits(live: LiveServer, background: str) -> None:
         assert (await _error(ws))["code"] == "too_large"
         await send(ws, type="ping", id=2)
         await recv_until(ws, lambda x: x["type"] == "pong")
-        await ws.send("x" * (2 * 1024 * 1024))  # above the transport's 1 MiB
+        try:
+            await ws.send("x" * (2 * 1024 * 1024))  # above the transport's 1 MiB
+        except ConnectionClosed as e:
+            # the server may close before the client has written the whole frame
+            assert e.rcvd is not None and e.rcvd.code == 1009
         assert await _closed_with(ws) == 1009
         await assert_still_ticking(live, background)
 
