@@ -34,6 +34,7 @@ from server_process import CHECKOUT, ServerProcess
 def one_match(trials: int, loop: str) -> tuple[float, float, dict[str, object]]:
     """(simulated s, wall s, final MatchInfo) of one feint-vs-hag lockstep match."""
     srv = ServerProcess(["--loop", loop])
+    procs: list[subprocess.Popen[str]] = []
     try:
         m = srv.create(
             trials=trials,
@@ -49,27 +50,47 @@ def one_match(trials: int, loop: str) -> tuple[float, float, dict[str, object]]:
                 [sys.executable, "-m", "server.cli", "agent", "--agent", agent, "--role", role,
                  "--url", url, "--token", seats[role]["token"], "--json", "-", "--loop", loop],
                 stdout=subprocess.PIPE,
-                stderr=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
                 cwd=CHECKOUT,
                 text=True,
             )
             for agent, role in (("feint", "striker"), ("hag", "keeper"))
         ]  # fmt: skip
         with httpx.Client(base_url=srv.http) as http:
+            deadline = time.monotonic() + 60.0
             while True:
                 info = http.get(f"/api/matches/{m['id']}").json()
                 if info["status"] != "waiting":
                     break
+                for p in procs:
+                    if p.poll() is not None:
+                        raise RuntimeError(f"an agent exited before the match began: {_err(p)}")
+                if time.monotonic() > deadline:
+                    raise RuntimeError("the match did not begin within 60 s")
                 time.sleep(0.002)
             t0 = time.time()  # the server's ended_at is time.time() too
-            outs = [json.loads(p.communicate(timeout=600)[0]) for p in procs]
+            outs = []
+            for p in procs:
+                out, err = p.communicate(timeout=600)
+                if p.returncode != 0:
+                    raise RuntimeError(f"an agent failed ({p.returncode}): {err.strip()}")
+                outs.append(json.loads(out))
             info = http.get(f"/api/matches/{m['id']}").json()
     finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
         srv.close()
     if info["end_reason"] != "set complete" or any(len(o["trials"]) != trials for o in outs):
         raise RuntimeError(f"the match did not complete: {info['end_reason']}")
     simulated = sum(r["duration_s"] for r in info["results"])
     return simulated, info["ended_at"] - t0, info
+
+
+def _err(p: subprocess.Popen[str]) -> str:
+    _, err = p.communicate(timeout=10)
+    return f"exit status {p.returncode}: {err.strip()[-2000:]}"
 
 
 def main(args: argparse.Namespace) -> None:

@@ -80,18 +80,20 @@ SLEEPER_CODE = """
 import asyncio, json, sys, time
 sys.path.insert(0, {checkout!r})
 from server.commands.serve import loop_factory
-from server.matches import EARLY_RESLEEP_S
+from server.metronome import Metronome
 
 async def main(seconds):
+    metronome = Metronome()
+    metronome.start()
     late = []
     start = time.monotonic()
     k = 0
     while k * 0.02 < seconds:
         k += 1
         due = start + k * 0.02
-        while (delay := due - time.monotonic()) > 0:
-            await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
+        await metronome.sleep_until(due)
         late.append(time.monotonic() - due)
+    metronome.stop()
     print(json.dumps(late))
 
 with asyncio.Runner(loop_factory=loop_factory(sys.argv[2])) as r:
@@ -100,7 +102,8 @@ with asyncio.Runner(loop_factory=loop_factory(sys.argv[2])) as r:
 
 
 class Sleeper:
-    """A process that only runs the server's realtime schedule (50 Hz, same loop, no work).
+    """A process that only runs the server's realtime schedule (50 Hz, same loop and
+    metronome, no work).
 
     Its lateness, measured over the same seconds as the server's, is the part of
     the server's that this machine's scheduling causes whatever the server does.

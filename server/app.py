@@ -65,6 +65,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         records = Records(settings.db_path)
         records.open()
         hub = MatchHub(settings, records)
+        hub.start()
         app.state.hub = hub
         registry.names()  # import the optional agents now, not in the first match's tick
         tune_runtime()

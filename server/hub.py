@@ -15,6 +15,7 @@ import time
 from agents import registry
 from server.core.types import Role
 from server.matches import ROLES, Match
+from server.metronome import Metronome
 from server.protocol import Clock, MatchCreate, SeatKind, SeatSpec
 from server.records import Records
 from server.seats import Seat, new_token
@@ -36,6 +37,7 @@ class MatchHub:
         self.records = records
         self.matches: dict[str, Match] = {}
         self.stats = TickStats()
+        self.metronome = Metronome()  # realtime ticks' wake-ups; started by start()
         self.started = time.monotonic()
         self.exhibition_id: str | None = None
         self._exhibition_sets = 0
@@ -55,7 +57,10 @@ class MatchHub:
         """Start a match; ValueError with a one-line reason for an unknown agent or bad config."""
         seats = {role: self._seat(role, getattr(spec, role.value)) for role in ROLES}
         match_id = "m_" + secrets.token_hex(6)
-        match = Match(match_id, spec, seats, self.settings, self.records, self.stats, keep_traces)
+        match = Match(
+            match_id, spec, seats, self.settings, self.records, self.stats, keep_traces,
+            self.metronome,
+        )  # fmt: skip
         study = spec.study
         self.records.add_match(
             {
@@ -133,6 +138,9 @@ class MatchHub:
 
     # --- stopping -----------------------------------------------------------------------
 
+    def start(self) -> None:
+        self.metronome.start()
+
     async def shutdown(self) -> None:
         live = [m for m in self.matches.values() if not m.ended]
         for m in live:
@@ -141,6 +149,7 @@ class MatchHub:
         await asyncio.gather(*(m.wait_done() for m in live), return_exceptions=True)
         for r in list(self._reapers):
             r.cancel()
+        self.metronome.stop()
 
     @property
     def running(self) -> int:

@@ -30,6 +30,7 @@ from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import agent_seed, trial_seed
 from server.core.trial import PenaltyTrial
 from server.core.types import Action, Role, SensingConfig, TrialConfig, TrialResult
+from server.metronome import Metronome
 from server.outbox import Outbox
 from server.protocol import (
     ClientAnnotation,
@@ -57,9 +58,6 @@ from server.stats import TickStats
 log = logging.getLogger("arena.match")
 ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
-# A timer that woke before the tick was due sleeps at least this long again: less
-# would spin the loop, since uvloop's timers count whole milliseconds.
-EARLY_RESLEEP_S = 0.001
 
 
 @functools.lru_cache(maxsize=256)
@@ -117,6 +115,7 @@ class Match:
         records: Records,
         stats: TickStats,
         keep_traces: bool = True,
+        metronome: Metronome | None = None,
     ) -> None:
         self.id = match_id
         self.spec = spec
@@ -125,6 +124,7 @@ class Match:
         self.records = records
         self.stats = stats
         self.keep_traces = keep_traces
+        self.metronome = metronome or Metronome()  # not started: asyncio.sleep's precision
         self.config = trial_config_for(spec)
         self.geometry = DEFAULT_GEOMETRY
         self.lockstep = spec.clock is Clock.LOCKSTEP
@@ -283,7 +283,8 @@ class Match:
         self._send_frames(trial)
         # The clock of the schedule and of the inputs' arrival (connections.py) is
         # time.monotonic, not loop.time: under uvloop the latter counts whole
-        # milliseconds, and its timers may fire up to a millisecond early.
+        # milliseconds. Ticks wake on the metronome (server/metronome.py), whose
+        # thread is precise to tens of microseconds where loop timers are not.
         clock = time.monotonic
         if self.lockstep:
             n = 0
@@ -295,20 +296,24 @@ class Match:
                 self._tick(trial, clock())
         else:
             dt = self.config.control_dt
-            start = clock()
+            metronome = self.metronome
+            sleep_until = metronome.sleep_until
+            start, slot = metronome.plan_start(dt, clock())  # this schedule's phase
             k = 0
-            while not trial.done and not self._end.is_set():
-                k += 1
-                due = start + k * dt
-                while (delay := due - clock()) > 0:  # a timer that fired early sleeps again
-                    await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
-                now = clock()
-                late = now - due
-                self.stats.lateness(late)
-                if late > MAX_BEHIND_TICKS * dt:
-                    start = now - k * dt
-                    self.overruns += 1
-                self._tick(trial, now)
+            try:
+                while not trial.done and not self._end.is_set():
+                    k += 1
+                    due = start + k * dt
+                    await sleep_until(due)
+                    now = clock()
+                    late = now - due
+                    self.stats.lateness(late)
+                    if late > MAX_BEHIND_TICKS * dt:
+                        start = now - k * dt
+                        self.overruns += 1
+                    self._tick(trial, now)
+            finally:
+                metronome.release(slot)
         if trial.done:
             self._trial_over(trial)
 

@@ -1,0 +1,140 @@
+"""The metronome: wake-ups never early, in order, safe to cancel; phases spread.
+
+No assertion here is about how precise the wake-ups are (that is a figure of
+benchmarks/bench_server_realtime.py, on a shared machine); these check what
+must hold however loaded the machine is.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from server.metronome import PHASES, Metronome
+
+
+@pytest.fixture
+def metronome() -> Metronome:
+    m = Metronome()
+    m.start()
+    yield m  # type: ignore[misc]
+    m.stop()
+
+
+def test_wakes_never_before_due_and_in_order(metronome: Metronome) -> None:
+    woke: list[tuple[int, float, float]] = []
+
+    async def sleeper(i: int, due: float) -> None:
+        await metronome.sleep_until(due)
+        woke.append((i, due, time.monotonic()))
+
+    async def go() -> None:
+        t0 = time.monotonic() + 0.01
+        # asked out of order, some at the same instant
+        dues = [t0 + 0.004, t0, t0 + 0.002, t0, t0 + 0.006]
+        await asyncio.gather(*(sleeper(i, d) for i, d in enumerate(dues)))
+
+    asyncio.run(go())
+    assert len(woke) == 5
+    assert all(now >= due for _, due, now in woke)
+    # by due time; equal instants in the order they were asked (1 before 3)
+    assert [i for i, _, _ in woke] == [1, 3, 2, 0, 4]
+
+
+def test_a_past_instant_returns_at_once(metronome: Metronome) -> None:
+    async def go() -> float:
+        t = time.monotonic()
+        await metronome.sleep_until(t - 1.0)
+        return time.monotonic() - t
+
+    assert asyncio.run(go()) < 0.5  # no sleep: not the 1 s of a wrong sign
+
+
+def test_a_cancelled_sleeper_does_not_disturb_the_others(metronome: Metronome) -> None:
+    async def go() -> bool:
+        t0 = time.monotonic()
+        doomed = asyncio.ensure_future(metronome.sleep_until(t0 + 0.01))
+        kept = asyncio.ensure_future(metronome.sleep_until(t0 + 0.02))
+        await asyncio.sleep(0)
+        doomed.cancel()
+        await kept
+        await asyncio.sleep(0.01)  # the thread has handed the cancelled one over by now
+        return doomed.cancelled()
+
+    assert asyncio.run(go())
+
+
+def test_two_event_loops_share_one_metronome(metronome: Metronome) -> None:
+    import threading
+
+    results: list[bool] = []
+
+    def other_loop() -> None:
+        async def go() -> None:
+            due = time.monotonic() + 0.01
+            await metronome.sleep_until(due)
+            results.append(time.monotonic() >= due)
+
+        asyncio.run(go())
+
+    t = threading.Thread(target=other_loop)
+    t.start()
+
+    async def here() -> None:
+        due = time.monotonic() + 0.015
+        await metronome.sleep_until(due)
+        results.append(time.monotonic() >= due)
+
+    asyncio.run(here())
+    t.join(timeout=10)
+    assert results == [True, True]
+
+
+def test_without_its_thread_it_sleeps_on_the_loop() -> None:
+    m = Metronome()  # never started
+
+    async def go() -> tuple[float, float]:
+        due = time.monotonic() + 0.02
+        await m.sleep_until(due)
+        return due, time.monotonic()
+
+    due, now = asyncio.run(go())
+    assert now >= due
+
+
+def test_stop_wakes_whoever_still_waits() -> None:
+    m = Metronome()
+    m.start()
+
+    async def go() -> float:
+        t0 = time.monotonic()
+        waiting = asyncio.ensure_future(m.sleep_until(t0 + 30.0))
+        await asyncio.sleep(0.01)
+        m.stop()
+        await asyncio.wait_for(waiting, 5.0)
+        return time.monotonic() - t0
+
+    assert asyncio.run(go()) < 5.0
+    assert not m.running
+
+
+def test_plan_start_spreads_schedules_over_the_period() -> None:
+    m = Metronome()
+    period = 0.02
+    width = period / PHASES
+    now = 100.0 + 3.4 * width  # within slot 3 of its period
+    starts = [m.plan_start(period, now) for _ in range(2 * PHASES)]
+    slots = [s for _, s in starts]
+    # the first schedule takes the soonest slot not before now (4: slot 3 began
+    # before now), then the next ones around the period; two rounds fill every slot twice
+    assert slots[:3] == [4, 5, 6]
+    assert sorted(slots) == sorted(list(range(PHASES)) * 2)
+    for start, slot in starts:
+        assert now <= start < now + period
+        off = (start - slot * width) % period  # the slot's phase, up to rounding either side
+        assert min(off, period - off) < 1e-9
+    # a released slot is the one the next schedule gets
+    m.release(9)
+    assert m.plan_start(period, now)[1] == 9
