@@ -121,7 +121,7 @@ def trace_header(trace: Trace) -> dict[str, Any]:
     """``trace.to_json()`` without its rows (which it would copy into 3 000 new lists)."""
     return {
         "columns": list(COLUMNS),
-        "rows": len(trace.rows),
+        "rows": trace.ticks,
         "events": [
             {"tick": e.tick, "t": e.t, "kind": e.kind, "detail": e.detail} for e in trace.events
         ],
@@ -140,11 +140,12 @@ def pack_trace(trace: Trace) -> bytes:
     zlib releases it. ``unpack_trace`` gives back exactly ``trace.to_json()``.
     """
     text = json.dumps(trace_header(trace), separators=(",", ":")).encode()
-    rows = trace.rows
-    n, width = len(rows), len(COLUMNS)
-    out = np.empty((n, width), dtype="<f8")
-    for i in range(0, n, PACK_CHUNK_ROWS):
-        out[i : i + PACK_CHUNK_ROWS] = np.array(rows[i : i + PACK_CHUNK_ROWS], dtype="<f8")
+    flat = trace.flat
+    n, width = trace.ticks, len(COLUMNS)
+    out = np.empty(n * width, dtype="<f8")
+    step = PACK_CHUNK_ROWS * width
+    for i in range(0, n * width, step):
+        out[i : i + step] = np.array(flat[i : i + step], dtype="<f8")
     return zlib.compress(text + b"\0" + out.tobytes(), 1)
 
 
@@ -299,7 +300,7 @@ class Records:
                     j["final_d_star_m"],
                     row.misses.get("striker", 0),
                     row.misses.get("keeper", 0),
-                    len(row.trace.rows),
+                    row.trace.ticks,
                     len(row.trace.annotations),
                     blob,
                     now,

@@ -91,7 +91,7 @@ def core_replay_s(traces: list[Trace], config: TrialConfig, set_seed: int) -> fl
         for sa, ka in actions:
             step(sa, ka)
         total += time.perf_counter() - t0
-        if trial.trace.rows != trace.rows:
+        if trial.trace.flat != trace.flat:
             raise RuntimeError(f"trial {i} replayed differently: the core is not deterministic")
     return total
 
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         traces = []
         t0 = time.perf_counter()
         for played in iter_set(striker, keeper, args.trials, args.seed, config):
-            ticks += len(played.trace.rows)
+            ticks += played.trace.ticks
             sim_s += played.result.duration_s
             traces.append(played.trace)
         run_s = {

@@ -21,7 +21,7 @@ def test_pack_round_trip_across_chunks_with_undefined_d_star() -> None:
     trace.annotations.append((5, "striker", {"aim": 0.3}))
     i = COLUMNS.index("d_star")
     last = trace.rows[-1]
-    trace.rows.append((*last[:i], None, *last[i + 1 :]))  # an undefined d*, stored as NaN
+    trace.flat.extend((*last[:i], None, *last[i + 1 :]))  # an undefined d*, stored as NaN
     assert len(trace.rows) > PACK_CHUNK_ROWS
     want = json.loads(json.dumps(trace.to_json()))
     assert want["rows"][-1][i] is None and isinstance(want["rows"][-1][0], int)
