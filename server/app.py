@@ -43,9 +43,12 @@ and <a href="/api/exhibition">the exhibition match</a>.</p>
 # one per 1000 collections of the middle generation (a few minutes of play) instead
 # of 10. The objects of the imported modules are frozen out of every collection.
 FULL_COLLECTION_EVERY = 1000
-# The record writer thread packs traces in Python; a shorter switch interval than
-# the default 5 ms lets the tick loop take the GIL back within a millisecond.
-SWITCH_INTERVAL_S = 0.001
+# The record writer thread packs traces in Python, and the metronome thread needs
+# the GIL to hand over each wake-up: a thread that waits for the GIL forces a
+# switch only after this interval, 5 ms by default. At 1 ms, late ticks still
+# clustered after trial ends (the writer at work); at 0.2 ms the realtime p99
+# went from 1.8 to 1.5 ms (benchmarks/bench_server_realtime.py, docs/server.md).
+SWITCH_INTERVAL_S = 0.0002
 
 
 def tune_runtime() -> None:

@@ -259,6 +259,24 @@ class Match:
     # --- one trial ----------------------------------------------------------------------
 
     async def _play_trial(self, index: int, seed: int) -> None:
+        if self.lockstep:
+            await self._run_trial(index, seed, None)
+            return
+        # Realtime: the trial's schedule takes the least used phase slot of the
+        # control period (server/metronome.py), and its set-up (a new field, the
+        # agents' start, the first frames) runs at that slot's instant too, not
+        # at whatever moment the intermission ended: set-up is the biggest burst
+        # of work a match makes, and in another match's slot it made its ticks late.
+        metronome = self.metronome
+        start, slot = metronome.plan_start(self.config.control_dt, time.monotonic())
+        try:
+            await metronome.sleep_until(start)
+            await self._run_trial(index, seed, start)
+        finally:
+            metronome.release(slot)
+
+    async def _run_trial(self, index: int, seed: int, start: float | None) -> None:
+        """Play one trial; ``start`` is the realtime schedule's tick 0, None in lockstep."""
         trial = PenaltyTrial(self.config, seed, index, self.geometry)
         self.trial = trial
         for seat in self.seats.values():
@@ -286,7 +304,7 @@ class Match:
         # milliseconds. Ticks wake on the metronome (server/metronome.py), whose
         # thread is precise to tens of microseconds where loop timers are not.
         clock = time.monotonic
-        if self.lockstep:
+        if start is None:
             n = 0
             while not trial.done and not self._end.is_set():
                 waited = await self._await_inputs(trial.tick)
@@ -296,24 +314,19 @@ class Match:
                 self._tick(trial, clock())
         else:
             dt = self.config.control_dt
-            metronome = self.metronome
-            sleep_until = metronome.sleep_until
-            start, slot = metronome.plan_start(dt, clock())  # this schedule's phase
+            sleep_until = self.metronome.sleep_until
             k = 0
-            try:
-                while not trial.done and not self._end.is_set():
-                    k += 1
-                    due = start + k * dt
-                    await sleep_until(due)
-                    now = clock()
-                    late = now - due
-                    self.stats.lateness(late)
-                    if late > MAX_BEHIND_TICKS * dt:
-                        start = now - k * dt
-                        self.overruns += 1
-                    self._tick(trial, now)
-            finally:
-                metronome.release(slot)
+            while not trial.done and not self._end.is_set():
+                k += 1
+                due = start + k * dt
+                await sleep_until(due)
+                now = clock()
+                late = now - due
+                self.stats.lateness(late)
+                if late > MAX_BEHIND_TICKS * dt:
+                    start = now - k * dt
+                    self.overruns += 1
+                self._tick(trial, now)
         if trial.done:
             self._trial_over(trial)
 

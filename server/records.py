@@ -113,8 +113,9 @@ INT_COLUMNS = frozenset(
 
 
 # Rows converted per numpy call: one call holds the GIL throughout (it cannot be
-# preempted), so the tick loop waits at most one chunk (~0.1 ms) for the writer.
-PACK_CHUNK_ROWS = 256
+# preempted), so the tick loop waits at most one chunk (64 rows, some tens of
+# microseconds) for the writer.
+PACK_CHUNK_ROWS = 64
 
 
 def trace_header(trace: Trace) -> dict[str, Any]:
