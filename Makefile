@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint format typecheck bench demos templates schema report clean
+.PHONY: run test lint format typecheck bench demos templates schema report screenshots clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -26,6 +26,10 @@ templates: $(STAMP)
 
 report: $(STAMP)
 	$(BIN)/arena report
+
+# The README's pictures, taken by the browser tests in a real headless Chromium.
+screenshots: $(STAMP)
+	ARENA_SCREENSHOTS=docs/screenshots $(BIN)/pytest -m browser tests/web
 
 schema: $(STAMP)
 	$(BIN)/python -m server.protocol_schema

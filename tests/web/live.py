@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import os
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, replace
@@ -30,7 +32,13 @@ CHROMIUM_ARGS = [
     "--disable-component-update",
     "--disable-sync",
 ]
-SCREENSHOTS = Path(__file__).resolve().parents[2] / "docs" / "screenshots"
+# Where the browser tests save their screenshots: a scratch folder, so that a
+# test run leaves the checkout clean; `make screenshots` points it at
+# docs/screenshots (the README's pictures) with ARENA_SCREENSHOTS.
+SCREENSHOTS = Path(
+    os.environ.get("ARENA_SCREENSHOTS") or Path(tempfile.gettempdir()) / "arena-screenshots"
+)
+SCREENSHOTS.mkdir(parents=True, exist_ok=True)
 
 
 @dataclass
