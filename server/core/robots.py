@@ -64,6 +64,8 @@ class Walk:
             if n > 1.0:
                 r = 1.0 / _sqrt(n)
                 tx, ty, tw = tx * r, ty * r, tw * r
+            # Each axis steps towards its target by at most one acceleration step,
+            # written out three times: a helper would be six calls a tick.
             dv = self._dv
             v = self.vx
             if v < tx:
