@@ -27,9 +27,9 @@ in ``server.matches``.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import heapq
 import itertools
+import logging
 import threading
 import time
 
@@ -37,6 +37,7 @@ Wake = tuple[float, int, asyncio.AbstractEventLoop, asyncio.Future[None]]
 # Without the thread: a loop timer that fired early sleeps at least this long
 # again; less would spin the loop, since uvloop's timers count whole milliseconds.
 EARLY_RESLEEP_S = 0.001
+log = logging.getLogger("arena.metronome")
 PHASES = 16  # phase slots per control period that plan_start spreads schedules over
 
 
@@ -109,19 +110,35 @@ class Metronome:
         """
         if due <= time.monotonic():
             return
-        if not self.running:
-            while (delay := due - time.monotonic()) > 0:
-                await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
-            return
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[None] = loop.create_future()
         with self._cond:
-            heapq.heappush(self._heap, (due, next(self._order), loop, fut))
-            if self._heap[0][3] is fut:  # a new earliest wake-up: the thread re-times its sleep
-                self._cond.notify()
-        await fut
+            queued = self.running and not self._stopped
+            if queued:
+                heapq.heappush(self._heap, (due, next(self._order), loop, fut))
+                if self._heap[0][3] is fut:  # a new earliest wake-up: re-time the thread's sleep
+                    self._cond.notify()
+        if queued:
+            await fut
+            return
+        while (delay := due - time.monotonic()) > 0:
+            await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
 
     def _run(self) -> None:
+        try:
+            self._serve_wakeups()
+        except BaseException:
+            log.exception("the metronome stopped; realtime ticks fall back on the loop's timers")
+            raise
+        finally:
+            # Whatever ended the thread, nobody is left waiting for it: later
+            # sleepers see it stopped and sleep on their loop instead.
+            with self._cond:
+                self._stopped = True
+                pending, self._heap = self._heap, []
+            self._hand_over(pending)
+
+    def _serve_wakeups(self) -> None:
         clock = time.monotonic
         with self._cond:
             while not self._stopped:
@@ -144,5 +161,9 @@ class Metronome:
         for _, _, loop, fut in wakes:
             by_loop.setdefault(loop, []).append(fut)
         for loop, futures in by_loop.items():
-            with contextlib.suppress(RuntimeError):  # a closed loop: nobody waits any more
+            try:
                 loop.call_soon_threadsafe(_wake, futures)
+            except RuntimeError:  # a closed loop: nobody waits on it any more
+                pass
+            except Exception:  # one bad loop must not keep the others' ticks waiting
+                log.exception("could not wake %d sleepers of %r", len(futures), loop)

@@ -8,6 +8,7 @@ must hold however loaded the machine is.
 from __future__ import annotations
 
 import asyncio
+import heapq
 import time
 
 import pytest
@@ -138,3 +139,44 @@ def test_plan_start_spreads_schedules_over_the_period() -> None:
     # a released slot is the one the next schedule gets
     m.release(9)
     assert m.plan_start(period, now)[1] == 9
+
+
+def test_after_stop_a_sleeper_falls_back_on_its_loop() -> None:
+    m = Metronome()
+    m.start()
+    m.stop()
+
+    async def go() -> tuple[float, float]:
+        due = time.monotonic() + 0.02
+        await asyncio.wait_for(m.sleep_until(due), 5.0)  # not queued on a dead thread
+        return due, time.monotonic()
+
+    due, now = asyncio.run(go())
+    assert now >= due
+
+
+class _BrokenLoop:
+    """A loop that cannot be called from another thread (what a bug would look like)."""
+
+    def call_soon_threadsafe(self, *args: object) -> None:
+        raise ValueError("broken")
+
+
+def test_one_bad_loop_does_not_stop_the_others(
+    metronome: Metronome, caplog: pytest.LogCaptureFixture
+) -> None:
+    async def go() -> bool:
+        loop = asyncio.get_running_loop()
+        t0 = time.monotonic()
+        bad: asyncio.Future[None] = loop.create_future()
+        with metronome._cond:  # an entry for a broken loop, due first
+            entry = (t0 + 0.005, -1, _BrokenLoop(), bad)
+            heapq.heappush(metronome._heap, entry)  # type: ignore[arg-type]
+            metronome._cond.notify()
+        await asyncio.wait_for(metronome.sleep_until(t0 + 0.02), 5.0)
+        await asyncio.wait_for(metronome.sleep_until(t0 + 0.03), 5.0)
+        bad.cancel()
+        return metronome.running
+
+    assert asyncio.run(go())
+    assert "could not wake" in caplog.text
