@@ -185,7 +185,11 @@ class Match:
         seed = self.spec.seed
         for seat in self.seats.values():
             if seat.agent is not None:
-                seat.agent.reset(self.geometry, seat.role, agent_seed(seed, seat.role))
+                # Off the event loop: a reset may build the agent's model (BIS: 5-20 ms
+                # of numpy), which on the loop would stall every other match's ticks.
+                await asyncio.to_thread(
+                    seat.agent.reset, self.geometry, seat.role, agent_seed(seed, seat.role)
+                )
         for i in range(self.spec.trials):
             self.trial_index = i
             if self.intermission_s > 0 and await self._sleep_or_end(self.intermission_s):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -12,6 +13,10 @@ import pytest
 import websockets
 from websockets.exceptions import ConnectionClosed
 
+from agents import registry
+from agents.goalkeeper_heuristic import HeuristicGoalkeeper
+from server.core.geometry import FieldGeometry
+from server.core.types import Role
 from tests.server.conftest import (
     LiveServer,
     assert_still_ticking,
@@ -305,3 +310,50 @@ def test_reader_that_stops_reading_does_not_slow_the_match(
             await assert_still_ticking(live, background)
 
     _run(go())
+
+
+class _SlowResetKeeper(HeuristicGoalkeeper):
+    """HAG whose reset takes seconds, as a big learned model's might."""
+
+    name = "slow-reset"
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        time.sleep(3.0)
+        super().reset(geometry, role, seed)
+
+
+def test_a_slow_agent_reset_does_not_stall_other_matches(live: LiveServer, background: str) -> None:
+    registry.register("slow-reset", lambda variant: _SlowResetKeeper())
+    created: list[dict[str, Any]] = []
+
+    async def go() -> float:
+        async with ws_connect(live.ws(background)) as ws:
+            await send(ws, type="join", role="spectator")
+            assert (await recv_json(ws))["type"] == "welcome"
+            async with httpx.AsyncClient(base_url=live.http) as http:
+                r = await http.post(
+                    "/api/matches",
+                    json={
+                        "trials": 1,
+                        "striker": {"kind": "agent", "agent": "feint"},
+                        "keeper": {"kind": "agent", "agent": "slow-reset"},
+                    },
+                )
+                created.append(r.json())
+            # the new match's agents are reset now, for 3 s: the largest gap between
+            # two state frames of the other match, over the next 2 s
+            last = t0 = time.monotonic()
+            gap = 0.0
+            while time.monotonic() - t0 < 2.0:
+                m = await recv_json(ws, 10.0)
+                if m["type"] == "state":
+                    now = time.monotonic()
+                    gap, last = max(gap, now - last), now
+            return gap
+
+    try:
+        gap = _run(go())
+    finally:
+        for m in created:
+            _end(live, m)
+    assert gap < 1.0, f"the other match sent no frame for {gap:.2f} s"  # 0.02 s at 50 Hz
