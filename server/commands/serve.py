@@ -58,7 +58,7 @@ def loop_factory(name: str) -> Callable[[], asyncio.AbstractEventLoop]:
     """The event loop to run under: uvloop, when installed, unless ``asyncio`` is asked.
 
     uvloop's transports and callbacks cost a fraction of asyncio's pure-Python
-    ones, which is most of a lockstep round trip (docs/server.md, Performance).
+    ones, which is most of a lockstep round trip (docs/server.md, "Measured figures").
     """
     if name != "asyncio":
         try:
