@@ -72,13 +72,16 @@ class Metronome:
             t = base + slot * width
             return t if t >= now else t + period
 
-        # the least used slot, the soonest one among equals
-        slot = min(range(PHASES), key=lambda i: (self._phase_use[i], start_of(i)))
-        self._phase_use[slot] += 1
+        with self._cond:  # the metronome may serve more than one event loop
+            use = self._phase_use
+            # the least used slot, the soonest one among equals
+            slot = min(range(PHASES), key=lambda i: (use[i], start_of(i)))
+            use[slot] += 1
         return start_of(slot), slot
 
     def release(self, slot: int) -> None:
-        self._phase_use[slot] = max(0, self._phase_use[slot] - 1)
+        with self._cond:
+            self._phase_use[slot] = max(0, self._phase_use[slot] - 1)
 
     @property
     def running(self) -> bool:
