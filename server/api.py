@@ -76,6 +76,7 @@ async def health(hub: Hub) -> Health:
         connections=hub.stats.connections,
         uptime_s=time.monotonic() - hub.started,
         db=str(hub.records.path),
+        viewer_url=hub.settings.viewer_url,
     )
 
 

@@ -278,6 +278,7 @@ class Health(Loose):
     connections: int
     uptime_s: float
     db: str
+    viewer_url: str | None = None  # `arena serve --viewer-url`: the lobby links to it
 
 
 class ApiError(Loose):

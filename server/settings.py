@@ -29,3 +29,4 @@ class ServerSettings:
     exhibition_keeper: str = "hag"
     exhibition_trials: int = 5
     ended_match_linger_s: float = 60.0  # an ended match stays in memory this long
+    viewer_url: str | None = None  # the 3D viewer's address, for the lobby's link to it

@@ -10,6 +10,7 @@ import socket
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import uvicorn
 
@@ -37,6 +38,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--allow-origin", action="append", default=[], metavar="ORIGIN", help="extra browser Origin"
     )
     p.add_argument("--static", type=Path, default=DEFAULT_STATIC, help="browser client directory")
+    p.add_argument(
+        "--viewer-url",
+        metavar="URL",
+        help="the 3D viewer's address (arena view), linked from the lobby",
+    )
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     add_loop_option(p)
     p.set_defaults(func=run)
@@ -84,6 +90,11 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
     for name in (args.exhibition_striker, args.exhibition_keeper):
         if name is not None and name.partition(":")[0] not in known:
             raise UsageError(f"unknown agent {name!r}; known: {', '.join(known)}")
+    viewer_url = getattr(args, "viewer_url", None)
+    if viewer_url is not None:
+        parts = urlsplit(viewer_url)
+        if parts.scheme not in ("http", "https") or not parts.netloc:
+            raise UsageError(f"--viewer-url must be http://host:port, got {viewer_url!r}")
     return ServerSettings(
         db_path=args.db,
         admin_token=args.admin_token,
@@ -93,6 +104,7 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         exhibition=not args.no_exhibition,
         exhibition_striker=args.exhibition_striker,
         exhibition_keeper=args.exhibition_keeper,
+        viewer_url=viewer_url,
     )
 
 
