@@ -2,18 +2,26 @@
 
 ``make_agent("human-model:3")`` builds subject 3 of the human-model strikers;
 a name's part after the colon is its variant. Later agents register here.
+An agent that plays from shaping templates (BIS) registers with
+``templated=True``; ``make_agent(spec, templates=...)`` hands it other
+templates than the shipped ones, and ignores them for every other agent.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
 from agents.strikers_baseline import CornerStriker, FeintStriker, RandomStriker
 from server.core.types import Role
 
+if TYPE_CHECKING:
+    from agents.bis.templates import Templates
+
 Factory = Callable[[str | None], Agent]
+TemplatedFactory = Callable[[str | None, "Templates | None"], Agent]
 
 _REGISTRY: dict[str, Factory] = {
     "hag": lambda variant: HeuristicGoalkeeper(),
@@ -23,8 +31,22 @@ _REGISTRY: dict[str, Factory] = {
 }
 
 
-def register(name: str, factory: Factory) -> None:
-    _REGISTRY[name] = factory
+_TEMPLATED: dict[str, TemplatedFactory] = {}
+
+
+def register(name: str, factory: Callable[..., Agent], templated: bool = False) -> None:
+    """``templated``: the factory takes ``(variant, templates)``, templates None for the shipped."""
+    if templated:
+        _TEMPLATED[name] = factory
+        _REGISTRY[name] = lambda variant: factory(variant, None)
+    else:
+        _REGISTRY[name] = factory
+
+
+def uses_templates(spec: str) -> bool:
+    """Whether the agent ``NAME[:VARIANT]`` plays from shaping templates."""
+    _load_optional()
+    return spec.partition(":")[0] in _TEMPLATED
 
 
 def _load_optional() -> None:
@@ -44,14 +66,22 @@ def names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_agent(spec: str, role: Role | None = None) -> Agent:
-    """Build an agent from ``NAME`` or ``NAME:VARIANT``; ValueError with a one-line reason."""
+def make_agent(spec: str, role: Role | None = None, templates: Templates | None = None) -> Agent:
+    """Build an agent from ``NAME`` or ``NAME:VARIANT``; ValueError with a one-line reason.
+
+    ``templates``: for an agent that uses them (``uses_templates``), play from
+    these instead of the shipped ones; other agents do not take any.
+    """
     _load_optional()
     name, _, variant = spec.partition(":")
     factory = _REGISTRY.get(name)
     if factory is None:
         raise ValueError(f"unknown agent {spec!r}; known: {', '.join(sorted(_REGISTRY))}")
-    agent = factory(variant or None)
+    agent: Agent
+    if templates is not None and name in _TEMPLATED:
+        agent = _TEMPLATED[name](variant or None, templates)
+    else:
+        agent = factory(variant or None)
     if role is not None and role not in agent.roles:
         raise ValueError(f"agent {name!r} cannot play {role.value}")
     return agent

@@ -372,16 +372,17 @@ def _clip(v: float) -> float:
     return max(-1.0, min(1.0, v))
 
 
-def _factory(variant: str | None) -> Agent:
+def _factory(variant: str | None, templates: Templates | None = None) -> Agent:
+    """``templates``: play from these instead of the shipped ones (``arena ... --templates``)."""
     if variant is None:
-        return BisStriker()
+        return BisStriker(templates=templates)
     if variant == "no-update":
-        return BisStriker(ShapingParams(learn=False))
+        return BisStriker(ShapingParams(learn=False), templates=templates)
     if variant == "random":
-        return BisStriker(execution=ExecutionParams(selection="random"))
+        return BisStriker(execution=ExecutionParams(selection="random"), templates=templates)
     if variant == "mean":
-        return BisStriker(execution=ExecutionParams(execution="mean"))
+        return BisStriker(execution=ExecutionParams(execution="mean"), templates=templates)
     raise ValueError(f"unknown bis variant {variant!r}; known: no-update, random, mean")
 
 
-register("bis", _factory)
+register("bis", _factory, templated=True)

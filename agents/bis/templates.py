@@ -10,8 +10,10 @@ states). ``save``/``load`` keep them in a versioned JSON document (``.json`` or
 from __future__ import annotations
 
 import gzip
+import hashlib
 import json
 import time
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
@@ -227,18 +229,45 @@ def save(t: Templates, path: str | Path) -> None:
         p.write_text(text, encoding="utf-8")
 
 
-def load(path: str | Path) -> Templates:
+def digest(data: bytes) -> str:
+    """What names a template file in results and records: sha256 of its bytes, first 12 hex."""
+    return hashlib.sha256(data).hexdigest()[:12]
+
+
+@dataclass(frozen=True, slots=True)
+class TemplateFile:
+    """Templates with the file they came from, so results can say which ones played."""
+
+    path: Path
+    digest: str
+    templates: Templates
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def ref(self) -> dict[str, str]:
+        """``{"file": NAME, "sha256": DIGEST}``: what results JSON and records hold."""
+        return {"file": self.name, "sha256": self.digest}
+
+
+def load_file(path: str | Path) -> TemplateFile:
+    """Read and check a template file once; TemplateError with one line naming the file."""
     p = Path(path)
     try:
-        if p.name.endswith(".gz"):
-            with gzip.open(p, "rt", encoding="utf-8") as f:
-                doc = json.load(f)
-        else:
-            doc = json.loads(p.read_text(encoding="utf-8"))
-    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raw = p.read_bytes()
+        data = gzip.decompress(raw) if p.name.endswith(".gz") else raw
+        doc = json.loads(data.decode("utf-8"))
+    except (OSError, EOFError, zlib.error, UnicodeDecodeError, json.JSONDecodeError) as e:
         reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        if isinstance(e, OSError) and e.strerror:
+            reason = e.strerror
         raise TemplateError(f"{p}: cannot read templates: {reason}") from None
-    return from_json(doc, str(p))
+    return TemplateFile(p, digest(raw), from_json(doc, str(p)))
+
+
+def load(path: str | Path) -> Templates:
+    return load_file(path).templates
 
 
 def data_path(name: str) -> Path:
@@ -247,4 +276,15 @@ def data_path(name: str) -> Path:
 
 
 def load_default() -> Templates:
-    return load(data_path(DEFAULT_TEMPLATES))
+    return default_file().templates
+
+
+_DEFAULT_FILE: TemplateFile | None = None
+
+
+def default_file() -> TemplateFile:
+    """The shipped templates, read once per process."""
+    global _DEFAULT_FILE
+    if _DEFAULT_FILE is None:
+        _DEFAULT_FILE = load_file(data_path(DEFAULT_TEMPLATES))
+    return _DEFAULT_FILE
