@@ -33,7 +33,16 @@ from websockets.asyncio.client import ClientConnection, connect
 
 from agents.base import Agent
 from server.core.geometry import FieldGeometry
-from server.core.types import Action, Observation, Outcome, Pose, Role, Vec2, sanitize_action
+from server.core.types import (
+    Action,
+    Observation,
+    Outcome,
+    Pose,
+    Role,
+    Vec2,
+    plain_annotation,
+    sanitize_action,
+)
 from server.protocol import (
     SERVER_ADAPTER,
     CloseCode,
@@ -318,7 +327,8 @@ class RemoteSeat:
         action = self.agent.act(f.obs)
         note = self.agent.annotation()
         if note is not None:
-            await ws.send(json.dumps({"type": "annotation", "tick": f.tick, "data": note}))
+            data = plain_annotation(note)  # numpy values become plain JSON, as in-process
+            await ws.send(json.dumps({"type": "annotation", "tick": f.tick, "data": data}))
         self.seq += 1
         msg = {
             "type": "input",

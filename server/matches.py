@@ -29,7 +29,15 @@ from server import encoding
 from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import agent_seed, trial_seed
 from server.core.trial import PenaltyTrial
-from server.core.types import Action, Role, SensingConfig, TrialConfig, TrialResult
+from server.core.types import (
+    Action,
+    Role,
+    SensingConfig,
+    TrialConfig,
+    TrialResult,
+    plain_annotation,
+    sanitize_action,
+)
 from server.metronome import Metronome
 from server.outbox import Outbox
 from server.protocol import (
@@ -343,10 +351,11 @@ class Match:
         for role in ROLES:
             seat = self.seats[role]
             if seat.agent is not None:
-                actions[role] = seat.agent.act(trial.observation(role))
+                # The one boundary of an agent's output (numpy values become floats).
+                actions[role] = sanitize_action(seat.agent.act(trial.observation(role)))
                 note = seat.agent.annotation()
                 if note is not None:
-                    seat.notes.append((tick, note))
+                    seat.notes.append((tick, plain_annotation(note)))
             else:
                 actions[role] = seat.action_for_tick(tick, now, self.lockstep, self.settings.hold_s)
         for role in ROLES:  # striker first, as in-process, so traces compare equal

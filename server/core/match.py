@@ -18,7 +18,15 @@ import numpy as np
 from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from server.core.trace import Trace
 from server.core.trial import PenaltyTrial
-from server.core.types import Action, Observation, Outcome, Role, TrialConfig, TrialResult
+from server.core.types import (
+    Action,
+    Observation,
+    Outcome,
+    Role,
+    TrialConfig,
+    TrialResult,
+    plain_annotation,
+)
 
 
 class Player(Protocol):
@@ -73,10 +81,10 @@ def play_trial(
         if keep_annotations:
             note = s_note()
             if note is not None:
-                notes.append((trial.tick, "striker", note))
+                notes.append((trial.tick, "striker", plain_annotation(note)))
             note = k_note()
             if note is not None:
-                notes.append((trial.tick, "keeper", note))
+                notes.append((trial.tick, "keeper", plain_annotation(note)))
         step(sa, ka)
     outcome = trial.referee.outcome
     assert outcome is not None

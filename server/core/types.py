@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 
 class Role(enum.StrEnum):
@@ -62,30 +63,88 @@ NEUTRAL = Action()
 
 
 def sanitize_action(a: Action) -> Action:
-    """Clamp to [-1, 1]; NaN or infinite components become 0 (the neutral input).
+    """Any agent's action as plain Python values: floats clamped to [-1, 1], NaN or
+    infinite components 0 (the neutral input), ``kick`` a bool, ``dive`` -1, 0 or 1.
 
-    The core never lets a NaN reach the physics. The network boundary rejects
-    such inputs with an error instead (see docs/protocol.md); in-process agents
-    are clamped, which is what a gamepad would do.
+    This is the one boundary between an agent and everything after it: the
+    physics, the trace, the records and the wire see only what comes out of
+    here. Agents may compute with numpy, so numpy scalars (and any sequence of
+    up to five numbers) come in and Python floats come out; a frame encoder
+    never meets a type it cannot encode. The network boundary rejects NaN and
+    out-of-range inputs with an error instead (see docs/protocol.md);
+    in-process agents are clamped, which is what a gamepad would do.
     """
+    if type(a) is Action:
+        dx, dy, dtheta, kick, dive = a
+        if (
+            type(dx) is float
+            and type(dy) is float
+            and type(dtheta) is float
+            and type(kick) is bool
+            and type(dive) is int
+            and -1.0 <= dx <= 1.0
+            and -1.0 <= dy <= 1.0
+            and -1.0 <= dtheta <= 1.0
+            and -1 <= dive <= 1
+        ):
+            return a  # the common case: already plain and valid (NaN fails every comparison)
+    return _plain_action(a)
 
-    if (
-        -1.0 <= a.dx <= 1.0
-        and -1.0 <= a.dy <= 1.0
-        and -1.0 <= a.dtheta <= 1.0
-        and a.kick in (True, False)
-        and a.dive in (-1, 0, 1)
-    ):
-        return a  # the common case: already valid (NaN fails every comparison)
 
-    def c(v: float) -> float:
-        v = float(v)
-        if not math.isfinite(v):
-            return 0.0
-        return -1.0 if v < -1.0 else 1.0 if v > 1.0 else v
+def _plain_action(a: object) -> Action:
+    if not isinstance(a, Iterable):
+        raise TypeError(f"an action must be an Action, not {type(a).__name__}")
+    parts = tuple(a)
+    if len(parts) > 5:
+        raise TypeError(f"an action has at most 5 parts, not {len(parts)}")
+    dx, dy, dtheta, kick, dive = parts + (0.0, 0.0, 0.0, False, 0)[len(parts) :]
+    return Action(_unit(dx), _unit(dy), _unit(dtheta), bool(kick), _dive(dive))
 
-    dive = int(a.dive) if a.dive in (-1, 0, 1) else 0
-    return Action(c(a.dx), c(a.dy), c(a.dtheta), bool(a.kick), dive)
+
+def _unit(v: object) -> float:
+    f = float(v)  # type: ignore[arg-type]
+    if not math.isfinite(f):
+        return 0.0
+    return -1.0 if f < -1.0 else 1.0 if f > 1.0 else f
+
+
+def _dive(v: object) -> int:
+    try:
+        f = float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return 0
+    return int(f) if f in (-1.0, 0.0, 1.0) else 0
+
+
+def plain_annotation(note: dict[str, object]) -> dict[str, object]:
+    """``plain_json`` of an agent's annotation dict (see there)."""
+    return cast(dict[str, object], plain_json(note))
+
+
+def plain_json(value: object) -> object:
+    """An agent's annotation as plain JSON values (numpy scalars and arrays included).
+
+    Annotations go to the trace, the records and the wire; an agent computing
+    with numpy may hand back ``np.float64`` or arrays. Non-finite floats become
+    None (JSON has no NaN); keys become strings; anything else unknown, its
+    ``str``. Plain values pass through unchanged, so the common case costs a walk.
+    """
+    if value is None or isinstance(value, str | bool | int):
+        if type(value) in (str, bool, int) or value is None:
+            return value
+        return str(value) if isinstance(value, str) else int(value)  # subclasses, e.g. StrEnum
+    if type(value) is float:
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): plain_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [plain_json(v) for v in value]
+    tolist = getattr(value, "tolist", None)  # numpy scalars and arrays
+    if callable(tolist):
+        return plain_json(tolist())
+    if isinstance(value, float):
+        return plain_json(float(value))
+    return str(value)
 
 
 class Observation(NamedTuple):
