@@ -13,7 +13,8 @@ Sources, all read the same way (``load_demonstrations``):
     compact demonstration set (``{"format": FORMAT, ...}``, what ships in
     ``agents/data``), ``.json`` or ``.json.gz``;
   - a directory of such files;
-  - a SQLite database written by ``server/records.py``.
+  - the match server's SQLite file (``server/records.py``), read by
+    ``agents/bis/server_trials.py``, which also reads a running server's REST API.
 Anything malformed raises ``DemonstrationError`` with one line naming the file.
 """
 
@@ -21,7 +22,6 @@ from __future__ import annotations
 
 import gzip
 import json
-import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -230,42 +230,7 @@ def _from_document(doc: Any, where: str) -> list[Demonstration]:
     return [from_trace_json(doc, where)]
 
 
-def _from_sqlite(path: Path) -> list[Demonstration]:
-    """Trials stored by the server (``server/records.py``): any table with a trace JSON column."""
-    try:
-        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
-    except sqlite3.Error as e:
-        raise DemonstrationError(f"{path}: cannot open database: {e}") from None
-    out: list[Demonstration] = []
-    try:
-        tables = [r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")]
-        for table in tables:
-            cols = [r[1] for r in con.execute(f"PRAGMA table_info({table!r})")]
-            tcol = next((c for c in ("trace_json", "trace") if c in cols), None)
-            if tcol is None:
-                continue
-            extra = [c for c in ("outcome", "successful") if c in cols]
-            query = f"SELECT {', '.join([tcol, *extra])} FROM {table!r} WHERE {tcol} IS NOT NULL"
-            for n, row in enumerate(con.execute(query)):
-                where = f"{path}:{table}[{n}]"
-                try:
-                    doc = json.loads(row[0])
-                except (TypeError, json.JSONDecodeError) as e:
-                    raise DemonstrationError(f"{where}: trace is not JSON: {e}") from None
-                if not isinstance(doc, dict):
-                    raise DemonstrationError(f"{where}: trace is not a JSON object")
-                for k, v in zip(extra, row[1:], strict=True):
-                    if v is not None:
-                        doc[k] = bool(v) if k == "successful" else v
-                out.append(from_trace_json(doc, where))
-    except sqlite3.DatabaseError as e:
-        raise DemonstrationError(f"{path}: not a readable SQLite database: {e}") from None
-    finally:
-        con.close()
-    return out
-
-
-def _is_sqlite(path: Path) -> bool:
+def is_sqlite(path: Path) -> bool:
     try:
         with open(path, "rb") as f:
             return f.read(16) == b"SQLite format 3\x00"
@@ -283,8 +248,11 @@ def load_demonstrations(source: str | Path, successful_only: bool = True) -> lis
             p for p in path.iterdir() if p.name.endswith(".json") or p.name.endswith(".json.gz")
         )
         demos = [d for p in files for d in _from_document(read_json_file(p), str(p))]
-    elif _is_sqlite(path):
-        demos = _from_sqlite(path)
+    elif is_sqlite(path):
+        from agents.bis.server_trials import TrialFilter, select, sqlite_trials
+
+        flt = TrialFilter(include_unsuccessful=not successful_only)
+        return select(sqlite_trials(path), flt, str(path)).kept
     else:
         demos = _from_document(read_json_file(path), str(path))
     return [d for d in demos if d.successful] if successful_only else demos

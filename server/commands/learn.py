@@ -2,8 +2,14 @@
 
 arena learn --out templates.json.gz                 # from the shipped demonstrations
 arena learn --demos traces/ --out mine.json.gz      # a directory of trace JSON files
-arena learn --demos records.sqlite --out mine.json  # trials stored by the server
+arena learn --demos data/arena.sqlite3 --out mine.json.gz   # trials the server stored
+arena learn --demos http://127.0.0.1:8000 --participant P07 --out p07.json.gz
 arena learn --record-defaults                       # re-record and re-learn agents/data
+
+From the server's records (its SQLite file or a running server's REST API)
+every stored trial with a trace can serve, whoever played the striker; the
+filters narrow that, and the command prints how many trials it read, kept,
+and why it dropped the others.
 """
 
 from __future__ import annotations
@@ -16,9 +22,18 @@ from pathlib import Path
 
 from agents.bis import templates as tpl
 from agents.bis.demonstrations import (
+    Demonstration,
     DemonstrationError,
     demonstration_set_json,
+    is_sqlite,
     load_demonstrations,
+)
+from agents.bis.server_trials import (
+    SEAT_KINDS,
+    TrialFilter,
+    rest_trials,
+    select,
+    sqlite_trials,
 )
 from server.cli import UsageError
 
@@ -38,8 +53,29 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument(
         "--demos",
         metavar="SOURCE",
-        help="trace JSON file or directory, demonstration set, or SQLite database "
-        "(default: the shipped demonstrations)",
+        help="the server's SQLite file, a running server (http://HOST:PORT), a trace JSON "
+        "file or directory, or a demonstration set (default: the shipped demonstrations)",
+    )
+    p.add_argument("--participant", metavar="P", help="only this participant's trials (records)")
+    p.add_argument(
+        "--role",
+        choices=["striker"],
+        default="striker",
+        help="whose trials: the striker's (BIS learns a striker; the only choice)",
+    )
+    p.add_argument("--match", metavar="ID", help="only this match's trials (records)")
+    p.add_argument(
+        "--seat-kind",
+        action="append",
+        choices=SEAT_KINDS,
+        metavar="KIND",
+        help="only trials whose striker seat was of this kind: human, remote_agent or agent "
+        "(repeatable; default: every kind)",
+    )
+    p.add_argument(
+        "--all",
+        action="store_true",
+        help="also the unsuccessful trials (default: the successful ones only)",
     )
     p.add_argument("--out", metavar="PATH", help="template file to write (.json or .json.gz)")
     p.add_argument("--delta", type=_positive_float, default=tpl.reg.DELTA,
@@ -69,13 +105,40 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("--out PATH is required (or --record-defaults)")
     source = args.demos or str(tpl.data_path(tpl.DEFAULT_DEMONSTRATIONS))
     try:
-        demos = load_demonstrations(source)
+        demos = _demonstrations(source, args)
+        if not demos:
+            hint = "" if args.all else " (only successful trials count; --all keeps the others)"
+            raise UsageError(f"no demonstrations to learn from in {source}{hint}")
         templates = tpl.learn(demos, params)
     except (DemonstrationError, tpl.TemplateError) as e:
         raise UsageError(str(e)) from None
     _save(templates, args.out)
     _print(templates)
     return 0
+
+
+def _demonstrations(source: str, args: argparse.Namespace) -> list[Demonstration]:
+    flt = TrialFilter(
+        participant=args.participant,
+        match_id=args.match,
+        seat_kinds=None if not args.seat_kind else frozenset(args.seat_kind),
+        include_unsuccessful=args.all,
+    )
+    if source.startswith(("http://", "https://")):
+        trials = rest_trials(source)
+    elif is_sqlite(Path(source)):
+        trials = sqlite_trials(Path(source))
+    else:
+        if args.participant or args.match or args.seat_kind:
+            raise UsageError(
+                "--participant, --match and --seat-kind select among the server's records "
+                "(its SQLite file or http://HOST:PORT)"
+            )
+        return load_demonstrations(source, successful_only=not args.all)
+    sel = select(trials, flt, source)
+    for line in sel.lines():
+        print(line, flush=True)
+    return sel.kept
 
 
 def _save(templates: tpl.Templates, out: str) -> None:

@@ -6,6 +6,12 @@ import argparse
 import sys
 
 from server.commands.common import agent_for, non_negative_int, positive_int, write_json
+from server.commands.templates_option import (
+    add_templates_option,
+    striker_with,
+    templates_from,
+    templates_used,
+)
 from server.core.match import iter_set
 from server.core.types import Role
 
@@ -17,12 +23,18 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--trials", type=positive_int, default=5, help="number of trials (default: 5)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="set seed (default: 0)")
     p.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-': stdout)")
+    add_templates_option(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    striker = agent_for(args.striker, Role.STRIKER)
+    templates = templates_from(args.templates)
+    if templates is None:
+        striker = agent_for(args.striker, Role.STRIKER)
+    else:
+        striker = striker_with(args.striker, templates)
     keeper = agent_for(args.keeper, Role.KEEPER)
+    used = templates_used(args.striker, templates)
     # With --json -, stdout carries the JSON alone; the per-trial lines go to stderr.
     out = sys.stderr if args.json == "-" else sys.stdout
     trials = []
@@ -39,13 +51,19 @@ def run(args: argparse.Namespace) -> int:
         )
     goals = sum(t["outcome"] == "goal" for t in trials)
     rate = goals / len(trials)
-    print(f"{args.striker} vs {args.keeper}: {goals}/{len(trials)} goals ({rate:.1%})", file=out)
+    with_templates = "" if used is None else f" (templates {used['file']} {used['sha256']})"
+    print(
+        f"{args.striker} vs {args.keeper}: {goals}/{len(trials)} goals ({rate:.1%})"
+        + with_templates,
+        file=out,
+    )
     if args.json:
         write_json(
             args.json,
             {
                 "striker": args.striker,
                 "keeper": args.keeper,
+                "templates": used,
                 "seed": args.seed,
                 "trials": trials,
                 "goals": goals,

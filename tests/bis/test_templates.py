@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gzip
 import json
-import sqlite3
 from pathlib import Path
 
 import pytest
@@ -49,7 +48,7 @@ def test_annotation_overrides_the_outcome(played: list[tuple[dict[str, object], 
     assert not from_trace_json({**doc, "successful": False}).successful
 
 
-def test_directory_and_sqlite_sources(
+def test_directory_sources(
     tmp_path: Path, played: list[tuple[dict[str, object], str]]
 ) -> None:
     for i, (doc, _) in enumerate(played):
@@ -58,15 +57,8 @@ def test_directory_and_sqlite_sources(
         json.dump([{**played[0][0], "successful": True}], f)
     assert len(load_demonstrations(tmp_path)) == 3  # t0, t2 and extra
     assert len(load_demonstrations(tmp_path, successful_only=False)) == 5
-    db = tmp_path / "records.sqlite"
-    con = sqlite3.connect(db)
-    con.execute("CREATE TABLE trials (id INTEGER PRIMARY KEY, outcome TEXT, trace_json TEXT)")
-    for doc, _outcome in played:
-        con.execute("INSERT INTO trials (outcome, trace_json) VALUES (?, ?)",
-                    ("goal", json.dumps(doc)))  # fmt: skip
-    con.commit()
-    con.close()
-    assert len(load_demonstrations(db)) == 4
+    # The server's own SQLite records: tests/bis/test_server_trials.py and
+    # tests/flows/test_learning_loop.py (a database the running server wrote).
 
 
 def test_bad_files_name_the_file(tmp_path: Path) -> None:
