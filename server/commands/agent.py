@@ -10,6 +10,12 @@ from agents.client import ClientError, play_remote, settle_heap
 from server.cli import UsageError
 from server.commands.common import agent_for, write_json
 from server.commands.serve import add_loop_option, loop_factory
+from server.commands.templates_option import (
+    add_templates_option,
+    striker_with,
+    templates_from,
+    templates_used,
+)
 from server.core.types import Role
 
 
@@ -26,12 +32,20 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-': stdout)")
     p.add_argument("--verbose", action="store_true", help="print outcomes and server errors")
     add_loop_option(p)
+    add_templates_option(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     role = Role(args.role)
-    agent = agent_for(args.agent, role)
+    templates = templates_from(args.templates)
+    if templates is None:
+        agent = agent_for(args.agent, role)
+    else:
+        if role is not Role.STRIKER:
+            raise UsageError("--templates is for the BIS striker (--role striker)")
+        agent = striker_with(args.agent, templates)
+    used = templates_used(args.agent, templates)
     if "/matches/" not in args.url:
         raise UsageError(f"--url must name a match (.../matches/ID): {args.url}")
     settle_heap()
@@ -48,9 +62,10 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"trial {r['index']:3d}  {r['outcome']:7s}  duration {r['duration_s']:6.2f}s", file=out
         )
+    with_templates = "" if used is None else f" (templates {used['file']} {used['sha256']})"
     print(
-        f"{args.agent} as {role.value}: {len(result.results)} trials, {goals} goals; "
-        f"match ended: {result.end_reason}",
+        f"{args.agent} as {role.value}{with_templates}: {len(result.results)} trials, "
+        f"{goals} goals; match ended: {result.end_reason}",
         file=out,
     )
     if args.json:
@@ -59,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
             {
                 "agent": args.agent,
                 "role": role.value,
+                "templates": used,
                 "trials": result.results,
                 "goals": goals,
                 "end_reason": result.end_reason,
