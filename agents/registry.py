@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 
 from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
+from agents.policy import is_policy_spec, policy_agent
 from agents.strikers_baseline import CornerStriker, FeintStriker, RandomStriker
 from server.core.types import Role
 
@@ -43,6 +44,12 @@ def register(name: str, factory: Callable[..., Agent], templated: bool = False) 
         _REGISTRY[name] = factory
 
 
+def unregister(name: str) -> None:
+    """Remove ``name`` (tests that register an agent of their own take it away again)."""
+    _REGISTRY.pop(name, None)
+    _TEMPLATED.pop(name, None)
+
+
 def uses_templates(spec: str) -> bool:
     """Whether the agent ``NAME[:VARIANT]`` plays from shaping templates."""
     _load_optional()
@@ -53,7 +60,12 @@ def _load_optional() -> None:
     """Agents in modules of their own register themselves on import."""
     import importlib
 
-    for module in ("agents.bis.agent", "agents.human_model", "agents.goalkeeper_strategic"):
+    for module in (
+        "agents.bis.agent",
+        "agents.human_model",
+        "agents.goalkeeper_strategic",
+        "agents.goalkeeper_variants",
+    ):
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as e:
@@ -66,12 +78,24 @@ def names() -> list[str]:
     return sorted(_REGISTRY)
 
 
-def make_agent(spec: str, role: Role | None = None, templates: Templates | None = None) -> Agent:
+def make_agent(
+    spec: str,
+    role: Role | None = None,
+    templates: Templates | None = None,
+    policies: bool = False,
+) -> Agent:
     """Build an agent from ``NAME`` or ``NAME:VARIANT``; ValueError with a one-line reason.
 
     ``templates``: for an agent that uses them (``uses_templates``), play from
     these instead of the shipped ones; other agents do not take any.
+    ``policies`` (the command line only): a Python callable ``module.path:function``
+    or ``file.py:function`` plays as a policy in the seat (``agents/policy.py``); a
+    server never imports code because a request named it.
     """
+    if is_policy_spec(spec):
+        if not policies:
+            raise ValueError(f"{spec!r}: Python policies are loaded by the command line only")
+        return policy_agent(spec)
     _load_optional()
     name, _, variant = spec.partition(":")
     factory = _REGISTRY.get(name)

@@ -9,18 +9,22 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
 import secrets
 import time
 
 from agents import registry
 from server.core.types import Role
-from server.matches import ROLES, Match
+from server.matches import ERROR_PREFIX, ROLES, SERVER_STOPPED, SET_COMPLETE, Match
 from server.metronome import Metronome
 from server.protocol import Clock, MatchCreate, SeatKind, SeatSpec
 from server.records import Records
 from server.seats import Seat, new_token
 from server.settings import ServerSettings
 from server.stats import TickStats
+
+log = logging.getLogger("arena.hub")
+EXHIBITION_BACKOFF_MAX_S = 60.0
 
 
 class SeatError(Exception):
@@ -42,6 +46,9 @@ class MatchHub:
         self.exhibition_id: str | None = None
         self._exhibition_sets = 0
         self._reapers: set[asyncio.Task[None]] = set()
+        self.exhibition_failures = 0  # crashed exhibition sets in a row (the back-off)
+        self._exhibition_retry: asyncio.TimerHandle | None = None
+        self._stopping = False
 
     # --- creating -----------------------------------------------------------------------
 
@@ -91,6 +98,8 @@ class MatchHub:
 
     async def _reap(self, match: Match) -> None:
         await match.wait_done()
+        if match.id == self.exhibition_id:
+            self._exhibition_ended(match)
         await asyncio.sleep(self.settings.ended_match_linger_s)
         self.matches.pop(match.id, None)
 
@@ -136,17 +145,61 @@ class MatchHub:
         self.exhibition_id = match.id
         return match.id
 
+    def _exhibition_ended(self, match: Match) -> None:
+        """A set that did not complete (a crash) starts again after a back-off.
+
+        A complete set has already chained the next one (``next_match``). Any
+        other end but a stop or an admin's end is a failure: the next attempt
+        waits 1, 2, 4 ... up to ``EXHIBITION_BACKOFF_MAX_S`` seconds, so a
+        striker that crashes every set cannot spin the server, and there is
+        soon something to watch again.
+        """
+        reason = match.end_reason or ""
+        if reason == SET_COMPLETE:
+            self.exhibition_failures = 0
+            return
+        if self._stopping or not reason.startswith(ERROR_PREFIX):
+            return
+        self.exhibition_failures += 1
+        delay = min(EXHIBITION_BACKOFF_MAX_S, 2.0 ** (self.exhibition_failures - 1))
+        log.warning("exhibition %s ended (%s); next in %.0f s", match.id, reason, delay)
+        loop = asyncio.get_running_loop()
+        self._exhibition_retry = loop.call_later(delay, self._restart_exhibition)
+
+    def _restart_exhibition(self) -> None:
+        self._exhibition_retry = None
+        if self._stopping:
+            return
+        try:
+            self.start_exhibition()
+        except Exception:
+            log.exception("could not start the exhibition")
+
     # --- stopping -----------------------------------------------------------------------
 
     def start(self) -> None:
         self.metronome.start()
 
-    async def shutdown(self) -> None:
+    async def shutdown(self, drain_s: float = 2.0) -> None:
+        """End every match (``server stopped``): each client gets ``match_end`` and a 1001
+        close, sent before this returns (at most ``drain_s`` for peers that do not read).
+
+        Idempotent; ``arena serve`` calls it before uvicorn closes the connections.
+        """
+        self._stopping = True
+        if self._exhibition_retry is not None:
+            self._exhibition_retry.cancel()
+            self._exhibition_retry = None
         live = [m for m in self.matches.values() if not m.ended]
+        clients = [c for m in live for c in m.clients()]
         for m in live:
             m.next_match = None
-            m.end("server stopped")
+            m.end(SERVER_STOPPED)
         await asyncio.gather(*(m.wait_done() for m in live), return_exceptions=True)
+        if clients:
+            await asyncio.wait(
+                [asyncio.ensure_future(c.wait_closed(drain_s)) for c in clients], timeout=drain_s
+            )
         for r in list(self._reapers):
             r.cancel()
         self.metronome.stop()

@@ -66,6 +66,9 @@ from server.stats import TickStats
 log = logging.getLogger("arena.match")
 ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
+SET_COMPLETE = "set complete"
+SERVER_STOPPED = "server stopped"
+ERROR_PREFIX = "error: "  # end_reason of a match that crashed: "error: TypeError: ..."
 
 
 @functools.lru_cache(maxsize=256)
@@ -180,9 +183,9 @@ class Match:
     async def _run(self) -> None:
         try:
             await self._play_set()
-        except Exception:
+        except Exception as e:
             log.exception("match %s failed", self.id)
-            self.end_reason = self.end_reason or "server error"
+            self.end_reason = self.end_reason or error_reason(e)
         finally:
             await self._finish()
 
@@ -207,7 +210,7 @@ class Match:
             await self._play_trial(i, trial_seed(seed, i))
             if self._end.is_set():
                 return
-        self.end_reason = "set complete"
+        self.end_reason = SET_COMPLETE
 
     async def _wait_for_seats(self) -> bool:
         while not all(s.connected for s in self.seats.values() if s.is_open):
@@ -235,7 +238,7 @@ class Match:
         reason = self.end_reason or "ended"
         if self._pending_records:
             await asyncio.gather(*self._pending_records, return_exceptions=True)
-        if reason == "set complete":
+        if reason == SET_COMPLETE:
             goals = sum(r.outcome.value == "goal" for r in self.results)
             self._broadcast(
                 encoding.event(
@@ -247,7 +250,7 @@ class Match:
                 )
             )
         nxt = None
-        if self.next_match is not None and reason == "set complete":
+        if self.next_match is not None and reason == SET_COMPLETE:
             try:
                 nxt = self.next_match()
             except Exception:
@@ -265,8 +268,10 @@ class Match:
             if seat.grace is not None:
                 seat.grace.cancel()
                 seat.grace = None
+        # A server that stops says so with 1001 (going away), after match_end.
+        code = CloseCode.GOING_AWAY if reason == SERVER_STOPPED else CloseCode.NORMAL
         for c in self.clients():
-            c.close(CloseCode.NORMAL, "match over")
+            c.close(code, "server shutting down" if code == CloseCode.GOING_AWAY else "match over")
 
     # --- one trial ----------------------------------------------------------------------
 
@@ -656,6 +661,13 @@ class Match:
             observation=obs,
             state=state,
         )
+
+
+def error_reason(e: BaseException) -> str:
+    """A crashed match's ``end_reason``: ``error: TypeError: what it said`` (one line, bounded)."""
+    text = " ".join(str(e).split())
+    reason = f"{ERROR_PREFIX}{type(e).__name__}" + (f": {text}" if text else "")
+    return reason if len(reason) <= 200 else reason[:199] + "…"
 
 
 def _replaced() -> str:

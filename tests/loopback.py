@@ -14,6 +14,7 @@ import httpx
 import uvicorn
 
 from server.commands.serve import listen_socket, uvicorn_config
+from server.shutdown import ArenaServer
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -27,7 +28,7 @@ def serve_in_thread(
     """
     sock = listen_socket("127.0.0.1", 0)  # as arena serve makes it (TCP_NODELAY)
     port = sock.getsockname()[1]
-    server = uvicorn.Server(uvicorn_config(app))
+    server = ArenaServer(uvicorn_config(app))  # as arena serve: match_end + 1001 on a stop
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
     deadline = time.monotonic() + timeout_s

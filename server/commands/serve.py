@@ -141,6 +141,7 @@ def listen_socket(host: str, port: int) -> socket.socket:
 
 def run(args: argparse.Namespace) -> int:
     from server.app import create_app
+    from server.shutdown import ArenaServer
 
     settings = settings_from(args)
     try:
@@ -157,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     if settings.exhibition:
         print(f"  open {url} to watch the exhibition match or play one", flush=True)
     print(f"  API docs: {url}docs   protocol: docs/protocol.md   stop: Ctrl-C", flush=True)
-    server = uvicorn.Server(uvicorn_config(app, args.log_level))
+    server = ArenaServer(uvicorn_config(app, args.log_level))  # match_end + 1001 on a stop
     factory = loop_factory(args.loop)
     with contextlib.suppress(KeyboardInterrupt), asyncio.Runner(loop_factory=factory) as runner:
         runner.run(server.serve(sockets=[sock]))

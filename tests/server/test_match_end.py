@@ -1,0 +1,123 @@
+"""How a match ends: a crash names its error, the exhibition comes back, a stop says 1001."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sqlite3
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from websockets.asyncio.client import connect
+
+from agents import registry
+from agents.base import Agent
+from server.core.types import Action, Observation, Role
+from tests.server.conftest import TEST_SETTINGS, LiveServer, start_server
+
+
+class CrashingStriker(Agent):
+    """Plays 20 ticks, then raises: a stand-in for any agent bug."""
+
+    name = "crash-test"
+    roles = (Role.STRIKER,)
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.ticks = 0
+
+    def act(self, obs: Observation) -> Action:
+        self.ticks += 1
+        if self.ticks > 20:
+            raise RuntimeError("boom at tick 21")
+        return Action(0.5, 0.0, 0.0)
+
+
+@pytest.fixture
+def crashing_agent() -> Iterator[str]:
+    registry.register("crash-test", lambda variant: CrashingStriker())
+    yield "crash-test"
+    registry.unregister("crash-test")
+
+
+def _wait(pred: Any, timeout: float = 20.0) -> Any:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got = pred()
+        if got:
+            return got
+        time.sleep(0.05)
+    raise AssertionError("condition not reached in time")
+
+
+def test_a_crashed_match_names_its_error_and_the_exhibition_comes_back(
+    tmp_path: Path, crashing_agent: str
+) -> None:
+    settings = replace(
+        TEST_SETTINGS, exhibition=True, exhibition_striker=crashing_agent, exhibition_trials=2
+    )
+    live = start_server(tmp_path / "arena.sqlite3", settings)
+    try:
+        first = _wait(lambda: live.hub.exhibition_id)
+        info = _wait(lambda: _ended(live, first))
+        assert info["end_reason"] == "error: RuntimeError: boom at tick 21"
+        # the exhibition starts again after its back-off (1 s for the first failure)
+        second = _wait(lambda: live.hub.exhibition_id != first and live.hub.exhibition_id)
+        assert second != first
+        info2 = _wait(lambda: _ended(live, second))
+        assert info2["end_reason"].startswith("error: RuntimeError")
+        assert live.hub.exhibition_failures >= 2  # the next wait is 2 s, then 4, ...
+        # the records keep the reason too
+        with sqlite3.connect(live.db) as db:
+            (reason,) = db.execute(
+                "SELECT end_reason FROM matches WHERE id = ?", (first,)
+            ).fetchone()
+        assert reason == "error: RuntimeError: boom at tick 21"
+    finally:
+        live.stop()
+
+
+def _ended(live: LiveServer, match_id: str) -> dict[str, Any] | None:
+    info: dict[str, Any] = httpx.get(f"{live.http}/api/matches/{match_id}", timeout=5).json()
+    return info if info["status"] == "ended" else None
+
+
+def test_a_server_that_stops_sends_match_end_then_closes_with_1001(tmp_path: Path) -> None:
+    live = start_server(tmp_path / "arena.sqlite3")
+    m = live.create(
+        trials=3,
+        clock="realtime",
+        seed=0,
+        striker={"kind": "agent", "agent": "feint"},
+        keeper={"kind": "agent", "agent": "hag"},
+    )
+
+    async def watch() -> tuple[list[dict[str, Any]], int | None]:
+        ends: list[dict[str, Any]] = []
+        async with connect(live.ws(m["id"])) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "spectator"}))
+            while True:
+                msg = json.loads(await ws.recv())
+                if msg["type"] == "state":
+                    break  # the match is under way
+            live.server.should_exit = True  # what SIGINT/SIGTERM do in uvicorn
+            try:
+                async for raw in ws:
+                    msg = json.loads(raw)
+                    if msg["type"] == "event" and msg["kind"] == "match_end":
+                        ends.append(msg["detail"])
+            except Exception:
+                pass
+            return ends, ws.close_code
+
+    try:
+        ends, code = asyncio.run(asyncio.wait_for(watch(), 30))
+    finally:
+        live.stop()
+    assert [e["reason"] for e in ends] == ["server stopped"]
+    assert code == 1001
