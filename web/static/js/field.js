@@ -120,15 +120,18 @@ export class FieldView {
 
   resize() {
     const dpr = window.devicePixelRatio || 1;
-    const parent = this.canvas.parentElement;
-    const avail = parent ? parent.clientWidth : this.canvas.getBoundingClientRect().width;
+    // The stage (the field's grid cell) gives the room; on a narrow screen the page
+    // scrolls, so the height is bounded by the window instead.
+    const stage = this.canvas.closest(".stage") || this.canvas.parentElement;
+    const narrow = window.matchMedia("(max-width: 860px)").matches;
+    const availW = stage ? stage.clientWidth : this.canvas.getBoundingClientRect().width;
+    const availH = narrow || !stage ? window.innerHeight * 0.8 : stage.clientHeight;
     const b = this.bounds();
     const along = b.xmax - b.xmin;
     const across = b.ymax - b.ymin;
     const aspect = this.orientation === "right" ? across / along : along / across;
-    // Fit the width of the column and the height of the window, whichever is tighter.
-    const maxH = Math.max(240, window.innerHeight - 90);
-    const w = Math.max(200, Math.min(avail, maxH / aspect));
+    // Fit the width and the height of the room, whichever is tighter.
+    const w = Math.max(200, Math.min(availW, Math.max(200, availH) / aspect));
     const h = Math.round(w * aspect);
     this.canvas.style.width = `${Math.round(w)}px`;
     this.canvas.style.height = `${h}px`;

@@ -7,15 +7,9 @@
 import { MatchConnection } from "./connection.js";
 import { FieldView, FrameBuffer } from "./field.js";
 import { InputController, KEY_HELP } from "./input.js";
+import { goodFor, outcomeText, scoreText, trialNumber } from "./words.js";
 
-const OUTCOME_TEXT = {
-  goal: "GOAL!",
-  saved: "Saved!",
-  missed: "Missed",
-  timeout: "Time up",
-};
-
-function el(tag, attrs = {}, text = "") {
+export function el(tag, attrs = {}, text = "") {
   const e = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
   if (text) e.textContent = text;
@@ -37,6 +31,8 @@ export class Game extends EventTarget {
   /**
    * @param {HTMLElement} root  an element holding the play page's markup (see play.html)
    * @param {{matchId: string, role: string, token?: string, deadZone?: number}} opts
+   *
+   * Emits "end" ({reason, results, reasons, nextMatch, match}) once, when the match is over.
    */
   constructor(root, { matchId, role, token = null, deadZone }) {
     super();
@@ -50,18 +46,23 @@ export class Game extends EventTarget {
     this.geometry = null;
     this.match = null;
     this.results = [];
+    this.reasons = {}; // trial index -> the referee's reason, from the outcome events
     this.trial = 0;
     this.inTrial = false;
     this.timeLeft = null;
     this.lastOutcome = null;
+    this.countdownUntil = null; // performance.now() ms when the next trial should start
     this.lastAction = null;
     this.inputsSent = 0;
     this.ended = false;
+    this.endReason = null;
+    this.nextMatch = null;
     this.input = this.player ? new InputController(role, { deadZonePsi: deadZone }) : null;
     this.conn = new MatchConnection({ matchId, role, token });
     this.conn.addEventListener("status", (e) => this.onStatus(e.detail));
     this.conn.addEventListener("message", (e) => this.onMessage(e.detail));
     this.hudTimer = null;
+    this.onResize = () => this.view && this.view.resize();
   }
 
   start() {
@@ -72,13 +73,14 @@ export class Game extends EventTarget {
     };
     this.raf = requestAnimationFrame(frame);
     this.hudTimer = setInterval(() => this.drawHud(), 100);
-    window.addEventListener("resize", () => this.view && this.view.resize());
+    window.addEventListener("resize", this.onResize);
     return this;
   }
 
   stop() {
     cancelAnimationFrame(this.raf);
     clearInterval(this.hudTimer);
+    window.removeEventListener("resize", this.onResize);
     this.conn.close();
     if (this.input) this.input.destroy();
   }
@@ -96,6 +98,7 @@ export class Game extends EventTarget {
     }
     if (s.state === "reconnecting") this.banner("Connection lost, reconnecting…", "warn", 0);
     if (s.state === "connected" && s.detail) this.banner(s.detail === "seat resumed" ? "Reconnected: seat resumed" : "Connected", "ok", 1500);
+    if (s.state === "connected" && !s.detail) this.banner("", "info", 1);
     if (s.state === "failed") this.banner(s.detail, "error", 0);
     if (s.state === "ended" && !this.ended) this.finish(s.detail);
   }
@@ -130,6 +133,8 @@ export class Game extends EventTarget {
       this.view = new FieldView(this.q("canvas.field"), this.geometry, orientation);
     }
     if (snap.state) this.buffer.push(snap.trial, snap.t, snap.state);
+    // Between trials (or before the first): the server pauses intermission_s, then starts one.
+    if (!this.inTrial && this.results.length < m.match.trials) this.startCountdown(m.match.intermission_s);
     const info = this.q("[data-hud=match]");
     if (info) {
       const seat = (r) => {
@@ -162,17 +167,26 @@ export class Game extends EventTarget {
     }
   }
 
+  startCountdown(seconds) {
+    this.countdownUntil = performance.now() + Math.max(0, Number(seconds) || 0) * 1000;
+    this.timeLeft = this.match ? this.match.time_limit_s : null;
+  }
+
   onEvent(m) {
     const d = m.detail || {};
     if (m.kind === "trial_start") {
       this.trial = d.index ?? m.trial;
       this.inTrial = true;
-      this.banner(`Trial ${this.trial + 1} of ${this.match ? this.match.trials : "?"}`, "info", 1200);
+      this.countdownUntil = null;
+      this.lastOutcome = null;
+      this.timeLeft = d.time_limit_s ?? this.timeLeft;
     } else if (m.kind === "outcome") {
       this.inTrial = false;
-      this.lastOutcome = d.outcome;
-      const good = (d.outcome === "goal") === (this.role !== "keeper");
-      this.banner(`${OUTCOME_TEXT[d.outcome] || d.outcome} ${d.reason ? `(${d.reason})` : ""}`, good ? "ok" : "bad", 2000);
+      this.lastOutcome = { outcome: d.outcome, reason: d.reason || "", trial: m.trial, at: performance.now() };
+      this.reasons[m.trial] = d.reason || "";
+      this.timeLeft = null;
+      const n = this.match ? this.match.trials : Infinity;
+      if (m.trial + 1 < n) this.startCountdown(this.match ? this.match.intermission_s : 0);
     } else if (m.kind === "trial_recorded" && d.result) {
       if (!this.results.some((r) => r.index === d.result.index)) this.results.push(d.result);
     } else if (m.kind === "set_end" && Array.isArray(d.results)) {
@@ -182,6 +196,7 @@ export class Game extends EventTarget {
     } else if (m.kind === "seat_dropped" && d.role !== this.role) {
       this.banner(`The ${d.role} disconnected`, "warn", 2000);
     } else if (m.kind === "match_end") {
+      this.nextMatch = typeof d.next_match === "string" ? d.next_match : null;
       this.finish(d.reason || "the match is over");
     }
     this.drawHud();
@@ -190,9 +205,15 @@ export class Game extends EventTarget {
   finish(reason) {
     if (this.ended) return;
     this.ended = true;
+    this.endReason = reason;
+    this.countdownUntil = null;
+    this.timeLeft = null;
     this.drawHud();
-    this.banner(`Match over: ${reason}`, "info", 0);
-    this.dispatchEvent(new CustomEvent("end", { detail: { reason, results: this.results } }));
+    this.dispatchEvent(
+      new CustomEvent("end", {
+        detail: { reason, results: this.results, reasons: this.reasons, nextMatch: this.nextMatch, match: this.match },
+      }),
+    );
   }
 
   banner(text, kind = "info", ms = 1500) {
@@ -200,7 +221,7 @@ export class Game extends EventTarget {
     if (!b) return;
     b.textContent = text;
     b.dataset.kind = kind;
-    b.hidden = false;
+    b.hidden = !text;
     clearTimeout(this.bannerTimer);
     if (ms > 0) this.bannerTimer = setTimeout(() => (b.hidden = true), ms);
   }
@@ -210,17 +231,44 @@ export class Game extends EventTarget {
     return { goals, played: this.results.length, others: this.results.length - goals };
   }
 
+  /** One line of the results list: "trial 2: Missed: wide, d* 0.41 m". */
+  resultText(r) {
+    const d = r.final_d_star_m != null ? `, d* ${r.final_d_star_m.toFixed(2)} m` : "";
+    return `trial ${trialNumber(r.index)}: ${outcomeText(r.outcome, this.reasons[r.index])}${d}`;
+  }
+
   drawHud() {
     const set = (k, v) => {
       const e = this.q(`[data-hud=${k}]`);
-      if (e) e.textContent = v;
+      if (e && e.textContent !== v) e.textContent = v;
     };
-    const n = this.match ? this.match.trials : "?";
-    set("trial", `${Math.min(this.trial + 1, n === "?" ? Infinity : n)} / ${n}`);
+    const n = this.match ? this.match.trials : null;
+    const shown = n == null ? trialNumber(this.trial) : Math.min(trialNumber(this.trial), n);
+    set("trial", n == null ? "–" : `${shown} of ${n}`);
     set("timer", this.timeLeft == null ? "–" : `${Math.max(0, this.timeLeft).toFixed(1)} s`);
-    const s = this.score();
-    set("score", `${s.goals} goals, ${s.others} stopped (of ${s.played})`);
-    set("outcome", this.lastOutcome ? OUTCOME_TEXT[this.lastOutcome] || this.lastOutcome : "–");
+    set("score", this.match ? scoreText(this.results, this.role) : "–");
+    const last = this.lastOutcome || (this.results.length ? this.results[this.results.length - 1] : null);
+    const lastText = last ? outcomeText(last.outcome, last.reason ?? this.reasons[last.index ?? last.trial]) : "–";
+    set("outcome", lastText);
+    // The outcome stays on the field until the next trial starts (the last one: until the end screen).
+    const big = this.q("[data-hud=outcome-big]");
+    if (big) {
+      big.hidden = !this.lastOutcome;
+      if (this.lastOutcome) {
+        set("outcome-big", outcomeText(this.lastOutcome.outcome, this.lastOutcome.reason));
+        big.dataset.kind = goodFor(this.role, this.lastOutcome.outcome) ? "ok" : "bad";
+      }
+    }
+    const cd = this.q("[data-hud=countdown]");
+    if (cd) {
+      const waiting = this.countdownUntil != null && !this.inTrial && !this.ended;
+      cd.hidden = !waiting;
+      if (waiting) {
+        const left = Math.ceil((this.countdownUntil - performance.now()) / 1000);
+        const next = `Trial ${Math.min(trialNumber(this.results.length), n ?? Infinity)} of ${n ?? "?"}`;
+        set("countdown", left > 0 ? `${next} in ${left}` : `${next}: get ready…`);
+      }
+    }
     set("rtt", this.conn.rttMs == null ? "–" : `${Math.round(this.conn.rttMs)} ms`);
     const latest = this.buffer.latest();
     const d = latest && latest.state.d_star;
@@ -237,12 +285,8 @@ export class Game extends EventTarget {
       }
     }
     const list = this.q("[data-hud=results]");
-    if (list) {
-      list.replaceChildren(
-        ...this.results.map((r) =>
-          el("li", { "data-outcome": r.outcome }, `trial ${r.index + 1}: ${r.outcome}${r.final_d_star_m != null ? `, d* ${r.final_d_star_m.toFixed(2)} m` : ""}`),
-        ),
-      );
+    if (list && list.childElementCount !== this.results.length) {
+      list.replaceChildren(...this.results.map((r) => el("li", { "data-outcome": r.outcome }, this.resultText(r))));
     }
   }
 }

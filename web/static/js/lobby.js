@@ -1,6 +1,7 @@
 // The lobby: running matches with seats and score, quick matches, a custom match form.
 
 import { api, playUrl, saveToken, startMatch } from "./api.js";
+import { count, endReasonText, failed } from "./words.js";
 
 const QUICK = {
   "striker-hag": [{ striker: { kind: "human" }, keeper: { kind: "agent", agent: "hag" }, label: "striker v HAG" }, "striker"],
@@ -40,6 +41,19 @@ async function takeSeat(m, role) {
   }
 }
 
+/** The status, and for an ended match why it ended (MatchInfo.end_reason) in plain words. */
+function statusCell(m) {
+  const cell = td(m.status, `status-${m.status}`);
+  if (m.status === "ended") {
+    const why = document.createElement("div");
+    why.className = `reason${failed(m.end_reason) ? " failed" : ""}`;
+    why.dataset.reason = m.end_reason || "";
+    why.textContent = endReasonText(m.end_reason);
+    cell.append(why);
+  }
+  return cell;
+}
+
 function matchRow(m) {
   const tr = document.createElement("tr");
   tr.dataset.match = m.id;
@@ -50,9 +64,9 @@ function matchRow(m) {
     td(m.label ? `${m.id} · ${m.label}` : m.id),
     td(seatText(m.seats.striker)),
     td(seatText(m.seats.keeper)),
-    td(m.status, `status-${m.status}`),
-    td(m.status === "ended" ? `${played} / ${m.trials}` : `${Math.min(m.trial + 1, m.trials)} / ${m.trials}`),
-    td(`${goals} goals / ${played}`),
+    statusCell(m),
+    td(m.status === "ended" ? `${played} of ${m.trials} played` : `${Math.min(m.trial + 1, m.trials)} of ${m.trials}`),
+    td(`${count(goals, "goal")} in ${played}`),
   );
   const actions = document.createElement("td");
   if (m.status !== "ended") {
@@ -89,6 +103,9 @@ async function refresh() {
     body.replaceChildren(...rows);
     const h = await api.health();
     document.getElementById("health").textContent = `server ok · ${h.running} running · protocol v${h.protocol_version}`;
+    const link = document.getElementById("viewer-link");
+    if (h.viewer_url) link.href = h.viewer_url;
+    link.hidden = !h.viewer_url;
   } catch (e) {
     document.getElementById("health").textContent = `server unreachable: ${e.message}`;
   }

@@ -4,6 +4,7 @@
 
 import { api, loadToken, startMatch } from "./api.js";
 import { Game, keyHelpTable } from "./game.js";
+import { endReasonText, outcomeText, trialNumber } from "./words.js";
 
 const BLOCKS = {
   striker: { role: "striker", striker: { kind: "human" }, keeper: { kind: "agent", agent: "hag" }, against: "the HAG goalkeeper" },
@@ -26,13 +27,17 @@ const INSTRUCTIONS = {
   ],
 };
 
-const state = { participant: "", blocks: [], index: 0, trials: 5, timeLimit: 60, matches: [], schedule: "" };
+const state = { participant: "", blocks: [], index: 0, trials: 5, timeLimit: 60, matches: [], schedule: "", failures: [] };
+const CARDS = ["setup", "instructions", "failed", "results"];
+const HOLD_MS = 1500; // the last outcome stays on the field this long before the next card
 
 const $ = (id) => document.getElementById(id);
+/** Only the card of the current step is shown (or the game, during a block). */
 function show(id) {
-  for (const s of ["setup", "instructions", "results"]) $(s).hidden = s !== id;
+  for (const s of CARDS) $(s).hidden = s !== id;
   $("setup-main").hidden = id === "game";
   $("game").hidden = id !== "game";
+  document.body.classList.toggle("in-game", id === "game");
 }
 
 function progress() {
@@ -84,15 +89,31 @@ async function runBlock() {
   show("game");
   const game = new Game(root, { matchId: match.id, role: b.role, token: loadToken(match.id, b.role) });
   window.arena = { game, study: state };
-  game.addEventListener("end", () => {
+  game.addEventListener("end", (e) => {
+    const { reason } = e.detail;
     setTimeout(() => {
       game.stop();
-      state.index += 1;
-      if (state.index < state.blocks.length) instructions();
-      else results();
-    }, 1500);
+      if (reason !== "set complete") return blockFailed(reason);
+      nextBlock();
+    }, HOLD_MS);
   });
   game.start();
+}
+
+function nextBlock() {
+  state.index += 1;
+  if (state.index < state.blocks.length) instructions();
+  else results();
+}
+
+/** A block that ended early (the server failed or stopped, an operator ended it): say why. */
+function blockFailed(reason) {
+  state.failures.push({ block: state.index + 1, reason });
+  $("failed-title").textContent = `Block ${state.index + 1} did not finish`;
+  $("failed-reason").textContent = endReasonText(reason);
+  $("failed-next").textContent = state.index + 1 < state.blocks.length ? "Go on with the next block" : "Go on to the results";
+  progress();
+  show("failed");
 }
 
 async function results() {
@@ -111,11 +132,17 @@ async function results() {
   if (mine("striker").length) parts.push(`as striker: ${mine("striker").filter((d) => d.outcome === "goal").length} goals in ${mine("striker").length} trials`);
   if (mine("keeper").length) parts.push(`as goalkeeper: ${mine("keeper").filter((d) => d.outcome !== "goal").length} stops in ${mine("keeper").length} trials`);
   $("results-summary").textContent = `Participant ${state.participant}: ${parts.join("; ") || "no trials were recorded"}.`;
+  const fails = state.failures.map((f) => `block ${f.block} did not finish (${endReasonText(f.reason)})`);
+  $("results-title").textContent = fails.length ? "Session over" : "Thank you!";
+  $("results-failures").textContent = fails.length ? `Note: ${fails.join("; ")}` : "";
+  $("results-failures").hidden = !fails.length;
   $("results-table").querySelector("tbody").replaceChildren(
     ...demos.map((d) => {
       const tr = document.createElement("tr");
       tr.dataset.outcome = d.outcome;
-      for (const v of [d.match_id, d.trial + 1, d.role, d.outcome, d.successful ? "yes" : "no", d.source]) {
+      const setBy = d.source === "manual" ? "the experimenter" : "the outcome";
+      const row = [d.match_id, trialNumber(d.trial), d.role, outcomeText(d.outcome), d.successful ? "successful" : "not successful", setBy];
+      for (const v of row) {
         const c = document.createElement("td");
         c.textContent = String(v);
         tr.append(c);
@@ -135,6 +162,10 @@ $("setup-form").addEventListener("submit", (e) => {
   state.timeLimit = Number(f.get("time_limit_s"));
   state.index = 0;
   state.matches = [];
+  state.failures = [];
   instructions();
 });
 $("begin").addEventListener("click", () => runBlock());
+$("failed-retry").addEventListener("click", () => instructions());
+$("failed-next").addEventListener("click", () => nextBlock());
+$("failed-end").addEventListener("click", () => results());

@@ -1,0 +1,68 @@
+// What a person reads: outcomes, end reasons, counts and trial numbers in plain words.
+//
+// The protocol keeps its codes (outcome "missed" with the referee's reason,
+// end_reason "set complete", 0-based trial indices); these turn them into the
+// words the pages show. Trial numbers a person reads start at 1.
+
+/** Number a person reads for a 0-based trial index. */
+export const trialNumber = (index) => Number(index) + 1;
+
+/** "1 goal", "2 goals". */
+export function count(n, one, many = `${one}s`) {
+  return `${n} ${n === 1 ? one : many}`;
+}
+
+// The referee's reasons (server/core/referee.py) for a ball that did not score.
+const MISSED = {
+  "ball out of play": "wide",
+  "ball out before the kick": "ball out before the kick",
+  "ball at rest before the line": "stopped short",
+  "ball still rolling at the settle limit": "stopped short",
+  "ball in the goal without a kick": "no kick",
+};
+
+/** Short words for an outcome, e.g. "Goal!", "Saved", "Missed: wide", "Time up". */
+export function outcomeText(outcome, reason = "") {
+  if (outcome === "goal") return "Goal!";
+  if (outcome === "saved") return "Saved";
+  if (outcome === "timeout") return "Time up";
+  if (outcome === "missed") {
+    const why = MISSED[reason];
+    return why ? `Missed: ${why}` : "Missed";
+  }
+  return String(outcome || "?");
+}
+
+/** Whether the outcome is good for the person playing ``role`` (spectators side with the striker). */
+export function goodFor(role, outcome) {
+  return role === "keeper" ? outcome !== "goal" : outcome === "goal";
+}
+
+/** A match's end_reason (MatchInfo.end_reason, match_end's detail.reason) in a sentence. */
+export function endReasonText(reason) {
+  const r = String(reason || "").trim();
+  if (!r || r === "ended") return "The match is over.";
+  if (r === "set complete") return "All trials played.";
+  if (r === "server stopped") return "The server was stopped.";
+  if (r === "ended by admin") return "An operator ended the match.";
+  if (r === "the match is over") return "The match is over.";
+  if (r.startsWith("error:") || r === "server error") {
+    const what = r.startsWith("error:") ? r.slice(6).trim() : "an error on the server";
+    return `The match failed: ${what}.`;
+  }
+  return `${r[0].toUpperCase()}${r.slice(1)}.`;
+}
+
+/** True when the match did not end as planned (the end screen says it failed). */
+export function failed(reason) {
+  const r = String(reason || "");
+  return r.startsWith("error:") || r === "server error";
+}
+
+/** "3 goals in 5 trials" for a striker, "4 stops in 5 trials" for a keeper. */
+export function scoreText(results, role) {
+  const goals = results.filter((r) => r.outcome === "goal").length;
+  const n = count(results.length, "trial");
+  if (role === "keeper") return `${count(results.length - goals, "stop")} in ${n}`;
+  return `${count(goals, "goal")} in ${n}`;
+}
