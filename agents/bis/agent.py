@@ -53,6 +53,10 @@ VELOCITY_WINDOW_S = 0.2  # the keeper's velocity is measured over this much of i
 STEP_IN = 0.03  # m nearer the ball than striker_skills' kick spot, when stepping in
 
 _TEMPLATES: Templates | None = None
+# Per trial: sample+select decisions, sampled sequences whose last expected region
+# is a target (of N_S per decision), decisions taken by the fallback, completed
+# tactics, and those whose reached region was the expected one (eq. 14's rho_c = rho').
+DIAGNOSTICS = ("decisions", "reaching", "fallbacks", "tactics", "reached")
 
 
 def default_templates() -> Templates:
@@ -68,8 +72,7 @@ class ExecutionParams:
     execution: str = "target"  # "target" (drive to the tactic's target pose) or "mean"
     psi: float = 0.4
     selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
-    # The keeper part of a target region (see BisStriker._keeper_in_target).
-    keeper_sd: float = 0.0
+    # (The keeper part of a target region is ShapingParams.keeper_sd, one test for all.)
     # Bring the keeper's delayed pose forward to now (see BisStriker._keeper_now).
     predict_keeper: bool = True
     # The striker part: its heading within this of the region's mean heading.
@@ -124,6 +127,8 @@ class BisStriker(Agent):
         templates = self._templates or default_templates()
         self.model = ShapingModel(templates, self.params)  # beliefs afresh per set
         self._published = None
+        # Per trial of the set: the counters of DIAGNOSTICS (learning harness).
+        self.diagnostics: list[dict[str, int]] = []
 
     def start_trial(self, index: int) -> None:
         self.running: Running | None = None
@@ -134,9 +139,11 @@ class BisStriker(Agent):
         self.region = -1
         self._keeper_seen: list[tuple[float, float, float]] = []
         self._keeper_est = np.zeros(3)  # the keeper pose eq. 13 measures, set per tick
+        self._diag = dict.fromkeys(DIAGNOSTICS, 0)
 
     def end_trial(self, outcome: Outcome) -> None:
         self.running = None
+        self.diagnostics.append(dict(self._diag))
 
     # --- acting ------------------------------------------------------------------------
 
@@ -158,9 +165,9 @@ class BisStriker(Agent):
             else np.array(obs.opponent, dtype=float)
         )
         z = to_region_coords(np.array([*obs.own, *keeper_now]))
-        self.region = m.current_region(z)
+        # One target-region test for eq. 4, Algorithm 1 and the kick (ShapingModel.locate).
+        self.region, keeper_ok = m.locate(z)
         in_target = bool(m.is_target[self.region])
-        keeper_ok = in_target and self._keeper_in_target(z, self.region)
         if keeper_ok:
             # The joint state is in a target region with the keeper where the
             # demonstrators' keepers were: finish the line-up and shoot.
@@ -208,19 +215,9 @@ class BisStriker(Agent):
         return (k.x + (k.x - x0) * lead, k.y + (k.y - y0) * lead, k.theta)
 
     def _keeper_in_target(self, z: np.ndarray, region: int) -> bool:
-        """The keeper part of a target region, one-sided on the keeper's lateral offset.
-
-        Equation 15 asks for the keeper on the side opposite the striker's aim;
-        the region's mean says how far off the demonstrators' keepers were when
-        they scored. A keeper further out than that is at least as good, so
-        only the near side is bounded: y' on the region's side and no more than
-        ``keeper_sd`` standard deviations nearer the centre than the mean.
-        """
-        r = self.model.templates.regions[region] if self.model else None
-        assert r is not None
-        mu, sd = float(r.mean[4]), math.sqrt(float(r.cov[4, 4]))
-        side = math.copysign(1.0, mu)
-        return side * float(z[4]) >= abs(mu) - self.execution.keeper_sd * sd
+        """The keeper part of a target region (``ShapingModel.keeper_part``)."""
+        assert self.model is not None
+        return self.model.keeper_part(z, region)
 
     def _heading_ok(self, theta: float, aim: float) -> bool:
         """The striker part of a target region: its heading, about the region's mean.
@@ -238,6 +235,9 @@ class BisStriker(Agent):
         assert m is not None
         if not self.plan or self.since_selection >= self.params.u:
             seqs = m.sample(z, self.rng, start)
+            d = self._diag
+            d["decisions"] += 1
+            d["reaching"] += sum(1 for q in seqs if q and m.is_target[q[-1].nxt])
             if self.execution.selection == "random":
                 cands = [q for q in seqs if q]
                 self.choice = (
@@ -248,13 +248,14 @@ class BisStriker(Agent):
             else:
                 self.choice = m.select(seqs)
                 if self.execution.descend and (self.choice is None or self.choice.fallback):
-                    rho = m.current_region(z) if start is None else start
+                    rho = m.locate(z)[0] if start is None else start
                     step = m.descend(rho)
                     last = None if self.choice is None else self.choice.sequence[-1].nxt
                     if step is not None and (last is None or m.hops[step.nxt] < m.hops[last]):
                         self.choice = Choice((step,), 0.0, bool(m.is_target[step.nxt]), True)
             self.plan = list(self.choice.sequence) if self.choice else []
             self.since_selection = 0
+            d["fallbacks"] += bool(self.choice is not None and self.choice.fallback)
         if not self.plan:
             return
         step = self.plan.pop(0)
@@ -294,6 +295,9 @@ class BisStriker(Agent):
             r.times.append(obs.t)
         m.update_responses(r.step.tactic, r.keeper, r.times)
         m.update_reachability(r.step.prev, r.step.tactic, r.step.nxt, self.region)
+        m.update_duration(r.step.tactic, obs.t - r.started)
+        self._diag["tactics"] += 1
+        self._diag["reached"] += int(r.step.nxt == self.region)
         self.since_selection += 1
         self.running = None
 
@@ -372,17 +376,86 @@ def _clip(v: float) -> float:
     return max(-1.0, min(1.0, v))
 
 
+@dataclass(frozen=True, slots=True)
+class Variant:
+    """A named setting of the parameters (never a fork of the code)."""
+
+    doc: str
+    shaping: dict[str, Any]
+    execution: dict[str, Any]
+    delta: float | None = None  # relearn the shipped demonstrations with this delta
+
+
+# ``bis:A+B`` combines named variants; ``bis`` alone is DEFAULT_VARIANT.
+VARIANTS: dict[str, Variant] = {
+    "no-update": Variant("no belief updates (eqs. 13 and 14 off)", {"learn": False}, {}),
+    "random": Variant(
+        "a uniformly random sampled sequence instead of eq. 12", {}, {"selection": "random"}
+    ),
+    "mean": Variant(
+        "the paper's literal execution: each tactic's mean action for dt",
+        {},
+        {"execution": "mean"},
+    ),
+    "two-sided": Variant(
+        "eq. 4 and Algorithm 1 with target regions' full Gaussian in y' (before issue 13)",
+        {"one_sided": False},
+        {},
+    ),
+    "m8": Variant(
+        "eq. 13's bound m at least 8: responses averaged, not replaced", {"min_bound": 8}, {}
+    ),
+    "exec-dt": Variant(
+        "eq. 6 over each tactic's mean executed duration", {"eq6_duration": "executed"}, {}
+    ),
+    "u3": Variant("a new sequence every 3 tactics (u = 3)", {"u": 3}, {}),
+    "fine": Variant("regions at the paper's granularity: delta 1.0, 133 regions", {}, {}, 1.0),
+    "full-dt": Variant("every moving tactic runs its whole dt", {}, {"end_early": False}),
+}
+DEFAULT_VARIANT: tuple[str, ...] = ()
+
+_RELEARNED: dict[float, Templates] = {}
+
+
+def relearned(delta: float) -> Templates:
+    """The shipped demonstrations learned again with region threshold ``delta`` (cached)."""
+    if delta not in _RELEARNED:
+        from agents.bis.demonstrations import load_demonstrations
+        from agents.bis.templates import DEFAULT_DEMONSTRATIONS, LearnParams, data_path, learn
+
+        demos = load_demonstrations(data_path(DEFAULT_DEMONSTRATIONS))
+        _RELEARNED[delta] = learn(demos, LearnParams(delta=delta))
+    return _RELEARNED[delta]
+
+
+def variant_settings(variant: str | None) -> tuple[ShapingParams, ExecutionParams, float | None]:
+    """The parameters of ``bis[:A+B...]``; ValueError naming the unknown part."""
+    tokens = list(DEFAULT_VARIANT) if variant is None else [v for v in variant.split("+") if v]
+    if variant is not None and not tokens:
+        raise ValueError(f"empty bis variant {variant!r}")
+    shaping: dict[str, Any] = {}
+    execution: dict[str, Any] = {}
+    delta = None
+    for tok in tokens:
+        v = VARIANTS.get(tok)
+        if v is None:
+            raise ValueError(f"unknown bis variant {tok!r}; known: {', '.join(VARIANTS)}")
+        shaping.update(v.shaping)
+        execution.update(v.execution)
+        delta = v.delta if v.delta is not None else delta
+    return ShapingParams(**shaping), ExecutionParams(**execution), delta
+
+
 def _factory(variant: str | None, templates: Templates | None = None) -> Agent:
-    """``templates``: play from these instead of the shipped ones (``arena ... --templates``)."""
-    if variant is None:
-        return BisStriker(templates=templates)
-    if variant == "no-update":
-        return BisStriker(ShapingParams(learn=False), templates=templates)
-    if variant == "random":
-        return BisStriker(execution=ExecutionParams(selection="random"), templates=templates)
-    if variant == "mean":
-        return BisStriker(execution=ExecutionParams(execution="mean"), templates=templates)
-    raise ValueError(f"unknown bis variant {variant!r}; known: no-update, random, mean")
+    """``templates``: play from these instead of the shipped ones (``arena ... --templates``).
+
+    A variant that relearns the regions (``fine``) relearns the shipped
+    demonstrations; with ``templates`` given, those are played as they are.
+    """
+    params, execution, delta = variant_settings(variant)
+    if templates is None and delta is not None:
+        templates = relearned(delta)
+    return BisStriker(params, execution, templates)
 
 
 register("bis", _factory, templated=True)

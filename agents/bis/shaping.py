@@ -73,10 +73,25 @@ class ShapingParams:
     # merged span is as long, instead of being scaled up on its own.
     merge_short: bool = True
     learn: bool = True  # belief updates on (False: the "no-update" ablation)
+    # The keeper part of a target region, one-sided (``ShapingModel.keeper_part``):
+    # y' on the region's side and at most ``keeper_sd`` standard deviations nearer
+    # the centre than its mean. ``one_sided`` applies the same test to eq. 4 and
+    # Algorithm 1 (False: their full Gaussian in y', as before issue 13).
+    keeper_sd: float = 0.0
+    one_sided: bool = True
+    # m of eq. 13 at least this (0: the template's m = ceil(c dt / n_bar)).
+    min_bound: int = 0
+    # Eq. 6 predicts over the tactic's template dt ("template") or over the mean
+    # duration it has run for in this set ("executed", learned like eq. 13).
+    eq6_duration: str = "template"
 
     def __post_init__(self) -> None:
         if self.n_s < 1 or self.l_s < 1 or self.u < 1:
             raise ValueError("n_s, l_s and u must be >= 1")
+        if self.min_bound < 0 or self.keeper_sd < 0:
+            raise ValueError("min_bound and keeper_sd must be >= 0")
+        if self.eq6_duration not in ("template", "executed"):
+            raise ValueError("eq6_duration must be 'template' or 'executed'")
         if not (0.0 < self.beta <= 1.0 and 0.0 < self.gamma <= 1.0 and 0.0 < self.w < 1.0):
             raise ValueError("need 0 < beta <= 1, 0 < gamma <= 1, 0 < w < 1")
         if self.n_bar <= 0:
@@ -105,9 +120,21 @@ class Choice:
 
 
 class RegionGaussians:
-    """The regions' normal distributions, precomputed for equation 4."""
+    """The regions' normal distributions, precomputed for equation 4.
 
-    def __init__(self, means: np.ndarray, covs: np.ndarray) -> None:
+    ``one_sided`` (a mask over regions) and ``keeper_floor``: for those regions
+    the keeper's lateral offset y' counts as at the region's mean whenever the
+    keeper is on the region's side and at least ``keeper_floor`` out (a keeper
+    further out than the demonstrators' is in the target region, not out of it).
+    """
+
+    def __init__(
+        self,
+        means: np.ndarray,
+        covs: np.ndarray,
+        one_sided: np.ndarray | None = None,
+        keeper_floor: np.ndarray | None = None,
+    ) -> None:
         self.means = np.asarray(means, dtype=float)
         chol = np.linalg.cholesky(np.asarray(covs, dtype=float))
         # ||L^-1 (z - mu)||^2 is the Mahalanobis distance; log|Sigma| = 2 sum log diag L.
@@ -122,12 +149,34 @@ class RegionGaussians:
         r, k = self.means.shape
         self._w_flat = self.whiten.reshape(r * k, k)
         self._w_mu = np.einsum("rij,rj->ri", self.whiten, self.means).reshape(r * k)
+        self.one_sided = (
+            np.zeros(r, dtype=bool) if one_sided is None else np.asarray(one_sided, dtype=bool)
+        )
+        self.side = np.where(self.means[:, 4] < 0.0, -1.0, 1.0)
+        self.keeper_floor = (
+            np.abs(self.means[:, 4]) if keeper_floor is None else np.asarray(keeper_floor, float)
+        )
+        self._w_keeper = self.whiten[:, :, 4]  # (R, k): how y' enters each whitened state
+
+    def beyond(self, y_keeper: np.ndarray | float) -> np.ndarray:
+        """(..., R): the keeper on region r's side and at least its floor out (any region)."""
+        yk = np.asarray(y_keeper, dtype=float)[..., None]
+        return self.side * yk >= self.keeper_floor - 1e-12
 
     def log_pdf(self, z: np.ndarray) -> np.ndarray:
-        """log N(z | mu_r, Sigma_r) for (..., 6) states: shape (..., R)."""
+        """log N(z | mu_r, Sigma_r) for (..., 6) states: shape (..., R).
+
+        For the ``one_sided`` regions, y' is taken as the region's mean where
+        ``beyond`` holds (see the class docstring).
+        """
         z = np.asarray(z, dtype=float)
         r, k = self.means.shape
         y = (z @ self._w_flat.T - self._w_mu).reshape(*z.shape[:-1], r, k)
+        if self.one_sided.any():
+            shift = np.where(
+                self.one_sided & self.beyond(z[..., 4]), self.means[:, 4] - z[..., 4, None], 0.0
+            )
+            y = y + shift[..., None] * self._w_keeper
         return self.log_norm - 0.5 * np.square(y).sum(axis=-1)
 
     def mahalanobis2(self, z: np.ndarray, r: int) -> float:
@@ -160,10 +209,13 @@ class ShapingModel:
         self.templates = templates
         regions = templates.regions
         self.n_regions = len(regions)
-        self.gauss = RegionGaussians(
-            np.array([r.mean for r in regions]), np.array([r.cov for r in regions])
-        )
         self.is_target = np.array([r.target for r in regions], dtype=bool)
+        means = np.array([r.mean for r in regions])
+        covs = np.array([r.cov for r in regions])
+        floor = np.abs(means[:, 4]) - self.params.keeper_sd * np.sqrt(covs[:, 4, 4])
+        self.gauss = RegionGaussians(
+            means, covs, self.is_target if self.params.one_sided else None, floor
+        )
         self.region_tactics = [np.array(r.tactics, dtype=np.int64) for r in regions]
         tactics = templates.tactics
         self.dt = np.array([t.dt for t in tactics])
@@ -172,9 +224,10 @@ class ShapingModel:
         self.region_of_tactic = np.full(len(tactics), -1, dtype=np.int64)
         for r, ts in enumerate(self.region_tactics):
             self.region_of_tactic[ts] = r
+        bounds = [max(t.bound, self.params.min_bound) for t in tactics]
         self.responses = [
-            Responses(deque((row.copy() for row in t.responses), maxlen=t.bound), t.bound)
-            for t in tactics
+            Responses(deque((row.copy() for row in t.responses), maxlen=b), b)
+            for t, b in zip(tactics, bounds, strict=True)
         ]
         for resp in self.responses:
             resp.cache = np.array(resp.items).reshape(-1, 3)
@@ -190,8 +243,12 @@ class ShapingModel:
         # and the keeper change and span held so far (a pending merged segment).
         self.min_span = self.dt - (self.segments - 1) * n_bar
         self._pending: dict[int, tuple[np.ndarray, float]] = {}
-        self.hops = self._hops_to_target()
+        # Eq. 6 with eq6_duration = "executed": the mean run duration per tactic,
+        # the template's dt counted as the first of ``_runs`` runs.
+        self.exec_dt = self.dt.copy()
+        self._runs = np.ones(len(tactics))
         self._build_caches()
+        self.hops = self._hops_to_target()
 
     # --- equation 3 -----------------------------------------------------------------
 
@@ -216,8 +273,53 @@ class ShapingModel:
 
     def nearest_shaping_region(self, z: np.ndarray) -> int:
         """Equation 4 restricted to regions that hold tactics (the paper's ISR)."""
+        return int(self._nearest_shaping(np.asarray(z, dtype=float)))
+
+    def _nearest_shaping(self, z: np.ndarray) -> np.ndarray:
         lp = self.gauss.log_pdf(z)
-        return int(np.argmax(np.where(self._n_tactics > 0, lp, -np.inf)))
+        return np.argmax(np.where(self._n_tactics > 0, lp, -np.inf), axis=-1)
+
+    # --- the target-region test: one definition for eq. 4, Algorithm 1, the kick ------
+
+    def keeper_part(self, z: np.ndarray, r: int) -> bool:
+        """The keeper part of target region r: y' on its side, at least its floor out.
+
+        The floor is the region's mean |y'| less ``keeper_sd`` standard
+        deviations: where the demonstrators' keepers were when they scored.
+        Equation 15's theta * y' < 0 is one-sided too: a keeper further out is
+        at least as good for the striker.
+        """
+        return bool(self.gauss.beyond(float(np.asarray(z)[4]))[r])
+
+    def locate(self, z: np.ndarray) -> tuple[int, bool]:
+        """The region of joint state ``z`` and whether ``z`` is in a target region.
+
+        In a target region means: eq. 4 (one-sided in y' for target regions)
+        picks a target region and its keeper part holds. With ``one_sided``, a
+        state that eq. 4 puts in a target region whose keeper part fails (the
+        keeper nearer the centre than the region's keepers were) is in the
+        nearest shaping region instead, in Algorithm 1 and for eq. 14 alike.
+        """
+        r = self.current_region(z)
+        if not self.is_target[r]:
+            return r, False
+        if self.keeper_part(z, r):
+            return r, True
+        return (self.nearest_shaping_region(z) if self.params.one_sided else r), False
+
+    def _locate_many(self, states: np.ndarray) -> np.ndarray:
+        """``locate`` over rows of ``states``: the regions (target only if in it)."""
+        nxt = np.asarray(self.gauss.argmax(states), dtype=np.int64).reshape(-1)
+        if not self.params.one_sided:
+            return nxt
+        tgt = self.is_target[nxt]
+        if tgt.any():
+            rows = np.flatnonzero(tgt)
+            ok = self.gauss.beyond(states[rows, 4])[np.arange(len(rows)), nxt[rows]]
+            bad = rows[~ok]
+            if len(bad):
+                nxt[bad] = self._nearest_shaping(states[bad])
+        return nxt
 
     # --- equation 5 -----------------------------------------------------------------
 
@@ -257,7 +359,7 @@ class ShapingModel:
         n = p.n_s
         u_tactic = rng.random((p.l_s, n))
         u_resp = rng.random((p.l_s, n, self._max_segments))
-        first = self.current_region(z) if start is None else start
+        first = self.locate(z)[0] if start is None else start
         rho = np.full(n, first, dtype=np.int64)
         states = np.tile(np.asarray(z, dtype=float), (n, 1))
         hist = np.full((3, p.l_s, n), -1, dtype=np.int64)  # tau, rho_-1, rho_+1 per pass
@@ -283,7 +385,7 @@ class ShapingModel:
             new[:, :3] = self.target_z[tau, :3]
             new[:, 3:] = keeper
             new[:, _HEADINGS] = np.remainder(new[:, _HEADINGS] + math.pi, 2.0 * math.pi) - math.pi
-            nxt = np.asarray(self.gauss.argmax(new), dtype=np.int64).reshape(-1)
+            nxt = self._locate_many(new)
             hist[0, j, idx] = tau
             hist[1, j, idx] = r
             hist[2, j, idx] = nxt
@@ -322,6 +424,17 @@ class ShapingModel:
         if n:
             self._tactic_cdf[r, :n] = np.cumsum(self.tactic_probabilities(r))
             self._tactic_cdf[r, n - 1] = 1.0 + 1e-12  # a draw in [0, 1) always lands
+
+    def _refresh_duration(self, t: int) -> None:
+        """Eq. 6's segment weights of tactic t over its executed mean duration."""
+        n_bar = self.params.n_bar
+        d = float(self.exec_dt[t])
+        full = min(int(d // n_bar), self._max_segments)
+        row = np.zeros(self._max_segments)
+        row[:full] = 1.0
+        if full < self._max_segments:
+            row[full] = (d - full * n_bar) / n_bar if self.params.partial_segments else 1.0
+        self._seg_weight[t] = row
 
     def _refresh_responses(self, t: int) -> None:
         c = self.responses[t].cache
@@ -409,6 +522,14 @@ class ShapingModel:
             self.responses[tau].add(change * (n_bar / span))
         self._refresh_responses(tau)
 
+    def update_duration(self, tau: int, elapsed: float) -> None:
+        """Eq. 6 with ``eq6_duration = "executed"``: the running mean of tau's run times."""
+        if not self.params.learn or self.params.eq6_duration != "executed" or elapsed <= 0:
+            return
+        self._runs[tau] += 1.0
+        self.exec_dt[tau] += (elapsed - self.exec_dt[tau]) / self._runs[tau]
+        self._refresh_duration(tau)
+
     def update_reachability(self, rho_i: int, tau: int, rho_prime: int, rho_c: int) -> None:
         """Equation 14 with weight w, then clipped at 0 and normalised."""
         if not self.params.learn:
@@ -450,7 +571,7 @@ class ShapingModel:
 
     def _hops_to_target(self) -> np.ndarray:
         """Fewest tactics from each region to a target region (inf when none leads there)."""
-        nxt_region = np.asarray(self.gauss.argmax(self.target_z), dtype=np.int64).reshape(-1)
+        nxt_region = self._locate_many(self.target_z)
         self.graph_next = nxt_region
         edges: list[set[int]] = [set() for _ in range(self.n_regions)]
         for r, ts in enumerate(self.region_tactics):

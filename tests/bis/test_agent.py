@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from agents.bis.agent import BisStriker, ExecutionParams
+from agents.bis.shaping import ShapingParams
 from agents.registry import make_agent, names
 from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.match import iter_set
@@ -99,7 +100,7 @@ def test_target_region_parts() -> None:
     assert agent._keeper_in_target(z, 2)
     z[4] = -0.45
     assert not agent._keeper_in_target(z, 2)
-    loose = BisStriker(templates=small_templates(), execution=ExecutionParams(keeper_sd=1.0))
+    loose = BisStriker(ShapingParams(keeper_sd=1.0), templates=small_templates())
     loose.reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
     assert loose._keeper_in_target(z, 2)  # 0.45 >= 0.5 - 0.1
     z[4] = -0.35
