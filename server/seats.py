@@ -25,11 +25,21 @@ from dataclasses import dataclass, field
 from agents.base import Agent
 from server.core.types import NEUTRAL, Action, Role
 from server.outbox import Outbox
-from server.protocol import ClientAnnotation, ErrorCode, ErrorMsg, Input, SeatInfo, SeatKind
+from server.protocol import (
+    ClientAnnotation,
+    ErrorCode,
+    ErrorMsg,
+    Input,
+    SeatInfo,
+    SeatKind,
+    TemplatesRef,
+)
 
 
 def new_token() -> str:
-    return secrets.token_urlsafe(18)
+    """128 random bits in hex: never starts with "-", so ``--token T`` parses on any command
+    line (a urlsafe token began with "-" one time in 64, and argparse took it for an option)."""
+    return secrets.token_hex(16)
 
 
 def _error(code: ErrorCode, message: str, ref: str) -> ErrorMsg:
@@ -42,6 +52,7 @@ class Seat:
     kind: SeatKind
     agent_name: str | None
     agent: Agent | None = None  # the in-process agent of an ``agent`` seat
+    templates: TemplatesRef | None = None  # the shaping templates that agent plays from
     token: str | None = None
     claimed: bool = False
     client: Outbox | None = None
@@ -80,6 +91,7 @@ class Seat:
             claimed=self.claimed or not self.is_open,
             connected=self.connected or not self.is_open,
             token=self.token if with_token else None,
+            templates=self.templates,
         )
 
     def claim(self) -> str:

@@ -53,7 +53,9 @@ from teleop.pad import Pad
 from teleop.status import StatusLine
 
 CLIENT_NAME = "arena-teleop/1"
-DEFAULT_OPPONENT = {Role.STRIKER: "feint", Role.KEEPER: "hag"}  # when the client creates a match
+# The opponent of a match the client creates, by the person's own role: a striker
+# plays against HAG, a keeper against the BIS striker (the paper's two studies).
+DEFAULT_OPPONENT = {Role.STRIKER: "hag", Role.KEEPER: "bis"}
 
 # Close codes after which joining again cannot help.
 _FATAL_CLOSE = {

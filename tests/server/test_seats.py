@@ -89,3 +89,16 @@ def test_annotations_are_kept_for_the_trace() -> None:
     assert s.notes == [(3, {"region": 2})]
     future = ClientAnnotation(type="annotation", tick=9, data={})
     assert s.take_annotation(future, 0.0, 3, LIMITS).code.value == "bad_tick"  # type: ignore[union-attr]
+
+
+def test_seat_tokens_are_safe_to_pass_as_command_line_arguments() -> None:
+    import argparse
+
+    from server.seats import new_token
+
+    parser = argparse.ArgumentParser(exit_on_error=False)
+    parser.add_argument("--token")
+    for _ in range(2000):  # a urlsafe token began with "-" one time in 64
+        token = new_token()
+        assert len(token) == 32 and not token.startswith("-")
+        assert parser.parse_args(["--token", token]).token == token
