@@ -31,6 +31,8 @@ from server.protocol import (
     SeatKind,
     SeatToken,
     SensingSpec,
+    TemplateSet,
+    TemplatesRef,
     TrialRecord,
     TrialResultMsg,
 )
@@ -256,6 +258,12 @@ def demonstrations(
     return out
 
 
+@router.get("/templates")
+def templates(hub: Hub) -> list[TemplateSet]:
+    """The template files BIS seats can play from (``arena serve --templates``), default first."""
+    return hub.templates.listing()
+
+
 @router.get("/exhibition")
 def exhibition(hub: Hub) -> dict[str, str]:
     mid = hub.exhibition_id
@@ -282,6 +290,14 @@ def _result(row: sqlite3.Row) -> TrialResultMsg:
     )
 
 
+def templates_of(row: sqlite3.Row) -> dict[str, TemplatesRef]:
+    """The match row's ``templates_json``: the templates of its in-process BIS seats."""
+    text = row["templates_json"]
+    if text is None:
+        return {}
+    return {role: TemplatesRef.model_validate(ref) for role, ref in json.loads(text).items()}
+
+
 def trial_records(hub: MatchHub, match_id: str) -> list[TrialRecord]:
     demos: dict[int, dict[str, bool]] = {}
     for d in hub.records.demonstration_rows(match_id):
@@ -304,6 +320,7 @@ def trial_records(hub: MatchHub, match_id: str) -> list[TrialRecord]:
                 human_roles=humans,  # type: ignore[arg-type]
                 successful=demos.get(r["idx"], {}),  # type: ignore[arg-type]
                 recorded_at=r["recorded_at"],
+                templates=templates_of(r),  # type: ignore[arg-type]
             )
         )
     return out
@@ -313,10 +330,15 @@ def info_from_row(hub: MatchHub, row: sqlite3.Row) -> MatchInfo:
     spec = MatchCreate.model_validate_json(row["config_json"])
     cfg = json.loads(row["trial_config_json"])
     trials = hub.records.trial_rows(row["id"])
+    refs = templates_of(row)
 
     def seat(role: str) -> SeatInfo:
         return SeatInfo(
-            kind=row[f"{role}_kind"], agent=row[f"{role}_agent"], claimed=False, connected=False
+            kind=row[f"{role}_kind"],
+            agent=row[f"{role}_agent"],
+            claimed=False,
+            connected=False,
+            templates=refs.get(role),
         )
 
     return MatchInfo(

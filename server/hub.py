@@ -22,9 +22,16 @@ from server.records import Records
 from server.seats import Seat, new_token
 from server.settings import ServerSettings
 from server.stats import TickStats
+from server.templates_library import TemplateLibrary, ref_of
 
 log = logging.getLogger("arena.hub")
 EXHIBITION_BACKOFF_MAX_S = 60.0
+
+
+def templates_json(seats: dict[Role, Seat]) -> str | None:
+    """The templates of the in-process BIS seats, by role, as the match row keeps them."""
+    refs = {r.value: s.templates.model_dump() for r, s in seats.items() if s.templates}
+    return json.dumps(refs) if refs else None
 
 
 class SeatError(Exception):
@@ -46,6 +53,7 @@ class MatchHub:
         self.exhibition_id: str | None = None
         self._exhibition_sets = 0
         self._reapers: set[asyncio.Task[None]] = set()
+        self.templates = TemplateLibrary(settings.template_files)
         self.exhibition_failures = 0  # crashed exhibition sets in a row (the back-off)
         self._exhibition_retry: asyncio.TimerHandle | None = None
         self._stopping = False
@@ -56,8 +64,16 @@ class MatchHub:
         if spec.kind is SeatKind.AGENT:
             if spec.agent is None:
                 raise ValueError(f"the {role.value} seat of kind 'agent' needs an agent name")
-            agent = registry.make_agent(spec.agent, role)
-            return Seat(role, spec.kind, spec.agent, agent=agent)
+            templates = self.templates.resolve(spec.agent, spec.templates)
+            agent = registry.make_agent(
+                spec.agent, role, None if templates is None else templates.templates
+            )
+            return Seat(role, spec.kind, spec.agent, agent=agent, templates=ref_of(templates))
+        if spec.templates is not None:
+            raise ValueError(
+                f"templates are for 'agent' seats; a {spec.kind.value} seat's program brings "
+                "its own (arena agent --templates)"
+            )
         return Seat(role, spec.kind, spec.agent, token=new_token())
 
     def create(self, spec: MatchCreate, keep_traces: bool = True) -> Match:
@@ -87,6 +103,7 @@ class MatchHub:
                 "participant": None if study is None else study.participant,
                 "keep_traces": int(keep_traces),
                 "status": "waiting",
+                "templates_json": templates_json(seats),
             }
         )
         self.matches[match_id] = match

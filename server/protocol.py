@@ -160,6 +160,31 @@ class SeatSpec(Body):
     agent: Annotated[str, Field(min_length=1, max_length=64)] | None = Field(
         default=None, description="agent name for 'agent' (required) and 'remote_agent' (a label)"
     )
+    templates: Annotated[str, Field(min_length=1, max_length=200)] | None = Field(
+        default=None,
+        description="for an 'agent' seat of the BIS striker: which of the server's template "
+        "files it plays from, by name (GET /api/templates); default: the server's default",
+    )
+
+
+class TemplatesRef(Loose):
+    """The shaping templates a BIS striker played from: file name, sha256 of its bytes (12 hex)."""
+
+    file: str
+    sha256: str
+
+
+class TemplateSet(Loose):
+    """One of the template files a server was given (``GET /api/templates``)."""
+
+    name: str  # what a SeatSpec's ``templates`` names: the file name, or "shipped"
+    file: str
+    sha256: str
+    default: bool
+    demonstrations: int
+    tactics: int
+    regions: int
+    target_regions: int
 
 
 class SensingSpec(Body):
@@ -200,6 +225,7 @@ class SeatInfo(Loose):
     claimed: bool  # a token was handed out (always true for 'agent' seats)
     connected: bool
     token: str | None = None  # only in the answer to the creator or the claimer
+    templates: TemplatesRef | None = None  # an in-process BIS seat's shaping templates
 
 
 class MatchInfo(Loose):
@@ -248,6 +274,8 @@ class TrialRecord(Loose):
     human_roles: list[Literal["striker", "keeper"]]
     successful: dict[Literal["striker", "keeper"], bool]  # human roles only
     recorded_at: float
+    # The shaping templates of the match's in-process BIS seats, by role.
+    templates: dict[Literal["striker", "keeper"], TemplatesRef] = Field(default_factory=dict)
 
 
 class AnnotationPatch(Body):

@@ -52,7 +52,8 @@ CREATE TABLE IF NOT EXISTS matches (
     keep_traces INTEGER NOT NULL,
     status TEXT NOT NULL,
     ended_at REAL,
-    end_reason TEXT
+    end_reason TEXT,
+    templates_json TEXT
 );
 CREATE TABLE IF NOT EXISTS trials (
     match_id TEXT NOT NULL REFERENCES matches(id),
@@ -99,6 +100,18 @@ def connect(path: Path | str) -> sqlite3.Connection:
     conn.row_factory = sqlite3.Row
     conn.execute("PRAGMA foreign_keys = ON")
     return conn
+
+
+# Columns added after a table was first created: (table, column, type). CREATE
+# TABLE IF NOT EXISTS leaves an older file's table as it was, so they are added.
+ADDED_COLUMNS = (("matches", "templates_json", "TEXT"),)
+
+
+def add_missing_columns(conn: sqlite3.Connection) -> None:
+    for table, column, kind in ADDED_COLUMNS:
+        have = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
+        if column not in have:
+            conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
 
 
 def successful_by_default(role: str, outcome: str) -> bool:
@@ -209,6 +222,7 @@ class RecordWriter:
             # FULL: an acknowledged trial survives an OS crash too, not only a killed process.
             conn.execute("PRAGMA synchronous = FULL")
             conn.executescript(SCHEMA)
+            add_missing_columns(conn)
             conn.execute(
                 "INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),)
             )
@@ -359,7 +373,7 @@ class Records:
     def trial_rows(self, match_id: str) -> list[sqlite3.Row]:
         with self.reading() as c:
             return c.execute(
-                "SELECT t.*, m.striker_kind, m.keeper_kind FROM trials t"
+                "SELECT t.*, m.striker_kind, m.keeper_kind, m.templates_json FROM trials t"
                 " JOIN matches m ON m.id = t.match_id WHERE t.match_id = ? ORDER BY t.idx",
                 (match_id,),
             ).fetchall()

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from agents.bis.templates import TemplateFile
 
 CHECKOUT = Path(__file__).resolve().parents[1]
 DEFAULT_DB = CHECKOUT / "data" / "arena.sqlite3"
@@ -29,4 +33,6 @@ class ServerSettings:
     exhibition_keeper: str = "hag"
     exhibition_trials: int = 5
     ended_match_linger_s: float = 60.0  # an ended match stays in memory this long
+    # arena serve --templates: BIS seats play from the first; a seat spec may name another
+    template_files: tuple[TemplateFile, ...] = ()
     viewer_url: str | None = None  # the 3D viewer's address, for the lobby's link to it

@@ -45,6 +45,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     add_loop_option(p)
+    from server.commands.templates_option import add_templates_option
+
+    add_templates_option(p, many=True)
     p.set_defaults(func=run)
 
 
@@ -85,7 +88,14 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
     if args.db.exists() and args.db.is_dir():
         raise UsageError(f"--db is a directory: {args.db}")
     from agents.registry import names
+    from server.commands.templates_option import templates_from
+    from server.templates_library import TemplateLibrary
 
+    files = tuple(f for f in map(templates_from, args.templates) if f is not None)
+    try:
+        TemplateLibrary(files)
+    except ValueError as e:
+        raise UsageError(f"--templates: {e}") from None
     known = names()
     for name in (args.exhibition_striker, args.exhibition_keeper):
         if name is not None and name.partition(":")[0] not in known:
@@ -104,6 +114,7 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         exhibition=not args.no_exhibition,
         exhibition_striker=args.exhibition_striker,
         exhibition_keeper=args.exhibition_keeper,
+        template_files=files,
         viewer_url=viewer_url,
     )
 
