@@ -56,7 +56,10 @@ def templates_used(spec: str, given: TemplateFile | None) -> dict[str, str] | No
 def check_templated(specs: list[str], given: TemplateFile | None) -> None:
     """``--templates`` with no agent that uses templates is a mistake worth one line."""
     if given is not None and not any(uses_templates(s) for s in specs):
-        raise UsageError(f"--templates is for the BIS striker; {', '.join(specs)} use none")
+        raise UsageError(
+            f"--templates is for the BIS striker; no striker here plays from templates: "
+            f"{', '.join(specs)}"
+        )
 
 
 def striker_with(spec: str, templates: TemplateFile) -> Agent:

@@ -11,11 +11,14 @@ with the same outcomes. An agent that crashes ends the run with one line
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import sys
+from pathlib import Path
 
 from server.cli import UsageError
 from server.commands.common import non_negative_int, positive_int, write_json
+from server.commands.templates_option import add_templates_option, check_templated, templates_from
 from server.tournament.plan import SpecError, TournamentSpec, load_config, spec_from_mapping
 from server.tournament.records import DEFAULT_DB, RecordError, Records
 from server.tournament.results import grouped, tournament_json
@@ -88,7 +91,34 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="keep the sets already stored under this name and play only the rest",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_templates_option(p)
     p.set_defaults(func=run)
+
+
+def with_templates(spec: TournamentSpec, path: str | None) -> TournamentSpec:
+    """The spec whose BIS strikers play from ``path`` (or the config's ``templates``).
+
+    The file's digest goes into the spec, so its default name (and its records)
+    differ from the shipped templates' run, and a resumed run checks the file.
+    """
+    path = path or spec.templates
+    if path is None:
+        return spec
+    f = templates_from(path)
+    assert f is not None
+    check_templated(list(spec.strikers), f)
+    if spec.templates_sha256 not in (None, f.digest) and spec.templates == str(f.path.resolve()):
+        raise UsageError(
+            f"{path} changed since the tournament began (sha256 {f.digest}, "
+            f"not {spec.templates_sha256})"
+        )
+    return dataclasses.replace(spec, templates=str(f.path.resolve()), templates_sha256=f.digest)
+
+
+def templates_json(spec: TournamentSpec) -> dict[str, str] | None:
+    if spec.templates is None or spec.templates_sha256 is None:
+        return None
+    return {"file": Path(spec.templates).name, "sha256": spec.templates_sha256}
 
 
 def _spec(args: argparse.Namespace, records: Records) -> tuple[TournamentSpec, str | None]:
@@ -137,6 +167,7 @@ def run(args: argparse.Namespace) -> int:
     with records:
         try:
             spec, file_name = _spec(args, records)
+            spec = with_templates(spec, args.templates)
             spec.validate()
         except SpecError as e:
             raise UsageError(str(e)) from None
@@ -178,6 +209,10 @@ def run(args: argparse.Namespace) -> int:
             file=out,
         )
     data = tournament_json(spec, sets)
+    used = templates_json(spec)
+    if used is not None:
+        data["templates"] = used
+        print(f"BIS templates: {used['file']} (sha256 {used['sha256']})", file=out)
     if args.json:
         write_json(args.json, data)
     if args.report:

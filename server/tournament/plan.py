@@ -44,6 +44,9 @@ class TournamentSpec:
     seed: int
     time_limit_s: float | None = None  # overrides TrialConfig.time_limit_s when set
     d_star_every_s: float | None = None  # keep d* series at this spacing (for the report)
+    # --templates: the BIS strikers play from this file, which must keep this digest
+    templates: str | None = None
+    templates_sha256: str | None = None
 
     def validate(self) -> None:
         if not self.strikers or not self.keepers:
@@ -82,6 +85,8 @@ class TournamentSpec:
         d = asdict(self)
         d["strikers"] = list(self.strikers)
         d["keepers"] = list(self.keepers)
+        if self.templates is None:  # so a spec without templates keeps its name and its records
+            del d["templates"], d["templates_sha256"]
         return d
 
     @classmethod
@@ -107,6 +112,8 @@ class SetTask:
     trials: int
     time_limit_s: float | None
     d_star_every_s: float | None
+    templates: str | None = None  # path of the BIS strikers' template file
+    templates_sha256: str | None = None
 
     @property
     def key(self) -> tuple[int, int, int]:
@@ -125,6 +132,8 @@ def tasks_of(name: str, spec: TournamentSpec) -> list[SetTask]:
             spec.trials,
             spec.time_limit_s,
             spec.d_star_every_s,
+            spec.templates,
+            spec.templates_sha256,
         )
         for p, (s, k) in enumerate(spec.pairings)
         for i in range(spec.sets)
@@ -175,6 +184,7 @@ def _opt_float(d: dict[str, object], key: str, where: str) -> float | None:
 
 def spec_from_mapping(d: dict[str, object], where: str) -> TournamentSpec:
     known = {"strikers", "keepers", "sets", "trials", "seed", "time_limit_s", "d_star_every_s"}
+    known |= {"templates", "templates_sha256"}
     extra = sorted(set(d) - known - {"name"})
     if extra:
         raise SpecError(f"{where}: unknown key {extra[0]!r}; known: {', '.join(sorted(known))}")
@@ -189,7 +199,16 @@ def spec_from_mapping(d: dict[str, object], where: str) -> TournamentSpec:
         seed=_int(d, "seed", where, 0),
         time_limit_s=_opt_float(d, "time_limit_s", where),
         d_star_every_s=_opt_float(d, "d_star_every_s", where),
+        templates=_opt_str(d, "templates", where),
+        templates_sha256=_opt_str(d, "templates_sha256", where),
     )
+
+
+def _opt_str(d: dict[str, object], key: str, where: str) -> str | None:
+    v = d.get(key)
+    if v is not None and not isinstance(v, str):
+        raise SpecError(f"{where}: {key!r} must be a string")
+    return v
 
 
 def load_config(path: str) -> tuple[TournamentSpec, str | None]:

@@ -15,6 +15,7 @@ import time
 from dataclasses import dataclass, field
 
 from agents.base import Agent
+from agents.bis.templates import TemplateError, Templates, load_file
 from agents.registry import make_agent
 from server.core.geometry import FieldGeometry
 from server.core.match import iter_set
@@ -108,10 +109,35 @@ class GuardedAgent(Agent):
             raise self._crash(e) from e
 
 
-def guarded(name: str, role: Role) -> GuardedAgent:
-    """A fresh agent of the registry for one set, guarded; building it counts as its crash."""
+_TEMPLATES: dict[tuple[str, str | None], Templates] = {}
+
+
+def templates_for(task: SetTask) -> Templates | None:
+    """The set's ``--templates`` file, read once per process; its digest must not have changed."""
+    if task.templates is None:
+        return None
+    key = (task.templates, task.templates_sha256)
+    if key not in _TEMPLATES:
+        try:
+            f = load_file(task.templates)
+        except TemplateError as e:
+            raise AgentCrash(f"striker {task.striker!r}: {e}") from e
+        if task.templates_sha256 is not None and f.digest != task.templates_sha256:
+            raise AgentCrash(
+                f"{task.templates} changed since the tournament began "
+                f"(sha256 {f.digest}, not {task.templates_sha256})"
+            )
+        _TEMPLATES[key] = f.templates
+    return _TEMPLATES[key]
+
+
+def guarded(name: str, role: Role, templates: Templates | None = None) -> GuardedAgent:
+    """A fresh agent of the registry for one set, guarded; building it counts as its crash.
+
+    ``templates``: for an agent that plays from templates (BIS), these instead of the shipped.
+    """
     try:
-        agent = make_agent(name, role)
+        agent = make_agent(name, role, templates)
     except Exception as e:
         raise AgentCrash(f"{role.value} {name!r} could not be built: {_reason(e)}") from e
     return GuardedAgent(agent, name, role)
@@ -193,7 +219,7 @@ def d_star_series(
 def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
     """Play one set in this process; an agent that raises gives ``AgentCrash``."""
     start = time.perf_counter()
-    striker = guarded(task.striker, Role.STRIKER)
+    striker = guarded(task.striker, Role.STRIKER, templates_for(task))
     keeper = guarded(task.keeper, Role.KEEPER)
     cfg = set_config(task, striker.agent, keeper.agent, base)
     outcomes: list[str] = []

@@ -54,6 +54,7 @@ from server.tournament.play import (
     d_star_series,
     guarded,
     set_config,
+    templates_for,
 )
 from server.tournament.runner import BackendError
 
@@ -239,7 +240,7 @@ async def _d_star(
 async def play_set_via(http: httpx.AsyncClient, base: str, task: SetTask) -> SetRecord:
     """One set as a lockstep match on the server, both agents played from here."""
     start = time.perf_counter()
-    striker = guarded(task.striker, Role.STRIKER)
+    striker = guarded(task.striker, Role.STRIKER, templates_for(task))
     keeper = guarded(task.keeper, Role.KEEPER)
     label = f"tournament {task.tournament} pairing {task.pairing} set {task.set_index}"
     spec = match_spec(task, striker.agent, keeper.agent, label)
