@@ -33,7 +33,7 @@ def positive_int(text: str) -> int:
 
 def agent_for(spec: str, role: Role) -> Agent:
     try:
-        return make_agent(spec, role)
+        return make_agent(spec, role, policies=True)
     except ValueError as e:
         raise UsageError(str(e)) from None
 

@@ -56,7 +56,7 @@ class TournamentSpec:
                 raise SpecError(f"a {role.value} is named twice: {', '.join(names)}")
             for name in names:
                 try:
-                    make_agent(name, role)
+                    make_agent(name, role, policies=True)
                 except ValueError as e:
                     raise SpecError(str(e)) from None
                 except Exception as e:  # a factory that fails: the agent's fault, one line

@@ -137,7 +137,7 @@ def guarded(name: str, role: Role, templates: Templates | None = None) -> Guarde
     ``templates``: for an agent that plays from templates (BIS), these instead of the shipped.
     """
     try:
-        agent = make_agent(name, role, templates)
+        agent = make_agent(name, role, templates, policies=True)
     except Exception as e:
         raise AgentCrash(f"{role.value} {name!r} could not be built: {_reason(e)}") from e
     return GuardedAgent(agent, name, role)

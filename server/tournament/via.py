@@ -164,7 +164,9 @@ def check_spec(spec: TournamentSpec) -> None:
         if (task.striker, task.keeper) not in seen:
             seen.add((task.striker, task.keeper))
             match_spec(
-                task, make_agent(task.striker, Role.STRIKER), make_agent(task.keeper, Role.KEEPER)
+                task,
+                make_agent(task.striker, Role.STRIKER, policies=True),
+                make_agent(task.keeper, Role.KEEPER, policies=True),
             )
 
 

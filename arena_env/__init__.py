@@ -1,0 +1,27 @@
+"""Gymnasium and PettingZoo environments on the penalty game core.
+
+A package of its own, above ``server.core`` and ``agents``: it imports both,
+nothing below it imports it, and its dependencies (gymnasium, pettingzoo) are
+the optional extra ``[env]``. Importing it registers the Gymnasium ids
+``ShapingArena/Striker-v0`` and ``ShapingArena/Keeper-v0``; without the import,
+``gymnasium.make("arena_env:ShapingArena/Keeper-v0")`` imports it first.
+See docs/envs.md.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+from arena_env.parallel import PenaltyParallelEnv, parallel_env
+
+STRIKER_ID = "ShapingArena/Striker-v0"
+KEEPER_ID = "ShapingArena/Keeper-v0"
+
+for _id, _entry in (
+    (STRIKER_ID, "arena_env.single:StrikerEnv"),
+    (KEEPER_ID, "arena_env.single:KeeperEnv"),
+):
+    if _id not in gymnasium.registry:
+        gymnasium.register(_id, entry_point=_entry)
+
+__all__ = ["KEEPER_ID", "STRIKER_ID", "PenaltyParallelEnv", "parallel_env"]

@@ -1,0 +1,127 @@
+"""One episode = one ``PenaltyTrial``, seeded as ``arena play`` seeds its sets.
+
+``reset(seed=S)`` starts a set with seed S: its first episode is trial 0 of
+``arena play --seed S`` (trial seed ``trial_seed(S, 0)``, agents reset with
+``agent_seed(S, role)``), and each ``reset()`` without a seed goes on to the
+next trial of the same set, so episode i after ``reset(seed=S)`` is trial i of
+that command. The step is the core's own ``PenaltyTrial.step``, the one the
+server and the tournaments drive; nothing here touches the physics.
+
+Rewards: at the outcome, +1 to the striker and -1 to the keeper for a goal, the
+reverse for a save or a miss; 0 otherwise. A timeout (no kick within the time
+limit) is a truncation with reward 0. ``shaping`` w adds, every tick, w * d* * dt
+to the striker and takes it from the keeper (d*, the keeper's distance from the
+optimal blocking point of figure 8(a); 0 while it is undefined): a dense signal
+for the keeper to stay on the striker's line, and for the striker to pull it off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from server.core.match import trial_seed
+from server.core.trial import PenaltyTrial
+from server.core.types import Action, Event, Outcome, Role, SensingConfig, TrialConfig
+
+OUTCOME_REWARD = {  # the striker's; the keeper gets the negation
+    Outcome.GOAL: 1.0,
+    Outcome.SAVED: -1.0,
+    Outcome.MISSED: -1.0,
+    Outcome.TIMEOUT: 0.0,
+}
+
+
+def trial_config(
+    config: TrialConfig | None = None,
+    full_visibility: bool | dict[Role, bool] = False,
+    time_limit_s: float | None = None,
+) -> TrialConfig:
+    """The trial config of an environment: exact sensing for the roles asked, a time limit."""
+    cfg = config or TrialConfig()
+    full = (
+        full_visibility
+        if isinstance(full_visibility, dict)
+        else dict.fromkeys((Role.STRIKER, Role.KEEPER), full_visibility)
+    )
+    if full.get(Role.STRIKER):
+        cfg = dataclasses.replace(cfg, striker_sensing=SensingConfig(full_visibility=True))
+    if full.get(Role.KEEPER):
+        cfg = dataclasses.replace(cfg, keeper_sensing=SensingConfig(full_visibility=True))
+    if time_limit_s is not None:
+        cfg = dataclasses.replace(cfg, time_limit_s=time_limit_s)
+    cfg.validate()
+    return cfg
+
+
+class Episode:
+    """The trial of the current episode and where it stands in its set."""
+
+    def __init__(
+        self,
+        config: TrialConfig,
+        geometry: FieldGeometry = DEFAULT_GEOMETRY,
+        shaping: float = 0.0,
+    ) -> None:
+        self.config = config
+        self.geometry = geometry
+        self.shaping = float(shaping)
+        self.set_seed: int | None = None
+        self.index = -1
+        self.trial: PenaltyTrial | None = None
+
+    def begin(self, seed: int | None) -> bool:
+        """Set up the next trial; True when ``seed`` started a new set (reset the agents)."""
+        new_set = seed is not None or self.set_seed is None
+        if seed is not None:
+            self.set_seed = int(seed)
+        elif self.set_seed is None:  # no seed ever given: a set of fresh entropy
+            self.set_seed = int(np.random.SeedSequence().generate_state(1, np.uint32)[0])
+        self.index = 0 if new_set else self.index + 1
+        assert self.set_seed is not None
+        self.trial = PenaltyTrial(
+            self.config, trial_seed(self.set_seed, self.index), self.index, self.geometry
+        )
+        return new_set
+
+    def step(self, striker: Action, keeper: Action) -> tuple[list[Event], float]:
+        """One control tick; returns its events and the striker's reward (keeper: negated)."""
+        trial = self.trial
+        assert trial is not None, "reset() before step()"
+        events = trial.step(striker, keeper)
+        reward = 0.0
+        outcome = trial.referee.outcome
+        if outcome is not None:
+            reward = OUTCOME_REWARD[outcome]
+        if self.shaping:
+            d = trial.last_d_star
+            reward += self.shaping * (d or 0.0) * self.config.control_dt
+        return events, reward
+
+    @property
+    def outcome(self) -> Outcome | None:
+        return None if self.trial is None else self.trial.referee.outcome
+
+    def ended(self) -> tuple[bool, bool]:
+        """(terminated, truncated): an outcome ends the episode, a timeout truncates it."""
+        outcome = self.outcome
+        if outcome is None:
+            return False, False
+        return outcome is not Outcome.TIMEOUT, outcome is Outcome.TIMEOUT
+
+    def info(self) -> dict[str, object]:
+        trial = self.trial
+        assert trial is not None
+        info: dict[str, object] = {
+            "tick": trial.tick,
+            "t": trial.t,
+            "trial": self.index,
+            # NaN, not None, while undefined: the vector envs stack infos into float arrays
+            "d_star": math.nan if trial.last_d_star is None else trial.last_d_star,
+        }
+        if trial.referee.outcome is not None:
+            info["outcome"] = trial.referee.outcome.value
+        return info

@@ -1,0 +1,131 @@
+"""Single-agent Gymnasium environments: the learner in one seat, an agent in the other.
+
+``gymnasium.make("ShapingArena/Keeper-v0", opponent="feint")`` plays a keeper
+against the feint striker; ``ShapingArena/Striker-v0`` a striker against
+``opponent`` (default ``hag``). The opponent is any agent of the registry (or a
+policy, ``module.path:function``), reset at every seeded ``reset`` as
+``arena play`` resets it at the start of a set, told each trial's start and
+outcome, and given exact sensing when it asks for it (the strategic keeper), as
+in a tournament. Observations, actions, seeds and rewards: as the ParallelEnv's.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from agents.base import Agent
+from agents.policy import action_from_vector, observation_vector
+from agents.registry import make_agent
+from arena_env.episode import Episode, trial_config
+from arena_env.parallel import RENDER_MODES, action_space, observation_space
+from arena_env.render import TopView, ViserView
+from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from server.core.match import agent_seed
+from server.core.types import Role, TrialConfig
+
+
+class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
+    role: ClassVar[Role]
+    default_opponent: ClassVar[str]
+    metadata = {"render_modes": RENDER_MODES, "render_fps": 50}  # noqa: RUF012
+
+    def __init__(
+        self,
+        opponent: str | None = None,
+        render_mode: str | None = None,
+        config: TrialConfig | None = None,
+        full_visibility: bool = False,
+        time_limit_s: float | None = None,
+        shaping: float = 0.0,
+        geometry: FieldGeometry = DEFAULT_GEOMETRY,
+    ) -> None:
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be one of {RENDER_MODES}, not {render_mode!r}")
+        self.render_mode = render_mode
+        self.opponent_name = opponent or self.default_opponent
+        self.opponent: Agent = make_agent(self.opponent_name, self.role.other, policies=True)
+        full = {
+            self.role: full_visibility,
+            self.role.other: bool(getattr(self.opponent, "wants_full_visibility", False)),
+        }
+        cfg = trial_config(config, full, time_limit_s)
+        self.episode = Episode(cfg, geometry, shaping)
+        self.observation_space = observation_space()
+        self.action_space = action_space()
+        self._sign = 1.0 if self.role is Role.STRIKER else -1.0
+        self._mine = 0 if self.role is Role.STRIKER else 1
+        self._top: TopView | None = None
+        self._viser: ViserView | None = None
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        ep = self.episode
+        if ep.begin(seed):
+            assert ep.set_seed is not None
+            other = self.role.other
+            self.opponent.reset(ep.geometry, other, agent_seed(ep.set_seed, other))
+        self.opponent.start_trial(ep.index)
+        assert ep.trial is not None
+        obs = observation_vector(ep.trial.observations()[self._mine])
+        if self.render_mode == "human":
+            self.render()
+        return obs, ep.info()
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        ep = self.episode
+        trial = ep.trial
+        if trial is None or trial.referee.outcome is not None:
+            raise RuntimeError("the trial is over: call reset()")
+        observations = trial.observations()
+        theirs = self.opponent.act(observations[1 - self._mine])
+        mine = action_from_vector(action, self.role)
+        if self._mine == 0:
+            _, r = ep.step(mine, theirs)
+        else:
+            _, r = ep.step(theirs, mine)
+        terminated, truncated = ep.ended()
+        outcome = ep.outcome
+        if outcome is not None:
+            self.opponent.end_trial(outcome)
+        obs = observation_vector(trial.observations()[self._mine])
+        if self.render_mode == "human":
+            self.render()
+        return obs, self._sign * r, terminated, truncated, ep.info()
+
+    def render(self) -> np.ndarray | None:
+        trial = self.episode.trial
+        if trial is None or self.render_mode is None:
+            return None
+        if self.render_mode == "rgb_array":
+            if self._top is None:
+                self._top = TopView(self.episode.geometry)
+            return self._top.draw(trial.state())
+        if self._viser is None:
+            self._viser = ViserView(self.episode.geometry, 1.0 / self.episode.config.control_dt)
+        self._viser.show(trial.state())
+        return None
+
+    def close(self) -> None:
+        if self._viser is not None:
+            self._viser.close()
+            self._viser = None
+
+    @property
+    def trial(self) -> Any:
+        """The core's ``PenaltyTrial`` of this episode (its ``trace``, ``state()``)."""
+        return self.episode.trial
+
+
+class StrikerEnv(PenaltyEnv):
+    role = Role.STRIKER
+    default_opponent = "hag"
+
+
+class KeeperEnv(PenaltyEnv):
+    role = Role.KEEPER
+    default_opponent = "feint"

@@ -1,0 +1,173 @@
+"""The environments: the ecosystem's own checkers, the core's trace, vector envs, render."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import arena_env
+from agents.policy import action_from_vector, action_vector, observation_vector
+from agents.registry import make_agent
+from arena_env.parallel import PenaltyParallelEnv
+from server.core.match import iter_set
+from server.core.types import Action, Outcome, Role
+from tests.loopback import REPO
+
+with warnings.catch_warnings():
+    # pettingzoo.test imports its classic envs through a deprecated path (a warning on import)
+    warnings.simplefilter("ignore", DeprecationWarning)
+    from pettingzoo.test import parallel_api_test, parallel_seed_test
+
+
+def test_parallel_api_test() -> None:
+    parallel_api_test(PenaltyParallelEnv(), num_cycles=1000)
+
+
+def test_parallel_api_test_to_the_end_of_a_trial() -> None:
+    # A 2 s limit: the random actions never score, so every rollout ends in a truncation.
+    parallel_api_test(PenaltyParallelEnv(time_limit_s=2.0), num_cycles=200)
+
+
+def test_parallel_seed_test() -> None:
+    parallel_seed_test(lambda: PenaltyParallelEnv(), num_cycles=300)
+
+
+@pytest.mark.parametrize("env_id", [arena_env.STRIKER_ID, arena_env.KEEPER_ID])
+def test_gymnasium_check_env(env_id: str) -> None:
+    env = gym.make(env_id, render_mode="rgb_array")
+    check_env(env.unwrapped)
+    env.close()
+
+
+def test_an_episode_replays_arena_play() -> None:
+    """Episode i after reset(seed=S) is trial i of ``arena play --seed S``: same trace."""
+    seed, trials = 5, 3
+    out = subprocess.run(
+        [sys.executable, "-m", "server.cli", "play", "--striker", "feint", "--keeper", "hag",
+         "--trials", str(trials), "--seed", str(seed), "--json", "-"],
+        cwd=REPO, capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    cli = json.loads(out.stdout)["trials"]
+    played = list(iter_set(make_agent("feint"), make_agent("hag"), trials, seed))  # arena play's
+    single = gym.make(arena_env.STRIKER_ID, opponent="hag")
+    parallel = PenaltyParallelEnv()
+    outcomes = set()
+    for i, p in enumerate(played):
+        single.reset(seed=seed if i == 0 else None)
+        parallel.reset(seed=seed if i == 0 else None)
+        sa, ka = p.trace.actions("striker"), p.trace.actions("keeper")
+        reward = 0.0
+        for k, (a, b) in enumerate(zip(sa, ka, strict=True)):
+            _, r, terminated, truncated, _ = single.step(action_vector(a, Role.STRIKER))
+            _, rewards, _, _, _ = parallel.step(
+                {"striker": action_vector(a, Role.STRIKER), "keeper": action_vector(b, Role.KEEPER)}
+            )
+            assert (terminated or truncated) == (k == len(sa) - 1)
+            assert rewards == {"striker": r, "keeper": -r}
+            reward += r
+        for env_trial in (single.unwrapped.trial, parallel.trial):  # type: ignore[attr-defined]
+            assert env_trial.trace.flat == p.trace.flat
+            assert env_trial.trace.events == p.trace.events
+            assert env_trial.result() == p.result
+        assert p.result.outcome.value == cli[i]["outcome"]
+        assert round(p.result.duration_s, 6) == cli[i]["duration_s"]
+        assert reward == (1.0 if p.result.outcome is Outcome.GOAL else -1.0)
+        outcomes.add(p.result.outcome)
+    assert Outcome.GOAL in outcomes and Outcome.SAVED in outcomes  # both rewards were checked
+
+
+def test_the_observation_is_the_seats_observation() -> None:
+    env = PenaltyParallelEnv()
+    obs, _ = env.reset(seed=3)
+    so, ko = env.trial.observations()
+    assert np.array_equal(obs["striker"], observation_vector(so))
+    assert np.array_equal(obs["keeper"], observation_vector(ko))
+    true = env.trial.state()
+    assert obs["striker"][0] != true.striker.x  # the sensing's localisation error
+
+    exact = PenaltyParallelEnv(full_visibility=True)
+    obs, _ = exact.reset(seed=3)
+    s = exact.trial.state()
+    assert obs["striker"][:6].tolist() == [*s.striker, *s.keeper]
+    assert obs["keeper"][:8].tolist() == [*s.keeper, *s.striker, *s.ball]
+
+
+def test_action_encoding() -> None:
+    assert action_from_vector([0.5, -0.2, 0.1, 0.9], Role.STRIKER) == Action(0.5, -0.2, 0.1, True)
+    assert action_from_vector([0, 0, 0, 0.4], Role.STRIKER) == Action(0.0, 0.0, 0.0, False)
+    assert action_from_vector([0, 0, 0, 0.9], Role.KEEPER).dive == 1  # its left
+    assert action_from_vector([0, 0, 0, -0.9], Role.KEEPER).dive == -1
+    assert action_from_vector([0, 0, 0, 0.3], Role.KEEPER).dive == 0
+    for a in (Action(0.25, -1.0, 0.5, True), Action(0.1, 0.2, 0.3, False, -1)):
+        role = Role.STRIKER if a.kick else Role.KEEPER
+        assert action_from_vector(action_vector(a, role), role) == a
+    with pytest.raises(ValueError, match="4 numbers"):
+        action_from_vector([0.0, 1.0], Role.KEEPER)
+    with pytest.raises(ValueError, match="no action for keeper"):
+        env = PenaltyParallelEnv()
+        env.reset(seed=0)
+        env.step({"striker": np.zeros(4)})
+
+
+def test_shaping_adds_d_star_per_tick() -> None:
+    env = PenaltyParallelEnv(shaping=2.0)
+    env.reset(seed=0)
+    d = env.trial.last_d_star
+    _, rewards, _, _, info = env.step({"striker": np.zeros(4), "keeper": np.zeros(4)})
+    d_next = info["striker"]["d_star"]
+    assert d is not None and d_next is not None
+    assert rewards["striker"] == pytest.approx(2.0 * d_next * 0.02)
+    assert rewards["keeper"] == -rewards["striker"]
+
+
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_vector_envs_step(mode: str) -> None:
+    envs = gym.make_vec(
+        arena_env.KEEPER_ID,
+        num_envs=2,
+        vectorization_mode=mode,
+        opponent="feint",
+        time_limit_s=1.0,
+    )
+    obs, _ = envs.reset(seed=7)
+    assert obs.shape == (2, 13)
+    truncations = 0
+    for _ in range(120):  # 50 ticks a trial: at least two trials per env, with autoreset
+        obs, rewards, terminated, truncated, _ = envs.step(np.zeros((2, 4)))
+        assert obs.shape == (2, 13) and np.isfinite(obs).all()
+        assert not terminated.any()  # a feint does not shoot within 1 s
+        assert (rewards == 0.0).all()  # a timeout is a truncation without reward
+        truncations += int(truncated.sum())
+    assert truncations >= 4
+    envs.close()
+
+
+def test_rgb_array_top_view() -> None:
+    env = gym.make(arena_env.STRIKER_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render()
+    assert isinstance(img, np.ndarray) and img.dtype == np.uint8
+    view = env.unwrapped._top  # type: ignore[attr-defined]
+    s = env.unwrapped.trial.state()  # type: ignore[attr-defined]
+    assert img.shape == (view.h, view.w, 3)
+    for pose, rgb in ((s.striker, (38, 110, 224)), (s.keeper, (226, 74, 42))):
+        # a point of the body behind its centre (the heading tick is drawn in front)
+        x = pose.x - 0.07 * math.cos(pose.theta)
+        y = pose.y - 0.07 * math.sin(pose.theta)
+        col, row = view._px(x, y)
+        assert tuple(img[int(row), int(col)]) == rgb
+    col, row = view._px(-2.0, 1.5)
+    assert tuple(img[int(row), int(col)]) == (34, 104, 48)  # grass
+
+
+def test_a_bad_render_mode_is_refused() -> None:
+    with pytest.raises(ValueError, match="render_mode"):
+        PenaltyParallelEnv(render_mode="ascii")
