@@ -7,6 +7,7 @@ import sys
 
 from server.cli import UsageError
 from server.commands.common import positive_int
+from server.commands.templates_option import add_templates_option, templates_from
 from server.tournament.paper import experiments, run_experiments, write_paper_report
 from server.tournament.records import DEFAULT_DB, RecordError, Records
 from server.tournament.runner import default_workers
@@ -38,6 +39,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--workers", type=positive_int, default=None, help="default: one per core")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_templates_option(p)
     p.set_defaults(func=run)
 
 
@@ -49,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
         bad = [k for k in only if k not in known]
         if bad:
             raise UsageError(f"unknown experiment {bad[0]!r}; known: {', '.join(sorted(known))}")
+    f = templates_from(args.templates)
+    templates = None if f is None else (str(f.path.resolve()), f.digest)
     try:
         records = Records(args.db)
     except RecordError as e:
@@ -61,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers or default_workers(),
             progress=not args.no_progress,
             only=only,
+            templates=templates,
         )
     path = write_paper_report(args.out, outcomes, args.quick)
     for o in outcomes:
@@ -69,5 +74,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             m, s = o.mean_std_pct()
             print(f"{o.experiment.label}: {o.goals}/{o.trials} ({m:.2f}% ±{s:.2f})")
+    if f is not None:
+        print(f"BIS templates: {f.name} (sha256 {f.digest})")
     print(f"report: {path}")
     return 0

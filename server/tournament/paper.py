@@ -169,7 +169,10 @@ def run_experiments(
     progress: bool,
     only: Sequence[str] | None = None,
     plan: Sequence[Experiment] | None = None,
+    templates: tuple[str, str] | None = None,
 ) -> list[Outcome]:
+    """``templates``: (path, sha256) of the file the BIS strikers play from (arena report
+    --templates); its experiments are stored under names of their own."""
     outcomes = []
     for e in experiments(quick) if plan is None else plan:
         if only is not None and e.key not in only:
@@ -182,6 +185,8 @@ def run_experiments(
             seed=2013,
             time_limit_s=30.0 if quick else None,
             d_star_every_s=D_STAR_EVERY_S,
+            templates=None if templates is None else templates[0],
+            templates_sha256=None if templates is None else templates[1],
         )
         try:
             spec.validate()
@@ -189,6 +194,8 @@ def run_experiments(
             outcomes.append(Outcome(e, skipped=str(err)))
             continue
         name = f"report-{'quick-' if quick else ''}{e.key}"
+        if templates is not None:
+            name += f"-templates-{templates[1]}"
         try:
             run_tournament(name, spec, records, workers=workers, resume=reuse, progress=progress)
         except Exception as err:  # an agent that fails must not sink the whole report
