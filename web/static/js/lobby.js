@@ -140,6 +140,11 @@ function customSpec(form) {
     sensing: { opponent_delay_s: Number(f.get("delay")), full_visibility: f.get("full") === "on" },
     label: String(f.get("label") || ""),
   };
+  // The template file a BIS striker plays from (arena serve --templates); "" is the default.
+  const templates = String(f.get("templates") || "");
+  if (templates && me !== "striker" && String(opponent.agent).split(":")[0] === "bis") {
+    opponent.templates = templates;
+  }
   if (me === "striker") Object.assign(spec, { striker: { kind: "human" }, keeper: opponent });
   else if (me === "keeper") Object.assign(spec, { striker: opponent, keeper: { kind: "human" } });
   else Object.assign(spec, { striker: opponent, keeper: { kind: "agent", agent: f.get("second") } });
@@ -160,6 +165,24 @@ function fillAgents() {
     const preferred = name === "second" ? "hag" : "hag";
     if (agents.includes(preferred)) sel.value = preferred;
   }
+}
+
+async function fillTemplates() {
+  // GET /api/templates: the server's template files, its default first.
+  const sel = document.querySelector("#custom select[name=templates]");
+  const r = await fetch("/api/templates");
+  if (!r.ok) throw new Error(`HTTP ${r.status}`);
+  const sets = await r.json();
+  sel.replaceChildren(
+    ...sets.map((t) => {
+      const o = document.createElement("option");
+      o.value = t.default ? "" : t.name;
+      o.textContent =
+        `${t.name}${t.default ? " (default)" : ""}: ${t.demonstrations} demonstrations, ` +
+        `${t.regions} regions, sha256 ${t.sha256}`;
+      return o;
+    }),
+  );
 }
 
 document.querySelectorAll("[data-quick]").forEach((b) => {
@@ -192,5 +215,6 @@ api
     fillAgents();
   })
   .catch((e) => showError("custom-error", `cannot list agents: ${e.message}`));
+fillTemplates().catch((e) => showError("custom-error", `cannot list templates: ${e.message}`));
 refresh();
 setInterval(refresh, 2000);
