@@ -7,18 +7,19 @@ its thread pool, off the event loop that ticks the matches.
 
 from __future__ import annotations
 
-import hmac
 import json
 import sqlite3
 from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Depends, Header, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from agents import registry
-from server.hub import MatchHub, SeatError
+from server.access import holds_token, is_admin, require_admin, unauthorized
+from server.core.types import Role
+from server.hub import MatchHub, SeatError, TooManyWaiting
 from server.protocol import (
     PROTOCOL_VERSION,
     AnnotationPatch,
@@ -38,6 +39,9 @@ from server.protocol import (
 )
 
 RoleName = Literal["striker", "keeper"]
+MAX_TRIAL_INDEX = 1_000_000  # above any set's trials (at most 1000); SQLite's integers are 64-bit
+TrialIndex = Annotated[int, Path(ge=0, le=MAX_TRIAL_INDEX)]
+MatchId = Annotated[str, Path(max_length=64)]
 router = APIRouter(prefix="/api")
 
 
@@ -49,16 +53,7 @@ def hub_of(request: Request) -> MatchHub:
 Hub = Annotated[MatchHub, Depends(hub_of)]
 
 
-def require_admin(request: Request, authorization: Annotated[str | None, Header()] = None) -> None:
-    token = hub_of(request).settings.admin_token
-    if token is None:
-        return
-    given = (authorization or "").removeprefix("Bearer ").strip()
-    if not hmac.compare_digest(given.encode(), token.encode()):
-        raise HTTPException(401, "admin token required: Authorization: Bearer <token>")
-
-
-Admin = Depends(require_admin)
+Admin = Depends(require_admin)  # server/access.py: the roles
 
 
 # Handlers that only read the live matches are ``async def``: they run on the event
@@ -107,6 +102,8 @@ def agents() -> list[str]:
 async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
     try:
         match = hub.create(spec)
+    except TooManyWaiting as e:
+        raise HTTPException(429, str(e)) from None
     except ValueError as e:
         raise HTTPException(422, str(e)) from None
     return match.info(with_tokens=True)
@@ -150,8 +147,9 @@ async def end_match(match_id: str, hub: Hub) -> MatchInfo:
     return m.info()
 
 
-@router.post("/matches/{match_id}/seats/{role}")
-async def claim_seat(match_id: str, role: RoleName, request: Request, hub: Hub) -> SeatToken:
+@router.post("/matches/{match_id}/seats/{role}", dependencies=[Admin])
+async def claim_seat(match_id: MatchId, role: RoleName, request: Request, hub: Hub) -> SeatToken:
+    """A new token for a free seat (the creator's token, if any, stops working)."""
     try:
         token = hub.claim(match_id, role)
     except SeatError as e:
@@ -168,7 +166,7 @@ def list_trials(match_id: str, hub: Hub) -> list[TrialRecord]:
 
 
 @router.get("/matches/{match_id}/trials/{index}/trace")
-def get_trace(match_id: str, index: int, hub: Hub) -> dict[str, Any]:
+def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> dict[str, Any]:
     got = hub.records.trace(match_id, index)
     if got is None:
         raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
@@ -183,8 +181,8 @@ def get_trace(match_id: str, index: int, hub: Hub) -> dict[str, Any]:
     }
 
 
-@router.get("/matches/{match_id}/export")
-def export_match(match_id: str, hub: Hub) -> StreamingResponse:
+@router.get("/matches/{match_id}/export", dependencies=[Admin])
+def export_match(match_id: MatchId, hub: Hub) -> StreamingResponse:
     info = _match_or_404(hub, match_id)
     row = hub.records.match_row(match_id)
     study = None if row is None or row["study_json"] is None else json.loads(row["study_json"])
@@ -212,7 +210,13 @@ def export_match(match_id: str, hub: Hub) -> StreamingResponse:
 
 
 @router.patch("/matches/{match_id}/trials/{index}/annotation")
-def patch_annotation(match_id: str, index: int, body: AnnotationPatch, hub: Hub) -> TrialRecord:
+def patch_annotation(
+    match_id: MatchId, index: TrialIndex, body: AnnotationPatch, request: Request, hub: Hub
+) -> TrialRecord:
+    """The admin, or the holder of that role's seat token of this (live) match."""
+    admin = is_admin(request)
+    if not admin and bearer_free(request):
+        raise unauthorized("admin or the seat's token: 'Authorization: Bearer <token>'")
     recs = [r for r in trial_records(hub, match_id) if r.index == index]
     if not recs:
         raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
@@ -224,11 +228,13 @@ def patch_annotation(match_id: str, index: int, body: AnnotationPatch, hub: Hub)
         role = humans[0]
     if role not in humans:
         raise HTTPException(404, f"the {role} of trial {index} was not played by a human")
+    if not admin and not _holds_seat(request, hub, match_id, role):
+        raise HTTPException(403, f"this token is not the {role} seat's of {match_id}")
     hub.records.set_successful(match_id, index, role, body.successful).result(timeout=30)
     return next(r for r in trial_records(hub, match_id) if r.index == index)
 
 
-@router.get("/demonstrations")
+@router.get("/demonstrations", dependencies=[Admin])
 def demonstrations(
     hub: Hub,
     participant: str | None = None,
@@ -270,6 +276,17 @@ def exhibition(hub: Hub) -> dict[str, str]:
     if mid is None or (m := hub.get(mid)) is None or m.ended:
         raise HTTPException(404, "no exhibition match is running")
     return {"match_id": mid}
+
+
+def bearer_free(request: Request) -> bool:
+    return "authorization" not in request.headers
+
+
+def _holds_seat(request: Request, hub: MatchHub, match_id: str, role: str) -> bool:
+    match = hub.get(match_id)
+    if match is None:
+        return False  # the match is gone from memory: admin only
+    return holds_token(request, match.seats[Role(role)].token)
 
 
 # --- records to models ------------------------------------------------------------------

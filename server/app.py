@@ -13,13 +13,16 @@ import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, WebSocket
-from fastapi.responses import HTMLResponse
+from fastapi import FastAPI, Request, WebSocket
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import HTMLResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from agents import registry
-from server import api
-from server.connections import Connection
+from server import access, api
+from server.admission import BodyLimit
+from server.connections import Connection, Watchers
 from server.hub import MatchHub
 from server.protocol import PROTOCOL_VERSION, CloseCode
 from server.records import Records
@@ -60,6 +63,16 @@ def tune_runtime() -> None:
     gc.freeze()
 
 
+async def invalid_request(request: Request, exc: Exception) -> JSONResponse:
+    """422 naming each bad field, without echoing the input (NaN is not JSON: that was a 500)."""
+    assert isinstance(exc, RequestValidationError)
+    detail = [
+        {"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e["type"]}
+        for e in exc.errors()
+    ]
+    return JSONResponse({"detail": detail}, status_code=422)
+
+
 def create_app(settings: ServerSettings | None = None) -> FastAPI:
     settings = settings or ServerSettings()
 
@@ -70,6 +83,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         hub = MatchHub(settings, records)
         hub.start()
         app.state.hub = hub
+        app.state.watchers = Watchers()
         registry.names()  # import the optional agents now, not in the first match's tick
         tune_runtime()
         if settings.exhibition:
@@ -90,11 +104,18 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         "The websocket protocol is described in docs/protocol.md.",
         lifespan=lifespan,
     )
+    app.state.settings = settings  # read by server/access.py and server/transport.py
+    # outermost first: Host (DNS rebinding), then Origin, then the body's size
+    app.add_middleware(BodyLimit)
+    app.add_middleware(access.OriginCheck, allowed=settings.allowed_origins)
+    app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(settings.allowed_hosts))
+    app.add_exception_handler(RequestValidationError, invalid_request)
+    app.include_router(access.router)
     app.include_router(api.router)
 
     @app.websocket("/ws/matches/{match_id}")
     async def match_socket(ws: WebSocket, match_id: str) -> None:
-        await Connection(ws, app.state.hub).serve(match_id)
+        await Connection(ws, app.state.hub, app.state.watchers).serve(match_id)
 
     static = settings.static_dir
     if static is not None and (static / "index.html").is_file():

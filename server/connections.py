@@ -12,10 +12,13 @@ import asyncio
 import hmac
 import logging
 import time
-from urllib.parse import urlsplit
+from collections import Counter
 
 from starlette.websockets import WebSocket
 
+from server import admission
+from server.access import origin_allowed
+from server.admission import Bucket, DecayingCount
 from server.core.types import Role
 from server.hub import MatchHub
 from server.matches import Match
@@ -33,45 +36,55 @@ from server.protocol import (
     SeatKind,
     Welcome,
     encode,
-    parse_client_message,
 )
 from server.seats import Seat
 
 log = logging.getLogger("arena.ws")
-JOIN_TIMEOUT_S = 30.0
 
 
-def origin_allowed(ws: WebSocket, allowed: tuple[str, ...]) -> bool:
-    """Programs send no Origin; a browser's must be this server's own, or a listed one."""
-    origin = ws.headers.get("origin")
-    if origin is None:
-        return True
-    if origin in allowed:
-        return True
-    host = ws.headers.get("host", "")
-    parts = urlsplit(origin)
-    return parts.scheme in ("http", "https") and parts.netloc == host
+class Watchers:
+    """Spectators (not seats' players) per address and in all: the connection limits."""
+
+    def __init__(self) -> None:
+        self.by_address: Counter[str] = Counter()
+        self.total = 0
+
+    def add(self, address: str) -> None:
+        self.by_address[address] += 1
+        self.total += 1
+
+    def remove(self, address: str) -> None:
+        self.total -= 1
+        self.by_address[address] -= 1
+        if self.by_address[address] <= 0:
+            del self.by_address[address]
 
 
 class Connection:
-    def __init__(self, ws: WebSocket, hub: MatchHub) -> None:
+    def __init__(self, ws: WebSocket, hub: MatchHub, watchers: Watchers) -> None:
         self.ws = ws
         self.hub = hub
-        self.settings = hub.settings
-        self.out = Outbox(ws, self.settings.outbox_limit)
-        self.errors = 0
+        self.settings = s = hub.settings
+        self.watchers = watchers
+        self.address = ws.client.host if ws.client is not None else "?"
+        self.watching = False  # counted in ``watchers``
+        self.out = Outbox(ws, s.outbox_limit)  # a peer that does not read: server/transport.py
+        now = time.monotonic()
+        self.errors = DecayingCount(s.errors_decay_per_s, now)
+        self.messages = Bucket(s.watcher_messages_per_s, s.watcher_message_burst, now)
+        self.bytes = Bucket(s.watcher_bytes_per_s, s.watcher_byte_burst, now)
         self.match: Match | None = None
         self.seat: Seat | None = None
-        self._pings = self.settings.max_pings_per_s
-        self._ping_at = time.monotonic()
+        self._pings = s.max_pings_per_s
+        self._ping_at = now
         self.left: str | None = None  # why a player gave its seat up on purpose, if it did
 
     def error(self, err: ErrorMsg, close: int | None = None) -> None:
         self.out.event(encode(err))
-        self.errors += 1
+        errors = self.errors.add(time.monotonic())
         if close is not None:
             self.out.close(close, err.code.value)
-        elif self.errors >= self.settings.max_errors:
+        elif errors >= self.settings.max_errors:
             self.out.event(
                 encode(ErrorMsg(code=ErrorCode.TOO_MANY_ERRORS, message="too many errors"))
             )
@@ -104,13 +117,15 @@ class Connection:
             self.out.close(CloseCode.INTERNAL, "server error")
         finally:
             stats.connections -= 1
+            if self.watching:
+                self.watchers.remove(self.address)
             self._leave()
             self.out.close(CloseCode.NORMAL)
             await self.out.wait_closed(2.0)
             self.out.cancel()
 
     async def _serve(self, match_id: str) -> None:
-        if not origin_allowed(self.ws, self.settings.allowed_origins):
+        if not origin_allowed(self.ws.headers, self.settings.allowed_origins):
             return self.fail(ErrorCode.BAD_ORIGIN, "origin not allowed", CloseCode.BAD_ORIGIN)
         match = self.hub.get(match_id)
         if match is None or match.ended:
@@ -119,22 +134,13 @@ class Connection:
                 f"no running match {match_id!r}",
                 CloseCode.MATCH_NOT_FOUND,
             )
-        total = self.hub.stats.connections
-        if total > self.settings.max_connections or (
-            len(match.clients()) >= self.settings.max_connections_per_match
-        ):
-            return self.fail(
-                ErrorCode.TOO_MANY_CONNECTIONS,
-                "connection limit reached",
-                CloseCode.TOO_MANY_CONNECTIONS,
-            )
         try:
-            first = await asyncio.wait_for(self.receive(), JOIN_TIMEOUT_S)
+            first = await asyncio.wait_for(self.receive(), self.settings.join_timeout_s)
         except TimeoutError:
             return self.fail(ErrorCode.JOIN_REQUIRED, "no join in time", CloseCode.JOIN_REQUIRED)
         if first is None:
             return None
-        msg = parse_client_message(first)
+        msg = admission.parse(first)
         if isinstance(msg, ErrorMsg):
             return self.error(msg, CloseCode.JOIN_REQUIRED)
         if not isinstance(msg, Join):
@@ -147,11 +153,43 @@ class Connection:
             data = await self.receive()
             if data is None:
                 return None
-            self._dispatch(parse_client_message(data))
+            if self._within_budget(data):
+                self._dispatch(admission.parse(data))
         return None
+
+    def _within_budget(self, data: str | bytes) -> bool:
+        """Spectators: messages and bytes a second; seats: bytes a second (cheap, unparsed)."""
+        now = time.monotonic()
+        size = len(data)  # characters of text: close enough to bytes for a budget
+        if self.seat is None and not self.messages.take(1.0, now):
+            what = "messages"
+        elif not self.bytes.take(size, now):
+            what = "bytes"
+        else:
+            return True
+        self.error(ErrorMsg(code=ErrorCode.RATE_LIMITED, message=f"too many {what} a second"))
+        return False
+
+    def _admit_watcher(self, match: Match) -> bool:
+        """The connection limits, for spectators only: a seat's player is always admitted."""
+        s, w = self.settings, self.watchers
+        if w.total >= s.max_connections:
+            why = f"the server has {w.total} spectators (limit {s.max_connections})"
+        elif len(match.spectators) >= s.max_connections_per_match:
+            why = f"this match has {len(match.spectators)} spectators (limit)"
+        elif w.by_address[self.address] >= s.max_spectators_per_address:
+            why = f"{s.max_spectators_per_address} spectators from your address already"
+        else:
+            w.add(self.address)
+            self.watching = True
+            return True
+        self.fail(ErrorCode.TOO_MANY_CONNECTIONS, why, CloseCode.TOO_MANY_CONNECTIONS)
+        return False
 
     def _join(self, match: Match, msg: Join) -> bool:
         if msg.role == "spectator":
+            if not self._admit_watcher(match):
+                return False
             match.spectators.add(self.out)
             self.match = match
             self._welcome(match, None, False, False)
@@ -170,6 +208,8 @@ class Connection:
             return False
         seat.claimed = True
         self.match, self.seat = match, seat
+        s = self.settings
+        self.bytes = Bucket(s.seat_bytes_per_s, s.seat_byte_burst, time.monotonic())
         match.join_seat(
             seat,
             self.out,

@@ -17,7 +17,7 @@ from agents import registry
 from server.core.types import Role
 from server.matches import ERROR_PREFIX, ROLES, SERVER_STOPPED, SET_COMPLETE, Match
 from server.metronome import Metronome
-from server.protocol import Clock, MatchCreate, SeatKind, SeatSpec
+from server.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
 from server.records import Records
 from server.seats import Seat, new_token
 from server.settings import ServerSettings
@@ -40,6 +40,10 @@ class SeatError(Exception):
     def __init__(self, status: int, message: str) -> None:
         super().__init__(message)
         self.status = status
+
+
+class TooManyWaiting(Exception):
+    """``max_waiting_matches`` matches wait for their players already (HTTP 429)."""
 
 
 class MatchHub:
@@ -74,10 +78,19 @@ class MatchHub:
                 f"templates are for 'agent' seats; a {spec.kind.value} seat's program brings "
                 "its own (arena agent --templates)"
             )
-        return Seat(role, spec.kind, spec.agent, token=new_token())
+        return Seat(
+            role,
+            spec.kind,
+            spec.agent,
+            token=new_token(),
+            max_notes_per_trial=self.settings.annotations_per_trial,
+            max_note_bytes_per_trial=self.settings.annotation_bytes_per_trial,
+        )
 
     def create(self, spec: MatchCreate, keep_traces: bool = True) -> Match:
         """Start a match; ValueError with a one-line reason for an unknown agent or bad config."""
+        if any(getattr(spec, r.value).kind is not SeatKind.AGENT for r in ROLES):
+            self._check_waiting()
         seats = {role: self._seat(role, getattr(spec, role.value)) for role in ROLES}
         match_id = "m_" + secrets.token_hex(6)
         match = Match(
@@ -111,7 +124,23 @@ class MatchHub:
         reaper = asyncio.get_running_loop().create_task(self._reap(match))
         self._reapers.add(reaper)
         reaper.add_done_callback(self._reapers.discard)
+        if any(s.is_open for s in seats.values()):
+            loop = asyncio.get_running_loop()
+            expiry = loop.call_later(self.settings.waiting_expiry_s, self._expire, match)
+            reaper.add_done_callback(lambda _: expiry.cancel())
         return match
+
+    def _check_waiting(self) -> None:
+        waiting = sum(1 for m in self.matches.values() if m.status is MatchStatus.WAITING)
+        if waiting >= self.settings.max_waiting_matches:
+            raise TooManyWaiting(
+                f"{waiting} matches are waiting for their players already; "
+                "join or end one, or wait for one to expire"
+            )
+
+    def _expire(self, match: Match) -> None:
+        if match.status is MatchStatus.WAITING:
+            match.end(f"expired: not all seats joined in {self.settings.waiting_expiry_s:g} s")
 
     async def _reap(self, match: Match) -> None:
         await match.wait_done()
@@ -132,11 +161,8 @@ class MatchHub:
             raise SeatError(400, f"the {role} seat is played by the server")
         if seat.claimed or seat.connected:
             raise SeatError(409, f"the {role} seat is taken")
-        if seat.token is None:
-            seat.claim()
-        seat.claimed = True
-        assert seat.token is not None
-        return seat.token
+        # Always a new token: the creator's (in the create answer) is never handed on.
+        return seat.claim()
 
     # --- exhibition ---------------------------------------------------------------------
 

@@ -22,6 +22,8 @@ import math
 import secrets
 from dataclasses import dataclass, field
 
+import msgspec
+
 from agents.base import Agent
 from server.core.types import NEUTRAL, Action, Role
 from server.outbox import Outbox
@@ -75,6 +77,11 @@ class Seat:
     _notes: int = 0
     _window_start: float = -math.inf
     notes: list[tuple[int, dict[str, object]]] = field(default_factory=list)
+    # a trial's annotations from the client, at most (ServerSettings sets them)
+    max_notes_per_trial: int = 20_000
+    max_note_bytes_per_trial: int = 1024 * 1024
+    _trial_notes: int = 0
+    _trial_note_bytes: int = 0
 
     @property
     def is_open(self) -> bool:
@@ -162,6 +169,19 @@ class Seat:
             )
         self._notes += 1
         if trial_tick is not None:
+            size = len(msgspec.json.encode(msg.data))
+            if (
+                self._trial_notes >= self.max_notes_per_trial
+                or self._trial_note_bytes + size > self.max_note_bytes_per_trial
+            ):
+                return _error(
+                    ErrorCode.TOO_LARGE,
+                    f"a trial holds at most {self.max_notes_per_trial} annotations and "
+                    f"{self.max_note_bytes_per_trial} bytes of them per seat",
+                    "annotation",
+                )
+            self._trial_notes += 1
+            self._trial_note_bytes += size
             self.notes.append((msg.tick, msg.data))
         return None
 
@@ -175,6 +195,7 @@ class Seat:
         self._kick, self._dive = False, 0
         self.misses = 0
         self.notes.clear()
+        self._trial_notes = self._trial_note_bytes = 0
 
     def action_for_tick(self, tick: int, now: float, lockstep: bool, hold_s: float) -> Action:
         """The input applied at ``tick`` (open seats); resets the per-tick counters."""

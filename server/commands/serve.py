@@ -15,9 +15,13 @@ from urllib.parse import urlsplit
 import uvicorn
 
 from server.cli import UsageError
+from server.commands import lan
 from server.settings import DEFAULT_DB, DEFAULT_STATIC, ServerSettings
 
 TRANSPORT_MAX_BYTES = 1024 * 1024  # frames above this are refused by the transport (1009)
+WS_PING_INTERVAL_S = 20.0  # uvicorn pings each websocket; no pong in time: closed (1011)
+WS_PING_TIMEOUT_S = 20.0
+KEEP_ALIVE_S = 5  # an idle HTTP keep-alive connection is closed after this
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -38,6 +42,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--allow-origin", action="append", default=[], metavar="ORIGIN", help="extra browser Origin"
     )
     p.add_argument("--static", type=Path, default=DEFAULT_STATIC, help="browser client directory")
+    lan.add_options(p)
     p.add_argument(
         "--viewer-url",
         metavar="URL",
@@ -105,7 +110,7 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         parts = urlsplit(viewer_url)
         if parts.scheme not in ("http", "https") or not parts.netloc:
             raise UsageError(f"--viewer-url must be http://host:port, got {viewer_url!r}")
-    return ServerSettings(
+    settings = ServerSettings(
         db_path=args.db,
         admin_token=args.admin_token,
         static_dir=args.static,
@@ -117,15 +122,26 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         template_files=files,
         viewer_url=viewer_url,
     )
+    return lan.apply(args, settings)  # --lan, --allow-host, --max-per-address
 
 
 def uvicorn_config(app: object, log_level: str = "warning") -> uvicorn.Config:
+    """uvicorn's settings, with the transport limits of the app's settings (server/transport.py)."""
+    from server.transport import protocols
+
+    state = getattr(app, "state", None)
+    settings = getattr(state, "settings", None) or ServerSettings()
+    http, ws = protocols(settings)
     return uvicorn.Config(
         app,  # type: ignore[arg-type]
         log_level=log_level,
-        ws="websockets-sansio",
+        http=http,
+        ws=ws,
         ws_max_size=TRANSPORT_MAX_BYTES,
         ws_per_message_deflate=False,
+        ws_ping_interval=WS_PING_INTERVAL_S,
+        ws_ping_timeout=WS_PING_TIMEOUT_S,
+        timeout_keep_alive=KEEP_ALIVE_S,
         lifespan="on",
     )
 
@@ -169,6 +185,8 @@ def run(args: argparse.Namespace) -> int:
     if settings.exhibition:
         print(f"  open {url} to watch the exhibition match or play one", flush=True)
     print(f"  API docs: {url}docs   protocol: docs/protocol.md   stop: Ctrl-C", flush=True)
+    for line in lan.banner(settings, args.host, port):
+        print(line, flush=True)
     server = ArenaServer(uvicorn_config(app, args.log_level))  # match_end + 1001 on a stop
     factory = loop_factory(args.loop)
     with contextlib.suppress(KeyboardInterrupt), asyncio.Runner(loop_factory=factory) as runner:

@@ -289,6 +289,7 @@ def test_connection_limit_per_match(live: LiveServer, background: str) -> None:
             assert (await recv_json(ws))["type"] == "welcome"
             conns.append(ws)
         async with ws_connect(live.ws(m["id"])) as ws:
+            await send(ws, type="join", role="spectator")  # limits apply to spectators only
             assert (await _error(ws))["code"] == "too_many_connections"
             assert await _closed_with(ws) == 4029
         for ws in conns:

@@ -224,7 +224,8 @@ def test_rest_errors(live: LiveServer) -> None:
     assert httpx.get(f"{url}/m_nothing").status_code == 404
     m = live.create(striker={"kind": "human"}, keeper={"kind": "agent", "agent": "hag"})
     claim = httpx.post(f"{url}/{m['id']}/seats/striker")
-    assert claim.status_code == 200 and claim.json()["token"] == m["seats"]["striker"]["token"]
+    # a claim mints a new token: the creator's is never handed on
+    assert claim.status_code == 200 and claim.json()["token"] != m["seats"]["striker"]["token"]
     assert httpx.post(f"{url}/{m['id']}/seats/striker").status_code == 409
     assert httpx.post(f"{url}/{m['id']}/seats/keeper").status_code == 400
     ended = httpx.post(f"{url}/{m['id']}/end")

@@ -1,0 +1,170 @@
+"""Who may do what: the admin token, seat tokens, the operator's login, Origin and Host.
+
+Roles (docs/server.md, "Security and limits"):
+
+- admin: ``Authorization: Bearer <admin token>``, or the operator's cookie set by
+  ``POST /api/operator/login``. Creates and ends matches, claims seats, resets the
+  stats, reads exports and demonstrations, annotates any trial. With no admin
+  token configured (the loopback default) everyone is admin.
+- seat holder: ``Authorization: Bearer <seat token>`` may annotate its own role's
+  trials of that match (the teleop client's marks).
+
+The cookie holds an HMAC of the admin token, not the token; it is ``HttpOnly``
+and ``SameSite=Strict``, so another site's page cannot make the browser send it,
+and state-changing requests with a foreign ``Origin`` are refused as well.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Request, Response
+from pydantic import Field
+from starlette.datastructures import Headers
+from starlette.responses import JSONResponse
+from starlette.types import ASGIApp, Receive, Scope, Send
+
+from server.protocol import Body
+from server.settings import ServerSettings
+
+OPERATOR_COOKIE = "arena_operator"
+OPERATOR_COOKIE_AGE_S = 7 * 24 * 3600
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+CHALLENGE = 'Bearer realm="arena"'
+
+
+def _same(a: str, b: str) -> bool:
+    return hmac.compare_digest(a.encode(), b.encode())
+
+
+def unauthorized(message: str, error: str | None = None) -> HTTPException:
+    challenge = CHALLENGE if error is None else f'{CHALLENGE}, error="{error}"'
+    return HTTPException(401, message, headers={"WWW-Authenticate": challenge})
+
+
+def bearer(request: Request) -> str | None:
+    """The token of ``Authorization: Bearer <token>``; None without the header.
+
+    Anything else in the header (no scheme, another scheme, spaces in the
+    token) is a 401, not a silently accepted token.
+    """
+    value = request.headers.get("authorization")
+    if value is None:
+        return None
+    scheme, _, token = value.partition(" ")
+    token = token.strip(" ")
+    if scheme.lower() != "bearer" or not token or " " in token:
+        raise unauthorized(
+            "malformed Authorization header: expected 'Bearer <token>'", "invalid_request"
+        )
+    return token
+
+
+def operator_session(admin_token: str) -> str:
+    """The cookie value for an operator logged in with ``admin_token``."""
+    return hmac.new(admin_token.encode(), b"arena operator session", hashlib.sha256).hexdigest()
+
+
+def settings_of(request: Request) -> ServerSettings:
+    settings: ServerSettings = request.app.state.settings
+    return settings
+
+
+def is_admin(request: Request) -> bool:
+    token = settings_of(request).admin_token
+    if token is None:
+        return True
+    given = bearer(request)
+    if given is not None and _same(given, token):
+        return True
+    cookie = request.cookies.get(OPERATOR_COOKIE)
+    return cookie is not None and _same(cookie, operator_session(token))
+
+
+def require_admin(request: Request) -> None:
+    if not is_admin(request):
+        raise unauthorized(
+            "admin only: send 'Authorization: Bearer <admin token>' "
+            "or log in as the operator at /operator.html"
+        )
+
+
+def holds_token(request: Request, seat_token: str | None) -> bool:
+    """Whether the request carries ``seat_token`` as its Bearer token."""
+    given = bearer(request)
+    return given is not None and seat_token is not None and _same(given, seat_token)
+
+
+# --- the operator's login ---------------------------------------------------------------
+
+router = APIRouter(prefix="/api/operator", tags=["operator"])
+
+
+class Login(Body):
+    token: Annotated[str, Field(min_length=1, max_length=200)]
+
+
+def _status(request: Request) -> dict[str, bool]:
+    required = settings_of(request).admin_token is not None
+    return {"required": required, "operator": is_admin(request)}
+
+
+@router.get("")
+def operator_status(request: Request) -> dict[str, bool]:
+    """``required``: the server has an admin token; ``operator``: this client is admin."""
+    return _status(request)
+
+
+@router.post("/login")
+def login(body: Login, request: Request, response: Response) -> dict[str, bool]:
+    token = settings_of(request).admin_token
+    if token is None:
+        return {"required": False, "operator": True}
+    if not _same(body.token, token):
+        raise unauthorized("wrong admin token")
+    response.set_cookie(
+        OPERATOR_COOKIE,
+        operator_session(token),
+        max_age=OPERATOR_COOKIE_AGE_S,
+        path="/",
+        httponly=True,
+        samesite="strict",
+    )
+    return {"required": True, "operator": True}
+
+
+@router.post("/logout")
+def logout(request: Request, response: Response) -> dict[str, bool]:
+    response.delete_cookie(OPERATOR_COOKIE, path="/", httponly=True, samesite="strict")
+    return {"required": settings_of(request).admin_token is not None, "operator": False}
+
+
+# --- Origin of state-changing requests ----------------------------------------------------
+
+
+def origin_allowed(headers: Headers, allowed: tuple[str, ...]) -> bool:
+    """No Origin (programs), the server's own origin (same Host), or a listed one."""
+    origin = headers.get("origin")
+    if origin is None or origin in allowed:
+        return True
+    scheme, sep, netloc = origin.partition("://")
+    return bool(sep) and scheme in ("http", "https") and netloc == headers.get("host", "")
+
+
+class OriginCheck:
+    """Refuses (403) a POST/PATCH/PUT/DELETE whose browser ``Origin`` is not allowed."""
+
+    def __init__(self, app: ASGIApp, allowed: tuple[str, ...]) -> None:
+        self.app = app
+        self.allowed = allowed
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] == "http" and scope["method"] not in SAFE_METHODS:
+            headers = Headers(scope=scope)
+            if not origin_allowed(headers, self.allowed):
+                detail = f"origin not allowed: {headers.get('origin', '')[:100]}"
+                await JSONResponse({"detail": detail}, status_code=403)(scope, receive, send)
+                return
+        await self.app(scope, receive, send)

@@ -1,0 +1,168 @@
+"""What a client's input may cost: cheap refusals before validation, and budgets over time.
+
+- ``parse``: a websocket message is first decoded by msgspec (microseconds, in C);
+  only a message of the expected shape goes on to pydantic's full validation.
+  Validation errors are what cost (about 15 ms to refuse 48 KiB of unknown keys),
+  so every message but an annotation is held to ``SMALL_MESSAGE_BYTES``, and an
+  annotation to its three fields. NaN and Infinity are not JSON: in an
+  annotation they are refused (``out_of_range``), so they never reach a record.
+- ``Bucket``: a token bucket, for a connection's messages and bytes a second.
+- ``DecayingCount``: errors that are forgiven at a steady rate, so a client that
+  had a bad moment (a network stall, then a burst of late inputs) is not closed.
+- ``BodyLimit``: REST request bodies above a size are refused (413).
+"""
+
+from __future__ import annotations
+
+import msgspec
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from server.protocol import (
+    MAX_MESSAGE_BYTES,
+    ClientAnnotation,
+    ErrorCode,
+    ErrorMsg,
+    Input,
+    Join,
+    Leave,
+    Ping,
+    parse_client_message,
+)
+
+SMALL_MESSAGE_BYTES = 2048  # join, input, ping, leave: a few hundred bytes at most
+ANNOTATION_FIELDS = frozenset({"type", "tick", "data"})
+MAX_BODY_BYTES = 256 * 1024  # REST bodies (a study schedule included)
+
+_decode = msgspec.json.Decoder()
+
+
+def _size(data: str | bytes) -> int:
+    return len(data.encode("utf-8", "surrogatepass")) if isinstance(data, str) else len(data)
+
+
+def parse(
+    data: str | bytes, size: int | None = None
+) -> Join | Input | ClientAnnotation | Ping | Leave | ErrorMsg:
+    """``protocol.parse_client_message`` behind the cheap checks; never raises."""
+    size = _size(data) if size is None else size
+    if size > MAX_MESSAGE_BYTES:
+        return ErrorMsg(
+            code=ErrorCode.TOO_LARGE, message=f"message of {size} bytes > {MAX_MESSAGE_BYTES}"
+        )
+    try:
+        obj = _decode.decode(data)
+    except msgspec.DecodeError:
+        if size > SMALL_MESSAGE_BYTES:
+            return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
+        msg = parse_client_message(data)  # small: pydantic says what is wrong, cheaply
+        if isinstance(msg, ClientAnnotation):  # NaN or Infinity in its data
+            return ErrorMsg(
+                code=ErrorCode.OUT_OF_RANGE,
+                message="annotation data: NaN and Infinity are not allowed",
+                ref="annotation",
+            )
+        return msg
+    if isinstance(obj, dict) and obj.get("type") == "annotation":
+        if not set(obj) <= ANNOTATION_FIELDS:
+            extra = ", ".join(sorted(str(k) for k in set(obj) - ANNOTATION_FIELDS)[:3])
+            return ErrorMsg(
+                code=ErrorCode.INVALID, message=f"unknown fields: {extra}"[:300], ref="annotation"
+            )
+    elif size > SMALL_MESSAGE_BYTES:
+        kind = obj.get("type") if isinstance(obj, dict) else None
+        return ErrorMsg(
+            code=ErrorCode.TOO_LARGE,
+            message=f"message of {size} bytes > {SMALL_MESSAGE_BYTES} (only an annotation may be)",
+            ref=kind if isinstance(kind, str) and len(kind) < 20 else None,
+        )
+    return parse_client_message(data)
+
+
+class Bucket:
+    """A token bucket: ``rate`` a second, at most ``burst`` saved up."""
+
+    def __init__(self, rate: float, burst: float, now: float) -> None:
+        self.rate = rate
+        self.burst = burst
+        self.level = burst
+        self.at = now
+
+    def take(self, amount: float, now: float) -> bool:
+        self.level = min(self.burst, self.level + (now - self.at) * self.rate)
+        self.at = now
+        if self.level < amount:
+            return False
+        self.level -= amount
+        return True
+
+
+class DecayingCount:
+    """A whole count that falls by one every ``1 / decay_per_s`` seconds (never below 0)."""
+
+    def __init__(self, decay_per_s: float, now: float) -> None:
+        self.decay = decay_per_s
+        self.value = 0
+        self.at = now
+
+    def add(self, now: float) -> int:
+        if self.value == 0:
+            self.at = now
+        else:
+            forgiven = int((now - self.at) * self.decay)
+            if forgiven:
+                self.value = max(0, self.value - forgiven)
+                self.at += forgiven / self.decay
+        self.value += 1
+        return self.value
+
+
+class BodyLimit:
+    """Refuses (413) an HTTP request whose body is above ``limit`` bytes, declared or sent."""
+
+    def __init__(self, app: ASGIApp, limit: int = MAX_BODY_BYTES) -> None:
+        self.app = app
+        self.limit = limit
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        for name, value in scope["headers"]:
+            if name == b"content-length" and (not value.isdigit() or int(value) > self.limit):
+                await _too_large(self.limit, send)
+                return
+        seen = 0
+
+        async def limited() -> Message:
+            nonlocal seen
+            message = await receive()
+            if message["type"] == "http.request":
+                seen += len(message.get("body", b""))
+                if seen > self.limit:
+                    raise _BodyTooLarge()
+            return message
+
+        try:
+            await self.app(scope, limited, send)
+        except _BodyTooLarge:
+            await _too_large(self.limit, send)
+
+
+class _BodyTooLarge(Exception):
+    pass
+
+
+async def _too_large(limit: int, send: Send) -> None:
+    body = b'{"detail":"request body above %d bytes"}' % limit
+    await send(
+        {
+            "type": "http.response.start",
+            "status": 413,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(body)).encode()),
+                (b"connection", b"close"),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": body})

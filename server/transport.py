@@ -1,0 +1,206 @@
+"""Limits at the transport: uvicorn's HTTP and websocket protocols with four rules added.
+
+uvicorn has no timeout for a request's headers, writes to a peer that does not
+read without limit (a websocket's pongs) and closes a failed websocket (a
+frame above ``ws_max_size``, text that is not UTF-8) by dropping the TCP
+connection with unread data, which the peer sees as a reset, not the close
+frame. So, per connection:
+
+- headers: a request's headers (the websocket handshake included) must arrive
+  within ``header_timeout_s`` of the connection or of the previous response;
+  otherwise the connection is dropped (slowloris);
+- writes: once the transport's buffer is over its high-water mark (the peer
+  stopped reading), the peer has ``write_timeout_s`` to read it down, or the
+  connection is aborted, which frees its slot (the match sees a drop);
+- pongs: a ping is answered only while less than ``max_write_buffer_bytes``
+  wait in the buffer; past that the connection is aborted, not buffered for;
+- per address: at most ``max_tcp_per_address`` open connections (0: no limit);
+  more are closed at once;
+- a failed websocket sends its close frame (1009, 1007), reads and discards
+  what the peer still sends, and closes once the peer does (or after 5 s).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections import Counter
+from typing import Any
+
+from uvicorn.protocols.http.h11_impl import H11Protocol
+from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
+
+from server.settings import ServerSettings
+
+FAILED_CLOSE_WAIT_S = 5.0
+
+
+class AddressBook:
+    """Open TCP connections per peer address, across both protocols."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.open: Counter[str] = Counter()
+
+    def admit(self, host: str) -> bool:
+        if self.limit > 0 and self.open[host] >= self.limit:
+            return False
+        self.open[host] += 1
+        return True
+
+    def release(self, host: str) -> None:
+        self.open[host] -= 1
+        if self.open[host] <= 0:
+            del self.open[host]
+
+
+def _peer(transport: asyncio.BaseTransport) -> str:
+    peer = transport.get_extra_info("peername")
+    return str(peer[0]) if isinstance(peer, tuple) and peer else "?"
+
+
+class _WriteWatch:
+    """Aborts ``transport`` when a paused write is not drained within ``timeout``."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop, timeout: float) -> None:
+        self.loop = loop
+        self.timeout = timeout
+        self.timer: asyncio.TimerHandle | None = None
+
+    def paused(self, transport: asyncio.Transport) -> None:
+        if self.timer is None:
+            self.timer = self.loop.call_later(self.timeout, transport.abort)
+
+    def resumed(self) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+            self.timer = None
+
+
+def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[asyncio.Protocol]]:
+    """The HTTP and websocket protocol classes to give ``uvicorn.Config(http=, ws=)``."""
+    book = AddressBook(settings.max_tcp_per_address)
+
+    class GuardedWebSocket(WebSocketsSansIOProtocol):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self._watch = _WriteWatch(self.loop, settings.write_timeout_s)
+            self._failing = False
+            self._host = "?"
+
+        def connection_made(self, transport: asyncio.BaseTransport) -> None:
+            super().connection_made(transport)
+            self._host = _peer(transport)
+            book.open[self._host] += 1  # admitted as HTTP already (GuardedHTTP)
+
+        def connection_lost(self, exc: Exception | None) -> None:
+            self._watch.resumed()
+            book.release(self._host)
+            super().connection_lost(exc)
+
+        def pause_writing(self) -> None:
+            super().pause_writing()
+            self._watch.paused(self.transport)
+
+        def resume_writing(self) -> None:
+            super().resume_writing()
+            self._watch.resumed()
+
+        def handle_ping(self) -> None:
+            if self.transport.get_write_buffer_size() > settings.max_write_buffer_bytes:
+                self.conn.data_to_send()  # the pong is not kept either
+                self.transport.abort()
+                return
+            super().handle_ping()
+
+        def data_received(self, data: bytes) -> None:
+            if self._failing:
+                self.conn.receive_data(data)  # discarded until the peer closes
+                self.conn.data_to_send()
+                return
+            super().data_received(data)
+
+        def handle_parser_exception(self) -> None:
+            # The close frame is written; then the connection is read (and discarded)
+            # until the peer closes, so the peer gets the frame and no reset.
+            if self._failing:
+                return
+            self._failing = True
+            close = self.conn.close_sent
+            code = close.code if close is not None else 1002
+            reason = close.reason if close is not None else ""
+            self.queue.put_nowait({"type": "websocket.disconnect", "code": code, "reason": reason})
+            self.transport.write(b"".join(self.conn.data_to_send()))
+            self.close_sent = True
+            if self.read_paused:
+                self.read_paused = False
+                self.transport.resume_reading()
+            if self.transport.can_write_eof():
+                self.transport.write_eof()
+            self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
+
+    class GuardedHTTP(H11Protocol):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            super().__init__(*args, **kwargs)
+            self._watch = _WriteWatch(self.loop, settings.write_timeout_s)
+            self._headers_timer: asyncio.TimerHandle | None = None
+            self._timed_cycle: object = None
+            self._host: str | None = None
+
+        def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+            host = _peer(transport)
+            if not book.admit(host):
+                transport.abort()
+                return
+            self._host = host
+            super().connection_made(transport)
+            self._arm_headers_timer()
+
+        def connection_lost(self, exc: Exception | None) -> None:
+            if self._host is None:
+                return  # refused in connection_made
+            self._disarm()
+            self._watch.resumed()
+            book.release(self._host)
+            self._host = None
+            super().connection_lost(exc)
+
+        def _arm_headers_timer(self) -> None:
+            self._disarm()
+            self._timed_cycle = self.cycle
+            self._headers_timer = self.loop.call_later(
+                settings.header_timeout_s, self.transport.abort
+            )
+
+        def _disarm(self) -> None:
+            if self._headers_timer is not None:
+                self._headers_timer.cancel()
+                self._headers_timer = None
+
+        def data_received(self, data: bytes) -> None:
+            super().data_received(data)
+            if self._headers_timer is not None and self.cycle is not self._timed_cycle:
+                self._disarm()  # a new request's headers are in
+
+        def on_response_complete(self) -> None:
+            done = self.cycle
+            super().on_response_complete()
+            # no timer while a pipelined request (started by the call above) runs
+            if not self.transport.is_closing() and self.cycle is done:
+                self._arm_headers_timer()
+
+        def handle_websocket_upgrade(self, event: Any) -> None:
+            self._disarm()
+            if self._host is not None:
+                book.release(self._host)  # the websocket protocol counts it from now on
+                self._host = None
+            super().handle_websocket_upgrade(event)
+
+        def pause_writing(self) -> None:
+            super().pause_writing()
+            self._watch.paused(self.transport)
+
+        def resume_writing(self) -> None:
+            super().resume_writing()
+            self._watch.resumed()
+
+    return GuardedHTTP, GuardedWebSocket
