@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import tempfile
 from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
@@ -17,6 +18,7 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from agents import registry
+from server import mcap_export
 from server.access import holds_token, is_admin, require_admin, unauthorized
 from server.core.types import Role
 from server.hub import MatchHub, SeatError, TooManyWaiting
@@ -207,6 +209,29 @@ def export_match(match_id: MatchId, hub: Hub) -> StreamingResponse:
 
     headers = {"Content-Disposition": f'attachment; filename="{match_id}.jsonl"'}
     return StreamingResponse(lines(), media_type="application/x-ndjson", headers=headers)
+
+
+@router.get("/matches/{match_id}/export.mcap", dependencies=[Admin])
+def export_mcap(match_id: MatchId, hub: Hub) -> StreamingResponse:
+    """The recorded match as one MCAP file for Foxglove (topics: docs/mcap.md)."""
+    _match_or_404(hub, match_id)
+    # In memory up to 16 MB; the response's iterator closes it.
+    out = tempfile.SpooledTemporaryFile(max_size=16 << 20)  # noqa: SIM115
+    try:
+        with hub.records.reading() as c:
+            mcap_export.write_match(out, c, match_id)
+    except mcap_export.ExportError as e:
+        out.close()
+        raise HTTPException(404, str(e)) from None
+    out.seek(0)
+
+    def chunks() -> Iterator[bytes]:
+        with out:
+            while chunk := out.read(1 << 16):
+                yield chunk
+
+    headers = {"Content-Disposition": f'attachment; filename="{match_id}.mcap"'}
+    return StreamingResponse(chunks(), media_type="application/octet-stream", headers=headers)
 
 
 @router.patch("/matches/{match_id}/trials/{index}/annotation")
