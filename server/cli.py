@@ -23,8 +23,10 @@ COMMAND_MODULES = (
     "server.commands.learn",
     "server.commands.tournament",
     "server.commands.report",
+    "server.commands.experiment",
     "server.commands.view",
     "server.commands.teleop",
+    "server.commands.export",
 )
 
 

@@ -413,6 +413,8 @@ VARIANTS: dict[str, Variant] = {
     "full-dt": Variant("every moving tactic runs its whole dt", {}, {"end_early": False}),
 }
 DEFAULT_VARIANT: tuple[str, ...] = ()
+# Parts that change only the belief updates: with no-update they change nothing.
+LEARNING_ONLY = frozenset({"m8", "exec-dt"})
 
 _RELEARNED: dict[float, Templates] = {}
 
