@@ -94,6 +94,25 @@ def frame_from_state_message(msg: Mapping[str, Any]) -> Frame:
         raise ValueError(f"state has no {e.args[0]!r}") from None
 
 
+# The actions the plots draw, in this order: each a fraction of the top speed, in [-1, 1].
+ACTIONS = ("striker dx", "striker dy", "striker dtheta", "keeper dx", "keeper dy", "keeper dtheta")
+Actions = tuple[float, float, float, float, float, float]
+NO_ACTIONS: Actions = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def actions_from_state_message(msg: Mapping[str, Any]) -> Actions:
+    """Both actions of a ``state`` message (``actions.striker`` / ``.keeper``); zeros if absent."""
+    acts = msg.get("actions") if isinstance(msg, Mapping) else None
+    out: list[float] = []
+    for role in ("striker", "keeper"):
+        a = acts.get(role) if isinstance(acts, Mapping) else None
+        for c in ("dx", "dy", "dtheta"):
+            v = a.get(c) if isinstance(a, Mapping) else None
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            out.append(float(v) if ok else 0.0)  # type: ignore[arg-type]
+    return (out[0], out[1], out[2], out[3], out[4], out[5])
+
+
 @dataclass(frozen=True, slots=True)
 class Note:
     """One agent annotation: the role that wrote it and its JSON data."""
@@ -111,6 +130,10 @@ class TraceFrames:
     events: tuple[Mapping[str, Any], ...] = ()
     notes: tuple[Note, ...] = ()
     _note_ticks: tuple[int, ...] = field(default=(), repr=False)
+    # Per frame, for the plots: both robots' actions (ACTIONS order) and the keeper's
+    # (x, y) as the striker estimated it (None where the trace has no observation).
+    actions: tuple[Actions, ...] = ()
+    keeper_estimates: tuple[tuple[float, float] | None, ...] = ()
 
     @property
     def duration_s(self) -> float:
@@ -180,6 +203,14 @@ def frames_from_trace(trace: Mapping[str, Any]) -> TraceFrames:
     dive_tick, dive_side = (dives[0][0], int(dives[0][1].get("side", 0))) if dives else (None, 0)
     kick_tick = kicks[0][0] if kicks else None
     frames = []
+    actions: list[Actions] = []
+    estimates: list[tuple[float, float] | None] = []
+    act_cols = [
+        col.get(f"{role}_action_{c}")
+        for role in ("striker", "keeper")
+        for c in ("dx", "dy", "dtheta")
+    ]
+    est_cols = (col.get("striker_obs_opp_x"), col.get("striker_obs_opp_y"))
     for r in rows:
         if len(r) != len(columns):
             raise ValueError(f"trace row has {len(r)} values for {len(columns)} columns")
@@ -201,6 +232,10 @@ def frames_from_trace(trace: Mapping[str, Any]) -> TraceFrames:
                 d_star=None if d is None else float(d),
             )
         )
+        a = [float(r[i]) if i is not None and r[i] is not None else 0.0 for i in act_cols]
+        actions.append((a[0], a[1], a[2], a[3], a[4], a[5]))
+        ex, ey = (r[i] if i is not None else None for i in est_cols)
+        estimates.append(None if ex is None or ey is None else (float(ex), float(ey)))
     notes = sorted(
         (
             Note(int(a.get("tick", 0)), str(a.get("role", "")), a.get("data") or {})
@@ -209,4 +244,11 @@ def frames_from_trace(trace: Mapping[str, Any]) -> TraceFrames:
         ),
         key=lambda n: n.tick,
     )
-    return TraceFrames(tuple(frames), events, tuple(notes), tuple(n.tick for n in notes))
+    return TraceFrames(
+        tuple(frames),
+        events,
+        tuple(notes),
+        tuple(n.tick for n in notes),
+        tuple(actions),
+        tuple(estimates),
+    )

@@ -1,16 +1,20 @@
 """The penalty field in viser's 3D scene: field, goals, robots, ball and the overlays.
 
 World frame = the field frame of ``server/core/geometry.py`` with z up (metres).
-``FieldScene(server, geometry)`` draws the static field once; ``show(frame)``
-moves the robots and the ball and redraws the d* construction of figure 8(a);
-``show_overlay(overlay)`` draws a BIS striker's regions and plan. Both only
-assign properties of existing nodes, and viser sends the newest value of a node,
-so a slow browser never holds back the match.
+``FieldScene(target, geometry)`` draws the static field once, for every browser
+(``target`` a ``ViserServer``) or for one (a ``ClientHandle``: each viewer's own
+scene); ``show(frame)`` moves the robots and the ball and redraws the d*
+construction of figure 8(a); ``show_overlay(overlay)`` draws a BIS striker's
+regions and plan; ``show_trails(frames)`` the paths so far. All only assign
+properties of existing nodes, and viser sends the newest value of a node, so a
+slow browser never holds back the match.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import viser
@@ -36,6 +40,14 @@ LINE_W = 0.05  # SPL field lines are 5 cm wide
 POST_HEIGHT = 0.80
 BODY_HEIGHT = 0.45
 OVERLAY_Z = 0.015  # just above the carpet, under the robots' feet
+TRAIL_POINTS = 400  # a trail keeps at most this many points (every k-th frame)
+LABEL_CHARS = 48  # a 3D label longer than this is cut (it would run off the view)
+
+Target = viser.ViserServer | viser.ClientHandle
+
+
+def short(text: str, n: int = LABEL_CHARS) -> str:
+    return text if len(text) <= n else text[: n - 1] + "…"
 
 
 def yaw(theta: float) -> tuple[float, float, float, float]:
@@ -97,7 +109,7 @@ def disc_points(centre: tuple[float, float], r: float, n: int = 32) -> np.ndarra
 class _Lines:
     """One line-segment node whose segments change; hidden while it has none."""
 
-    def __init__(self, server: viser.ViserServer, name: str, rgb: RGB, thickness: float) -> None:
+    def __init__(self, server: Target, name: str, rgb: RGB, thickness: float) -> None:
         self.rgb = rgb
         self.handle = server.scene.add_line_segments(
             name, np.zeros((1, 2, 3)), rgb, thickness=thickness, visible=False
@@ -115,10 +127,11 @@ class _Lines:
 
 
 class FieldScene:
-    def __init__(self, server: viser.ViserServer, geometry: FieldGeometry) -> None:
+    def __init__(self, server: Target, geometry: FieldGeometry) -> None:
         self.server = server
         self.g = geometry
         self.frame: Frame | None = None
+        self.blocking_visible = True
         self._draw_field()
         self._draw_goals()
         self.robots = {
@@ -129,17 +142,15 @@ class FieldScene:
             "/ball", radius=geometry.ball_radius, color=BALL_RGB, position=(0, 0, 0)
         )
         self._add_overlay_nodes()
-        self.place_camera()
+        self.trails = {
+            "striker": _Lines(server, "/trails/striker", STRIKER_RGB, 0.015),
+            "keeper": _Lines(server, "/trails/keeper", KEEPER_RGB, 0.015),
+            "ball": _Lines(server, "/trails/ball", BALL_RGB, 0.012),
+        }
+        if isinstance(server, viser.ViserServer):
+            place_camera(server.initial_camera, geometry, "behind")
 
     # --- static -------------------------------------------------------------------
-
-    def place_camera(self) -> None:
-        """Behind and above the striker's start, looking at the goal mouth."""
-        g = self.g
-        cam = self.server.initial_camera
-        cam.position = (g.penalty_mark[0] - 1.7, -1.5, 1.6)
-        cam.look_at = (g.goal_line_x - 0.6, 0.0, 0.15)
-        cam.up = (0.0, 0.0, 1.0)
 
     def _draw_field(self) -> None:
         g, sc = self.g, self.server.scene
@@ -276,11 +287,36 @@ class FieldScene:
             self.ball.position = (f.ball.x, f.ball.y, g.ball_radius)
             self._show_blocking(f)
 
+    def set_blocking_visible(self, visible: bool) -> None:
+        """Toggle figure 8(a)'s construction (blocking point, aim, reach, d* label)."""
+        self.blocking_visible = visible
+        if self.frame is not None:
+            with self.server.atomic():
+                self._show_blocking(self.frame)
+
+    def show_trails(self, frames: Sequence[Frame] | None) -> None:
+        """Paths of both robots and the ball over ``frames``; None (or empty) clears them."""
+        frames = frames or ()
+        step = max(1, len(frames) // TRAIL_POINTS)
+        picked = list(frames[::step])
+        if frames and picked[-1] is not frames[-1]:
+            picked.append(frames[-1])
+        with self.server.atomic():
+            for name, line in self.trails.items():
+                if len(picked) < 2:
+                    line.set([])
+                    continue
+                if name == "ball":
+                    pts = np.array([(f.ball.x, f.ball.y) for f in picked])
+                else:
+                    pts = np.array([(getattr(f, name).x, getattr(f, name).y) for f in picked])
+                line.set([polyline(pts, 0.01)])
+
     def _show_blocking(self, f: Frame) -> None:
         """Figure 8(a): the striker's heading meets the keeper's line at the optimal point."""
         g = self.g
         p = blocking_point(f.striker, g.keeper_line_x)
-        if p is None:
+        if p is None or not self.blocking_visible:
             self.block_point.visible = False
             self.d_label.visible = False
             self.block_lines.set([])
@@ -311,7 +347,7 @@ class FieldScene:
             label = o.text or (f"region {o.current.label}" if o.current and o.current.label else "")
             if o.plan:
                 label += ("  " if label else "") + "plan: " + " > ".join(s.label for s in o.plan)
-            self.bis_label.text = label
+            self.bis_label.text = short(label)
             self.bis_label.visible = bool(label)
             if self.frame is not None:
                 s = self.frame.striker
@@ -344,3 +380,33 @@ def _region_segments(r: RegionShape | None) -> list[np.ndarray]:
     if r is None:
         return []
     return _ellipse_segments(r.striker) + _ellipse_segments(r.keeper)
+
+
+CameraView = str  # "behind" (the striker's view of the goal) or "top"
+DEFAULT_FOV = 75.0 * math.pi / 180.0  # viser's (three.js's) default
+TOP_FOV = 0.2  # rad: from 25 m up, 5 m across; this narrow a view is nearly orthographic
+TOP_HEIGHT = 25.0
+
+
+def place_camera(cam: Any, g: FieldGeometry, view: CameraView) -> None:
+    """Point ``cam`` (a client's camera or the server's initial camera) at the penalty area.
+
+    ``top`` looks down on the area from far above with a narrow field of view:
+    viser has perspective cameras only, and from 25 m the depth of the scene
+    (under 1 m) changes the scale by under 4%, so lengths read as on a plan.
+    Position is set before look_at (viser moves look_at with the position).
+    """
+    cx = g.goal_line_x - 1.2
+    if view == "top":
+        cam.fov = TOP_FOV
+        # A little behind the vertical (1 degree), so "up" on screen is +x: the goal on top.
+        cam.position = (cx - 0.45, 0.0, TOP_HEIGHT)
+        cam.look_at = (cx, 0.0, 0.0)
+    else:
+        cam.fov = DEFAULT_FOV
+        cam.position = (g.penalty_mark[0] - 1.7, -1.5, 1.6)
+        cam.look_at = (g.goal_line_x - 0.6, 0.0, 0.15)
+    if hasattr(cam, "up_direction"):
+        cam.up_direction = (0.0, 0.0, 1.0)
+    else:
+        cam.up = (0.0, 0.0, 1.0)
