@@ -75,10 +75,10 @@ def test_export_matches_the_traces(served: tuple[str, Path], tmp_path: Path) -> 
         for i in range(2)
     ]
     out = tmp_path / "match.mcap"
+    command = ["export", match_id, "--mcap", str(out), "--db", str(db)]
     done = subprocess.run(
-        [sys.executable, "-m", "server.cli", "export", match_id, "--mcap", str(out), "--db", str(db)],
-        cwd=REPO, capture_output=True, text=True,
-    )  # fmt: skip
+        [sys.executable, "-m", "server.cli", *command], cwd=REPO, capture_output=True, text=True
+    )
     assert done.returncode == 0, done.stderr
     assert "2 trials" in done.stderr
     served_bytes = httpx.get(f"{url}/api/matches/{match_id}/export.mcap", timeout=60)
