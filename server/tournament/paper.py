@@ -83,6 +83,15 @@ def experiments(quick: bool) -> list[Experiment]:
             group="ablation",
         ),
         Experiment(
+            "nou-strategic",
+            "BIS without belief updates vs strategic keeper",
+            ("bis:no-update",),
+            "strategic",
+            sets,
+            trials,
+            group="ablation",
+        ),
+        Experiment(
             "rnd-hag",
             "Random tactic sequences vs HAG",
             ("bis:random",),

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from server.tournament.learning import Cell, plot_block_intervals
 from server.tournament.paper import DIVE_REACH_M, Outcome, d_star_histogram, experiments
 from server.tournament.report import plot_learning_curves, save
 from server.tournament.stats import wilson_interval
@@ -131,6 +132,58 @@ def _targets(by: dict[str, Outcome]) -> list[str]:
     return lines
 
 
+LEARNING_PAIRS = (
+    ("HAG", "bis-hag", "nou-hag"),
+    ("strategic keeper", "bis-strategic", "nou-strategic"),
+)
+
+
+def _learning_intervals(by: dict[str, Outcome], out: Path) -> list[str]:
+    """Figure 7 with 95% intervals: bis and bis:no-update side by side, per keeper.
+
+    The experiments share the seed, so set i of ``bis`` and of ``bis:no-update``
+    against a keeper have the same seed: their difference is paired by set.
+    """
+    panels = []
+    rows = []
+    for keeper, learn_key, control_key in LEARNING_PAIRS:
+        a, b = by.get(learn_key), by.get(control_key)
+        if a is None or b is None or a.skipped or b.skipped or not a.sets or not b.sets:
+            continue
+        ia = {s.set_index: s for s in a.sets}
+        ib = {s.set_index: s for s in b.sets}
+        common = sorted(set(ia) & set(ib))
+        cell = Cell("default", keeper, tuple(ia[i] for i in common), tuple(ib[i] for i in common))
+        panels.append(
+            (keeper, [("bis", cell.blocks("learn")), ("bis:no-update", cell.blocks("control"))])
+        )
+        rows.append(
+            f"| {keeper} | {len(common)} | {cell.rate('learn').pct()} | "
+            f"{cell.rate('control').pct()} | {cell.effect().pct()} | "
+            f"{cell.rise('learn').pct()} | {cell.rise('control').pct()} |"
+        )
+    if not panels:
+        return []
+    plot_block_intervals(
+        panels, out / "figure7_intervals.png", "Figure 7: bis and bis:no-update, 95% intervals"
+    )
+    return [
+        "## Figure 7 with 95% intervals: `bis` and `bis:no-update`",
+        "",
+        "![figure 7 with intervals](figure7_intervals.png)",
+        "",
+        "Points: success (%) with 95% Student-t intervals over the sets; set i of both strikers "
+        "has the same seed, so the learning effect is the paired per-set difference. "
+        "`arena experiment learning` measures it with more sets and more keepers.",
+        "",
+        "| keeper | sets | `bis` | `bis:no-update` | learning effect (points) | "
+        "last - first block, `bis` | last - first, `bis:no-update` |",
+        "|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
 def render(out: Path, outcomes: Sequence[Outcome], quick: bool) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     by = _by_key(outcomes)
@@ -179,7 +232,7 @@ def render(out: Path, outcomes: Sequence[Outcome], quick: bool) -> Path:
             if c[0]
             in {
                 by[k].experiment.label
-                for k in ("bis-hag", "bis-strategic", "nou-hag", "rnd-hag")
+                for k in ("bis-hag", "bis-strategic", "nou-hag", "nou-strategic", "rnd-hag")
                 if k in by
             }
         ]
@@ -206,6 +259,7 @@ def render(out: Path, outcomes: Sequence[Outcome], quick: bool) -> Path:
             for label, rates in curves
         ]
         lines.append("")
+    lines += _learning_intervals(by, out)
     lines += [
         "## Figure 8: d*, the keeper's distance from the optimal blocking position, over time",
         "",

@@ -40,7 +40,7 @@ def test_d_star_series_samples_up_to_the_kick() -> None:
 def test_experiments_match_the_paper() -> None:
     e = {x.key: x for x in experiments(quick=False)}
     assert len(e["hcs-hag"].strikers) == 30 and (e["hcs-hag"].sets, e["hcs-hag"].trials) == (1, 5)
-    for key in ("bis-hag", "bis-strategic", "nou-hag", "rnd-hag"):
+    for key in ("bis-hag", "bis-strategic", "nou-hag", "nou-strategic", "rnd-hag"):
         assert (e[key].sets, e[key].trials) == (10, 25)
     paper = [(x.paper.goals, x.paper.trials) for x in e.values() if x.paper]
     assert paper == [(61, 150), (138, 250), (92, 250)]
@@ -80,3 +80,28 @@ def test_quick_report_command(tmp_path: Path) -> None:
         assert 0 < png.stat().st_size < 200_000
     bad = arena("report", "--only", "everything", "--db", str(tmp_path / "r.sqlite3"))
     assert bad.returncode == 2 and "unknown experiment 'everything'" in bad.stderr
+
+
+def test_figure_7_with_intervals_pairs_bis_and_no_update_by_set(tmp_path: Path) -> None:
+    from server.tournament.paper import Outcome
+    from server.tournament.play import SetRecord
+
+    def sets(striker: str, rows: list[str]) -> list[SetRecord]:
+        return [
+            SetRecord("r", 0, striker, "hag", i, i, tuple(
+                "goal" if c == "g" else "saved" for c in row), (), None, 0.0)
+            for i, row in enumerate(rows)
+        ]  # fmt: skip
+
+    e = {x.key: x for x in experiments(quick=True)}
+    # bis: 4/10, 6/10; no-update: 2/10, 3/10 -> paired effect mean +25 points.
+    outcomes = [
+        Outcome(e["bis-hag"], sets("bis", ["sssssggggs", "gssssggggg"])),
+        Outcome(e["nou-hag"], sets("bis:no-update", ["gssssgssss", "gssssggsss"])),
+    ]
+    md = write_paper_report(tmp_path / "rep", outcomes, quick=True).read_text()
+    assert "## Figure 7 with 95% intervals: `bis` and `bis:no-update`" in md
+    row = next(line for line in md.splitlines() if line.startswith("| HAG | 2 |"))
+    assert "| +25.0 [" in row  # the paired effect: ((40 - 20) + (60 - 30)) / 2
+    assert (tmp_path / "rep" / "figure7_intervals.png").exists()
+    assert "strategic keeper |" not in md.split("## Figure 7 with 95%")[1].split("## Figure 8")[0]
