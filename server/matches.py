@@ -635,6 +635,7 @@ class Match:
             misses={r.value: self.seats[r].total_misses for r in ROLES},
             has_study=self.spec.study is not None,
             ws_path=f"/ws/matches/{self.id}",
+            spectators=len(self.spectators),
         )
 
     def snapshot(self, role: Role | None, with_state: bool) -> Snapshot:

@@ -251,6 +251,7 @@ class MatchInfo(Loose):
     misses: dict[Literal["striker", "keeper"], int] = Field(default_factory=dict)
     has_study: bool = False
     ws_path: str = ""
+    spectators: int = 0  # connections watching the match now (the viewer is one)
 
 
 class SeatToken(Loose):

@@ -10,8 +10,10 @@ those messages to leave, and then lets uvicorn do the rest.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import socket
+from collections.abc import Iterator
 
 import uvicorn
 
@@ -20,6 +22,23 @@ log = logging.getLogger("arena.shutdown")
 
 class ArenaServer(uvicorn.Server):
     drain_s = 2.0
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Iterator[None]:
+        """uvicorn's, without raising the signal again once the stop is done.
+
+        uvicorn re-raises a captured SIGINT after a graceful stop so that an outer
+        handler sees it; under ``asyncio.Runner`` that is a KeyboardInterrupt in
+        the loop, which cancels the lifespan task and logs a traceback after a
+        clean stop. ``arena serve`` has handled the stop: it exits 0.
+        """
+        with super().capture_signals():
+            try:
+                yield
+            finally:
+                captured = getattr(self, "_captured_signals", None)
+                if isinstance(captured, list):
+                    captured.clear()
 
     async def shutdown(self, sockets: list[socket.socket] | None = None) -> None:
         hub = getattr(getattr(self.config.app, "state", None), "hub", None)

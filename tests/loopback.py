@@ -7,6 +7,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -39,21 +40,23 @@ def serve_in_thread(
 
 
 def start_serve_process(
-    db: Path, log: Path, timeout_s: float = 60.0
+    db: Path,
+    log: Path,
+    timeout_s: float = 60.0,
+    args: Sequence[str] = ("--no-exhibition", "--log-level", "warning"),
 ) -> tuple[subprocess.Popen[bytes], str]:
-    """Run ``arena serve --port 0`` as a process of its own, as a user runs it.
+    """Run ``arena serve --port 0 --db DB [args]`` as a process of its own, as a user runs it.
 
     Returns the process and its base URL once ``/api/health`` answers. The
     caller ends it (``terminate``, or ``SIGKILL`` for the crash test).
     """
     with log.open("w") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--port", "0", "--db", str(db),
-             "--no-exhibition", "--log-level", "warning"],
+            [sys.executable, "-m", "server.cli", "serve", "--port", "0", "--db", str(db), *args],
             cwd=REPO,
             stdout=out,
             stderr=subprocess.STDOUT,
-        )  # fmt: skip
+        )
     deadline = time.monotonic() + timeout_s
     url = None
     while url is None or not _answers(url):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
+import errno
 import logging
 import socket
 import sys
@@ -26,7 +27,7 @@ KEEP_ALIVE_S = 5  # an idle HTTP keep-alive connection is closed after this
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p = sub.add_parser("serve", help="run the match server (REST, websockets, browser client)")
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1)")
+    p.add_argument("--host", help="address to bind (default: 127.0.0.1; with --lan: 0.0.0.0)")
     p.add_argument("--port", type=int, default=8000, help="port (default: 8000; 0: any free)")
     p.add_argument(
         "--db", type=Path, default=DEFAULT_DB, help=f"SQLite file (default: {DEFAULT_DB})"
@@ -174,7 +175,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         sock = listen_socket(args.host, args.port)
     except OSError as e:
-        raise UsageError(f"cannot listen on {args.host}:{args.port}: {e.strerror}") from None
+        hint = (
+            " (choose another with --port, or `make run PORT=8100`)"
+            if e.errno == errno.EADDRINUSE
+            else ""
+        )
+        raise UsageError(f"cannot listen on {args.host}:{args.port}: {e.strerror}{hint}") from None
     port = sock.getsockname()[1]
     app = create_app(settings)  # imports everything first, so the URL answers once printed
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")

@@ -44,6 +44,8 @@ def run(args: argparse.Namespace) -> int:
     from web.viewer import Viewer  # viser starts threads; import it only when used
 
     viewer = Viewer(args.url, host=args.host, port=args.port, match_id=args.match).start()
+    if args.port and viewer.port != args.port:
+        print(f"arena view: port {args.port} is in use; the viewer is on {viewer.port}", flush=True)
     print(f"arena view: http://{args.host}:{viewer.port}  (following {args.url})", flush=True)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())

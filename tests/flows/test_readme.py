@@ -1,0 +1,49 @@
+"""Every numbered README example is run by a test that reads it from README.md.
+
+A test "runs" example N when it calls ``readme_example(N)``, ``readme_argv(N, ...)``,
+``readme_text(N)`` or ``readme_emphasis(N)`` (tests/flows/readme.py) and does what
+the example says with what it read. This test finds those calls in the test
+sources, so a new example without a test, or a test of an example that is gone,
+fails here.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from tests.flows.readme import README, examples, readme_argv, readme_emphasis
+
+TESTS = Path(__file__).resolve().parents[1]
+_CALL = re.compile(r"readme_(?:example|argv|text|emphasis)\(\s*(\d+)")
+
+
+def _referenced() -> dict[int, set[str]]:
+    found: dict[int, set[str]] = {}
+    for path in TESTS.rglob("*.py"):
+        if path.name in ("readme.py", "test_readme.py"):
+            continue
+        for m in _CALL.finditer(path.read_text()):
+            found.setdefault(int(m.group(1)), set()).add(str(path.relative_to(TESTS)))
+    return found
+
+
+def test_every_numbered_example_is_run_by_a_test() -> None:
+    numbers = set(examples())
+    referenced = _referenced()
+    missing = sorted(numbers - set(referenced))
+    assert not missing, f"README examples no test runs: {missing}"
+
+
+def test_no_test_runs_an_example_the_readme_does_not_have() -> None:
+    stale = {n: files for n, files in _referenced().items() if n not in examples()}
+    assert not stale, f"tests run README examples that are gone: {stale}"
+
+
+def test_the_parser_reads_a_code_block_with_an_open_quote_as_one_command() -> None:
+    # example 6 is a curl whose JSON body spans three lines of the README
+    argv = readme_argv(6)
+    assert argv[:4] == ["curl", "-s", "-X", "POST"]
+    assert argv[-2] == "-d" and argv[-1].startswith("{") and argv[-1].endswith("}")
+    assert README.read_text().count("m_XXXX") >= 1
+    assert readme_emphasis(11) == ["Play striker"]
