@@ -13,6 +13,12 @@ limit) is a truncation with reward 0. ``shaping`` w adds, every tick, w * d* * d
 to the striker and takes it from the keeper (d*, the keeper's distance from the
 optimal blocking point of figure 8(a); 0 while it is undefined): a dense signal
 for the keeper to stay on the striker's line, and for the striker to pull it off.
+
+``ticks_per_step`` k (default 1) holds each action for k control ticks (a
+decision rate of 50/k Hz); the step's reward is the sum over its ticks, and a
+step ends early at the outcome. The opponent agent of a single-agent env still
+acts every tick, as it does in a match. With k = 1 an episode is exactly the
+core's trial tick by tick.
 """
 
 from __future__ import annotations
@@ -65,10 +71,14 @@ class Episode:
         config: TrialConfig,
         geometry: FieldGeometry = DEFAULT_GEOMETRY,
         shaping: float = 0.0,
+        ticks_per_step: int = 1,
     ) -> None:
+        if not 1 <= ticks_per_step <= 1000:
+            raise ValueError(f"ticks_per_step must be in 1..1000, not {ticks_per_step}")
         self.config = config
         self.geometry = geometry
         self.shaping = float(shaping)
+        self.ticks_per_step = int(ticks_per_step)
         self.set_seed: int | None = None
         self.index = -1
         self.trial: PenaltyTrial | None = None

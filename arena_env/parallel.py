@@ -50,6 +50,7 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         full_visibility: bool = False,
         time_limit_s: float | None = None,
         shaping: float = 0.0,
+        ticks_per_step: int = 1,
         geometry: FieldGeometry = DEFAULT_GEOMETRY,
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -59,7 +60,7 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.agents: list[str] = []
         cfg = trial_config(config, full_visibility, time_limit_s)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
-        self.episode = Episode(cfg, geometry, shaping)
+        self.episode = Episode(cfg, geometry, shaping, ticks_per_step)
         self._spaces = {a: (observation_space(), action_space()) for a in AGENTS}
         self._top: TopView | None = None
         self._viser: ViserView | None = None
@@ -101,8 +102,13 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
             raise ValueError(f"no action for {', '.join(missing)}")
         sa = action_from_vector(actions["striker"], Role.STRIKER)
         ka = action_from_vector(actions["keeper"], Role.KEEPER)
-        _, r = self.episode.step(sa, ka)
-        terminated, truncated = self.episode.ended()
+        ep = self.episode
+        r = 0.0
+        for _ in range(ep.ticks_per_step):
+            r += ep.step(sa, ka)[1]
+            if ep.outcome is not None:
+                break
+        terminated, truncated = ep.ended()
         info = self.episode.info()
         obs = self._observe()
         if self.render_mode == "human":

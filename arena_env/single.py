@@ -40,6 +40,7 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         full_visibility: bool = False,
         time_limit_s: float | None = None,
         shaping: float = 0.0,
+        ticks_per_step: int = 1,
         geometry: FieldGeometry = DEFAULT_GEOMETRY,
     ) -> None:
         if render_mode is not None and render_mode not in RENDER_MODES:
@@ -52,7 +53,7 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
             self.role.other: bool(getattr(self.opponent, "wants_full_visibility", False)),
         }
         cfg = trial_config(config, full, time_limit_s)
-        self.episode = Episode(cfg, geometry, shaping)
+        self.episode = Episode(cfg, geometry, shaping, ticks_per_step)
         self.observation_space = observation_space()
         self.action_space = action_space()
         self._sign = 1.0 if self.role is Role.STRIKER else -1.0
@@ -81,17 +82,17 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         trial = ep.trial
         if trial is None or trial.referee.outcome is not None:
             raise RuntimeError("the trial is over: call reset()")
-        observations = trial.observations()
-        theirs = self.opponent.act(observations[1 - self._mine])
         mine = action_from_vector(action, self.role)
-        if self._mine == 0:
-            _, r = ep.step(mine, theirs)
-        else:
-            _, r = ep.step(theirs, mine)
+        opponent_act, theirs_index = self.opponent.act, 1 - self._mine
+        r = 0.0
+        for _ in range(ep.ticks_per_step):
+            theirs = opponent_act(trial.observations()[theirs_index])
+            r += ep.step(mine, theirs)[1] if self._mine == 0 else ep.step(theirs, mine)[1]
+            outcome = ep.outcome
+            if outcome is not None:
+                self.opponent.end_trial(outcome)
+                break
         terminated, truncated = ep.ended()
-        outcome = ep.outcome
-        if outcome is not None:
-            self.opponent.end_trial(outcome)
         obs = observation_vector(trial.observations()[self._mine])
         if self.render_mode == "human":
             self.render()

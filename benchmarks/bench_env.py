@@ -6,7 +6,8 @@
    runs each. Prints both rates and their ratio (target: at least 0.8).
 2. ``gymnasium.vector.AsyncVectorEnv`` of ``Keeper-v0`` against feint, 2 workers
    against 1, the same number of steps per worker (target: at least 1.7x on a
-   2-core machine).
+   2-core machine), with one control tick per step and with ``ticks_per_step=10``
+   (each step then carries ten ticks of work for the same cost of the pipes).
 Run: .venv/bin/python benchmarks/bench_env.py [--trials N] [--vector-steps S]
 """
 
@@ -53,10 +54,13 @@ def env_steps(actions: list[list[np.ndarray]], seed: int) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-def vector_rate(workers: int, steps: int) -> float:
+def vector_rate(workers: int, steps: int, ticks_per_step: int = 1) -> float:
     """Steps per second summed over ``workers`` Keeper-v0 envs in an AsyncVectorEnv."""
     envs = gym.vector.AsyncVectorEnv(
-        [lambda: gym.make(arena_env.KEEPER_ID, opponent="feint") for _ in range(workers)]
+        [
+            lambda: gym.make(arena_env.KEEPER_ID, opponent="feint", ticks_per_step=ticks_per_step)
+            for _ in range(workers)
+        ]
     )
     envs.reset(seed=0)
     act = np.zeros((workers, 4))
@@ -91,10 +95,15 @@ def main() -> None:
     print(f"full trial (arena bench: feint vs hag): {full_rate:9.0f} ticks/s  ({ticks} ticks)")
     print(f"Striker-v0 vs hag, feint's actions:     {env_rate:9.0f} steps/s")
     print(f"ratio env / full trial: {env_rate / full_rate:.2f} (target 0.8)")
-    one = max(vector_rate(1, args.vector_steps) for _ in range(args.repeat))
-    two = max(vector_rate(2, args.vector_steps) for _ in range(args.repeat))
-    print(f"AsyncVectorEnv Keeper-v0 vs feint: 1 worker {one:.0f} steps/s, 2 workers {two:.0f}")
-    print(f"ratio 2 workers / 1: {two / one:.2f} (target 1.7)")
+    for k in (1, 10):
+        n_steps = max(1, args.vector_steps // k)
+        one = max(vector_rate(1, n_steps, k) for _ in range(args.repeat))
+        two = max(vector_rate(2, n_steps, k) for _ in range(args.repeat))
+        print(
+            f"AsyncVectorEnv Keeper-v0 vs feint, ticks_per_step={k}: "
+            f"1 worker {one:.0f} steps/s ({one * k:.0f} ticks/s), 2 workers {two:.0f} steps/s; "
+            f"ratio {two / one:.2f} (target 1.7)"
+        )
 
 
 if __name__ == "__main__":

@@ -171,3 +171,24 @@ def test_rgb_array_top_view() -> None:
 def test_a_bad_render_mode_is_refused() -> None:
     with pytest.raises(ValueError, match="render_mode"):
         PenaltyParallelEnv(render_mode="ascii")
+
+
+def test_ticks_per_step_holds_the_action() -> None:
+    fine, coarse = (
+        PenaltyParallelEnv(time_limit_s=1.0),
+        PenaltyParallelEnv(time_limit_s=1.0, ticks_per_step=5),
+    )
+    fine.reset(seed=2)
+    coarse.reset(seed=2)
+    act = {"striker": np.array([1.0, 0.3, 0.0, 0.0]), "keeper": np.array([0.0, 1.0, 0.2, 0.0])}
+    steps = 0
+    while coarse.agents:
+        _, _, _, truncated, _ = coarse.step(act)
+        steps += 1
+        for _ in range(5):
+            fine.step(act)
+    assert steps == 10 and truncated == {"striker": True, "keeper": True}  # 50 ticks, 1 s
+    assert coarse.trial.trace.flat == fine.trial.trace.flat
+    check_env(gym.make(arena_env.KEEPER_ID, ticks_per_step=10).unwrapped)
+    with pytest.raises(ValueError, match="ticks_per_step"):
+        PenaltyParallelEnv(ticks_per_step=0)
