@@ -311,7 +311,7 @@ def _holds_seat(request: Request, hub: MatchHub, match_id: str, role: str) -> bo
     match = hub.get(match_id)
     if match is None:
         return False  # the match is gone from memory: admin only
-    return holds_token(request, match.seats[Role(role)].token)
+    return any(holds_token(request, t) for t in match.seats[Role(role)].issued_tokens)
 
 
 # --- records to models ------------------------------------------------------------------

@@ -82,6 +82,13 @@ class Seat:
     max_note_bytes_per_trial: int = 1024 * 1024
     _trial_notes: int = 0
     _trial_note_bytes: int = 0
+    # every token this seat ever had: its holders may annotate the match's trials of
+    # this role (server/access.py), also once the seat was freed (the match ended)
+    issued_tokens: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if self.token is not None:
+            self.issued_tokens.append(self.token)
 
     @property
     def is_open(self) -> bool:
@@ -103,6 +110,7 @@ class Seat:
 
     def claim(self) -> str:
         self.token = new_token()
+        self.issued_tokens.append(self.token)
         self.claimed = True
         return self.token
 

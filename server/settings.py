@@ -55,6 +55,9 @@ class ServerSettings:
     header_timeout_s: float = 10.0
     write_timeout_s: float = 10.0
     max_write_buffer_bytes: int = 4 * 1024 * 1024  # pongs and frames not yet read by the peer
+    # the kernel's send buffer of each connection (0: its autotuning, up to megabytes):
+    # bounded, so that a peer that stops reading backs writes up within seconds
+    socket_send_buffer_bytes: int = 256 * 1024
     max_waiting_matches: int = 64  # matches whose open seats have not all joined
     waiting_expiry_s: float = 3600.0  # a waiting match ends after this ("expired")
     exhibition: bool = False  # keep an agent-vs-agent match running for visitors

@@ -16,6 +16,9 @@ frame. So, per connection:
   wait in the buffer; past that the connection is aborted, not buffered for;
 - per address: at most ``max_tcp_per_address`` open connections (0: no limit);
   more are closed at once;
+- the kernel's send buffer of a connection is ``socket_send_buffer_bytes``, not
+  autotuned to megabytes, so a stalled reader backs the writes up within
+  seconds (at a spectator's 20 KB/s) and the write timeout can start;
 - a failed websocket sends its close frame (1009, 1007), reads and discards
   what the peer still sends, and closes once the peer does (or after 5 s).
 """
@@ -23,6 +26,8 @@ frame. So, per connection:
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import socket
 from collections import Counter
 from typing import Any
 
@@ -152,6 +157,12 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
                 transport.abort()
                 return
             self._host = host
+            sock = transport.get_extra_info("socket")
+            if settings.socket_send_buffer_bytes > 0 and sock is not None:
+                with contextlib.suppress(OSError):
+                    sock.setsockopt(
+                        socket.SOL_SOCKET, socket.SO_SNDBUF, settings.socket_send_buffer_bytes
+                    )
             super().connection_made(transport)
             self._arm_headers_timer()
 

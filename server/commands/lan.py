@@ -93,8 +93,8 @@ def raise_file_limit() -> None:
 def apply(args: argparse.Namespace, settings: ServerSettings) -> ServerSettings:
     """``settings`` with the access flags applied (and ``args.host`` set for --lan)."""
     lan = bool(getattr(args, "lan", False))
-    if lan and args.host == "127.0.0.1":
-        args.host = "0.0.0.0"
+    if args.host is None:
+        args.host = "0.0.0.0" if lan else "127.0.0.1"
     token = settings.admin_token
     if lan and token is None:
         token = secrets.token_urlsafe(12)

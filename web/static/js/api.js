@@ -1,8 +1,10 @@
 // The server's REST API (docs/protocol.md, section 2), as small async functions.
 // Every failure becomes an Error whose message is the server's one-line `detail`.
+// On a server with an admin token (arena serve --lan) the operator logs in once at
+// /operator.html; the browser then sends its cookie (same origin) with every call.
 
 async function call(method, path, body) {
-  const opts = { method, headers: {} };
+  const opts = { method, headers: {}, credentials: "same-origin" };
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
     opts.body = JSON.stringify(body);
@@ -23,6 +25,7 @@ async function call(method, path, body) {
   if (!r.ok) {
     let detail = data && data.detail !== undefined ? data.detail : text || r.statusText;
     if (Array.isArray(detail)) detail = detail.map((d) => `${(d.loc || []).join(".")}: ${d.msg}`).join("; ");
+    if (r.status === 401 && !path.startsWith("/api/operator")) detail = `${detail} (${operatorHint()})`;
     throw new Error(`${r.status}: ${detail}`);
   }
   return data;
@@ -38,7 +41,18 @@ export const api = {
   trials: (id) => call("GET", `/api/matches/${encodeURIComponent(id)}/trials`),
   demonstrations: (participant) =>
     call("GET", `/api/demonstrations?participant=${encodeURIComponent(participant)}`),
+  operator: () => call("GET", "/api/operator"),
+  login: (token) => call("POST", "/api/operator/login", { token }),
+  logout: () => call("POST", "/api/operator/logout"),
 };
+
+export function operatorUrl() {
+  return `/operator.html?next=${encodeURIComponent(location.pathname + location.search)}`;
+}
+
+function operatorHint() {
+  return `the operator logs in at ${operatorUrl()}`;
+}
 
 // Seat tokens stay out of URLs (history, logs): they go in sessionStorage,
 // keyed by match and role, so a reload of the play page resumes the seat.
