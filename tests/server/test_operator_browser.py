@@ -1,0 +1,113 @@
+"""The lobby and the study page on a server with an admin token (arena serve --lan).
+
+In a real headless Chromium: before the operator logs in the lobby cannot start
+a match and says where to log in; after the login on /operator.html (once per
+browser) the quick match starts and its seat plays, and the study page reads
+the participant's demonstrations.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from playwright.sync_api import Browser, Page, sync_playwright
+
+from server.settings import LOOPBACK_HOSTS
+from tests.web.live import CHROMIUM, CHROMIUM_ARGS, LiveServer, start_server
+
+pytestmark = pytest.mark.browser
+TOKEN = "operator-token-1"
+
+
+@pytest.fixture(scope="module")
+def locked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    db = tmp_path_factory.mktemp("lan") / "arena.sqlite3"
+    s = start_server(db, admin_token=TOKEN, allowed_hosts=LOOPBACK_HOSTS)
+    yield s
+    s.stop()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Browser]:
+    assert Path(CHROMIUM).exists(), "the browser tests need Debian's chromium"
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser: Browser) -> Iterator[Page]:
+    ctx = browser.new_context(viewport={"width": 1280, "height": 800})
+    pg = ctx.new_page()
+    errors: list[str] = []
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    yield pg
+    ctx.close()
+    assert not errors, f"uncaught errors in the page: {errors}"
+
+
+def _login(page: Page, base: str, token: str) -> None:
+    page.goto(base + "/operator.html")
+    page.wait_for_selector("#operator-state[data-operator=false]")
+    page.fill("#login input[name=token]", token)
+    page.click("#login button[type=submit]")
+
+
+def test_lobby_needs_the_operator_then_plays(locked: LiveServer, page: Page) -> None:
+    page.goto(locked.http + "/")
+    page.click("[data-quick=striker-hag]")
+    err = page.wait_for_selector("#quick-error:not([hidden])")
+    assert err is not None and "401" in err.inner_text() and "/operator.html" in err.inner_text()
+
+    _login(page, locked.http, "not-the-token")
+    page.wait_for_selector("#login-error:not([hidden])")
+    assert "401" in page.inner_text("#login-error")
+    page.fill("#login input[name=token]", TOKEN)
+    page.click("#login button[type=submit]")
+    page.wait_for_selector("#operator-state[data-operator=true]")
+    cookies = page.context.cookies()
+    ours = [c for c in cookies if c["name"] == "arena_operator"]
+    assert ours and ours[0]["httpOnly"] and ours[0]["sameSite"] == "Strict"
+
+    page.goto(locked.http + "/")
+    page.click("[data-quick=striker-hag]")
+    page.wait_for_url("**/play.html?match=*&role=striker")
+    page.wait_for_function("() => window.arena.game.conn.state === 'connected'")
+    page.wait_for_function("() => window.arena.game.inputsSent > 3", timeout=15000)
+    mid = page.url.split("match=")[1].split("&")[0]
+    info = httpx.get(f"{locked.http}/api/matches/{mid}").json()
+    assert info["seats"]["striker"]["connected"] is True
+    r = httpx.post(
+        f"{locked.http}/api/matches/{mid}/end", headers={"Authorization": f"Bearer {TOKEN}"}
+    )
+    assert r.status_code == 200
+
+
+def test_study_page_after_the_login(locked: LiveServer, page: Page) -> None:
+    _login(page, locked.http, TOKEN)
+    page.wait_for_selector("#operator-state[data-operator=true]")
+    page.goto(locked.http + "/study.html")
+    page.fill("input[name=participant]", "P42")
+    page.select_option("select[name=schedule]", "striker-hag")
+    page.fill("input[name=trials]", "1")
+    page.fill("input[name=time_limit_s]", "5")
+    page.click("#setup-form button[type=submit]")
+    page.click("#begin")
+    page.wait_for_function("() => window.arena && window.arena.game.inputsSent > 3", timeout=15000)
+    page.keyboard.down("KeyW")
+    time.sleep(0.5)  # a key held for half a second, as a person would
+    page.keyboard.up("KeyW")
+    page.wait_for_selector("#results-table tbody tr", timeout=20000)  # read with the cookie
+    assert "P42" in page.inner_text("#results-summary")
+    open_read = httpx.get(f"{locked.http}/api/demonstrations?participant=P42")
+    assert open_read.status_code == 401  # without the operator's cookie: nothing
+    demos = httpx.get(
+        f"{locked.http}/api/demonstrations?participant=P42",
+        headers={"Authorization": f"Bearer {TOKEN}"},
+    ).json()
+    assert [d["role"] for d in demos] == ["striker"]
