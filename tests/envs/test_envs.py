@@ -66,7 +66,8 @@ def test_an_episode_replays_arena_play() -> None:
         sa, ka = p.trace.actions("striker"), p.trace.actions("keeper")
         reward = 0.0
         for k, (a, b) in enumerate(zip(sa, ka, strict=True)):
-            _, r, terminated, truncated, _ = single.step(action_vector(a, Role.STRIKER))
+            _, reward_k, terminated, truncated, _ = single.step(action_vector(a, Role.STRIKER))
+            r = float(reward_k)
             _, rewards, _, _, _ = parallel.step(
                 {"striker": action_vector(a, Role.STRIKER), "keeper": action_vector(b, Role.KEEPER)}
             )
