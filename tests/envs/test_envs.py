@@ -9,6 +9,7 @@ import sys
 import warnings
 
 import gymnasium as gym
+import httpx
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -193,3 +194,22 @@ def test_ticks_per_step_holds_the_action() -> None:
     check_env(gym.make(arena_env.KEEPER_ID, ticks_per_step=10).unwrapped)
     with pytest.raises(ValueError, match="ticks_per_step"):
         PenaltyParallelEnv(ticks_per_step=0)
+
+
+def test_human_render_serves_the_viser_viewer() -> None:
+    env = PenaltyParallelEnv(render_mode="human")
+    env.reset(seed=0)
+    view = env._viser
+    assert view is not None
+    port = view.server.get_port()
+    page = httpx.get(f"http://127.0.0.1:{port}/", timeout=10)
+    assert page.status_code == 200
+    robot = view.scene.robots["striker"]["root"]
+    s = env.trial.state()
+    assert tuple(robot.position[:2]) == pytest.approx((s.striker.x, s.striker.y))
+    env.step({"striker": np.array([1.0, 0.0, 0.0, 0.0]), "keeper": np.zeros(4)})
+    env.step({"striker": np.array([1.0, 0.0, 0.0, 0.0]), "keeper": np.zeros(4)})
+    s = env.trial.state()
+    assert tuple(robot.position[:2]) == pytest.approx((s.striker.x, s.striker.y))
+    env.close()
+    assert env._viser is None
