@@ -67,7 +67,6 @@ OBS_HIGH = np.array(
     + [1.0, 1.0, TIME_BOUND]
 )
 
-_minimum, _maximum = np.minimum, np.maximum
 Policy = Callable[[np.ndarray], Any]
 
 
@@ -75,25 +74,26 @@ def observation_vector(obs: Observation) -> np.ndarray:
     """``obs`` as the 13 float64 numbers above, clipped to the observation Box."""
     own, opp, ball, vel = obs.own, obs.opponent, obs.ball, obs.ball_velocity
     v = np.array(
-        (
-            own[0],
-            own[1],
-            own[2],
-            opp[0],
-            opp[1],
-            opp[2],
-            ball[0],
-            ball[1],
-            vel[0],
-            vel[1],
-            1.0 if obs.kicked else 0.0,
-            1.0 if obs.opponent_dived else 0.0,
-            obs.t,
-        ),
+        (*own, *opp, *ball, *vel, 1.0 if obs.kicked else 0.0, 1.0 if obs.opponent_dived else 0.0,
+         obs.t),
         dtype=np.float64,
-    )
-    # np.clip's Python wrapper costs more than the two ufuncs it comes down to
-    return _minimum(_maximum(v, OBS_LOW, out=v), OBS_HIGH, out=v)
+    )  # fmt: skip
+    p, q = POSITION_BOUND, VELOCITY_BOUND
+    # Headings are wrapped into (-pi, pi] by the sensing already; the rest is checked in
+    # Python, which costs less than clipping the array on every tick.
+    if (
+        -p <= own[0] <= p
+        and -p <= own[1] <= p
+        and -p <= opp[0] <= p
+        and -p <= opp[1] <= p
+        and -p <= ball[0] <= p
+        and -p <= ball[1] <= p
+        and -q <= vel[0] <= q
+        and -q <= vel[1] <= q
+        and obs.t <= TIME_BOUND
+    ):
+        return v
+    return np.clip(v, OBS_LOW, OBS_HIGH, out=v)
 
 
 def action_from_vector(a: Any, role: Role) -> Action:

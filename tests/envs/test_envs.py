@@ -213,3 +213,14 @@ def test_human_render_serves_the_viser_viewer() -> None:
     assert tuple(robot.position[:2]) == pytest.approx((s.striker.x, s.striker.y))
     env.close()
     assert env._viser is None
+
+
+def test_observations_outside_the_box_are_clipped_into_it() -> None:
+    env = PenaltyParallelEnv()
+    env.reset(seed=0)
+    so = env.trial.observation(Role.STRIKER)
+    far = so._replace(own=so.own._replace(x=25.0), ball_velocity=so.ball_velocity._replace(y=-12.0))
+    v = observation_vector(far)
+    assert env.observation_space("striker").contains(v)
+    assert v[0] == 20.0 and v[9] == -10.0
+    assert np.array_equal(np.delete(v, [0, 9]), np.delete(observation_vector(so), [0, 9]))
