@@ -55,6 +55,7 @@ class ServerSettings:
     header_timeout_s: float = 10.0
     write_timeout_s: float = 10.0
     max_write_buffer_bytes: int = 4 * 1024 * 1024  # pongs and frames not yet read by the peer
+    control_frames_per_s: float = 10.0  # websocket pings and pongs a client sends (burst 2x)
     # the kernel's send buffer of each connection (0: its autotuning, up to megabytes):
     # bounded, so that a peer that stops reading backs writes up within seconds
     socket_send_buffer_bytes: int = 256 * 1024

@@ -14,6 +14,9 @@ frame. So, per connection:
   connection is aborted, which frees its slot (the match sees a drop);
 - pongs: a ping is answered only while less than ``max_write_buffer_bytes``
   wait in the buffer; past that the connection is aborted, not buffered for;
+- control frames: a client sending more than ``control_frames_per_s`` pings
+  and pongs a second (burst twice that) is aborted: parsing a flood of them
+  took the event loop from every match (they cost nothing to send);
 - per address: at most ``max_tcp_per_address`` open connections (0: no limit);
   more are closed at once;
 - the kernel's send buffer of a connection is ``socket_send_buffer_bytes``, not
@@ -34,6 +37,7 @@ from typing import Any
 from uvicorn.protocols.http.h11_impl import H11Protocol
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
+from server.admission import Bucket
 from server.settings import ServerSettings
 
 FAILED_CLOSE_WAIT_S = 5.0
@@ -91,6 +95,8 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             self._watch = _WriteWatch(self.loop, settings.write_timeout_s)
             self._failing = False
             self._host = "?"
+            rate = settings.control_frames_per_s
+            self._control = Bucket(rate, 2 * rate, self.loop.time())
 
         def connection_made(self, transport: asyncio.BaseTransport) -> None:
             super().connection_made(transport)
@@ -110,12 +116,30 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             super().resume_writing()
             self._watch.resumed()
 
+        def _control_frame(self) -> bool:
+            """Within the control-frame budget; else the connection is aborted."""
+            if self._control.take(1.0, self.loop.time()):
+                return True
+            self.transport.abort()
+            return False
+
         def handle_ping(self) -> None:
+            if not self._control_frame():
+                self.conn.data_to_send()
+                return
             if self.transport.get_write_buffer_size() > settings.max_write_buffer_bytes:
                 self.conn.data_to_send()  # the pong is not kept either
                 self.transport.abort()
                 return
             super().handle_ping()
+
+        def handle_pong(self, event: Any) -> None:
+            if self._control_frame():
+                super().handle_pong(event)
+
+        def handle_events(self) -> None:
+            if not self.transport.is_closing():  # frames parsed after an abort: dropped
+                super().handle_events()
 
         def data_received(self, data: bytes) -> None:
             if self._failing:

@@ -40,6 +40,7 @@ LIMITS = replace(
     join_timeout_s=1.0,
     max_write_buffer_bytes=256 * 1024,
     socket_send_buffer_bytes=16 * 1024,
+    control_frames_per_s=1e6,  # the pong cap, not the frame budget, cuts the flood here
     max_connections=6,
     max_connections_per_match=6,
     max_spectators_per_address=4,
@@ -133,6 +134,16 @@ def test_ping_flood_that_reads_no_pong_is_cut(server: LiveServer, background: st
     assert sent < 64 * 1024 * 1024, f"{sent} bytes of pings taken"
     s.close()
     _run(assert_still_ticking(server, background))
+
+
+def test_pings_past_the_control_frame_budget_are_cut(live: LiveServer) -> None:
+    """The default budget (10 a second, 20 at once): a flood is cut even if it reads."""
+    m = live.create(trials=1, striker={"kind": "agent", "agent": "feint"})
+    s = rawclient.open_ws(live.port, f"/ws/matches/{m['id']}")
+    s.sendall(rawclient.frame(rawclient.OP_PING, b"p") * 100)
+    assert rawclient.closed_by_peer(s, timeout=5.0)  # pongs read, then the cut
+    s.close()
+    httpx.post(f"{live.http}/api/matches/{m['id']}/end")
 
 
 def test_a_spectator_that_stops_reading_is_released(server: LiveServer, background: str) -> None:

@@ -1,0 +1,370 @@
+"""Realtime tick lateness and server memory while one client after another attacks.
+
+    .venv/bin/python benchmarks/bench_server_abuse.py [--matches 8] [--seconds 8]
+        [--attacks cost,malformed,pings,stalled,lockstep,annotations] [-- arena serve flags]
+
+The server runs in its own process (``arena serve``, default limits) with
+``--matches`` realtime agent matches (feint vs HAG, 50 Hz) and a spectator of
+each. Each phase resets the server's tick statistics, runs for ``--seconds``
+and reads them back (``GET /api/stats``); a quiet phase comes first and last.
+The attacks, from this process:
+
+- cost: a seat's holder sends 48 KiB inputs with 5000 unknown keys, 150 a second
+  (rejoining with its token whenever the server closes it);
+- malformed: a spectator sends 100 malformed frames a second (reconnecting);
+- pings: 4 connections send websocket pings as fast as they can, never reading
+  the pongs (reconnecting when cut);
+- stalled: 32 spectators join and then never read;
+- lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out;
+- annotations: a seat's holder sends 8 annotations of 60 KB every tick.
+
+Printed per phase: tick lateness p50/p99/p99.9/max, the server's RSS at the
+phase's end and its growth since the start, and what the attacker saw.
+Targets: attacked p99 at most 2 ms above the quiet p99; RSS growth over all
+phases under 64 MB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import base64
+import contextlib
+import json
+import os
+import socket
+import struct
+import sys
+import time
+from collections.abc import Awaitable, Callable, Coroutine
+from typing import Any
+
+import httpx
+from websockets.asyncio.client import ClientConnection, connect
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from server_process import ServerProcess
+
+from server.commands.serve import loop_factory
+
+Counts = dict[str, int]
+
+
+class Target:
+    """The server process and its realtime matches' ids."""
+
+    def __init__(self, srv: ServerProcess) -> None:
+        self.srv = srv
+        self.port, self.http, self.proc = srv.port, srv.http, srv.proc
+        self.ws, self.create = srv.ws, srv.create
+        self.ids: list[str] = []
+
+
+def rss_mb(pid: int) -> float:
+    with open(f"/proc/{pid}/status") as f:
+        for row in f:
+            if row.startswith("VmRSS:"):
+                return int(row.split()[1]) / 1024
+    return float("nan")
+
+
+def ws_frame(opcode: int, payload: bytes) -> bytes:
+    """A masked client frame (RFC 6455 5.2), payload below 64 KiB."""
+    n = len(payload)
+    head = bytes([0x80 | opcode]) + (
+        bytes([0x80 | n]) if n < 126 else bytes([0x80 | 126]) + struct.pack("!H", n)
+    )
+    mask = os.urandom(4)
+    return head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+async def raw_ws(port: int, path: str, rcvbuf: int = 4096) -> socket.socket:
+    """A websocket on a plain non-blocking socket, after its handshake."""
+    loop = asyncio.get_running_loop()
+    s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
+    s.setblocking(False)
+    await loop.sock_connect(s, ("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    await loop.sock_sendall(
+        s,
+        (
+            f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode(),
+    )
+    head = b""
+    while b"\r\n\r\n" not in head:
+        chunk = await loop.sock_recv(s, 1)
+        if not chunk:
+            raise ConnectionError("closed in the handshake")
+        head += chunk
+    return s
+
+
+async def spectate(url: str, stop: asyncio.Event) -> None:
+    async with connect(url, compression=None, max_queue=None) as ws:
+        await ws.send(json.dumps({"type": "join", "role": "spectator"}))
+        while not stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(ws.recv(), 1.0)
+
+
+async def reconnecting(
+    stop: asyncio.Event, counts: Counts, session: Callable[[], Awaitable[None]]
+) -> None:
+    """Runs ``session`` again each time the server closes it, until ``stop``."""
+    while not stop.is_set():
+        try:
+            await session()
+        except (ConnectionClosed, ConnectionError, OSError, InvalidStatus):
+            counts["closed by the server"] = counts.get("closed by the server", 0) + 1
+            await asyncio.sleep(0.05)
+
+
+def _count_errors(counts: Counts, text: str | bytes) -> None:
+    if isinstance(text, str) and text.startswith('{"type":"error"'):
+        code = json.loads(text)["code"]
+        counts[code] = counts.get(code, 0) + 1
+
+
+async def _drain(ws: ClientConnection, counts: Counts, stop: asyncio.Event) -> None:
+    while not stop.is_set():
+        _count_errors(counts, await ws.recv())
+
+
+async def _paced(stop: asyncio.Event, rate: float, send: Callable[[], Awaitable[None]]) -> None:
+    period, due = 1.0 / rate, time.monotonic()
+    while not stop.is_set():
+        await send()
+        due += period
+        await asyncio.sleep(max(0.0, due - time.monotonic()))
+
+
+# --- the attacks ------------------------------------------------------------------------
+
+
+async def attack_cost(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    m = srv.create(trials=1000, striker={"kind": "human"}, keeper={"kind": "agent", "agent": "hag"})
+    token = m["seats"]["striker"]["token"]  # type: ignore[index]
+    keys = ",".join(f'"k{i}":1' for i in range(5000))
+    costly = '{"type":"input","seq":1,"tick":0,' + keys + "}"
+    counts["message bytes"] = len(costly)
+
+    async def session() -> None:
+        async with connect(srv.ws(str(m["id"])), compression=None, max_queue=None) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
+            drain = asyncio.create_task(_drain(ws, counts, stop))
+
+            async def one() -> None:
+                await ws.send(costly)
+                counts["sent"] = counts.get("sent", 0) + 1
+
+            try:
+                await _paced(stop, 150.0, one)
+            finally:
+                drain.cancel()
+
+    await reconnecting(stop, counts, session)
+
+
+async def attack_malformed(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    target = srv.ws(srv.ids[0])
+
+    async def session() -> None:
+        async with connect(target, compression=None, max_queue=None) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "spectator"}))
+            drain = asyncio.create_task(_drain(ws, counts, stop))
+
+            async def one() -> None:
+                await ws.send('{"type": "input", "seq": ')
+                counts["sent"] = counts.get("sent", 0) + 1
+
+            try:
+                await _paced(stop, 100.0, one)
+            finally:
+                drain.cancel()
+
+    await reconnecting(stop, counts, session)
+
+
+async def attack_pings(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    loop = asyncio.get_running_loop()
+    burst = ws_frame(0x9, b"p" * 125) * 256
+
+    async def session() -> None:
+        s = await raw_ws(srv.port, f"/ws/matches/{srv.ids[0]}")
+        try:
+            while not stop.is_set():
+                await loop.sock_sendall(s, burst)
+                counts["ping bytes sent"] = counts.get("ping bytes sent", 0) + len(burst)
+        finally:
+            s.close()
+
+    await asyncio.gather(*(reconnecting(stop, counts, session) for _ in range(4)))
+
+
+async def attack_stalled(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    loop = asyncio.get_running_loop()
+    join = ws_frame(0x1, b'{"type": "join", "role": "spectator"}')
+    socks = []
+    for i in range(32):
+        s = await raw_ws(srv.port, f"/ws/matches/{srv.ids[i % len(srv.ids)]}", rcvbuf=2048)
+        await loop.sock_sendall(s, join)
+        socks.append(s)
+    counts["stalled spectators"] = len(socks)
+    await stop.wait()
+    cut = 0
+    for s in socks:
+        try:
+            s.send(ws_frame(0x9, b""))  # a dead connection says so on a write, or soon after
+            await asyncio.sleep(0)
+            s.send(ws_frame(0x9, b""))
+        except OSError:
+            cut += 1
+        s.close()
+    counts["cut by the server (write timeout)"] = cut
+
+
+async def attack_lockstep(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    spec = {
+        "clock": "lockstep",
+        "trials": 1000,
+        "striker": {"kind": "agent", "agent": "feint"},
+        "keeper": {"kind": "agent", "agent": "hag"},
+    }
+    ids = [str(srv.create(**spec)["id"]) for _ in range(2)]
+    await stop.wait()
+    async with httpx.AsyncClient() as c:
+        for mid in ids:
+            info = (await c.post(f"{srv.http}/api/matches/{mid}/end", timeout=30)).json()
+            counts["lockstep trials played"] = counts.get("lockstep trials played", 0) + len(
+                info["results"]
+            )
+
+
+async def attack_annotations(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    m = srv.create(trials=1000, striker={"kind": "human"}, keeper={"kind": "agent", "agent": "hag"})
+    token = m["seats"]["striker"]["token"]  # type: ignore[index]
+    note = json.dumps({"type": "annotation", "tick": 0, "data": {"x": "a" * 60_000}})
+
+    async def session() -> None:
+        async with connect(srv.ws(str(m["id"])), compression=None, max_queue=None) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
+            drain = asyncio.create_task(_drain(ws, counts, stop))
+
+            async def eight() -> None:
+                for _ in range(8):
+                    await ws.send(note)
+                counts["sent"] = counts.get("sent", 0) + 8
+
+            try:
+                await _paced(stop, 50.0, eight)
+            finally:
+                drain.cancel()
+
+    await reconnecting(stop, counts, session)
+
+
+ATTACKS: dict[str, Callable[[Target, asyncio.Event, Counts], Coroutine[Any, Any, None]]] = {
+    "cost": attack_cost,
+    "malformed": attack_malformed,
+    "pings": attack_pings,
+    "stalled": attack_stalled,
+    "lockstep": attack_lockstep,
+    "annotations": attack_annotations,
+}
+
+
+# --- phases -----------------------------------------------------------------------------
+
+
+async def phase(srv: Target, seconds: float, attack: str | None) -> dict[str, Any]:
+    stop = asyncio.Event()
+    counts: Counts = {}
+    task: asyncio.Task[None] | None = None
+    if attack is not None:
+        task = asyncio.create_task(ATTACKS[attack](srv, stop, counts))
+        await asyncio.sleep(0.5)  # the attack under way before the figures start
+    async with httpx.AsyncClient() as c:
+        await c.post(f"{srv.http}/api/stats/reset")
+        await asyncio.sleep(seconds)
+        stats: dict[str, Any] = (await c.get(f"{srv.http}/api/stats", timeout=30)).json()
+    stop.set()
+    if task is not None:
+        try:
+            await asyncio.wait_for(task, 30)
+        except (TimeoutError, Exception) as e:  # an attack's own failure is a figure too
+            counts[f"attacker stopped: {type(e).__name__}"] = 1
+    stats["rss_mb"] = rss_mb(srv.proc.pid)
+    stats["counts"] = counts
+    return stats
+
+
+async def main(args: argparse.Namespace) -> None:
+    load0 = os.getloadavg()[0]
+    process = ServerProcess(args.serve)
+    srv = Target(process)
+    stop = asyncio.Event()
+    try:
+        for i in range(args.matches):
+            m = srv.create(
+                trials=1000,
+                seed=i,
+                intermission_s=0.5,
+                striker={"kind": "agent", "agent": "feint"},
+                keeper={"kind": "agent", "agent": "hag"},
+            )
+            srv.ids.append(str(m["id"]))
+        watchers = [asyncio.create_task(spectate(srv.ws(i), stop)) for i in srv.ids]
+        await asyncio.sleep(3.0)  # warm up
+        rss0 = rss_mb(srv.proc.pid)
+        print(
+            f"server abuse: {args.matches} realtime matches (feint vs HAG, 50 Hz) and a "
+            f"spectator each, {args.seconds:.0f} s a phase, {os.cpu_count()} cores; "
+            f"RSS {rss0:.0f} MB after warm-up"
+        )
+        print(
+            f"  {'phase':12s} {'p50 ms':>7s} {'p99 ms':>7s} {'p99.9 ms':>8s} {'max ms':>7s} "
+            f"{'ticks':>6s} {'RSS MB':>7s} {'growth':>7s}   attacker"
+        )
+        results = []
+        for name in ["quiet", *args.attacks.split(","), "quiet"]:
+            s = await phase(srv, args.seconds, None if name == "quiet" else name)
+            results.append((name, s))
+            seen = ", ".join(f"{k} {v}" for k, v in s["counts"].items())
+            nan = float("nan")
+            p50, p99 = s.get("p50_ms", nan), s.get("p99_ms", nan)
+            p999, top = s.get("p999_ms", nan), s.get("max_ms", nan)
+            print(
+                f"  {name:12s} {p50:7.3f} {p99:7.3f} {p999:8.3f} {top:7.2f} "
+                f"{s.get('ticks', 0):6.0f} {s['rss_mb']:7.1f} {s['rss_mb'] - rss0:+7.1f}   {seen}",
+                flush=True,
+            )
+        quiet = min(s["p99_ms"] for n, s in results if n == "quiet")
+        worst_name, worst = max(
+            ((n, s) for n, s in results if n != "quiet"), key=lambda ns: ns[1]["p99_ms"]
+        )
+        growth = max(s["rss_mb"] for _, s in results) - rss0
+        print(
+            f"  quiet p99 {quiet:.2f} ms; worst attacked p99 {worst['p99_ms']:.2f} ms "
+            f"({worst_name}): {worst['p99_ms'] - quiet:+.2f} ms (target <= +2 ms); "
+            f"RSS growth {growth:.1f} MB (target < 64 MB); "
+            f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after"
+        )
+        stop.set()
+        await asyncio.gather(*watchers, return_exceptions=True)
+    finally:
+        process.close()
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--matches", type=int, default=8)
+    ap.add_argument("--seconds", type=float, default=8.0)
+    ap.add_argument("--attacks", default=",".join(ATTACKS))
+    ap.add_argument("serve", nargs="*", help="extra arena serve flags (after --)")
+    a = ap.parse_args()
+    with asyncio.Runner(loop_factory=loop_factory("auto")) as runner:
+        runner.run(main(a))
