@@ -90,8 +90,8 @@ class Selection:
             f"kept {len(self.kept)} as demonstrations",
         ]
         if self.dropped:
-            reasons = ", ".join(f"{n} {why}" for why, n in self.dropped.most_common())
-            out.append(f"dropped {sum(self.dropped.values())}: {reasons}")
+            out.append(f"dropped {sum(self.dropped.values())}:")
+            out += [f"  {n} {why}" for why, n in self.dropped.most_common()]
         return out
 
 
