@@ -1,0 +1,153 @@
+"""`arena serve` as a process: realtime ticks keep time while another client attacks,
+and the `--lan` preset as the operator starts it.
+
+The fairness bound is generous (five times the quiet p99, at least 10 ms: the VM
+is shared); benchmarks/bench_server_abuse.py prints the real figures.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+from tests.loopback import start_serve_process
+from tests.server import rawclient
+
+SECONDS = 3.0
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    d = tmp_path_factory.mktemp("served")
+    proc, url = start_serve_process(d / "arena.sqlite3", d / "serve.log")
+    yield url
+    proc.terminate()
+    proc.wait(20)
+
+
+def _stats(url: str, reset: bool = False) -> dict[str, Any]:
+    if reset:
+        httpx.post(f"{url}/api/stats/reset", timeout=10)
+        return {}
+    out: dict[str, Any] = httpx.get(f"{url}/api/stats", timeout=10).json()
+    return out
+
+
+async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: float) -> int:
+    """Costly messages from a seat, malformed ones from a spectator, a ping flood."""
+    ws_base = url.replace("http://", "ws://") + "/ws/matches/"
+    keys = ",".join(f'"k{i}":1' for i in range(5000))
+    costly = '{"type":"input","seq":1,"tick":0,' + keys + "}"
+    token = seat_match["seats"]["striker"]["token"]
+    end = time.monotonic() + seconds
+    sent = [0]
+
+    async def repeat(session: Any) -> None:
+        while time.monotonic() < end:
+            try:
+                await session()
+            except (ConnectionClosed, OSError, InvalidStatus):
+                await asyncio.sleep(0.05)
+
+    async def seat() -> None:
+        async with connect(ws_base + seat_match["id"], max_queue=None) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
+            while time.monotonic() < end:
+                await ws.send(costly)
+                sent[0] += 1
+                await asyncio.sleep(1 / 150)
+
+    async def malformed() -> None:
+        async with connect(ws_base + seat_match["id"], max_queue=None) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "spectator"}))
+            while time.monotonic() < end:
+                await ws.send('{"type": "input", "seq": ')
+                sent[0] += 1
+                await asyncio.sleep(1 / 100)
+
+    async def pings() -> None:
+        loop = asyncio.get_running_loop()
+        s = await asyncio.to_thread(rawclient.open_ws, port, f"/ws/matches/{seat_match['id']}")
+        s.setblocking(False)
+        burst = rawclient.frame(rawclient.OP_PING, b"p" * 125) * 64
+        try:
+            while time.monotonic() < end:
+                await loop.sock_sendall(s, burst)
+                sent[0] += 64
+        finally:
+            s.close()
+
+    await asyncio.gather(repeat(seat), repeat(malformed), repeat(pings))
+    return sent[0]
+
+
+def test_realtime_ticks_keep_time_while_a_client_attacks(served: str) -> None:
+    port = int(served.rsplit(":", 1)[1])
+    hag = {"kind": "agent", "agent": "hag"}
+    for i in range(4):
+        body = {"trials": 1000, "seed": i, "intermission_s": 0.0, "keeper": hag}
+        body["striker"] = {"kind": "agent", "agent": "feint"}
+        assert httpx.post(f"{served}/api/matches", json=body).status_code == 201
+    human = {"trials": 1000, "striker": {"kind": "human"}, "keeper": hag}
+    seat = httpx.post(f"{served}/api/matches", json=human).json()
+    time.sleep(1.0)  # the matches under way (their first trials set up)
+    _stats(served, reset=True)
+    time.sleep(SECONDS)
+    quiet = _stats(served)
+    _stats(served, reset=True)
+    sent = asyncio.run(_attack(served, port, seat, SECONDS))
+    attacked = _stats(served)
+    assert sent > 100  # the attack ran
+    # at 50 Hz, 4 matches play about 200 ticks a second; a stalled loop plays far fewer
+    assert attacked["ticks"] > 0.5 * quiet["ticks"], (quiet, attacked)
+    bound = 5 * max(quiet["p99_ms"], 2.0)
+    assert attacked["p99_ms"] <= bound, (quiet, attacked)
+    assert httpx.get(f"{served}/api/health", timeout=5).status_code == 200
+
+
+def test_serve_lan_as_the_operator_starts_it(tmp_path: Path) -> None:
+    proc, url = start_serve_process(
+        tmp_path / "arena.sqlite3",
+        tmp_path / "serve.log",
+        args=("--lan", "--host", "127.0.0.1", "--no-exhibition", "--log-level", "warning"),
+    )
+    try:
+        log = (tmp_path / "serve.log").read_text()
+        found = re.search(r"operator login: (http://\S+/operator\.html)\s+admin token: (\S+)", log)
+        assert found is not None, log
+        token = found.group(2)
+        assert httpx.post(f"{url}/api/matches", json={"trials": 1}).status_code == 401
+        rebound = httpx.get(f"{url}/api/health", headers={"Host": "evil.example"})
+        assert rebound.status_code == 400
+        with httpx.Client(base_url=url, timeout=10) as c:
+            assert c.post("/api/operator/login", json={"token": token}).status_code == 200
+            m = c.post("/api/matches", json={"trials": 1, "striker": {"kind": "human"}})
+            assert m.status_code == 201
+            assert c.get("/operator.html").status_code == 200
+            assert c.post(f"/api/matches/{m.json()['id']}/end").status_code == 200
+    finally:
+        proc.terminate()
+        proc.wait(20)
+    assert proc.returncode is not None
+    assert "Traceback" not in (tmp_path / "serve.log").read_text()
+
+
+def test_serve_rejects_a_bad_per_address_limit(tmp_path: Path) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "server.cli", "serve", "--max-per-address", "-1",
+         "--db", str(tmp_path / "a.sqlite3")],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2 and "--max-per-address" in r.stderr
