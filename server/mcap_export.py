@@ -6,13 +6,15 @@ topic of docs/mcap.md, every message JSON with a JSON Schema, so Foxglove's
 Plot, Raw Messages and State Transitions panels read them without a plug-in.
 Log and publish times are simulated time in nanoseconds: trial i starts where
 trial i-1 ended plus ``TRIAL_GAP_S``, so the trials of a match follow each other
-on one time axis; every message also carries its ``trial``, ``tick`` and ``t``
-(seconds since the trial's start).
+on one time axis; every message of ours also carries its ``trial``, ``tick`` and
+``t`` (seconds since the trial's start). The ``/foxglove/*`` topics repeat the true
+poses in Foxglove's own ``foxglove.PoseInFrame`` schema, for its 3D panel.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
 from typing import IO, Any
 
@@ -108,6 +110,30 @@ SCHEMAS: dict[str, dict[str, Any]] = {
         },
     ),
 }
+# Foxglove's own pose schema (its well-known name, JSON-encoded), so the 3D panel draws
+# both robots and the ball in the frame "field" with no plug-in.
+_VEC3 = {"type": "object", "properties": dict.fromkeys("xyz", NUM)}
+SCHEMAS["foxglove.PoseInFrame"] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": "foxglove.PoseInFrame",
+    "description": "a pose in a frame (Foxglove's schema): the field frame, z up",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+        },
+        "frame_id": {"type": "string"},
+        "pose": {
+            "type": "object",
+            "properties": {
+                "position": _VEC3,
+                "orientation": {"type": "object", "properties": dict.fromkeys("xyzw", NUM)},
+            },
+        },
+    },
+}
+FRAME_ID = "field"
 TOPICS: dict[str, str] = {  # topic -> schema
     "/striker/pose": "arena.Pose2D",
     "/keeper/pose": "arena.Pose2D",
@@ -121,6 +147,9 @@ TOPICS: dict[str, str] = {  # topic -> schema
     "/striker/annotation": "arena.Annotation",
     "/keeper/annotation": "arena.Annotation",
     "/trials": "arena.TrialResult",
+    "/foxglove/striker": "foxglove.PoseInFrame",
+    "/foxglove/keeper": "foxglove.PoseInFrame",
+    "/foxglove/ball": "foxglove.PoseInFrame",
 }
 # Topics with one message per trace row (tick); the others follow events and annotations.
 _NOT_PER_ROW = ("arena.Event", "arena.Annotation", "arena.TrialResult")
@@ -155,12 +184,27 @@ class _Out:
         )
 
 
+def _pose_in_frame(
+    when: dict[str, int], x: float, y: float, z: float, theta: float
+) -> dict[str, Any]:
+    half = 0.5 * theta
+    return {
+        "timestamp": when,
+        "frame_id": FRAME_ID,
+        "pose": {
+            "position": {"x": x, "y": y, "z": z},
+            "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+        },
+    }
+
+
 def _trial_messages(out: _Out, index: int, start_s: float, trace: dict[str, Any]) -> None:
     """The messages of one trial's trace, its time axis starting at ``start_s``."""
     col = {c: i for i, c in enumerate(trace["columns"])}
     rows: list[list[Any]] = trace["rows"]
     put = out.put
-    it, ib = col["t"], col["ball_x"]
+    it, ib, kx = col["t"], col["ball_x"], col["keeper_x"]
+    ball_z = 0.0325  # the ball's radius: it rolls on the carpet
     roles = []
     for role in ("striker", "keeper"):
         pose = [col[f"{role}_{c}"] for c in ("x", "y", "theta")]
@@ -180,6 +224,11 @@ def _trial_messages(out: _Out, index: int, start_s: float, trace: dict[str, Any]
             put(obs_topic, at, {**stamp, **{f: row[i] for f, i in obs}})
         bx, by, bvx, bvy = row[ib : ib + 4]
         put("/ball", at, {**stamp, "x": bx, "y": by, "vx": bvx, "vy": bvy})
+        ns = _ns(at)
+        when = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+        for topic, i in (("/foxglove/striker", col["striker_x"]), ("/foxglove/keeper", kx)):
+            put(topic, at, _pose_in_frame(when, row[i], row[i + 1], 0.0, row[i + 2]))
+        put("/foxglove/ball", at, _pose_in_frame(when, bx, by, ball_z, 0.0))
         put("/d_star", at, {**stamp, "d_star": row[col["d_star"]]})
     dt = float(rows[1][it] - rows[0][it]) if len(rows) > 1 else 0.02
     for ev in trace["events"]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import time
@@ -105,6 +106,15 @@ def test_export_matches_the_traces(served: tuple[str, Path], tmp_path: Path) -> 
         for msg, row in ((poses[0], rows[0]), (poses[-1], rows[-1])):
             want = [row[cols.index(f"{role}_{c}")] for c in ("x", "y", "theta")]
             assert [msg["x"], msg["y"], msg["theta"]] == want
+    for role in ("striker", "keeper"):  # the same poses in Foxglove's schema, for its 3D panel
+        for mine, foxglove in zip(
+            by_topic[f"/{role}/pose"], by_topic[f"/foxglove/{role}"], strict=True
+        ):
+            p = foxglove["pose"]
+            assert (p["position"]["x"], p["position"]["y"]) == (mine["x"], mine["y"])
+            q = p["orientation"]
+            assert math.atan2(q["z"], q["w"]) * 2 == pytest.approx(mine["theta"], abs=1e-9)
+            assert foxglove["frame_id"] == "field"
     last = by_topic["/striker/action"][-1]
     assert last["kick"] == bool(rows[-1][cols.index("striker_action_kick")])
 
