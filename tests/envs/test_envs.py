@@ -20,6 +20,7 @@ from agents.registry import make_agent
 from arena_env.parallel import PenaltyParallelEnv
 from server.core.match import iter_set
 from server.core.types import Action, Outcome, Role
+from server.tournament.play import config_for
 from tests.loopback import REPO
 
 with warnings.catch_warnings():
@@ -224,3 +225,16 @@ def test_observations_outside_the_box_are_clipped_into_it() -> None:
     assert env.observation_space("striker").contains(v)
     assert v[0] == 20.0 and v[9] == -10.0
     assert np.array_equal(np.delete(v, [0, 9]), np.delete(observation_vector(so), [0, 9]))
+
+
+def test_a_strategic_opponent_sees_as_in_a_tournament() -> None:
+    striker, keeper = make_agent("feint"), make_agent("strategic")
+    config = config_for(striker, keeper)  # the tournament's: exact sensing for the asking side
+    assert config.keeper_sensing.full_visibility and not config.striker_sensing.full_visibility
+    played = next(iter_set(striker, keeper, 1, 9, config))
+    env = gym.make(arena_env.STRIKER_ID, opponent="strategic")
+    assert env.unwrapped.episode.config == config  # type: ignore[attr-defined]
+    env.reset(seed=9)
+    for a in played.trace.actions("striker"):
+        env.step(action_vector(a, Role.STRIKER))
+    assert env.unwrapped.trial.trace.flat == played.trace.flat  # type: ignore[attr-defined]
