@@ -56,18 +56,26 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def primary_address() -> str | None:
+    """The address this machine's default route leaves from: the one to give participants."""
+    with contextlib.suppress(OSError), socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect(("192.0.2.1", 9))  # no packet is sent: this only picks the route
+        return str(s.getsockname()[0])
+    return None
+
+
 def machine_hosts() -> tuple[str, ...]:
     """This machine's names and addresses, as clients on the network may write them."""
-    names = {socket.gethostname(), socket.getfqdn()}
+    names = {socket.gethostname(), socket.getfqdn()} - {"localhost", ""}
     names |= {f"{n}.local" for n in list(names) if "." not in n}
     addresses: set[str] = set()
     for name in list(names):
         with contextlib.suppress(OSError):
             addresses |= {str(info[4][0]) for info in socket.getaddrinfo(name, None)}
-    with contextlib.suppress(OSError), socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.connect(("192.0.2.1", 9))  # no packet is sent: the route's source address
-        addresses.add(str(s.getsockname()[0]))
-    return tuple(sorted(n for n in names | addresses if n))
+    primary = primary_address()
+    if primary is not None:
+        addresses.add(primary)
+    return tuple(sorted(names | addresses))
 
 
 def allowed_hosts(bind: str, extra: list[str], lan: bool) -> tuple[str, ...]:
@@ -119,8 +127,9 @@ def banner(settings: ServerSettings, host: str, port: int) -> list[str]:
     """Lines for the operator: where to log in, and with which token."""
     if settings.admin_token is None:
         return []
-    names = [h for h in settings.allowed_hosts if h not in LOOPBACK_HOSTS and ":" not in h]
-    shown = names[0] if names and host in ("0.0.0.0", "::", "") else host
+    shown = host
+    if host in ("0.0.0.0", "::", ""):
+        shown = primary_address() or socket.gethostname()
     return [
         f"  operator login: http://{shown}:{port}/operator.html   "
         f"admin token: {settings.admin_token}",
