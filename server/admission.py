@@ -3,9 +3,11 @@
 - ``parse``: a websocket message is first decoded by msgspec (microseconds, in C);
   only a message of the expected shape goes on to pydantic's full validation.
   Validation errors are what cost (about 15 ms to refuse 48 KiB of unknown keys),
-  so every message but an annotation is held to ``SMALL_MESSAGE_BYTES``, and an
-  annotation to its three fields. NaN and Infinity are not JSON: in an
-  annotation they are refused (``out_of_range``), so they never reach a record.
+  so every message but an annotation is held to ``SMALL_MESSAGE_BYTES`` (a large
+  one is read for its ``type`` alone, skipping the rest unbuilt), and an
+  annotation to its three fields and ``MAX_ANNOTATION_ITEMS`` keys and items.
+  NaN and Infinity are not JSON: in an annotation they are refused
+  (``out_of_range``), so they never reach a record.
 - ``Bucket``: a token bucket, for a connection's messages and bytes a second.
 - ``DecayingCount``: errors that are forgiven at a steady rate, so a client that
   had a bad moment (a network stall, then a burst of late inputs) is not closed.
@@ -30,10 +32,28 @@ from server.protocol import (
 )
 
 SMALL_MESSAGE_BYTES = 2048  # join, input, ping, leave: a few hundred bytes at most
-ANNOTATION_FIELDS = frozenset({"type", "tick", "data"})
+# keys and list items in an annotation (commas and colons of its text, a cheap upper
+# bound); validating 5000 keys took pydantic about 3 ms, a BIS annotation has about 60
+MAX_ANNOTATION_ITEMS = 1024
 MAX_BODY_BYTES = 256 * 1024  # REST bodies (a study schedule included)
 
 _decode = msgspec.json.Decoder()
+
+
+class _Head(msgspec.Struct):
+    """Only ``type``: msgspec skips every other field without building it."""
+
+    type: object = None
+
+
+class _AnnotationHead(msgspec.Struct, forbid_unknown_fields=True):
+    type: str
+    tick: msgspec.Raw
+    data: msgspec.Raw
+
+
+_head = msgspec.json.Decoder(_Head)
+_annotation_head = msgspec.json.Decoder(_AnnotationHead)
 
 
 def _size(data: str | bytes) -> int:
@@ -49,32 +69,49 @@ def parse(
         return ErrorMsg(
             code=ErrorCode.TOO_LARGE, message=f"message of {size} bytes > {MAX_MESSAGE_BYTES}"
         )
-    try:
-        obj = _decode.decode(data)
+    if size <= SMALL_MESSAGE_BYTES:
+        return _parse_small(data)
+    try:  # a large message: only an annotation may be; read its type alone
+        kind = _head.decode(data).type
     except msgspec.DecodeError:
-        if size > SMALL_MESSAGE_BYTES:
-            return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
+        return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
+    if kind != "annotation":
+        return ErrorMsg(
+            code=ErrorCode.TOO_LARGE,
+            message=f"message of {size} bytes > {SMALL_MESSAGE_BYTES} (only an annotation may be)",
+            ref=kind if isinstance(kind, str) and len(kind) < 20 else None,
+        )
+    if isinstance(data, str):
+        items = data.count(",") + data.count(":")
+    else:
+        items = data.count(b",") + data.count(b":")
+    if items > MAX_ANNOTATION_ITEMS:
+        return ErrorMsg(
+            code=ErrorCode.TOO_LARGE,
+            message=f"an annotation of more than {MAX_ANNOTATION_ITEMS} keys and items",
+            ref="annotation",
+        )
+    try:
+        _annotation_head.decode(data)
+    except msgspec.ValidationError as e:
+        return ErrorMsg(code=ErrorCode.INVALID, message=str(e)[:300], ref="annotation")
+    except msgspec.DecodeError:
+        return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
+    return parse_client_message(data)
+
+
+def _parse_small(data: str | bytes) -> Join | Input | ClientAnnotation | Ping | Leave | ErrorMsg:
+    try:
+        _decode.decode(data)
+    except msgspec.DecodeError:
         msg = parse_client_message(data)  # small: pydantic says what is wrong, cheaply
-        if isinstance(msg, ClientAnnotation):  # NaN or Infinity in its data
+        if isinstance(msg, ClientAnnotation):  # it parsed, so NaN or Infinity in its data
             return ErrorMsg(
                 code=ErrorCode.OUT_OF_RANGE,
                 message="annotation data: NaN and Infinity are not allowed",
                 ref="annotation",
             )
         return msg
-    if isinstance(obj, dict) and obj.get("type") == "annotation":
-        if not set(obj) <= ANNOTATION_FIELDS:
-            extra = ", ".join(sorted(str(k) for k in set(obj) - ANNOTATION_FIELDS)[:3])
-            return ErrorMsg(
-                code=ErrorCode.INVALID, message=f"unknown fields: {extra}"[:300], ref="annotation"
-            )
-    elif size > SMALL_MESSAGE_BYTES:
-        kind = obj.get("type") if isinstance(obj, dict) else None
-        return ErrorMsg(
-            code=ErrorCode.TOO_LARGE,
-            message=f"message of {size} bytes > {SMALL_MESSAGE_BYTES} (only an annotation may be)",
-            ref=kind if isinstance(kind, str) and len(kind) < 20 else None,
-        )
     return parse_client_message(data)
 
 

@@ -246,6 +246,7 @@ def test_expensive_messages_are_refused_cheaply(server: LiveServer, background: 
         '{"type": "input", "seq": 1, "tick": 0, ' + keys + "}",  # unknown keys
         '{"type": "annotation", "tick": 0, "data": {}, ' + keys + "}",
         '{"type": "input", "seq": 1, "tick": 0, "action": {' + keys + "}}",
+        '{"type": "annotation", "tick": 0, "data": {' + keys + "}}",  # valid, but 5000 keys
     ]
 
     async def go() -> None:
