@@ -49,6 +49,13 @@ class Archive:
             raise ArchiveError("GET /api/matches: expected a list")
         return [m for m in data if isinstance(m, dict) and isinstance(m.get("id"), str)]
 
+    def match(self, match_id: str) -> dict[str, Any]:
+        """One match's ``MatchInfo`` (``end_reason`` says why an ended match ended)."""
+        data = self._get(f"/api/matches/{match_id}")
+        if not isinstance(data, dict):
+            raise ArchiveError(f"GET /api/matches/{match_id}: expected an object")
+        return data
+
     def trials(self, match_id: str) -> list[dict[str, Any]]:
         data = self._get(f"/api/matches/{match_id}/trials")
         if not isinstance(data, list):
@@ -73,17 +80,23 @@ class Archive:
 
 
 def match_label(m: dict[str, Any]) -> str:
-    """One line for a match in a list: id, seats, status and score."""
+    """One short line for a match in a list: id, label, seats, status and score.
+
+    Long agent names and labels are cut so the line fits the viewer's drop-down.
+    """
     seats = m.get("seats") or {}
+
+    def cut(text: str, n: int) -> str:
+        return text if len(text) <= n else text[: n - 1] + "…"
 
     def seat(role: str) -> str:
         s = seats.get(role) or {}
-        return str(s.get("agent") or s.get("kind") or "?")
+        return cut(str(s.get("agent") or s.get("kind") or "?"), 14)
 
     results = m.get("results") or []
     goals = sum(1 for r in results if isinstance(r, dict) and r.get("outcome") == "goal")
-    label = f" {m['label']}" if m.get("label") else ""
+    label = f" {cut(str(m['label']), 20)}" if m.get("label") else ""
     return (
         f"{m.get('id')}{label}: {seat('striker')} v {seat('keeper')} "
-        f"[{m.get('status', '?')}] {goals}/{len(results)} of {m.get('trials', '?')}"
+        f"({m.get('status', '?')}, {goals} of {len(results)} scored)"
     )

@@ -395,6 +395,7 @@ class Session:
     def _on_message(self, m: dict[str, Any], source: Spectator) -> None:
         kind = m.get("type")
         nxt: str | None = None
+        ask_why = False
         with self.lock:
             if self.mode != "live" or source is not self.spectator:
                 return  # a spectator that was replaced meanwhile
@@ -403,6 +404,8 @@ class Session:
                 self._on_state(m)
             elif kind == "connection":
                 st.connection, st.detail = str(m.get("state")), str(m.get("detail", ""))
+                if st.connection == "ended" and st.end_reason is None:
+                    ask_why = True
             elif kind == "welcome":
                 self._on_welcome(m)
             elif kind == "event":
@@ -414,10 +417,26 @@ class Session:
                     self._redraw_overlay()
             elif kind == "error":
                 st.detail = f"server error {m.get('code')}: {m.get('message')}"
+        if ask_why:  # joined too late for match_end (or it never came): the records say why
+            threading.Thread(target=self._read_end_reason, args=(source,), daemon=True).start()
         self.draw_status(force=kind != "state")
         if nxt and not self.pinned:
             # Off this (the websocket's) thread: following starts a new spectator.
             threading.Thread(target=self.follow, args=(nxt,), daemon=True).start()
+
+    def _read_end_reason(self, source: Spectator) -> None:
+        try:
+            info = self.viewer.archive.match(source.match_id)
+        except ArchiveError as e:
+            self._set_detail(str(e))
+            return
+        with self.lock:
+            if source is not self.spectator:
+                return
+            self.status.end_reason = info.get("end_reason") or self.status.end_reason
+            self.status.results = list(info.get("results") or self.status.results)
+            self.status.trials = int(info.get("trials") or self.status.trials)
+        self.draw_status(force=True)
 
     def _on_state(self, m: dict[str, Any]) -> None:
         try:

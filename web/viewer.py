@@ -58,6 +58,7 @@ class Viewer:
         self.requested_match = match_id
         self.regions = bis_region_table()
         self.sessions: dict[int, Session] = {}
+        self.playback_ticks = 0  # rounds of the playback thread (tests wait on it)
         self._lock = threading.RLock()
         self._matches: list[dict[str, Any]] = []
         self._exhibition: str | None = None
@@ -195,3 +196,4 @@ class Viewer:
         while not self._stop.wait(PLAYBACK_DT):
             for s in self.session_list():
                 s.advance(PLAYBACK_DT)
+            self.playback_ticks += 1

@@ -1,16 +1,15 @@
-"""The viser viewer: the scene from frames, a live match followed as a spectator, replays."""
+"""The viser viewer: the scene from frames, a session per browser, live following, replays."""
 
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
-from pathlib import Path
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
 import viser
-from playwright.sync_api import sync_playwright
+from playwright.sync_api import Browser, Page, sync_playwright
 from viser import _messages
 
 from server.core.geometry import DEFAULT_GEOMETRY
@@ -19,13 +18,15 @@ from server.core.types import Pose, Vec2
 from tests.web.live import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, LiveServer
 from web.frames import Frame
 from web.overlays import read_bis_annotation
-from web.scene import FieldScene
+from web.plots import MAX_POINTS, thinned
+from web.scene import TOP_HEIGHT, FieldScene, place_camera
+from web.session import Session
 from web.viewer import Viewer
 
 
-def wait_for(cond: object, timeout_s: float = 15.0, what: str = "condition") -> None:
+def wait_for(cond: Callable[[], object], timeout_s: float = 20.0, what: str = "condition") -> None:
     deadline = time.monotonic() + timeout_s
-    while not cond():  # type: ignore[operator]
+    while not cond():
         assert time.monotonic() < deadline, f"timed out waiting for {what}"
         time.sleep(0.05)
 
@@ -47,6 +48,10 @@ def viser_server() -> Iterator[viser.ViserServer]:
     s.stop()
 
 
+def frame(tick: int, sx: float, ky: float, bx: float) -> Frame:
+    return Frame(tick, tick * 0.02, Pose(sx, 0.0, 0.0), Pose(4.36, ky, math.pi), Vec2(bx, 0.0))
+
+
 def test_scene_places_robots_ball_and_the_blocking_point(viser_server: viser.ViserServer) -> None:
     scene = FieldScene(viser_server, DEFAULT_GEOMETRY)
     striker = Pose(3.0, 0.1, math.atan(0.2))
@@ -65,6 +70,11 @@ def test_scene_places_robots_ball_and_the_blocking_point(viser_server: viser.Vis
     assert np.allclose(scene.block_point.position[:2], bp)
     assert scene.d_label.text == "d* = 0.60 m"
     assert latest_position(viser_server, "/robots/striker") == pytest.approx((3.0, 0.1, 0.0))
+    # The toggle hides figure 8(a)'s construction and brings it back.
+    scene.set_blocking_visible(False)
+    assert not scene.block_point.visible and not scene.d_label.visible
+    scene.set_blocking_visible(True)
+    assert scene.block_point.visible
     # Facing away from the goal: no blocking point, no d* drawn.
     scene.show(Frame(11, 0.22, Pose(3.0, 0.0, math.pi), f.keeper, f.ball))
     assert not scene.block_point.visible and not scene.d_label.visible
@@ -91,57 +101,198 @@ def test_scene_draws_and_clears_bis_overlays(viser_server: viser.ViserServer) ->
     assert not scene.current_lines.handle.visible and not scene.bis_label.visible
 
 
-@pytest.mark.browser
-def test_viewer_follows_a_live_match_and_replays_it(live: LiveServer, tmp_path: Path) -> None:
+def test_trails_follow_the_frames_so_far(viser_server: viser.ViserServer) -> None:
+    scene = FieldScene(viser_server, DEFAULT_GEOMETRY)
+    frames = [frame(k, 3.0 + 0.01 * k, -0.02 * k, 3.2 + 0.05 * k) for k in range(11)]
+    scene.show_trails(frames)
+    # 11 points make 10 segments per trail, from the first position to the last.
+    seg = scene.trails["striker"].handle.points
+    assert scene.trails["striker"].count == 10
+    assert seg[0][0][:2] == pytest.approx((3.0, 0.0)) and seg[-1][1][:2] == pytest.approx((3.1, 0))
+    assert scene.trails["keeper"].handle.points[-1][1][:2] == pytest.approx((4.36, -0.2))
+    assert scene.trails["ball"].handle.points[-1][1][:2] == pytest.approx((3.7, 0.0))
+    scene.show_trails(None)
+    assert not any(t.handle.visible for t in scene.trails.values())
+
+
+def test_top_camera_looks_down_on_the_penalty_area(viser_server: viser.ViserServer) -> None:
+    cam = viser_server.initial_camera
+    place_camera(cam, DEFAULT_GEOMETRY, "top")
+    pos, look = np.asarray(cam.position), np.asarray(cam.look_at)
+    assert pos[2] == TOP_HEIGHT and look[2] == 0.0
+    # Within about a degree of straight down, the goal (+x) at the top of the screen.
+    tilt = math.degrees(math.atan2(float(np.hypot(*(look - pos)[:2])), pos[2]))
+    assert 0 < tilt < 1.2 and look[0] > pos[0]
+    assert look[0] == pytest.approx(DEFAULT_GEOMETRY.goal_line_x - 1.2)
+
+
+def test_plot_thinning_keeps_the_cursor_and_the_last_sample() -> None:
+    idx = thinned(3001, 1234)
+    assert 1234 in idx and idx[0] == 0 and idx[-1] == 3000
+    assert len(idx) <= MAX_POINTS + 2 and idx == sorted(set(idx))
+    assert thinned(5, 2) == [0, 1, 2, 3, 4]
+    assert thinned(0, None) == []
+
+
+# --- in a browser -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Browser]:
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield b
+        b.close()
+
+
+def wait_text(page: Page, text: str, timeout_ms: float = 20000) -> None:
+    """Wait until the page shows ``text`` (the status panel is markdown, re-rendered often)."""
+    page.wait_for_function(
+        "(t) => document.body.innerText.includes(t)", arg=text, timeout=timeout_ms
+    )
+
+
+def open_viewer(browser: Browser, viewer: Viewer, size: tuple[int, int] = (1280, 800)) -> Page:
+    page = browser.new_context(viewport={"width": size[0], "height": size[1]}).new_page()
+    page.goto(f"http://127.0.0.1:{viewer.port}/")
+    wait_text(page, "d* against time", 60000)
+    # The "software WebGL" notice of a GPU-less machine covers part of the scene.
+    page.evaluate(
+        "() => document.querySelectorAll('.mantine-Notification-closeButton')"
+        ".forEach((b) => b.click())"
+    )
+    return page
+
+
+def session_of(viewer: Viewer, known: set[int]) -> Session:
+    """The session of the browser that connected after those in ``known``."""
+    wait_for(lambda: set(viewer.sessions) - known, what="the browser's session")
+    (cid,) = set(viewer.sessions) - known
+    return viewer.sessions[cid]
+
+
+def frames_drawn(page: Page, n: int = 20) -> None:
+    """Wait until the page has drawn ``n`` more animation frames (the WebGL scene is up)."""
+    page.evaluate(
+        "(n) => new Promise((r) => { let k = 0;"
+        " const f = () => (++k >= n ? r() : requestAnimationFrame(f));"
+        " requestAnimationFrame(f); })",
+        n,
+    )
+
+
+def unfocus(page: Page) -> None:
+    """Keys go to the page's shortcuts, not to a GUI field that last had the focus."""
+    page.evaluate("() => document.activeElement && document.activeElement.blur()")
+
+
+def agents_match(live: LiveServer, trials: int, limit_s: float, clock: str = "realtime") -> str:
     m = live.create(
-        trials=1,
-        time_limit_s=8,
-        clock="realtime",
+        trials=trials,
+        time_limit_s=limit_s,
+        clock=clock,
         striker={"kind": "agent", "agent": "feint"},
         keeper={"kind": "agent", "agent": "hag"},
     )
-    viewer = Viewer(live.http, port=0, match_id=m["id"]).start()
+    return str(m["id"])
+
+
+@pytest.mark.browser
+def test_viewer_follows_a_live_match_and_then_the_next_one(
+    live: LiveServer, browser: Browser
+) -> None:
+    first = agents_match(live, trials=2, limit_s=5)
+    viewer = Viewer(live.http, port=0).start()
     try:
-        wait_for(lambda: viewer.states_received > 25, what="state frames")
-        assert viewer.status.connection == "connected"
+        page = open_viewer(browser, viewer)
+        s = session_of(viewer, set())
+        wait_for(lambda: s.status.match_id == first and s.states_received > 25, what="frames")
+        assert s.mode == "live" and not s.pinned
         # The scene follows the match: the keeper node sits where the last frame put it.
-        pos = latest_position(viewer.server, "/robots/keeper")
-        assert pos is not None and pos[0] == pytest.approx(DEFAULT_GEOMETRY.keeper_line_x, abs=0.3)
-        assert len(viewer.plot.ts) > 10  # the live d* curve grows
-        with sync_playwright() as p:
-            b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-            page = b.new_page(viewport={"width": 1200, "height": 760})
-            page.goto(f"http://127.0.0.1:{viewer.port}/")
-            page.wait_for_selector("text=d* against time", timeout=20000)
-            close = page.locator(".mantine-Notification-closeButton")
-            if close.count():  # the "software WebGL" notice of a GPU-less machine
-                close.first.click()
-            time.sleep(1.0)  # let the WebGL scene draw a few frames
-            page.screenshot(path=str(SCREENSHOTS / "viewer.png"))
-            b.close()
-        live.wait_trials(m["id"], 1)
-        wait_for(lambda: viewer.status.connection == "ended", what="the match end")
-        viewer.load_replay(m["id"], 0)
-        assert viewer.mode == "replay" and viewer.replay is not None
-        viewer.seek(1.0)
-        f = viewer.replay.frames[viewer.replay_index]
-        assert f.t == pytest.approx(1.0, abs=0.021)
-        trace = live.trace(m["id"], 0)
-        row = trace["rows"][viewer.replay_index]
+        k = s.scene.robots["keeper"]["root"].position
+        assert k[0] == pytest.approx(DEFAULT_GEOMETRY.keeper_line_x, abs=0.3)
+        assert len(s.timeline.frames) > 10 and s.index == len(s.timeline.frames) - 1
+        frames_drawn(page)
+        page.screenshot(path=str(SCREENSHOTS / "viewer.png"))
+        # A second browser pins the first match: it stays on it after the end.
+        pinned_page = open_viewer(browser, viewer)
+        pinned = session_of(viewer, {cid for cid, x in viewer.sessions.items() if x is s})
+        pinned.follow(first, pinned=True)
+        second = agents_match(live, trials=1, limit_s=20)
+        live.wait_trials(first, 2)
+        wait_for(lambda: s.status.match_id == second, what="following the second match")
+        wait_for(lambda: len(s.timeline.frames) > 5, what="frames of the second match")
+        assert s.mode == "live" and s.status.connection == "connected" and not s.pinned
+        wait_text(page, f"{second}")  # the status says so
+        wait_for(lambda: pinned.live_over, what="the pinned match's end")
+        assert pinned.status.match_id == first and pinned.status.end_reason == "set complete"
+        wait_text(pinned_page, "ended: all trials played")
+        live.end(second)
+        pinned_page.context.close()
+        page.context.close()
+    finally:
+        viewer.close()
+
+
+@pytest.mark.browser
+def test_two_browsers_step_seek_and_play_at_their_own_speeds(
+    live: LiveServer, browser: Browser
+) -> None:
+    mid = agents_match(live, trials=1, limit_s=5, clock="lockstep")
+    live.wait_trials(mid, 1)
+    trace = live.trace(mid, 0)
+    viewer = Viewer(live.http, port=0, match_id=mid).start()
+    try:
+        page_a = open_viewer(browser, viewer)
+        a = session_of(viewer, set())
+        page_b = open_viewer(browser, viewer)
+        b = session_of(viewer, {id_ for id_, x in viewer.sessions.items() if x is a})
+        for s in (a, b):
+            s.load_replay(mid, 0)
+            assert s.mode == "replay" and s.index == 0 and not s.playing
+        # Keyboard: "5" is speed 4 in this browser only.
+        unfocus(page_a)
+        page_a.keyboard.press("5")
+        wait_for(lambda: a.speed == 4.0, what="speed 4 in browser A")
+        wait_text(page_a, "speed 4x")
+        assert b.speed == 1.0
+        wait_text(page_b, "speed 1x")
+        # One tick forward in B: the shown time moves by one control tick; A stays at 0.
+        dt = trace["rows"][1][1] - trace["rows"][0][1]
+        unfocus(page_b)
+        page_b.keyboard.press("ArrowRight")
+        wait_for(lambda: b.index == 1, what="one tick forward")
+        assert b.timeline.frames[b.index].t - b.timeline.frames[0].t == pytest.approx(dt)
+        assert dt == pytest.approx(0.02)
+        wait_text(page_b, f"t = {dt:.2f} /")
+        page_b.keyboard.press("ArrowLeft")
+        wait_for(lambda: b.index == 0, what="one tick back")
+        assert a.index == 0
+        # Typing a time seeks, and the status matches the scene.
+        page_a.get_by_label("Go to (s)").fill("1.5")
+        page_a.get_by_label("Go to (s)").press("Enter")
+        wait_for(lambda: a.index == 75, what="the typed time")
+        wait_text(page_a, "t = 1.50 /")
         col = trace["columns"]
+        row = trace["rows"][75]
         assert np.allclose(
-            viewer.scene.robots["striker"]["root"].position[:2],
+            a.scene.robots["striker"]["root"].position[:2],
             (row[col.index("striker_x")], row[col.index("striker_y")]),
         )
-        assert len(viewer.plot.ts) == len(viewer.replay.d_star_series(viewer.replay_index)[0])
-        # Playing at speed 4 moves the replay on; pausing stops it.
-        viewer._set_speed("4")
-        viewer.set_paused(False)
-        wait_for(lambda: viewer.replay_t > 1.5, what="replay playback")
-        viewer.set_paused(True)
-        t = viewer.replay_t
-        time.sleep(0.2)
-        assert viewer.replay_t == t
+        assert b.index == 0
+        assert a.plots.cursor_t == pytest.approx(1.5)
+        # Space plays A at speed 4; pausing stops it while the playback thread runs on.
+        unfocus(page_a)
+        page_a.keyboard.press("Space")
+        wait_for(lambda: a.replay_t > 2.5, what="A playing at speed 4")
+        assert b.index == 0 and not b.playing
+        page_a.keyboard.press("Space")
+        wait_for(lambda: not a.playing)
+        shown, ticks = a.index, viewer.playback_ticks
+        wait_for(lambda: viewer.playback_ticks > ticks + 10, what="playback rounds")
+        assert a.index == shown
+        page_a.context.close()
+        page_b.context.close()
     finally:
         viewer.close()
 
