@@ -11,7 +11,7 @@ import json
 import sqlite3
 import tempfile
 from collections.abc import Iterator
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
 from fastapi.responses import StreamingResponse
@@ -39,6 +39,7 @@ from server.protocol import (
     TrialRecord,
     TrialResultMsg,
 )
+from server.trace_stream import trace_json
 
 RoleName = Literal["striker", "keeper"]
 MAX_TRIAL_INDEX = 1_000_000  # above any set's trials (at most 1000); SQLite's integers are 64-bit
@@ -167,20 +168,35 @@ def list_trials(match_id: str, hub: Hub) -> list[TrialRecord]:
     return trial_records(hub, match_id)
 
 
-@router.get("/matches/{match_id}/trials/{index}/trace")
-def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> dict[str, Any]:
-    got = hub.records.trace(match_id, index)
-    if got is None:
+def _trial_row(hub: MatchHub, match_id: str, index: int) -> sqlite3.Row | None:
+    with hub.records.reading() as c:
+        row: sqlite3.Row | None = c.execute(
+            "SELECT * FROM trials WHERE match_id = ? AND idx = ?", (match_id, index)
+        ).fetchone()
+    return row
+
+
+@router.get(
+    "/matches/{match_id}/trials/{index}/trace",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"application/json": {}}}},
+)
+def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> StreamingResponse:
+    """``{"match_id", "index", "result", "trace"}``, the trace sent in bounded pieces."""
+    row = _trial_row(hub, match_id, index)
+    if row is None:
         raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
-    row, trace = got
-    if trace is None:
+    blob = row["trace_gz"]
+    if blob is None:
         raise HTTPException(404, "this match keeps results only, not traces (an exhibition)")
-    return {
-        "match_id": match_id,
-        "index": index,
-        "result": _result(row).model_dump(),
-        "trace": trace,
-    }
+    head = {"match_id": match_id, "index": index, "result": _result(row).model_dump()}
+
+    def body() -> Iterator[bytes]:
+        yield json.dumps(head, separators=(",", ":")).encode()[:-1] + b',"trace":'
+        yield from trace_json(blob)
+        yield b"}"
+
+    return StreamingResponse(body(), media_type="application/json")
 
 
 @router.get("/matches/{match_id}/export", dependencies=[Admin])
@@ -189,12 +205,18 @@ def export_match(match_id: MatchId, hub: Hub) -> StreamingResponse:
     row = hub.records.match_row(match_id)
     study = None if row is None or row["study_json"] is None else json.loads(row["study_json"])
 
-    def lines() -> Iterator[str]:
+    def lines() -> Iterator[str | bytes]:
         yield _line({"kind": "match", "match": info.model_dump(mode="json"), "study": study})
         for rec in trial_records(hub, match_id):
-            got = hub.records.trace(match_id, rec.index)
-            trace = None if got is None else got[1]
-            yield _line({"kind": "trial", "record": rec.model_dump(mode="json"), "trace": trace})
+            trow = _trial_row(hub, match_id, rec.index)
+            blob = None if trow is None else trow["trace_gz"]
+            line = {"kind": "trial", "record": rec.model_dump(mode="json")}
+            yield _line(line)[:-2] + ',"trace":'  # the line without its "}\n"
+            if blob is None:
+                yield "null"
+            else:
+                yield from trace_json(blob)
+            yield "}\n"
         for ev in hub.records.event_rows(match_id):
             yield _line(
                 {
