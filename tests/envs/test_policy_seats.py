@@ -14,6 +14,7 @@ import pytest
 
 from agents.policy import PolicyAgent, is_policy_spec, load_callable
 from agents.registry import make_agent
+from server.cli import main
 from server.core.match import iter_set
 from server.core.types import Role
 from server.tournament.plan import set_seed
@@ -66,16 +67,21 @@ def test_arena_play_in_process_with_a_module_or_a_file() -> None:
         assert outcomes(json.loads(out.stdout)["trials"]) == want
 
 
-def test_bad_policy_specs_are_one_line_errors() -> None:
+def test_bad_policy_specs_are_one_line_errors(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(REPO)  # file specs are relative to the current directory
     for spec, why in (
         ("tests.envs.no_such_module:f", "no module 'tests.envs.no_such_module'"),
         ("tests.envs.policies:nothing", "has no attribute 'nothing'"),
         ("tests/envs/missing.py:f", "policy file not found"),
         ("tests.envs.policies:math", "is not callable"),
     ):
-        out = arena("play", "--keeper", spec, "--trials", "1", check=False)
-        assert out.returncode == 2
-        assert out.stderr.count("\n") == 1 and why in out.stderr, out.stderr
+        with pytest.raises(SystemExit) as stop:
+            main(["play", "--keeper", spec, "--trials", "1"])
+        assert stop.value.code == 2
+        err = capsys.readouterr().err
+        assert err.startswith("arena: error: ") and err.count("\n") == 1 and why in err, err
 
 
 def test_a_tournament_plays_the_policy_as_in_process(tmp_path: Path) -> None:
