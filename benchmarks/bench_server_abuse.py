@@ -1,7 +1,8 @@
 """Realtime tick lateness and server memory while one client after another attacks.
 
     .venv/bin/python benchmarks/bench_server_abuse.py [--matches 8] [--seconds 8]
-        [--attacks cost,malformed,pings,stalled,lockstep,annotations] [-- arena serve flags]
+        [--attacks cost,malformed,pings,stalled,lockstep,annotations] [--stalled-seconds 40]
+        [-- arena serve flags]
 
 The server runs in its own process (``arena serve``, default limits) with
 ``--matches`` realtime agent matches (feint vs HAG, 50 Hz) and a spectator of
@@ -14,7 +15,9 @@ The attacks, from this process:
 - malformed: a spectator sends 100 malformed frames a second (reconnecting);
 - pings: 4 connections send websocket pings as fast as they can, never reading
   the pongs (reconnecting when cut);
-- stalled: 32 spectators join and then never read;
+- stalled: 32 spectators join and then never read (the phase lasts
+  ``--stalled-seconds``: the server's buffers take a while to fill at a
+  spectator's 20 KB/s, then the write timeout runs);
 - lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out;
 - annotations: a seat's holder sends 8 annotations of 60 KB every tick.
 
@@ -214,17 +217,24 @@ async def attack_stalled(srv: Target, stop: asyncio.Event, counts: Counts) -> No
         await loop.sock_sendall(s, join)
         socks.append(s)
     counts["stalled spectators"] = len(socks)
-    await stop.wait()
-    cut = 0
+    t0, cut_after = time.monotonic(), []
+    alive = set(socks)
+    while alive and not stop.is_set():
+        await asyncio.sleep(0.25)
+        for s in list(alive):
+            try:  # peeks: never reads what the server sent
+                s.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
+            except BlockingIOError:
+                continue
+            except OSError:  # reset: the server aborted it
+                alive.discard(s)
+                cut_after.append(time.monotonic() - t0)
     for s in socks:
-        try:
-            s.send(ws_frame(0x9, b""))  # a dead connection says so on a write, or soon after
-            await asyncio.sleep(0)
-            s.send(ws_frame(0x9, b""))
-        except OSError:
-            cut += 1
         s.close()
-    counts["cut by the server (write timeout)"] = cut
+    counts["cut by the server"] = len(cut_after)
+    if cut_after:
+        counts["first cut after s"] = round(min(cut_after))
+        counts["last cut after s"] = round(max(cut_after))
 
 
 async def attack_lockstep(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
@@ -331,7 +341,8 @@ async def main(args: argparse.Namespace) -> None:
         )
         results = []
         for name in ["quiet", *args.attacks.split(","), "quiet"]:
-            s = await phase(srv, args.seconds, None if name == "quiet" else name)
+            seconds = args.stalled_seconds if name == "stalled" else args.seconds
+            s = await phase(srv, seconds, None if name == "quiet" else name)
             results.append((name, s))
             seen = ", ".join(f"{k} {v}" for k, v in s["counts"].items())
             nan = float("nan")
@@ -364,6 +375,7 @@ if __name__ == "__main__":
     ap.add_argument("--matches", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--attacks", default=",".join(ATTACKS))
+    ap.add_argument("--stalled-seconds", type=float, default=40.0)
     ap.add_argument("serve", nargs="*", help="extra arena serve flags (after --)")
     a = ap.parse_args()
     with asyncio.Runner(loop_factory=loop_factory("auto")) as runner:

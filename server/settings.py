@@ -58,7 +58,7 @@ class ServerSettings:
     control_frames_per_s: float = 10.0  # websocket pings and pongs a client sends (burst 2x)
     # the kernel's send buffer of each connection (0: its autotuning, up to megabytes):
     # bounded, so that a peer that stops reading backs writes up within seconds
-    socket_send_buffer_bytes: int = 256 * 1024
+    socket_send_buffer_bytes: int = 64 * 1024
     max_waiting_matches: int = 64  # matches whose open seats have not all joined
     waiting_expiry_s: float = 3600.0  # a waiting match ends after this ("expired")
     exhibition: bool = False  # keep an agent-vs-agent match running for visitors

@@ -41,6 +41,7 @@ from server.admission import Bucket
 from server.settings import ServerSettings
 
 FAILED_CLOSE_WAIT_S = 5.0
+PARSE_PIECE_BYTES = 8192
 
 
 class AddressBook:
@@ -146,7 +147,15 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
                 self.conn.receive_data(data)  # discarded until the peer closes
                 self.conn.data_to_send()
                 return
-            super().data_received(data)
+            # Parsed in pieces: a flood of small frames is cut (the control-frame
+            # budget) after one piece, not after the whole read (hundreds of frames).
+            for i in range(0, len(data), PARSE_PIECE_BYTES):
+                if self.transport.is_closing():
+                    return
+                if self._failing:  # the piece before failed the connection (1009, 1007)
+                    self.data_received(data[i:])
+                    return
+                super().data_received(data[i : i + PARSE_PIECE_BYTES])
 
         def handle_parser_exception(self) -> None:
             # The close frame is written; then the connection is read (and discarded)
