@@ -115,6 +115,12 @@ def test_over_the_network_in_lockstep(tmp_path: Path) -> None:
         got = json.loads(out.stdout)
         assert outcomes(got["trials"]) == in_process(SPEC, 4, 11)
 
+        via = arena("tournament", "--striker", "feint", "--keeper", SPEC, "--sets", "1",
+                    "--trials", "3", "--seed", "4", "--via", url, "--no-progress",
+                    "--db", str(tmp_path / "via.sqlite3"), "--json", "-")  # fmt: skip
+        [played] = json.loads(via.stdout)["sets"]
+        assert played["outcomes"] == [o for o, _ in in_process(SPEC, 3, set_seed(4, 0))]
+
         refused = httpx.post(
             f"{url}/api/matches",
             json={"keeper": {"kind": "agent", "agent": SPEC}, "clock": "lockstep"},
