@@ -100,11 +100,13 @@ def readme_argv(n: int, index: int = 0, subs: dict[str, str] | None = None) -> l
 
 
 def local_argv(argv: list[str]) -> list[str]:
-    if argv and argv[0] in ("arena", ".venv/bin/arena"):
-        return [sys.executable, "-m", "server.cli", *argv[1:]]
-    if argv and argv[0] in (".venv/bin/python", "python"):
-        return [sys.executable, *argv[1:]]
-    return argv
+    """``arena`` (first, or after ``taskset -c N``) and ``.venv/bin/python`` as the
+    interpreter running the tests."""
+    head = 3 if argv[:2] == ["taskset", "-c"] else 0
+    out = [sys.executable if a == ".venv/bin/python" else a for a in argv]
+    if len(out) > head and out[head] in ("arena", ".venv/bin/arena"):
+        out[head : head + 1] = [sys.executable, "-m", "server.cli"]
+    return out
 
 
 def _in_fence(lines: list[str], i: int) -> bool:
