@@ -224,6 +224,11 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
     row = con.execute("SELECT templates_json FROM matches WHERE id = ?", (game["id"],)).fetchone()
     con.close()
     assert json.loads(row[0]) == {"striker": ref(learned)}
+    # Once the match is no longer in memory, the API reads the same from the records.
+    s.stop()
+    s = arena_serve(db=db)
+    assert s.get(f"/api/matches/{game['id']}")["seats"]["striker"]["templates"] == ref(learned)
+    assert s.get(f"/api/matches/{game['id']}/trials")[0]["templates"] == {"striker": ref(learned)}
 
 
 def _error_line(argv: list[str]) -> str:
@@ -282,6 +287,7 @@ def test_learn_names_what_is_not_the_servers_records(tmp_path: Path) -> None:
     assert not Path(out).exists()
 
 
+@pytest.mark.slow
 def test_learn_filters_and_says_why_it_dropped_each_trial(
     arena_serve: ServeFactory, tmp_path: Path
 ) -> None:
@@ -318,3 +324,21 @@ def test_learn_filters_and_says_why_it_dropped_each_trial(
         assert got["kept"] == kept, (got, by_match)
         assert got.get("no trace stored", 0) == goals[exhibition]
         assert got["unsuccessful"] == read - sum(goals.values())
+
+
+def test_a_records_file_from_before_the_templates_column_gets_it(tmp_path: Path) -> None:
+    from server.records import SCHEMA, Records
+
+    old = SCHEMA.replace(",\n    templates_json TEXT", "")
+    assert old != SCHEMA
+    path = tmp_path / "old.sqlite3"
+    con = sqlite3.connect(path)
+    con.executescript(old)
+    con.close()
+    records = Records(path)
+    records.open()
+    records.close()
+    con = sqlite3.connect(path)
+    columns = [r[1] for r in con.execute("PRAGMA table_info(matches)")]
+    con.close()
+    assert columns[-1] == "templates_json"
