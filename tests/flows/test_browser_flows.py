@@ -135,3 +135,90 @@ def test_study_with_a_striker_and_a_keeper_block_against_bis(
     for d in demos:
         match = served.get(f"/api/matches/{d['match_id']}")
         assert match["has_study"] is True and match["end_reason"] == "set complete"
+
+
+def test_example_10_the_lobby_lists_running_matches_with_seats_and_score(
+    arena_serve: ServeFactory, page: Page
+) -> None:
+    served = arena_serve()
+    assert readme_text(10).startswith("`arena serve` and open http://127.0.0.1:8000/")
+    m = served.create(
+        trials=3,
+        clock="lockstep",
+        striker={"kind": "agent", "agent": "feint"},
+        keeper={"kind": "agent", "agent": "hag"},
+        intermission_s=3.0,
+    )
+    served.wait_trials(m["id"], 1)
+    page.goto(served.url + "/")
+    row = page.locator(f"#matches tr[data-match={m['id']}]")
+    row.wait_for()
+    goals = sum(t["outcome"] == "goal" for t in served.get(f"/api/matches/{m['id']}/trials"))
+    page.wait_for_function(
+        "([id, g]) => { const r = document.querySelector(`#matches tr[data-match=${id}]`);"
+        " return r && r.innerText.includes(String(g)); }",
+        arg=[m["id"], goals],
+    )
+    text = row.inner_text()
+    assert "feint" in text and "hag" in text
+
+
+def test_example_14_the_custom_match_form(arena_serve: ServeFactory, page: Page) -> None:
+    served = arena_serve()
+    for part in ("who you play", "the opponent", "trials", "time limit", "clock",
+                 "opponent delay", "full"):  # fmt: skip
+        assert part in readme_text(14)
+    page.goto(served.url + "/")
+    page.wait_for_selector("#custom select[name=opponent] option[value=hag]", state="attached")
+    page.select_option("#custom select[name=me]", "keeper")
+    page.select_option("#custom select[name=opponent]", "feint")
+    page.fill("#custom input[name=trials]", "2")
+    page.fill("#custom input[name=time_limit_s]", "7")
+    page.select_option("#custom select[name=clock]", "realtime")
+    page.fill("#custom input[name=delay]", "0.4")
+    page.check("#custom input[name=full]")
+    page.click("#custom button[type=submit]")
+    page.wait_for_url("**/play.html?match=*")
+    mid = page.url.split("match=")[1].split("&")[0]
+    info = served.get(f"/api/matches/{mid}")
+    assert info["seats"]["keeper"]["kind"] == "human"
+    assert info["seats"]["striker"]["agent"] == "feint"
+    assert (info["trials"], info["time_limit_s"], info["clock"]) == (2, 7.0, "realtime")
+    assert info["sensing"]["opponent_delay_s"] == 0.4 and info["sensing"]["full_visibility"]
+    served.end(mid)
+
+
+GAMEPAD_STUB = """
+window.__pad = {axes: [0, 0, 0, 0],
+  buttons: Array.from({length: 17}, () => ({pressed: false, value: 0}))};
+navigator.getGamepads = () => [{id: "stub pad", index: 0, connected: true, mapping: "standard",
+  timestamp: performance.now(), axes: window.__pad.axes.slice(),
+  buttons: window.__pad.buttons.map((b) => ({...b}))}];
+"""
+
+
+def test_example_13_the_gamepad_and_its_dead_zone(arena_serve: ServeFactory, page: Page) -> None:
+    served = arena_serve()
+    text = readme_text(13)
+    default = float(re.search(r"dead zone \((\d\.\d+)", text).group(1))  # type: ignore[union-attr]
+    asked = re.search(r"`\?deadzone=(\d\.\d+)`", text).group(1)  # type: ignore[union-attr]
+    assert default < 0.25 < float(asked)
+    page.add_init_script(GAMEPAD_STUB)
+    forward: dict[str, list[float]] = {}
+    for zone in (None, asked):
+        m = served.create(
+            trials=1, time_limit_s=3, striker={"kind": "human"},
+            keeper={"kind": "agent", "agent": "hag"}, intermission_s=0.5,
+        )  # fmt: skip
+        token = m["seats"]["striker"]["token"]
+        query = f"match={m['id']}&role=striker" + (f"&deadzone={zone}" if zone else "")
+        page.goto(f"{served.url}/play.html?{query}#token={token}")
+        # the left stick a quarter up: above the default dead zone, under the asked one
+        page.evaluate("() => { window.__pad.axes = [0, -0.25, 0, 0]; }")
+        served.wait_trials(m["id"], 1, timeout_s=30)
+        trace = served.get(f"/api/matches/{m['id']}/trials/0/trace")["trace"]
+        i = trace["columns"].index("striker_action_dx")
+        forward[zone or "default"] = [r[i] for r in trace["rows"]]
+    # (0.25 - 0.2) / (1 - 0.2): the stick past the dead zone, rescaled
+    assert max(forward["default"]) == pytest.approx((0.25 - default) / (1 - default), abs=1e-6)
+    assert set(forward[asked]) == {0.0}, "a stick under ?deadzone= reached the server"
