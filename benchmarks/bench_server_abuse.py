@@ -211,30 +211,31 @@ async def attack_pings(srv: Target, stop: asyncio.Event, counts: Counts) -> None
 async def attack_stalled(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
     loop = asyncio.get_running_loop()
     join = ws_frame(0x1, b'{"type": "join", "role": "spectator"}')
-    socks = []
-    for i in range(32):
-        s = await raw_ws(srv.port, f"/ws/matches/{srv.ids[i % len(srv.ids)]}", rcvbuf=2048)
-        await loop.sock_sendall(s, join)
-        socks.append(s)
-    counts["stalled spectators"] = len(socks)
-    t0, cut_after = time.monotonic(), []
-    alive = set(socks)
-    while alive and not stop.is_set():
-        await asyncio.sleep(0.25)
-        for s in list(alive):
-            try:  # peeks: never reads what the server sent
-                s.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
-            except BlockingIOError:
-                continue
-            except OSError:  # reset: the server aborted it
-                alive.discard(s)
-                cut_after.append(time.monotonic() - t0)
+
+    async def connections(c: httpx.AsyncClient) -> int:
+        n: int = (await c.get(f"{srv.http}/api/health", timeout=30)).json()["connections"]
+        return n
+
+    async with httpx.AsyncClient() as c:
+        before = await connections(c)
+        socks = []
+        for i in range(32):
+            s = await raw_ws(srv.port, f"/ws/matches/{srv.ids[i % len(srv.ids)]}", rcvbuf=2048)
+            await loop.sock_sendall(s, join)
+            socks.append(s)
+        counts["stalled spectators"] = len(socks)
+        t0 = time.monotonic()
+        most = 0
+        while not stop.is_set():  # the server's own count of its websockets
+            held = await connections(c) - before
+            most = max(most, held)
+            if most == len(socks) and held == 0:
+                counts["all cut by the server after s"] = round(time.monotonic() - t0)
+                break
+            await asyncio.sleep(0.5)
+        counts["still held at the end"] = max(0, await connections(c) - before)
     for s in socks:
         s.close()
-    counts["cut by the server"] = len(cut_after)
-    if cut_after:
-        counts["first cut after s"] = round(min(cut_after))
-        counts["last cut after s"] = round(max(cut_after))
 
 
 async def attack_lockstep(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
