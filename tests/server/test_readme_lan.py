@@ -70,9 +70,12 @@ def _answers(url: str) -> bool:
         return False
 
 
-def _curl(n: int, lan: Lan) -> str:
-    subs = {"http://127.0.0.1:8000": lan.url, "Bearer T": f"Bearer {lan.token}"}
-    r = subprocess.run(readme_argv(n, subs=subs), capture_output=True, text=True, timeout=30)
+def _subs(lan: Lan) -> dict[str, str]:
+    return {"http://127.0.0.1:8000": lan.url, "Bearer T": f"Bearer {lan.token}"}
+
+
+def _curl(argv: list[str]) -> str:
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stderr
     return r.stdout
 
@@ -110,9 +113,9 @@ def test_example_51_the_operator_logs_in_then_the_lobby_plays(lan: Lan) -> None:
 
 
 def test_examples_52_and_53_send_the_token(lan: Lan) -> None:
-    created = json.loads(_curl(52, lan))
+    created = json.loads(_curl(readme_argv(52, subs=_subs(lan))))
     assert created["clock"] == "lockstep" and created["seats"]["striker"]["token"]
-    assert json.loads(_curl(53, lan)) == []  # nobody P07 yet, but admitted
+    assert json.loads(_curl(readme_argv(53, subs=_subs(lan)))) == []  # nobody P07 yet, but admitted
     without = httpx.get(f"{lan.url}/api/demonstrations?participant=P07")
     assert without.status_code == 401
     httpx.post(
