@@ -34,11 +34,23 @@ CHROMIUM_ARGS = [
 ]
 # Where the browser tests save their screenshots: a scratch folder, so that a
 # test run leaves the checkout clean; `make screenshots` points it at
-# docs/screenshots (the README's pictures) with ARENA_SCREENSHOTS.
-SCREENSHOTS = Path(
-    os.environ.get("ARENA_SCREENSHOTS") or Path(tempfile.gettempdir()) / "arena-screenshots"
+# docs/screenshots (the README's pictures) with ARENA_SCREENSHOTS. Only the
+# README's pictures go there; the rest (every size the layout tests try) stay
+# in the scratch folder.
+SCRATCH = Path(tempfile.gettempdir()) / "arena-screenshots"
+SCREENSHOTS = Path(os.environ.get("ARENA_SCREENSHOTS") or SCRATCH)
+README_PICTURES = frozenset(
+    {"lobby.png", "play.png", "play-phone.png", "end-screen.png", "study.png", "viewer.png"}
 )
-SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+for _folder in {SCRATCH, SCREENSHOTS}:
+    _folder.mkdir(parents=True, exist_ok=True)
+
+
+def screenshot(page: Any, name: str) -> Path:
+    """Save ``page`` as ``name``: in SCREENSHOTS if it is a README picture, else in SCRATCH."""
+    path = (SCREENSHOTS if name in README_PICTURES else SCRATCH) / name
+    page.screenshot(path=str(path))
+    return path
 
 
 @dataclass

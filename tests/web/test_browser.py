@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from playwright.sync_api import Browser, Page, sync_playwright
 
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, CuttingProxy, LiveServer
+from tests.web.live import CHROMIUM, CHROMIUM_ARGS, CuttingProxy, LiveServer
 
 pytestmark = pytest.mark.browser
 
@@ -64,13 +64,22 @@ def wait_in_trial(page: Page) -> None:
     page.wait_for_function("() => window.arena.game.inputsSent > 3", timeout=15000)
 
 
+def hold_until(page: Page, key: str, condition: str, timeout_ms: float = 10000) -> None:
+    """Hold ``key`` until ``condition`` (JS, on ``s``: the newest state the page drew) holds."""
+    page.keyboard.down(key)
+    page.wait_for_function(
+        f"() => {{ const f = window.arena.game.buffer.latest(); const s = f && f.state;"
+        f" return Boolean(s) && ({condition}); }}",
+        timeout=timeout_ms,
+    )
+
+
 def test_lobby_lists_matches_and_quick_match_makes_one(live: LiveServer, page: Page) -> None:
     watched = live.create(trials=1, time_limit_s=30, striker={"kind": "agent", "agent": "feint"})
     page.goto(live.http + "/")
     row = page.wait_for_selector(f"#matches tr[data-match={watched['id']}]")
     assert row is not None and "feint (agent)" in row.inner_text()
     page.wait_for_selector("#health:has-text('server ok')")
-    page.screenshot(path=str(SCREENSHOTS / "lobby.png"))
     page.click("[data-quick=striker-hag]")
     page.wait_for_url("**/play.html?match=*&role=striker")
     mid = page.url.split("match=")[1].split("&")[0]
@@ -78,19 +87,21 @@ def test_lobby_lists_matches_and_quick_match_makes_one(live: LiveServer, page: P
     assert info["seats"]["striker"]["kind"] == "human"
     assert info["seats"]["keeper"] == {**info["seats"]["keeper"], "kind": "agent", "agent": "hag"}
     page.wait_for_function("() => window.arena.game.conn.state === 'connected'")
-    assert "S" in page.inner_text("[data-hud=keys]")  # the keys are documented on the page
+    page.click("details.keys-box summary")  # the keys are documented on the page, in a box
+    assert "walk forward" in page.inner_text("[data-hud=keys]")
     live.end(mid)
     live.end(watched["id"])
 
 
 def test_keyboard_striker_moves_and_trial_ends(live: LiveServer, page: Page) -> None:
-    mid = start_custom(page, live.http, "striker", "hag", trials=1, limit_s=4)
+    mid = start_custom(page, live.http, "striker", "hag", trials=1, limit_s=6)
     wait_in_trial(page)
-    page.keyboard.down("KeyW")
-    time.sleep(1.2)
-    page.keyboard.down("KeyQ")
-    time.sleep(0.4)
-    page.screenshot(path=str(SCREENSHOTS / "play.png"))
+    x0, th0 = page.evaluate(
+        "() => { const s = window.arena.game.buffer.latest().state;"
+        " return [s.striker.x, s.striker.theta]; }"
+    )
+    hold_until(page, "KeyW", f"s.striker.x > {x0 + 0.15}")
+    hold_until(page, "KeyQ", f"s.striker.theta > {th0 + 0.15}")
     page.keyboard.up("KeyQ")
     page.keyboard.up("KeyW")
     (trial,) = live.wait_trials(mid, 1)
@@ -100,8 +111,8 @@ def test_keyboard_striker_moves_and_trial_ends(live: LiveServer, page: Page) -> 
     assert max(xs) - xs[0] > 0.1, "the striker did not walk forward"
     assert max(thetas) - thetas[0] > 0.1, "the striker did not turn left"
     assert 1.0 in column(trace, "striker_action_dx")
-    page.wait_for_selector("[data-hud=banner]:has-text('Match over')")
-    assert "timeout" in page.inner_text("[data-hud=results]")
+    page.wait_for_selector("[data-hud=end]:has-text('All trials played.')")
+    assert "trial 1: Time up" in page.inner_text("[data-hud=results]")
 
 
 GAMEPAD_STUB = """
@@ -220,13 +231,15 @@ def test_study_session_stores_the_trials_as_demonstrations(live: LiveServer, pag
     assert "striker against the HAG goalkeeper" in page.inner_text("#instr-title")
     page.click("#begin")
     page.wait_for_function("() => window.arena && window.arena.game.inputsSent > 3", timeout=15000)
-    page.keyboard.down("KeyW")
-    time.sleep(0.8)
+    x0 = page.evaluate("() => window.arena.game.buffer.latest().state.striker.x")
+    hold_until(page, "KeyW", f"s.striker.x > {x0 + 0.05}")
     page.keyboard.up("KeyW")
     page.wait_for_selector("#results-table tbody tr", timeout=20000)
     assert "P07" in page.inner_text("#results-summary")
-    row = page.inner_text("#results-table tbody tr")
-    assert "striker" in row and "timeout" in row and "outcome" in row
+    assert page.inner_text("#results-title") == "Thank you!"  # the block finished
+    cells = page.locator("#results-table tbody tr").first.locator("td").all_inner_texts()
+    # match, trial (from 1), role, outcome, annotation, who set it
+    assert cells[1:] == ["1", "striker", "Time up", "not successful", "the outcome"]
     demos = live.get("/api/demonstrations?participant=P07")
     assert [(d["role"], d["outcome"], d["successful"]) for d in demos] == [
         ("striker", "timeout", False)

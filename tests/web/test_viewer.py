@@ -15,7 +15,7 @@ from viser import _messages
 from server.core.geometry import DEFAULT_GEOMETRY
 from server.core.metrics import blocking_point
 from server.core.types import Pose, Vec2
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS, SCREENSHOTS, LiveServer
+from tests.web.live import CHROMIUM, CHROMIUM_ARGS, LiveServer, screenshot
 from web.frames import Frame
 from web.overlays import read_bis_annotation
 from web.plots import MAX_POINTS, thinned
@@ -213,7 +213,7 @@ def test_viewer_follows_a_live_match_and_then_the_next_one(
         assert k[0] == pytest.approx(DEFAULT_GEOMETRY.keeper_line_x, abs=0.3)
         assert len(s.timeline.frames) > 10 and s.index == len(s.timeline.frames) - 1
         frames_drawn(page)
-        page.screenshot(path=str(SCREENSHOTS / "viewer.png"))
+        screenshot(page, "viewer.png")
         # A second browser pins the first match: it stays on it after the end.
         pinned_page = open_viewer(browser, viewer)
         pinned = session_of(viewer, {cid for cid, x in viewer.sessions.items() if x is s})

@@ -46,7 +46,8 @@ function progress() {
 
 function instructions() {
   const b = BLOCKS[state.blocks[state.index]];
-  $("instr-title").textContent = `Block ${state.index + 1}: you play the ${b.role} against ${b.against} (${state.trials} trials)`;
+  const who = b.role === "keeper" ? "goalkeeper" : "striker";
+  $("instr-title").textContent = `Block ${state.index + 1}: you play the ${who} against ${b.against} (${state.trials} trials)`;
   $("instr-text").replaceChildren(
     ...INSTRUCTIONS[b.role].map((t) => {
       const li = document.createElement("li");
