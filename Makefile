@@ -14,12 +14,15 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e '.[dev,ray]'
 	@touch $(STAMP)
 
-# The server on :8000 (lobby, API, exhibition match) and the 3D viewer on
-# :8080 following it; Ctrl-C stops both.
+# The server on :$(PORT) (lobby, API, exhibition match) and the 3D viewer on
+# :$(VIEWER_PORT) following it; Ctrl-C stops both. Ports in use elsewhere:
+# `make run PORT=8100 VIEWER_PORT=8180`.
+PORT        ?= 8000
+VIEWER_PORT ?= 8080
 run: $(STAMP)
-	@$(BIN)/arena view --url http://127.0.0.1:8000 --port 8080 & viewer=$$!; \
+	@$(BIN)/arena view --url http://127.0.0.1:$(PORT) --port $(VIEWER_PORT) & viewer=$$!; \
 	trap 'kill $$viewer 2>/dev/null' EXIT INT TERM; \
-	$(BIN)/arena serve
+	$(BIN)/arena serve --port $(PORT) --viewer-url http://127.0.0.1:$(VIEWER_PORT)
 
 templates: $(STAMP)
 	$(BIN)/arena learn --record-defaults
