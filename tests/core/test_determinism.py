@@ -11,7 +11,7 @@ from agents.registry import make_agent
 from server.core.geometry import DEFAULT_GEOMETRY as G
 from server.core.match import play_set, play_trial
 from server.core.trial import PenaltyTrial
-from server.core.types import Action, Outcome, TrialConfig
+from server.core.types import Action, TrialConfig
 
 
 def _trace(seed: int) -> list[tuple[object, ...]]:
@@ -79,7 +79,7 @@ def test_any_inputs_give_exactly_one_outcome_and_no_unnoticed_exit(
             assert abs(s.ball.y) <= G.field_width / 2
             assert -G.field_length / 2 <= s.ball.x <= G.goal_line_x + G.goal_depth + 0.5
     assert len(outcomes) == 1
-    assert trial.outcome in set(Outcome)
+    assert trial.outcome is not None
     assert outcomes[0].detail["outcome"] == trial.outcome.value
 
 

@@ -357,4 +357,5 @@ def test_a_slow_agent_reset_does_not_stall_other_matches(live: LiveServer, backg
     finally:
         for m in created:
             _end(live, m)
+        registry.unregister("slow-reset")
     assert gap < 1.0, f"the other match sent no frame for {gap:.2f} s"  # 0.02 s at 50 Hz

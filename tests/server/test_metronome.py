@@ -54,17 +54,22 @@ def test_a_past_instant_returns_at_once(metronome: Metronome) -> None:
 
 
 def test_a_cancelled_sleeper_does_not_disturb_the_others(metronome: Metronome) -> None:
-    async def go() -> bool:
+    async def go() -> tuple[bool, float, float]:
         t0 = time.monotonic()
         doomed = asyncio.ensure_future(metronome.sleep_until(t0 + 0.01))
         kept = asyncio.ensure_future(metronome.sleep_until(t0 + 0.02))
+        after = asyncio.ensure_future(metronome.sleep_until(t0 + 0.03))
         await asyncio.sleep(0)
         doomed.cancel()
         await kept
-        await asyncio.sleep(0.01)  # the thread has handed the cancelled one over by now
-        return doomed.cancelled()
+        woke = time.monotonic() - t0
+        await after  # a sleeper queued after the cancelled one still wakes, in order
+        return doomed.cancelled(), woke, time.monotonic() - t0
 
-    assert asyncio.run(go())
+    cancelled, kept_woke, after_woke = asyncio.run(go())
+    assert cancelled
+    assert kept_woke >= 0.02  # never early: the cancel did not wake it
+    assert kept_woke <= after_woke and after_woke >= 0.03
 
 
 def test_two_event_loops_share_one_metronome(metronome: Metronome) -> None:

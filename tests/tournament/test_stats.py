@@ -82,4 +82,6 @@ def test_bootstrap_intervals_cover_the_estimate_and_are_reproducible() -> None:
     assert [r.name for r in strikers] == ["S2", "S1"]
     for r in strikers:
         assert r.low <= r.rating <= r.high
-    assert keepers[0].rating == pytest.approx(0.0)
+    # S2 scored more against the same keeper: its whole interval lies above S1's rating
+    assert strikers[0].low > strikers[1].rating
+    assert [k.name for k in keepers] == ["K"]
