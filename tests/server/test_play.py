@@ -70,12 +70,14 @@ def test_lockstep_over_the_network_equals_in_process(live: LiveServer) -> None:
 
 
 def test_in_process_lockstep_match_and_records(live: LiveServer) -> None:
+    # A pause before each trial (intermission) so the spectator is in before the first one
     m = live.create(
         trials=2,
         clock="lockstep",
         seed=3,
         striker={"kind": "agent", "agent": "corner"},
         keeper={"kind": "agent", "agent": "hag"},
+        intermission_s=1.0,
         **QUICK,
     )
 
@@ -85,22 +87,16 @@ def test_in_process_lockstep_match_and_records(live: LiveServer) -> None:
             _, seen = await recv_until(ws, lambda x: x.get("kind") == "match_end", 30)
             return seen
 
-    try:
-        seen = asyncio.run(watch())
-    except Exception:  # the match may be over before the spectator joins: the records say
-        seen = []
+    seen = asyncio.run(watch())
     config = trial_config_for(MatchCreate(**QUICK))
     want = [
         p.result.to_json() for p in iter_set(make_agent("corner"), make_agent("hag"), 2, 3, config)
     ]
-    deadline = asyncio.run(_wait_ended(live, m["id"]))
-    assert deadline
+    assert asyncio.run(_wait_ended(live, m["id"]))
     trials = httpx.get(f"{live.http}/api/matches/{m['id']}/trials").json()
     assert [{k: t[k] for k in want[0]} for t in trials] == want
-    if seen:
-        assert [e["detail"]["result"] for e in seen if e.get("kind") == "trial_recorded"] == want[
-            -len([e for e in seen if e.get("kind") == "trial_recorded"]) :
-        ]
+    # the spectator saw every trial recorded, as the records hold them
+    assert [e["detail"]["result"] for e in seen if e.get("kind") == "trial_recorded"] == want
 
 
 async def _wait_ended(live: LiveServer, match_id: str, timeout: float = 30.0) -> bool:
