@@ -68,7 +68,7 @@ class TrialPlots:
             ),
             scales={"x": x, "y": viser.uplot.Scale(auto=False, range=(0.0, 1.2))},
             title="d* against time (figure 8)",
-            aspect=1.8,
+            aspect=2.1,
         )
         self.actions = gui.add_uplot(
             data=(*(np.zeros(1) for _ in range(6)), np.full(1, np.nan)),
@@ -83,7 +83,7 @@ class TrialPlots:
             ),
             scales={"x": x, "y": viser.uplot.Scale(auto=False, range=(-1.05, 1.05))},
             title="actions (fraction of top speed)",
-            aspect=1.8,
+            aspect=2.1,
         )
         self.estimate = gui.add_uplot(
             data=(np.zeros(1), np.zeros(1), np.full(1, np.nan), np.full(1, np.nan)),
@@ -95,7 +95,7 @@ class TrialPlots:
             ),
             scales={"x": x, "y": viser.uplot.Scale(auto=True)},
             title="keeper y (m): true and the striker's estimate",
-            aspect=1.8,
+            aspect=2.1,
         )
 
     def draw(

@@ -50,6 +50,7 @@ SPEEDS = ("0.25", "0.5", "1", "2", "4")
 NONE = "(none)"
 STATUS_EVERY_S = 0.2
 TRAILS_EVERY_S = 0.1
+PLOT_PANEL_PX = 330
 
 
 @dataclass
@@ -125,7 +126,15 @@ class Session:
         self.geometry: FieldGeometry = viewer.geometry
         self.scene = FieldScene(client, self.geometry)
         self._build_gui()
-        self.plots = TrialPlots(client.gui, self.geometry.dive_reach)
+        # The plots in a window of their own, docked left, so they stay in view beside the
+        # scene while the control panel scrolls (the person can move or minimise it).
+        self.plot_panel = client.gui.add_panel()
+        with self.plot_panel.add_tab("Plots"):
+            self.plots = TrialPlots(client.gui, self.geometry.dive_reach)
+        self.plot_panel.dock_left()
+        self.plot_panel.set_width(PLOT_PANEL_PX)
+        # The controls docked right, so the scene in between is not covered by either.
+        client.gui.main_panel.dock_right()
         self.update_matches(viewer.match_list())
 
     # --- GUI ----------------------------------------------------------------------

@@ -213,7 +213,7 @@ def test_viewer_follows_a_live_match_and_then_the_next_one(
         assert k[0] == pytest.approx(DEFAULT_GEOMETRY.keeper_line_x, abs=0.3)
         assert len(s.timeline.frames) > 10 and s.index == len(s.timeline.frames) - 1
         frames_drawn(page)
-        screenshot(page, "viewer.png")
+        screenshot(page, "viewer-live.png")
         # A second browser pins the first match: it stays on it after the end.
         pinned_page = open_viewer(browser, viewer)
         pinned = session_of(viewer, {cid for cid, x in viewer.sessions.items() if x is s})
@@ -293,6 +293,39 @@ def test_two_browsers_step_seek_and_play_at_their_own_speeds(
         assert a.index == shown
         page_a.context.close()
         page_b.context.close()
+    finally:
+        viewer.close()
+
+
+@pytest.mark.browser
+def test_viewer_replays_bis_with_its_overlays_and_plots(live: LiveServer, browser: Browser) -> None:
+    m = live.create(
+        trials=1,
+        time_limit_s=10,
+        clock="lockstep",
+        striker={"kind": "agent", "agent": "bis"},
+        keeper={"kind": "agent", "agent": "hag"},
+    )
+    (trial,) = live.wait_trials(m["id"], 1, timeout_s=60)
+    assert live.get(f"/api/matches/{m['id']}")["end_reason"] == "set complete"
+    viewer = Viewer(live.http, port=0, match_id=m["id"]).start()
+    try:
+        page = open_viewer(browser, viewer)
+        s = session_of(viewer, set())
+        s.load_replay(m["id"], 0)
+        s.seek(0.6 * s.timeline.duration_s)
+        t = s.timeline.frames[s.index].t
+        # The striker's annotations at that tick: its region drawn, its label short enough.
+        assert s.scene.current_lines.count > 0 and s.scene.bis_label.visible
+        assert len(s.scene.bis_label.text) <= 48
+        assert s.plots.cursor_t == pytest.approx(t)
+        # The replay has the striker's estimate of the keeper for the third plot.
+        assert sum(e is not None for e in s.timeline.estimates) > 0.9 * len(s.timeline.frames)
+        wait_text(page, f"t = {t:.2f} /")
+        wait_text(page, f"last: trial 1: {trial['outcome']}"[:24])
+        frames_drawn(page)
+        screenshot(page, "viewer.png")
+        page.context.close()
     finally:
         viewer.close()
 
