@@ -38,16 +38,48 @@ from server.protocol import (
     encode,
 )
 from server.seats import Seat
+from server.settings import ServerSettings
 
 log = logging.getLogger("arena.ws")
 
 
 class Watchers:
-    """Spectators (not seats' players) per address and in all: the connection limits."""
+    """Spectators (not seats' players) per address and in all: the connection limits.
+
+    Also each address's budgets (messages, bytes), kept across its connections (a
+    client that is closed and connects again does not come back with a full
+    budget) and scaled by its number of spectators (each has the budget of one).
+    """
+
+    MAX_BUDGETS = 4096  # addresses remembered; past that, all start afresh
 
     def __init__(self) -> None:
         self.by_address: Counter[str] = Counter()
         self.total = 0
+        self.budgets: dict[str, tuple[Bucket, Bucket]] = {}
+
+    def take(self, address: str, size: int, s: ServerSettings) -> str | None:
+        """Charge one message of ``size`` bytes to ``address``; what ran out, if anything."""
+        got = self.budgets.get(address)
+        if got is None:
+            if len(self.budgets) >= self.MAX_BUDGETS:
+                self.budgets.clear()
+            now = time.monotonic()
+            got = (
+                Bucket(s.watcher_messages_per_s, s.watcher_message_burst, now),
+                Bucket(s.watcher_bytes_per_s, s.watcher_byte_burst, now),
+            )
+            self.budgets[address] = got
+        n = max(1, self.by_address[address])
+        messages, data = got
+        messages.rate, messages.burst = n * s.watcher_messages_per_s, n * s.watcher_message_burst
+        data.rate, data.burst = n * s.watcher_bytes_per_s, n * s.watcher_byte_burst
+        now = time.monotonic()
+        if not messages.take(1.0, now):
+            return "messages"
+        if not data.take(size, now):
+            return "bytes"
+        return None
 
     def add(self, address: str) -> None:
         self.by_address[address] += 1
@@ -70,9 +102,8 @@ class Connection:
         self.watching = False  # counted in ``watchers``
         self.out = Outbox(ws, s.outbox_limit)  # a peer that does not read: server/transport.py
         now = time.monotonic()
-        self.errors = DecayingCount(s.errors_decay_per_s, now)
-        self.messages = Bucket(s.watcher_messages_per_s, s.watcher_message_burst, now)
-        self.bytes = Bucket(s.watcher_bytes_per_s, s.watcher_byte_burst, now)
+        self.errors = DecayingCount(s.errors_decay_per_s, now)  # a seat's: seats.py
+        self.seat_bytes: Bucket | None = None  # a seat holder's byte budget, from its seat
         self.match: Match | None = None
         self.seat: Seat | None = None
         self._pings = s.max_pings_per_s
@@ -158,14 +189,13 @@ class Connection:
         return None
 
     def _within_budget(self, data: str | bytes) -> bool:
-        """Spectators: messages and bytes a second; seats: bytes a second (cheap, unparsed)."""
-        now = time.monotonic()
+        """Spectators: their address's messages and bytes; seats: their bytes (unparsed)."""
         size = len(data)  # characters of text: close enough to bytes for a budget
-        if self.seat is None and not self.messages.take(1.0, now):
-            what = "messages"
-        elif not self.bytes.take(size, now):
-            what = "bytes"
+        if self.seat_bytes is None:
+            what = self.watchers.take(self.address, size, self.settings)
         else:
+            what = None if self.seat_bytes.take(size, time.monotonic()) else "bytes"
+        if what is None:
             return True
         self.error(ErrorMsg(code=ErrorCode.RATE_LIMITED, message=f"too many {what} a second"))
         return False
@@ -208,8 +238,7 @@ class Connection:
             return False
         seat.claimed = True
         self.match, self.seat = match, seat
-        s = self.settings
-        self.bytes = Bucket(s.seat_bytes_per_s, s.seat_byte_burst, time.monotonic())
+        self.seat_bytes, self.errors = seat.budget(self.settings)
         match.join_seat(
             seat,
             self.out,

@@ -20,11 +20,13 @@ from __future__ import annotations
 import asyncio
 import math
 import secrets
+import time
 from dataclasses import dataclass, field
 
 import msgspec
 
 from agents.base import Agent
+from server.admission import Bucket, DecayingCount
 from server.core.types import NEUTRAL, Action, Role
 from server.outbox import Outbox
 from server.protocol import (
@@ -36,6 +38,7 @@ from server.protocol import (
     SeatKind,
     TemplatesRef,
 )
+from server.settings import ServerSettings
 
 
 def new_token() -> str:
@@ -85,6 +88,9 @@ class Seat:
     # every token this seat ever had: its holders may annotate the match's trials of
     # this role (server/access.py), also once the seat was freed (the match ended)
     issued_tokens: list[str] = field(default_factory=list)
+    # the holder's byte budget and error count, kept across its connections, so
+    # that one closed for its errors (4008) does not come back with a clean slate
+    _budget: tuple[Bucket, DecayingCount] | None = None
 
     def __post_init__(self) -> None:
         if self.token is not None:
@@ -107,6 +113,15 @@ class Seat:
             token=self.token if with_token else None,
             templates=self.templates,
         )
+
+    def budget(self, s: ServerSettings) -> tuple[Bucket, DecayingCount]:
+        if self._budget is None:
+            now = time.monotonic()
+            self._budget = (
+                Bucket(s.seat_bytes_per_s, s.seat_byte_burst, now),
+                DecayingCount(s.errors_decay_per_s, now),
+            )
+        return self._budget
 
     def claim(self) -> str:
         self.token = new_token()

@@ -397,3 +397,38 @@ def test_a_socket_server_side_is_never_left_half_open(server: LiveServer) -> Non
     """After the attacks above, the server holds no connection of theirs."""
     _wait_for(lambda: server.hub.stats.connections == 0, 15.0, "every connection closed")
     assert server.app.state.watchers.total == 0
+
+
+def test_a_seat_closed_for_its_errors_keeps_its_count_when_it_comes_back(
+    live: LiveServer,
+) -> None:
+    """Joining again does not wipe the slate: the count is the seat's, not the socket's."""
+    hag = {"kind": "agent", "agent": "hag"}
+    m = live.create(trials=1, time_limit_s=30.0, striker={"kind": "human"}, keeper=hag)
+    token = m["seats"]["striker"]["token"]
+
+    async def go() -> None:
+        first = await _count_bad(live, m["id"], token)
+        assert first == live.hub.settings.max_errors  # a fresh seat: 50
+        # back at once: a handful of errors closes it again (the count fell by 5 a second)
+        again = await _count_bad(live, m["id"], token)
+        assert again <= 10, again
+
+    _run(go())
+    httpx.post(f"{live.http}/api/matches/{m['id']}/end")
+
+
+async def _count_bad(live: LiveServer, match_id: str, token: str) -> int:
+    """Bad messages a rejoined seat may send before it is closed with 4008."""
+    async with ws_connect(live.ws(match_id)) as ws:
+        await send(ws, type="join", role="striker", token=token)
+        await recv_until(ws, lambda x: x["type"] == "welcome")
+        errors = 0
+        with contextlib.suppress(ConnectionClosed):
+            while errors < 60:
+                await ws.send("{")
+                err, _ = await recv_until(ws, lambda x: x["type"] == "error")
+                errors += err["code"] == "bad_json"
+        await asyncio.wait_for(ws.wait_closed(), 5)
+        assert ws.close_code == 4008
+        return errors
