@@ -23,6 +23,7 @@ from web.frames import Actions, Frame
 MAX_POINTS = 600
 REDRAW_EVERY_S = 0.2  # live: the plots are sent at most this often
 CURSOR_RGB = "#e5484d"
+KEEPER_Y_RANGE = (-1.2, 1.2)  # m: the penalty area is 2.2 m wide
 
 
 def _series(label: str, stroke: str, width: float = 1.5, **kw: Any) -> viser.uplot.Series:
@@ -93,7 +94,8 @@ class TrialPlots:
                 _series("as the striker estimated it", "#266ee0", 1.5, dash=(4.0, 3.0)),
                 _cursor(),
             ),
-            scales={"x": x, "y": viser.uplot.Scale(auto=True)},
+            # A fixed range: uPlot's automatic one turns NaN (the cursor's empty samples) into none.
+            scales={"x": x, "y": viser.uplot.Scale(auto=False, range=KEEPER_Y_RANGE)},
             title="keeper y (m): true and the striker's estimate",
             aspect=2.1,
         )

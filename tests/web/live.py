@@ -40,7 +40,7 @@ CHROMIUM_ARGS = [
 SCRATCH = Path(tempfile.gettempdir()) / "arena-screenshots"
 SCREENSHOTS = Path(os.environ.get("ARENA_SCREENSHOTS") or SCRATCH)
 README_PICTURES = frozenset(
-    {"lobby.png", "play.png", "play-phone.png", "end-screen.png", "study.png", "viewer.png"}
+    {"lobby.png", "play.png", "play-phone.png", "end-screen.png", "viewer.png"}
 )
 for _folder in {SCRATCH, SCREENSHOTS}:
     _folder.mkdir(parents=True, exist_ok=True)
