@@ -48,9 +48,7 @@ def test_annotation_overrides_the_outcome(played: list[tuple[dict[str, object], 
     assert not from_trace_json({**doc, "successful": False}).successful
 
 
-def test_directory_sources(
-    tmp_path: Path, played: list[tuple[dict[str, object], str]]
-) -> None:
+def test_directory_sources(tmp_path: Path, played: list[tuple[dict[str, object], str]]) -> None:
     for i, (doc, _) in enumerate(played):
         (tmp_path / f"t{i}.json").write_text(json.dumps({**doc, "successful": i % 2 == 0}))
     with gzip.open(tmp_path / "extra.json.gz", "wt") as f:
