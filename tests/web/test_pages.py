@@ -8,13 +8,19 @@ tests/web/live.py's SCREENSHOTS folder (docs/screenshots with `make screenshots`
 
 from __future__ import annotations
 
+import re
+import subprocess
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 from playwright.sync_api import Browser, Page, Response, sync_playwright
 
+from tests.flows.readme import readme_argv
+from tests.loopback import REPO
 from tests.web.live import CHROMIUM, CHROMIUM_ARGS, LiveServer, screenshot, start_server
 
 pytestmark = pytest.mark.browser
@@ -182,6 +188,48 @@ def test_lobby_links_the_viewer_and_says_why_matches_ended(server: LiveServer, t
     screenshot(page, f"lobby-{w}x{h}.png")
     if (w, h) == (1280, 800):
         screenshot(page, "lobby.png")
+
+
+def answers(url: str) -> bool:
+    try:
+        return httpx.get(f"{url}/api/health", timeout=2).status_code == 200
+    except httpx.HTTPError:
+        return False
+
+
+def test_example_60_arena_serve_viewer_url_links_the_lobby_to_the_viewer(
+    tab: Tab, tmp_path: Path
+) -> None:
+    argv = readme_argv(60)  # the README's command, on a free port and a scratch database
+    assert argv[-2:] == ["--viewer-url", "http://127.0.0.1:8080/"]
+    argv += ["--port", "0", "--db", str(tmp_path / "arena.sqlite3"), "--no-exhibition"]
+    log = tmp_path / "serve.log"
+    with log.open("w") as out:
+        proc = subprocess.Popen(argv, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
+    try:
+        deadline = time.monotonic() + 60
+        url = None
+        while url is None or not answers(url):
+            assert proc.poll() is None, f"arena serve exited: {log.read_text()}"
+            assert time.monotonic() < deadline, f"arena serve did not start: {log.read_text()}"
+            found = re.search(r"(http://127\.0\.0\.1:\d+)/", log.read_text())
+            url = found.group(1) if found else None
+            time.sleep(0.05)
+        tab.page.goto(url + "/")
+        link = tab.page.wait_for_selector("#viewer-link:visible", timeout=30000)
+        assert link is not None and link.get_attribute("href") == "http://127.0.0.1:8080/"
+        assert link.inner_text() == "3D viewer"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+    bad = subprocess.run(
+        [*readme_argv(60, subs={"http://127.0.0.1:8080/": "ftp://x"}), "--port", "0"],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert bad.returncode == 2 and "--viewer-url must be http://host:port" in bad.stderr
 
 
 def test_lobby_hides_the_viewer_link_without_a_viewer(live: LiveServer, tab: Tab) -> None:
