@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 CHECKOUT = Path(__file__).resolve().parents[1]
 DEFAULT_DB = CHECKOUT / "data" / "arena.sqlite3"
 DEFAULT_STATIC = CHECKOUT / "web" / "static"
-LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
+LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")  # as a Host header writes them
 
 
 @dataclass(frozen=True, slots=True)

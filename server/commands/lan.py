@@ -51,7 +51,7 @@ def is_loopback(host: str) -> bool:
     if host == "localhost":
         return True
     try:
-        return ipaddress.ip_address(host).is_loopback
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
     except ValueError:
         return False
 
@@ -75,6 +75,7 @@ def machine_hosts() -> tuple[str, ...]:
     primary = primary_address()
     if primary is not None:
         addresses.add(primary)
+    addresses = {f"[{a}]" if ":" in a else a for a in addresses}  # a Host header's IPv6
     return tuple(sorted(names | addresses))
 
 
@@ -85,7 +86,7 @@ def allowed_hosts(bind: str, extra: list[str], lan: bool) -> tuple[str, ...]:
     if lan or not is_loopback(bind):
         hosts += machine_hosts()
         if bind not in ("0.0.0.0", "::", ""):
-            hosts.append(bind)
+            hosts.append(f"[{bind}]" if ":" in bind else bind)
     return tuple(dict.fromkeys(h.lower() for h in hosts + extra))
 
 

@@ -213,6 +213,8 @@ def test_unknown_host_is_refused(locked: LiveServer) -> None:
     r = httpx.get(f"{locked.http}/api/health", headers={"Host": "rebind.evil.example"})
     assert r.status_code == 400
     assert httpx.get(f"{locked.http}/api/health", headers={"Host": "localhost"}).status_code == 200
+    ipv6 = {"Host": f"[::1]:{locked.port}"}
+    assert httpx.get(f"{locked.http}/api/health", headers=ipv6).status_code == 200
 
     async def go() -> None:
         with pytest.raises(Exception, match="400"):
