@@ -249,6 +249,9 @@ def test_a_set_ends_on_the_end_screen_and_play_again_starts_a_new_match(
     page.wait_for_selector("[data-hud=outcome-big]:has-text('Time up')", timeout=20000)
     page.wait_for_selector("[data-hud=countdown]:has-text('Trial 2 of 2')")
     assert page.inner_text("[data-hud=timer]") == "2.0 s"  # the next trial's time, not frozen
+    assert page.inner_text("[data-hud=trial]") == "2 of 2"
+    # once the server has recorded the trial (trial_recorded), the score counts it
+    page.wait_for_selector("[data-hud=score]:text-is('0 goals in 1 trial')")
     # The last trial's outcome stays on the field until the end screen covers it.
     page.wait_for_function("() => window.arena.game.lastOutcome?.trial === 1", timeout=20000)
     assert page.locator("[data-hud=outcome-big]").is_visible()

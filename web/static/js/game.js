@@ -243,7 +243,9 @@ export class Game extends EventTarget {
       if (e && e.textContent !== v) e.textContent = v;
     };
     const n = this.match ? this.match.trials : null;
-    const shown = n == null ? trialNumber(this.trial) : Math.min(trialNumber(this.trial), n);
+    // Between trials the field names the one that comes next (the countdown's).
+    const index = this.inTrial || this.ended ? this.trial : this.results.length;
+    const shown = n == null ? trialNumber(index) : Math.min(trialNumber(index), n);
     set("trial", n == null ? "–" : `${shown} of ${n}`);
     set("timer", this.timeLeft == null ? "–" : `${Math.max(0, this.timeLeft).toFixed(1)} s`);
     set("score", this.match ? scoreText(this.results, this.role) : "–");
