@@ -31,7 +31,7 @@ import numpy as np
 from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from server.core.match import trial_seed
 from server.core.trial import PenaltyTrial
-from server.core.types import Action, Event, Outcome, Role, SensingConfig, TrialConfig
+from server.core.types import Action, Outcome, Role, SensingConfig, TrialConfig
 
 OUTCOME_REWARD = {  # the striker's; the keeper gets the negation
     Outcome.GOAL: 1.0,
@@ -97,19 +97,17 @@ class Episode:
         )
         return new_set
 
-    def step(self, striker: Action, keeper: Action) -> tuple[list[Event], float]:
-        """One control tick; returns its events and the striker's reward (keeper: negated)."""
+    def step(self, striker: Action, keeper: Action) -> float:
+        """One control tick (its events go to the trace); the striker's reward (keeper: negated)."""
         trial = self.trial
         assert trial is not None, "reset() before step()"
-        events = trial.step(striker, keeper)
-        reward = 0.0
+        trial.step(striker, keeper)
         outcome = trial.referee.outcome
-        if outcome is not None:
-            reward = OUTCOME_REWARD[outcome]
+        reward = 0.0 if outcome is None else OUTCOME_REWARD[outcome]
         if self.shaping:
             d = trial.last_d_star
             reward += self.shaping * (d or 0.0) * self.config.control_dt
-        return events, reward
+        return reward
 
     @property
     def outcome(self) -> Outcome | None:

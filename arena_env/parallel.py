@@ -105,7 +105,7 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         ep = self.episode
         r = 0.0
         for _ in range(ep.ticks_per_step):
-            r += ep.step(sa, ka)[1]
+            r += ep.step(sa, ka)
             if ep.outcome is not None:
                 break
         terminated, truncated = ep.ended()

@@ -84,13 +84,13 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError("the trial is over: call reset()")
         mine = action_from_vector(action, self.role)
         opponent_act, theirs_index = self.opponent.act, 1 - self._mine
+        striker_learns, referee = self._mine == 0, trial.referee
         r = 0.0
         for _ in range(ep.ticks_per_step):
             theirs = opponent_act(trial.observations()[theirs_index])
-            r += ep.step(mine, theirs)[1] if self._mine == 0 else ep.step(theirs, mine)[1]
-            outcome = ep.outcome
-            if outcome is not None:
-                self.opponent.end_trial(outcome)
+            r += ep.step(mine, theirs) if striker_learns else ep.step(theirs, mine)
+            if referee.outcome is not None:
+                self.opponent.end_trial(referee.outcome)
                 break
         terminated, truncated = ep.ended()
         obs = observation_vector(trial.observations()[self._mine])
