@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from agents.bis.agent import BisStriker
+from agents.bis.agent import BisStriker, relearned, variant_settings
 from agents.bis.demonstrations import load_demonstrations
 from agents.bis.regions import to_region_coords
-from agents.bis.shaping import ShapingModel, ShapingParams
+from agents.bis.shaping import ShapingModel
 from agents.bis.templates import DEFAULT_DEMONSTRATIONS, data_path, learn, load_default
 from agents.registry import make_agent
 from server.core.match import iter_set
@@ -30,7 +30,7 @@ def states_met(n_trials: int = 3) -> np.ndarray:
     cols = [COLUMNS.index(c) for c in ("striker_obs_own_x", "striker_obs_own_y",
             "striker_obs_own_theta", "striker_obs_opp_x", "striker_obs_opp_y",
             "striker_obs_opp_theta")]  # fmt: skip
-    rows = []
+    rows: list[list[object]] = []
     cfg = TrialConfig(time_limit_s=20.0)
     for p in iter_set(BisStriker(), make_agent("hag"), n_trials, 0, cfg, keep_annotations=False):
         rows.extend([r[i] for i in cols] for r in p.trace.rows[::10])
@@ -38,8 +38,10 @@ def states_met(n_trials: int = 3) -> np.ndarray:
 
 
 def main() -> None:
-    templates = load_default()
-    model = ShapingModel(templates, ShapingParams())
+    # The default variant's settings (``bis``), whatever they are.
+    params, _, delta = variant_settings(None)
+    templates = load_default() if delta is None else relearned(delta)
+    model = ShapingModel(templates, params)
     rng = np.random.default_rng(0)
     states = states_met()
     for z in states[:50]:  # warm-up

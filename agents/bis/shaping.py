@@ -156,7 +156,24 @@ class RegionGaussians:
         self.keeper_floor = (
             np.abs(self.means[:, 4]) if keeper_floor is None else np.asarray(keeper_floor, float)
         )
-        self._w_keeper = self.whiten[:, :, 4]  # (R, k): how y' enters each whitened state
+        # For the one-sided regions only: how y' enters each whitened state, so
+        # that ||y + delta w||^2 = ||y||^2 + 2 delta y.w + delta^2 w.w costs a dot.
+        self._os = np.flatnonzero(self.one_sided)
+        w_os = self.whiten[self._os, :, 4]
+        self._os_ww = np.square(w_os).sum(axis=1)
+        # y_t . w_t = z . (W_t^T w_t) - (W_t mu_t) . w_t: extra columns of the one product.
+        os_a = np.einsum("tij,ti->tj", self.whiten[self._os], w_os)
+        os_c = np.einsum("tij,tj,ti->t", self.whiten[self._os], self.means[self._os], w_os)
+        self._w_all = np.vstack([self._w_flat, os_a]).T.copy()
+        self._b_all = np.concatenate([self._w_mu, os_c])
+        self._rk = r * k
+        # The target regions are the last clusters: usually a contiguous block (a view).
+        lo = int(self._os[0]) if len(self._os) else 0
+        contiguous = np.array_equal(self._os, np.arange(lo, lo + len(self._os)))
+        self._os_at: slice | np.ndarray = slice(lo, lo + len(self._os)) if contiguous else self._os
+        self._os_mu = self.means[self._os, 4]
+        self._os_side = self.side[self._os]
+        self._os_floor = self.keeper_floor[self._os]
 
     def beyond(self, y_keeper: np.ndarray | float) -> np.ndarray:
         """(..., R): the keeper on region r's side and at least its floor out (any region)."""
@@ -171,13 +188,13 @@ class RegionGaussians:
         """
         z = np.asarray(z, dtype=float)
         r, k = self.means.shape
-        y = (z @ self._w_flat.T - self._w_mu).reshape(*z.shape[:-1], r, k)
-        if self.one_sided.any():
-            shift = np.where(
-                self.one_sided & self.beyond(z[..., 4]), self.means[:, 4] - z[..., 4, None], 0.0
-            )
-            y = y + shift[..., None] * self._w_keeper
-        return self.log_norm - 0.5 * np.square(y).sum(axis=-1)
+        out = z @ self._w_all - self._b_all
+        q = np.square(out[..., : self._rk].reshape(*z.shape[:-1], r, k)).sum(axis=-1)
+        if len(self._os):
+            yk = z[..., 4:5]
+            delta = (self._os_mu - yk) * (self._os_side * yk >= self._os_floor - 1e-12)
+            q[..., self._os_at] += delta * (2.0 * out[..., self._rk :] + delta * self._os_ww)
+        return self.log_norm - 0.5 * q
 
     def mahalanobis2(self, z: np.ndarray, r: int) -> float:
         """Squared Mahalanobis distance of one state from region r."""
@@ -300,25 +317,27 @@ class ShapingModel:
         keeper nearer the centre than the region's keepers were) is in the
         nearest shaping region instead, in Algorithm 1 and for eq. 14 alike.
         """
-        r = self.current_region(z)
+        z = np.asarray(z, dtype=float)
+        lp = self.gauss.log_pdf(z)
+        r = int(np.argmax(lp))
         if not self.is_target[r]:
             return r, False
         if self.keeper_part(z, r):
             return r, True
-        return (self.nearest_shaping_region(z) if self.params.one_sided else r), False
+        if not self.params.one_sided:
+            return r, False
+        return int(np.argmax(np.where(self._n_tactics > 0, lp, -np.inf))), False
 
     def _locate_many(self, states: np.ndarray) -> np.ndarray:
         """``locate`` over rows of ``states``: the regions (target only if in it)."""
-        nxt = np.asarray(self.gauss.argmax(states), dtype=np.int64).reshape(-1)
+        lp = self.gauss.log_pdf(states)
+        nxt = lp.argmax(axis=-1)
         if not self.params.one_sided:
             return nxt
-        tgt = self.is_target[nxt]
-        if tgt.any():
-            rows = np.flatnonzero(tgt)
-            ok = self.gauss.beyond(states[rows, 4])[np.arange(len(rows)), nxt[rows]]
-            bad = rows[~ok]
-            if len(bad):
-                nxt[bad] = self._nearest_shaping(states[bad])
+        g = self.gauss
+        bad = self.is_target[nxt] & (g.side[nxt] * states[:, 4] < g.keeper_floor[nxt] - 1e-12)
+        if bad.any():
+            nxt[bad] = (lp[bad] + self._no_tactics_penalty).argmax(axis=-1)
         return nxt
 
     # --- equation 5 -----------------------------------------------------------------
@@ -401,6 +420,7 @@ class ShapingModel:
         n_t = np.array([len(t) for t in self.region_tactics], dtype=np.int64)
         width = max(1, int(n_t.max()))
         self._n_tactics = n_t
+        self._no_tactics_penalty = np.where(n_t > 0, 0.0, -np.inf)
         self._tactic_ids = np.zeros((self.n_regions, width), dtype=np.int64)
         self._tactic_cdf = np.full((self.n_regions, width), 2.0)
         for r, ts in enumerate(self.region_tactics):
