@@ -31,6 +31,11 @@ Choices where the paper is silent, all documented in docs/bis.md:
     pose is reached) is merged with the tactic's next segment(s) until the
     span is as long, so a response is measured over as long a span as the
     learned ones instead of a 0.1 s change scaled up tenfold.
+  - Target regions are one-sided in the keeper's lateral offset y' (issue 13):
+    eq. 4 counts a keeper at least as far out as a target region's keepers as
+    at its mean, and ``locate`` is the one test of "in a target region" for
+    Algorithm 1, eq. 14 and the agent's kick rule (equation 15's theta * y' < 0
+    holds for every keeper further out).
   - Eq. 14 can push a probability below 0: it is clipped at 0 before the
     normalisation the paper asks for.
   - If the normalisation term of eq. 11 is 0 (every likelihood is 0), the
