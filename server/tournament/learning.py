@@ -303,7 +303,7 @@ def learning_json(
     }
 
 
-def _pct(i: Interval) -> str:
+def rate_pct(i: Interval) -> str:
     if math.isnan(i.low):
         return f"{100 * i.mean:.1f}%"
     return f"{100 * i.mean:.1f}% [{100 * i.low:.1f}, {100 * i.high:.1f}]"
@@ -330,7 +330,8 @@ def markdown(
     for c in found:
         e = c.effect()
         lines.append(
-            f"| {c.variant} | {c.keeper} | {_pct(c.rate('learn'))} | {_pct(c.rate('control'))} "
+            f"| {c.variant} | {c.keeper} | {rate_pct(c.rate('learn'))} | "
+            f"{rate_pct(c.rate('control'))} "
             f"| {e.pct()} | {'yes' if e.above_zero else 'no'} | {c.rise('learn').pct()} | "
             f"{c.rise('control').pct()} | {c.timeouts('learn')}, {c.timeouts('control')} |"
         )

@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from server.tournament.learning import Cell, plot_block_intervals
+from server.tournament.learning import Cell, plot_block_intervals, rate_pct
 from server.tournament.paper import DIVE_REACH_M, Outcome, d_star_histogram, experiments
 from server.tournament.report import plot_learning_curves, save
 from server.tournament.stats import wilson_interval
@@ -158,8 +158,8 @@ def _learning_intervals(by: dict[str, Outcome], out: Path) -> list[str]:
             (keeper, [("bis", cell.blocks("learn")), ("bis:no-update", cell.blocks("control"))])
         )
         rows.append(
-            f"| {keeper} | {len(common)} | {cell.rate('learn').pct()} | "
-            f"{cell.rate('control').pct()} | {cell.effect().pct()} | "
+            f"| {keeper} | {len(common)} | {rate_pct(cell.rate('learn'))} | "
+            f"{rate_pct(cell.rate('control'))} | {cell.effect().pct()} | "
             f"{cell.rise('learn').pct()} | {cell.rise('control').pct()} |"
         )
     if not panels:
