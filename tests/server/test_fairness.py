@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import json
 import re
+import statistics
 import subprocess
 import sys
 import time
@@ -25,7 +26,8 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 from tests.loopback import start_serve_process
 from tests.server import rawclient
 
-SECONDS = 3.0
+SECONDS = 2.0
+ROUNDS = 3
 
 
 @pytest.fixture(scope="module")
@@ -103,17 +105,22 @@ def test_realtime_ticks_keep_time_while_a_client_attacks(served: str) -> None:
     human = {"trials": 1000, "striker": {"kind": "human"}, "keeper": hag}
     seat = httpx.post(f"{served}/api/matches", json=human).json()
     time.sleep(1.0)  # the matches under way (their first trials set up)
-    _stats(served, reset=True)
-    time.sleep(SECONDS)
-    quiet = _stats(served)
-    _stats(served, reset=True)
-    sent = asyncio.run(_attack(served, port, seat, SECONDS))
-    attacked = _stats(served)
+    # Quiet and attacked windows alternate, so a burst of load from the machine's
+    # other work falls on both alike; the medians are compared.
+    quiet, attacked, sent = [], [], 0
+    for _ in range(ROUNDS):
+        _stats(served, reset=True)
+        time.sleep(SECONDS)
+        quiet.append(_stats(served))
+        _stats(served, reset=True)
+        sent += asyncio.run(_attack(served, port, seat, SECONDS))
+        attacked.append(_stats(served))
     assert sent > 100  # the attack ran
+    q99 = statistics.median(s["p99_ms"] for s in quiet)
+    a99 = statistics.median(s["p99_ms"] for s in attacked)
     # at 50 Hz, 4 matches play about 200 ticks a second; a stalled loop plays far fewer
-    assert attacked["ticks"] > 0.5 * quiet["ticks"], (quiet, attacked)
-    bound = 5 * max(quiet["p99_ms"], 2.0)
-    assert attacked["p99_ms"] <= bound, (quiet, attacked)
+    assert min(s["ticks"] for s in attacked) > 0.5 * min(s["ticks"] for s in quiet)
+    assert a99 <= 5 * max(q99, 2.0), (quiet, attacked)
     assert httpx.get(f"{served}/api/health", timeout=5).status_code == 200
 
 
