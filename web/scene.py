@@ -44,6 +44,13 @@ TRAIL_POINTS = 400  # a trail keeps at most this many points (every k-th frame)
 LABEL_CHARS = 48  # a 3D label longer than this is cut (it would run off the view)
 
 Target = viser.ViserServer | viser.ClientHandle
+# The BIS overlays that can be shown or hidden one by one (the label always follows).
+OVERLAY_PARTS = {
+    "current": "current region",
+    "targets": "target regions",
+    "next": "expected next region",
+    "plan": "planned tactics",
+}
 
 
 def short(text: str, n: int = LABEL_CHARS) -> str:
@@ -132,6 +139,8 @@ class FieldScene:
         self.g = geometry
         self.frame: Frame | None = None
         self.blocking_visible = True
+        self.overlay_parts: set[str] = set(OVERLAY_PARTS)
+        self.overlay = BisOverlay()
         self._draw_field()
         self._draw_goals()
         self.robots = {
@@ -336,14 +345,22 @@ class FieldScene:
         self.d_label.position = ((f.keeper.x + p[0]) / 2 - 0.25, (f.keeper.y + p[1]) / 2, 0.3)
         self.d_label.visible = True
 
+    def set_overlay_parts(self, parts: set[str]) -> None:
+        """Which BIS overlays to draw, of OVERLAY_PARTS; redraws the last annotation."""
+        self.overlay_parts = set(parts) & set(OVERLAY_PARTS)
+        self.show_overlay(self.overlay)
+
     def show_overlay(self, o: BisOverlay | None) -> None:
         """Draw a BIS annotation's regions and plan; ``None`` clears them."""
         o = o or BisOverlay()
+        self.overlay = o
+        on = self.overlay_parts
         with self.server.atomic():
-            self.current_lines.set(_region_segments(o.current))
-            self.next_lines.set(_region_segments(o.expected_next))
-            self.target_lines.set([s for r in o.targets for s in _region_segments(r)])
-            self.plan_lines.set(self._plan_segments(o))
+            self.current_lines.set(_region_segments(o.current) if "current" in on else [])
+            self.next_lines.set(_region_segments(o.expected_next) if "next" in on else [])
+            targets = [s for r in o.targets for s in _region_segments(r)]
+            self.target_lines.set(targets if "targets" in on else [])
+            self.plan_lines.set(self._plan_segments(o) if "plan" in on else [])
             label = o.text or (f"region {o.current.label}" if o.current and o.current.label else "")
             if o.plan:
                 label += ("  " if label else "") + "plan: " + " > ".join(s.label for s in o.plan)

@@ -39,7 +39,7 @@ from web.frames import (
 )
 from web.overlays import read_bis_annotation
 from web.plots import TrialPlots
-from web.scene import FieldScene, place_camera
+from web.scene import OVERLAY_PARTS, FieldScene, place_camera
 from web.spectator import Spectator
 
 if TYPE_CHECKING:
@@ -163,6 +163,10 @@ class Session:
             )
         with gui.add_folder("Show"):
             self.overlay_cb = gui.add_checkbox("BIS overlays", initial_value=True)
+            self.part_cbs = {
+                key: gui.add_checkbox(f"· {label}", initial_value=True)
+                for key, label in OVERLAY_PARTS.items()
+            }
             self.blocking_cb = gui.add_checkbox("Blocking point and d*", initial_value=True)
             self.trails_cb = gui.add_checkbox("Trails", initial_value=True)
             self.camera_btns = gui.add_button_group("Camera", ("Behind the striker", "Top"))
@@ -175,6 +179,8 @@ class Session:
         self.step_btns.on_click(lambda e: self._step_clicked(str(e.target.value)))
         self.speed_dd.on_update(lambda _: self.set_speed(float(self.speed_dd.value)))
         self.overlay_cb.on_update(lambda _: self._redraw_overlay())
+        for cb in self.part_cbs.values():
+            cb.on_update(lambda _: self._parts_changed())
         self.blocking_cb.on_update(
             lambda _: self.scene.set_blocking_visible(self.blocking_cb.value)
         )
@@ -268,6 +274,10 @@ class Session:
             self.step(1)
         else:
             self.toggle_play()
+
+    def _parts_changed(self) -> None:
+        with self.lock:
+            self.scene.set_overlay_parts({k for k, cb in self.part_cbs.items() if cb.value})
 
     def camera(self, view: str) -> None:
         place_camera(self.client.camera, self.geometry, view)

@@ -97,6 +97,12 @@ def test_scene_draws_and_clears_bis_overlays(viser_server: viser.ViserServer) ->
     assert scene.plan_lines.count > 0
     assert not scene.next_lines.handle.visible  # the annotation had no expected next region
     assert "plan: left" in scene.bis_label.text
+    # Each overlay has its own toggle; hiding one keeps the others and comes back the same.
+    scene.set_overlay_parts({"current", "plan"})
+    assert scene.current_lines.count == 96 and not scene.target_lines.handle.visible
+    assert scene.plan_lines.count > 0
+    scene.set_overlay_parts({"current", "targets", "next", "plan"})
+    assert scene.target_lines.count == 96
     scene.show_overlay(None)
     assert not scene.current_lines.handle.visible and not scene.bis_label.visible
 
