@@ -207,7 +207,8 @@ def agents_match(live: LiveServer, trials: int, limit_s: float, clock: str = "re
 def test_viewer_follows_a_live_match_and_then_the_next_one(
     live: LiveServer, browser: Browser
 ) -> None:
-    first = agents_match(live, trials=2, limit_s=5)
+    # Long enough to still run once the viewer's page is up on a loaded machine.
+    first = agents_match(live, trials=3, limit_s=8)
     viewer = Viewer(live.http, port=0).start()
     try:
         page = open_viewer(browser, viewer)
@@ -225,7 +226,7 @@ def test_viewer_follows_a_live_match_and_then_the_next_one(
         pinned = session_of(viewer, {cid for cid, x in viewer.sessions.items() if x is s})
         pinned.follow(first, pinned=True)
         second = agents_match(live, trials=1, limit_s=20)
-        live.wait_trials(first, 2)
+        live.wait_trials(first, 3, timeout_s=90)
         wait_for(lambda: s.status.match_id == second, what="following the second match")
         wait_for(lambda: len(s.timeline.frames) > 5, what="frames of the second match")
         assert s.mode == "live" and s.status.connection == "connected" and not s.pinned
