@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_server_abuse.py [--matches 8] [--seconds 8]
         [--attacks cost,malformed,pings,stalled,lockstep,annotations] [--stalled-seconds 40]
-        [-- arena serve flags]
+        [--rounds 1] [-- arena serve flags]
 
 The server runs in its own process (``arena serve``, default limits) with
 ``--matches`` realtime agent matches (feint vs HAG, 50 Hz) and a spectator of
@@ -22,7 +22,10 @@ The attacks, from this process:
 - annotations: a seat's holder sends 8 annotations of 60 KB every tick.
 
 Printed per phase: tick lateness p50/p99/p99.9/max, the server's RSS at the
-phase's end and its growth since the start, and what the attacker saw.
+phase's end and its growth since the start, and what the attacker saw; then
+the median p99 of each kind of phase. ``--rounds N`` repeats the attacks, each
+after a quiet phase of its own, so that the shared machine's bursts of load
+fall on quiet and attacked phases alike.
 Targets: attacked p99 at most 2 ms above the quiet p99; RSS growth over all
 phases under 64 MB.
 """
@@ -36,6 +39,7 @@ import contextlib
 import json
 import os
 import socket
+import statistics
 import struct
 import sys
 import time
@@ -341,7 +345,15 @@ async def main(args: argparse.Namespace) -> None:
             f"{'ticks':>6s} {'RSS MB':>7s} {'growth':>7s}   attacker"
         )
         results = []
-        for name in ["quiet", *args.attacks.split(","), "quiet"]:
+        attacks = args.attacks.split(",")
+        # with --rounds: quiet, attack, quiet, attack, ...: the machine's own bursts of
+        # load fall on quiet and attacked phases alike, and the medians are compared
+        order = ["quiet"] if args.rounds == 1 else []
+        for _ in range(args.rounds):
+            for name in attacks:
+                order += [name] if args.rounds == 1 else ["quiet", name]
+        order.append("quiet")
+        for name in order:
             seconds = args.stalled_seconds if name == "stalled" else args.seconds
             s = await phase(srv, seconds, None if name == "quiet" else name)
             results.append((name, s))
@@ -354,15 +366,17 @@ async def main(args: argparse.Namespace) -> None:
                 f"{s.get('ticks', 0):6.0f} {s['rss_mb']:7.1f} {s['rss_mb'] - rss0:+7.1f}   {seen}",
                 flush=True,
             )
-        quiet = min(s["p99_ms"] for n, s in results if n == "quiet")
-        worst_name, worst = max(
-            ((n, s) for n, s in results if n != "quiet"), key=lambda ns: ns[1]["p99_ms"]
-        )
+
+        def median_p99(name: str) -> float:
+            return statistics.median(s["p99_ms"] for n, s in results if n == name)
+
+        quiet = median_p99("quiet")
+        print(f"  median p99: quiet {quiet:.2f} ms", end="")
+        for name in attacks:
+            print(f"; {name} {median_p99(name):.2f} ({median_p99(name) - quiet:+.2f})", end="")
         growth = max(s["rss_mb"] for _, s in results) - rss0
         print(
-            f"  quiet p99 {quiet:.2f} ms; worst attacked p99 {worst['p99_ms']:.2f} ms "
-            f"({worst_name}): {worst['p99_ms'] - quiet:+.2f} ms (target <= +2 ms); "
-            f"RSS growth {growth:.1f} MB (target < 64 MB); "
+            f" ms (target <= +2 ms); RSS growth {growth:.1f} MB (target < 64 MB); "
             f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after"
         )
         stop.set()
@@ -377,6 +391,9 @@ if __name__ == "__main__":
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--attacks", default=",".join(ATTACKS))
     ap.add_argument("--stalled-seconds", type=float, default=40.0)
+    ap.add_argument(
+        "--rounds", type=int, default=1, help="attacks repeated, each after a quiet phase"
+    )
     ap.add_argument("serve", nargs="*", help="extra arena serve flags (after --)")
     a = ap.parse_args()
     with asyncio.Runner(loop_factory=loop_factory("auto")) as runner:
