@@ -232,6 +232,16 @@ def test_example_60_arena_serve_viewer_url_links_the_lobby_to_the_viewer(
     assert bad.returncode == 2 and "--viewer-url must be http://host:port" in bad.stderr
 
 
+def test_a_play_link_to_an_ended_match_says_so(server: LiveServer, tab: Tab) -> None:
+    mid, token = human_match(server, trials=1, time_limit_s=30)
+    server.end(mid)
+    tab.page.goto(f"{server.http}/play.html?match={mid}&role=striker#token={token}")
+    end = tab.page.wait_for_selector("[data-hud=end]:visible", timeout=20000)
+    assert end is not None and "No such match, or it has ended." in end.inner_text()
+    assert tab.page.locator("[data-end=again]").is_hidden()  # nothing to play again from
+    assert tab.page.locator("[data-end=lobby]").is_visible()
+
+
 def test_lobby_hides_the_viewer_link_without_a_viewer(live: LiveServer, tab: Tab) -> None:
     tab.page.goto(live.http + "/")
     tab.page.wait_for_selector("#health:has-text('server ok')")

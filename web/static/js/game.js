@@ -100,6 +100,8 @@ export class Game extends EventTarget {
     if (s.state === "connected" && s.detail) this.banner(s.detail === "seat resumed" ? "Reconnected: seat resumed" : "Connected", "ok", 1500);
     if (s.state === "connected" && !s.detail) this.banner("", "info", 1);
     if (s.state === "failed") this.banner(s.detail, "error", 0);
+    // The match is gone (ended while this page was away, or never was): nothing to wait for.
+    if (s.state === "failed" && s.code === 4004 && !this.ended) this.finish(s.detail);
     if (s.state === "ended" && !this.ended) this.finish(s.detail);
   }
 
