@@ -145,6 +145,21 @@ def trace_header(trace: Trace) -> dict[str, Any]:
     }
 
 
+def header_json(head: dict[str, Any]) -> bytes:
+    """``json.dumps(head)``, compact, with one call per event and annotation: one call holds
+    the GIL throughout, and a trial's annotations (up to 1 MiB a seat) in one call held
+    it, and every match's tick, for milliseconds at the trial's end."""
+
+    def items(xs: list[Any]) -> str:
+        return "[" + ",".join(json.dumps(x, separators=(",", ":")) for x in xs) + "]"
+
+    cols = json.dumps(head["columns"], separators=(",", ":"))
+    return (
+        f'{{"columns":{cols},"rows":{head["rows"]},"events":{items(head["events"])},'
+        f'"annotations":{items(head["annotations"])}}}'
+    ).encode()
+
+
 def pack_trace(trace: Trace) -> bytes:
     """A trace as zlib(JSON header, NUL, float64 rows): cheap to write from a thread.
 
@@ -153,7 +168,7 @@ def pack_trace(trace: Trace) -> bytes:
     undefined d*, becomes NaN) in chunks, so the GIL is free between them, and
     zlib releases it. ``unpack_trace`` gives back exactly ``trace.to_json()``.
     """
-    text = json.dumps(trace_header(trace), separators=(",", ":")).encode()
+    text = header_json(trace_header(trace))
     flat = trace.flat
     n, width = trace.ticks, len(COLUMNS)
     out = np.empty(n * width, dtype="<f8")

@@ -48,3 +48,20 @@ def test_an_annotation_holding_nan_is_served_as_null() -> None:
 def test_an_empty_trace() -> None:
     blob = pack_trace(PenaltyTrial(TrialConfig(), seed=1).trace)
     assert json.loads(b"".join(trace_json(blob))) == unpack_trace(blob)
+
+
+def test_the_header_is_written_as_json_dumps_would() -> None:
+    """``header_json`` dumps item by item (short GIL holds) to the very same text."""
+    from server.records import header_json, trace_header
+
+    trial = PenaltyTrial(TrialConfig(), seed=5)
+    for _ in range(400):  # walk at the ball and kick: kick (or kick_rejected) events
+        trial.step(Action(1.0, 0.0, 0.0, kick=True), Action(dy=0.3))
+        if trial.done:
+            break
+    trial.trace.annotations.extend(
+        (k, "striker", {"k": k, "v": [1.5, None, {"s": "é"}]}) for k in range(50)
+    )
+    head = trace_header(trial.trace)
+    assert head["events"] and len(head["annotations"]) == 50
+    assert header_json(head) == json.dumps(head, separators=(",", ":")).encode()
