@@ -40,7 +40,7 @@ def pads() -> Iterator[list[Any]]:
     assert [v.attach() for v in made] == [0, 1]
     pygame.event.clear()
     yield made
-    for v in made:
+    for v in reversed(made):  # the last first: SDL renumbers the ones after a detached pad
         v.detach()
     pygame.event.clear()
     for k, v in saved.items():
