@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Request, Response
@@ -26,6 +27,7 @@ from starlette.datastructures import Headers
 from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from server.admission import Bucket
 from server.protocol import Body
 from server.settings import ServerSettings
 
@@ -117,12 +119,40 @@ def operator_status(request: Request) -> dict[str, bool]:
     return _status(request)
 
 
+class LoginGuard:
+    """Wrong tokens per client address: ``LOGIN_FAILURES`` a minute, then 429 (guessing)."""
+
+    def __init__(self) -> None:
+        self.failures: dict[str, Bucket] = {}
+
+    def allowed(self, address: str) -> bool:
+        bucket = self.failures.get(address)
+        return bucket is None or bucket.peek(time.monotonic()) >= 1.0
+
+    def failed(self, address: str) -> None:
+        if len(self.failures) > 4096:
+            self.failures.clear()
+        now = time.monotonic()
+        bucket = self.failures.setdefault(
+            address, Bucket(LOGIN_FAILURES / 60.0, LOGIN_FAILURES, now)
+        )
+        bucket.take(1.0, now)
+
+
+LOGIN_FAILURES = 10
+
+
 @router.post("/login")
 def login(body: Login, request: Request, response: Response) -> dict[str, bool]:
     token = settings_of(request).admin_token
     if token is None:
         return {"required": False, "operator": True}
+    address = request.client.host if request.client is not None else "?"
+    guard: LoginGuard = request.app.state.login_guard
+    if not guard.allowed(address):
+        raise HTTPException(429, "too many wrong tokens from this address: wait a minute")
     if not _same(body.token, token):
+        guard.failed(address)
         raise unauthorized("wrong admin token")
     response.set_cookie(
         OPERATOR_COOKIE,

@@ -124,8 +124,12 @@ class Bucket:
         self.level = burst
         self.at = now
 
+    def peek(self, now: float) -> float:
+        """The level at ``now``, taking nothing."""
+        return min(self.burst, self.level + (now - self.at) * self.rate)
+
     def take(self, amount: float, now: float) -> bool:
-        self.level = min(self.burst, self.level + (now - self.at) * self.rate)
+        self.level = self.peek(now)
         self.at = now
         if self.level < amount:
             return False

@@ -105,6 +105,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.settings = settings  # read by server/access.py and server/transport.py
+    app.state.login_guard = access.LoginGuard()
     # outermost first: Host (DNS rebinding), then Origin, then the body's size
     app.add_middleware(BodyLimit)
     app.add_middleware(access.OriginCheck, allowed=settings.allowed_origins)

@@ -1,7 +1,8 @@
 """``arena serve --lan`` and the other access flags: who may reach the server, and how.
 
 ``--lan`` is the preset for a study on a lab network: bind every address, an
-admin token (given, or made up and printed), a Host allow-list of this
+admin token (``--admin-token``, else ``ARENA_ADMIN_TOKEN``, else made up and
+printed), a Host allow-list of this
 machine's names and addresses, and per-address connection limits. Without it
 the server binds 127.0.0.1 and accepts only loopback Host names.
 """
@@ -12,6 +13,7 @@ import argparse
 import contextlib
 import dataclasses
 import ipaddress
+import os
 import resource
 import secrets
 import socket
@@ -22,6 +24,7 @@ from server.settings import LOOPBACK_HOSTS, ServerSettings
 LAN_TCP_PER_ADDRESS = 128
 LAN_SPECTATORS_PER_ADDRESS = 16
 FILE_LIMIT = 65536
+TOKEN_ENV = "ARENA_ADMIN_TOKEN"
 
 
 def add_options(p: argparse.ArgumentParser) -> None:
@@ -104,7 +107,8 @@ def apply(args: argparse.Namespace, settings: ServerSettings) -> ServerSettings:
     lan = bool(getattr(args, "lan", False))
     if args.host is None:
         args.host = "0.0.0.0" if lan else "127.0.0.1"
-    token = settings.admin_token
+    # the environment keeps the token off the command line (other users' `ps` shows it)
+    token = settings.admin_token or os.environ.get(TOKEN_ENV) or None
     if lan and token is None:
         token = secrets.token_urlsafe(12)
     per_address = getattr(args, "max_per_address", None)

@@ -33,7 +33,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--db", type=Path, default=DEFAULT_DB, help=f"SQLite file (default: {DEFAULT_DB})"
     )
     p.add_argument(
-        "--admin-token", metavar="T", help="require 'Authorization: Bearer T' to create/end matches"
+        "--admin-token",
+        metavar="T",
+        help="admin token (or ARENA_ADMIN_TOKEN): 'Authorization: Bearer T' or the operator "
+        "login for creating, ending, claiming, exports, demonstrations",
     )
     p.add_argument("--no-exhibition", action="store_true", help="no looping agent exhibition match")
     p.add_argument("--exhibition-striker", metavar="AGENT", help="default: bis, else feint")

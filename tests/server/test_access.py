@@ -245,15 +245,30 @@ def test_operator_login_sets_a_strict_cookie_that_acts_as_admin(locked: LiveServ
         assert c.get("/api/demonstrations").status_code == 401
 
 
+def test_guessing_the_token_is_stopped_after_ten_tries(tmp_path: Path) -> None:
+    settings = replace(TEST_SETTINGS, admin_token=TOKEN, allowed_hosts=LOOPBACK_HOSTS)
+    s = start_server(tmp_path / "g.sqlite3", settings)
+    try:
+        url = f"{s.http}/api/operator/login"
+        codes = [httpx.post(url, json={"token": f"guess{i}"}).status_code for i in range(11)]
+        assert codes == [401] * 10 + [429]
+        # even the right token waits now: a guesser learns nothing from the answer
+        assert httpx.post(url, json={"token": TOKEN}).status_code == 429
+    finally:
+        s.stop()
+
+
 def test_open_server_needs_no_login(live: LiveServer) -> None:
     """The loopback default: no admin token, every route open, the lobby's calls unchanged."""
     assert httpx.get(f"{live.http}/api/operator").json() == {"required": False, "operator": True}
     assert httpx.get(f"{live.http}/api/demonstrations").status_code == 200
 
 
-def test_serve_lan_flags(tmp_path: Path) -> None:
+def test_serve_lan_flags(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """``arena serve --lan`` settings: a token made up, Host list, per-address limit."""
     import argparse
+
+    monkeypatch.delenv("ARENA_ADMIN_TOKEN", raising=False)
 
     from server.commands import serve
 
@@ -271,3 +286,20 @@ def test_serve_lan_flags(tmp_path: Path) -> None:
     assert plain.max_tcp_per_address == 0
     anyhost = p.parse_args(["serve", "--allow-host", "*", "--db", str(tmp_path / "c.sqlite3")])
     assert serve.settings_from(anyhost).allowed_hosts == ("*",)
+
+
+def test_the_admin_token_from_the_environment(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ARENA_ADMIN_TOKEN keeps the token off the command line (other users' ps shows it)."""
+    import argparse
+
+    from server.commands import serve
+
+    p = argparse.ArgumentParser()
+    serve.register(p.add_subparsers())
+    monkeypatch.setenv("ARENA_ADMIN_TOKEN", "from-the-environment")
+    args = p.parse_args(["serve", "--lan", "--db", str(tmp_path / "a.sqlite3")])
+    assert serve.settings_from(args).admin_token == "from-the-environment"
+    given = p.parse_args(["serve", "--admin-token", "given-token", "--db", str(tmp_path / "b")])
+    assert serve.settings_from(given).admin_token == "given-token"  # the flag wins
