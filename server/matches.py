@@ -66,6 +66,7 @@ from server.stats import TickStats
 log = logging.getLogger("arena.match")
 ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
+LOCKSTEP_SLICE_S = 0.0005  # a lockstep match of in-process agents yields after this much work
 SET_COMPLETE = "set complete"
 SERVER_STOPPED = "server stopped"
 ERROR_PREFIX = "error: "  # end_reason of a match that crashed: "error: TypeError: ..."
@@ -193,6 +194,7 @@ class Match:
         if not await self._wait_for_seats():
             return
         self.status = MatchStatus.RUNNING
+        self.records.start_match(self.id)
         seed = self.spec.seed
         for seat in self.seats.values():
             if seat.agent is not None:
@@ -322,13 +324,20 @@ class Match:
         # thread is precise to tens of microseconds where loop timers are not.
         clock = time.monotonic
         if start is None:
-            n = 0
+            # In-process agents only never wait for inputs: such a match gives the loop
+            # back after LOCKSTEP_SLICE_S of its own work (a tick count would let a slow
+            # agent's ticks hold every realtime match up for 16 of them).
+            since = clock()
             while not trial.done and not self._end.is_set():
                 waited = await self._await_inputs(trial.tick)
-                n += 1
-                if not waited and n % 16 == 0:
-                    await asyncio.sleep(0)  # in-process agents only: let others run
-                self._tick(trial, clock())
+                now = clock()
+                if waited:
+                    since = now
+                elif now - since > LOCKSTEP_SLICE_S:
+                    await asyncio.sleep(0)  # let the other matches run
+                    since = clock()
+                    now = since
+                self._tick(trial, now)
         else:
             dt = self.config.control_dt
             sleep_until = self.metronome.sleep_until

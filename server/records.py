@@ -301,6 +301,17 @@ class Records:
 
         return self.writer.submit(op)
 
+    def start_match(self, match_id: str) -> Future[None]:
+        """Every open seat has joined: ``waiting`` becomes ``running``."""
+
+        def op(c: sqlite3.Connection) -> None:
+            c.execute(
+                "UPDATE matches SET status = 'running' WHERE id = ? AND status = 'waiting'",
+                (match_id,),
+            )
+
+        return self.writer.submit(op)
+
     def end_match(self, match_id: str, ended_at: float, reason: str) -> Future[None]:
         def op(c: sqlite3.Connection) -> None:
             c.execute(

@@ -414,7 +414,10 @@ class TeleopClient:
         body = AnnotationPatch(successful=successful, role=self.role.value)
         path = f"/api/matches/{self.match_id}/trials/{index}/annotation"
         try:
-            r = await self._http.patch(path, json=body.model_dump())
+            # the seat's token: on a server with an admin token (--lan) a seat's holder
+            # may annotate its own role's trials with it
+            auth = {"Authorization": f"Bearer {self.token}"} if self.token else {}
+            r = await self._http.patch(path, json=body.model_dump(), headers=auth)
         except httpx.HTTPError as e:
             self.status.say(f"could not mark trial {index + 1}: {e}")
             return

@@ -121,3 +121,37 @@ def test_a_server_that_stops_sends_match_end_then_closes_with_1001(tmp_path: Pat
         live.stop()
     assert [e["reason"] for e in ends] == ["server stopped"]
     assert code == 1001
+
+
+def test_the_records_say_waiting_running_then_ended(tmp_path: Path) -> None:
+    live = start_server(tmp_path / "arena.sqlite3")
+
+    def status(match_id: str) -> str:
+        with sqlite3.connect(live.db) as db:
+            row = db.execute("SELECT status FROM matches WHERE id = ?", (match_id,)).fetchone()
+        return str(row[0]) if row else ""
+
+    try:
+        m = live.create(
+            trials=1,
+            clock="lockstep",
+            striker={"kind": "remote_agent", "agent": "feint"},
+            keeper={"kind": "agent", "agent": "hag"},
+        )
+        _wait(lambda: status(m["id"]) == "waiting")
+
+        async def join_and_play() -> None:
+            async with connect(live.ws(m["id"])) as ws:
+                token = m["seats"]["striker"]["token"]
+                await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
+                async for raw in ws:
+                    msg = json.loads(raw)
+                    if msg["type"] == "observation":
+                        return  # the match runs: its seat is joined
+
+        asyncio.run(asyncio.wait_for(join_and_play(), 20))
+        _wait(lambda: status(m["id"]) == "running")
+        httpx.post(f"{live.http}/api/matches/{m['id']}/end", timeout=10)
+        _wait(lambda: status(m["id"]) == "ended")
+    finally:
+        live.stop()
