@@ -287,3 +287,38 @@ def test_ctrl_c_leaves_and_the_seat_is_released(
             break
         time.sleep(0.1)
     assert r.status_code == 200, r.text
+
+
+def test_marks_on_a_server_with_an_admin_token_use_the_seat_token(tmp_path: Path) -> None:
+    """A --lan server asks a token of every annotation: the seat's own is enough for its role."""
+    from server.app import create_app
+    from server.settings import ServerSettings
+    from tests.loopback import serve_in_thread
+
+    admin = "operator-secret"
+    db = tmp_path / "arena.sqlite3"
+    app = create_app(ServerSettings(db_path=db, static_dir=None, admin_token=admin))
+    port, server, thread = serve_in_thread(app, timeout_s=10)
+    lan = LiveServer(f"http://127.0.0.1:{port}", f"ws://127.0.0.1:{port}", db)
+    try:
+        body = {
+            "trials": 1, "clock": "realtime", "seed": 3, "time_limit_s": 20.0,
+            "striker": {"kind": "human"}, "keeper": {"kind": "agent", "agent": "hag"},
+            "intermission_s": 0.2,
+        }  # fmt: skip
+        r = httpx.post(
+            f"{lan.url}/api/matches",
+            json=body,
+            headers={"Authorization": f"Bearer {admin}"},
+            timeout=10,
+        )
+        assert r.status_code == 201, r.text
+        match = r.json()
+        client, rc, log = play(lan, match, mark_after_the_trial)
+        assert rc == 0, log
+        (trial,) = get(lan, f"/api/matches/{match['id']}/trials")
+        assert client.marks == [(0, trial["successful"]["striker"])]
+        assert "could not mark" not in log
+    finally:
+        server.should_exit = True
+        thread.join(10)
