@@ -44,12 +44,14 @@ from server.core.types import (
     sanitize_action,
 )
 from server.protocol import (
+    ADMIN_TOKEN_ENV,
     SERVER_ADAPTER,
     CloseCode,
     ErrorMsg,
     EventMsg,
     ObservationMsg,
     Welcome,
+    admin_headers,
 )
 
 FINAL_CLOSES = {
@@ -90,7 +92,12 @@ def claim_seat(url: str, role: Role) -> str:
     scheme = "https" if parts.scheme == "wss" else "http"
     match_id = parts.path.rstrip("/").rsplit("/", 1)[-1]
     api = f"{scheme}://{parts.netloc}/api/matches/{match_id}/seats/{role.value}"
-    r = httpx.post(api, timeout=10.0)
+    r = httpx.post(api, headers=admin_headers(), timeout=10.0)
+    if r.status_code == 401:
+        raise ClientError(
+            f"cannot claim the {role.value} seat: the server asks for its admin token "
+            f"(set {ADMIN_TOKEN_ENV}, or pass the seat's --token)"
+        )
     if r.status_code != 200:
         raise ClientError(f"cannot claim the {role.value} seat: {r.json().get('detail', r.text)}")
     token: str = r.json()["token"]

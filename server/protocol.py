@@ -13,6 +13,7 @@ Poses and vectors are in the field frame of ``server/core/geometry.py``
 from __future__ import annotations
 
 import math
+import os
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
@@ -47,6 +48,20 @@ class ErrorCode(StrEnum):
     TOO_MANY_CONNECTIONS = "too_many_connections"
     TOO_MANY_ERRORS = "too_many_errors"
     REPLACED = "replaced"
+
+
+ADMIN_TOKEN_ENV = "ARENA_ADMIN_TOKEN"  # the admin token, for servers and their clients
+
+
+def admin_headers() -> dict[str, str]:
+    """``Authorization: Bearer T`` from ``ARENA_ADMIN_TOKEN`` if it is set, else nothing.
+
+    Python clients send it on the admin routes (creating matches, claiming seats,
+    reading demonstrations), so they work against a server started with
+    ``--admin-token`` or ``--lan`` without the token on their command line.
+    """
+    token = os.environ.get(ADMIN_TOKEN_ENV, "").strip()
+    return {"Authorization": f"Bearer {token}"} if token else {}
 
 
 class CloseCode:

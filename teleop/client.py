@@ -46,6 +46,7 @@ from server.protocol import (
     SeatToken,
     TrialRecord,
     Welcome,
+    admin_headers,
 )
 from teleop.config import DEFAULT_CONFIG, TeleopConfig
 from teleop.mapping import Command, PadMapper
@@ -196,7 +197,9 @@ class TeleopClient:
     async def run(self) -> int:
         self.status.update(role=self.role.value, pad=self.pad.name)
         try:
-            async with httpx.AsyncClient(base_url=self.address.http_base, timeout=10.0) as http:
+            async with httpx.AsyncClient(
+                base_url=self.address.http_base, timeout=10.0, headers=admin_headers()
+            ) as http:
                 self._http = http
                 try:
                     await self._seat(http)

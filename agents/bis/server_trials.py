@@ -25,6 +25,7 @@ from typing import Any
 import httpx
 
 from agents.bis.demonstrations import Demonstration, DemonstrationError, from_trace_json
+from server.protocol import admin_headers
 from server.records import unpack_trace
 
 SEAT_KINDS = ("human", "remote_agent", "agent")
@@ -180,6 +181,11 @@ def _get(http: httpx.Client, url: str) -> Any:
         raise DemonstrationError(f"{url}: cannot reach the server: {e}") from None
     if r.status_code == 404:
         return None
+    if r.status_code == 401:
+        raise DemonstrationError(
+            f"{url}: the server asks for its admin token: set ARENA_ADMIN_TOKEN"
+            " (or read its SQLite file)"
+        )
     if r.status_code != 200:
         raise DemonstrationError(f"{url}: HTTP {r.status_code}: {r.text[:200]}")
     try:
@@ -195,7 +201,7 @@ def rest_trials(base: str, timeout_s: float = 30.0) -> Iterator[StoredTrial]:
     matches with a human seat (a study's matches always have one).
     """
     base = base.rstrip("/")
-    with httpx.Client(timeout=timeout_s) as http:
+    with httpx.Client(timeout=timeout_s, headers=admin_headers()) as http:
         demos = _get(http, f"{base}/api/demonstrations") or []
         if not isinstance(demos, list):
             raise DemonstrationError(f"{base}: not a Shaping Arena server (/api/demonstrations)")
