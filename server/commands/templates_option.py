@@ -10,12 +10,13 @@ the templates a striker used by file name and content digest
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from agents.base import Agent
-from agents.bis.templates import TemplateError, TemplateFile, default_file, load_file
-from agents.registry import make_agent, uses_templates
 from server.cli import UsageError
-from server.core.types import Role
+
+if TYPE_CHECKING:  # the templates need scipy: imported when a command runs, not to parse it
+    from agents.base import Agent
+    from agents.bis.templates import TemplateFile
 
 
 def add_templates_option(p: argparse.ArgumentParser, many: bool = False) -> None:
@@ -40,6 +41,8 @@ def templates_from(path: str | None) -> TemplateFile | None:
     """The ``--templates`` file, read and checked; a bad file is a usage error."""
     if path is None:
         return None
+    from agents.bis.templates import TemplateError, load_file
+
     try:
         return load_file(path)
     except TemplateError as e:
@@ -48,6 +51,9 @@ def templates_from(path: str | None) -> TemplateFile | None:
 
 def templates_used(spec: str, given: TemplateFile | None) -> dict[str, str] | None:
     """What results say of an agent's templates: file name and digest; None if it uses none."""
+    from agents.bis.templates import default_file
+    from agents.registry import uses_templates
+
     if not uses_templates(spec):
         return None
     return (given or default_file()).ref()
@@ -55,6 +61,8 @@ def templates_used(spec: str, given: TemplateFile | None) -> dict[str, str] | No
 
 def check_templated(specs: list[str], given: TemplateFile | None) -> None:
     """``--templates`` with no agent that uses templates is a mistake worth one line."""
+    from agents.registry import uses_templates
+
     if given is not None and not any(uses_templates(s) for s in specs):
         raise UsageError(
             f"--templates is for the BIS striker; no striker here plays from templates: "
@@ -64,6 +72,9 @@ def check_templated(specs: list[str], given: TemplateFile | None) -> None:
 
 def striker_with(spec: str, templates: TemplateFile) -> Agent:
     """The striker ``spec`` playing from ``templates`` (it must be one that uses them)."""
+    from agents.registry import make_agent
+    from server.core.types import Role
+
     check_templated([spec], templates)
     try:
         return make_agent(spec, Role.STRIKER, templates.templates)

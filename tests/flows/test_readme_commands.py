@@ -65,7 +65,11 @@ def test_example_3_the_cost_of_the_core() -> None:
 
 @pytest.mark.slow
 def test_example_4_the_calibration_table() -> None:
-    out = run(readme_argv(4))
+    # The README's command with fewer trials: 200 is the measurement's size (about a
+    # minute of the suite), the command, its options and its table are the same.
+    argv = readme_argv(4, subs={"--trials 200": "--trials 30"})
+    assert "--trials" in readme_example(4)[0] and "30" in argv
+    out = run(argv)
     for striker in ("corner", "feint", "random"):
         assert f"`{striker}`" in out or striker in out
 
