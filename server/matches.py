@@ -67,6 +67,7 @@ log = logging.getLogger("arena.match")
 ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
 LOCKSTEP_SLICE_S = 0.0005  # a lockstep match of in-process agents yields after this much work
+LOCKSTEP_REST_S = 0.002  # ... and rests this long when realtime trials are running
 SET_COMPLETE = "set complete"
 SERVER_STOPPED = "server stopped"
 ERROR_PREFIX = "error: "  # end_reason of a match that crashed: "error: TypeError: ..."
@@ -334,7 +335,11 @@ class Match:
                 if waited:
                     since = now
                 elif now - since > LOCKSTEP_SLICE_S:
-                    await asyncio.sleep(0)  # let the other matches run
+                    # Realtime trials first: while any runs, rest after each slice (a
+                    # lockstep match then takes at most a fifth of the loop), else just
+                    # let the others run.
+                    rest = LOCKSTEP_REST_S if self.metronome.realtime_busy else 0.0
+                    await asyncio.sleep(rest)
                     since = clock()
                     now = since
                 self._tick(trial, now)

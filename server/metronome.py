@@ -84,6 +84,11 @@ class Metronome:
             self._phase_use[slot] = max(0, self._phase_use[slot] - 1)
 
     @property
+    def realtime_busy(self) -> bool:
+        """Whether any realtime trial holds a phase slot now (a heuristic read, no lock)."""
+        return any(self._phase_use)
+
+    @property
     def running(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 

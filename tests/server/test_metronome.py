@@ -185,3 +185,15 @@ def test_one_bad_loop_does_not_stop_the_others(
 
     assert asyncio.run(go())
     assert "could not wake" in caplog.text
+
+
+def test_realtime_busy_while_a_schedule_holds_a_phase_slot() -> None:
+    m = Metronome()  # not started: the slots are plain bookkeeping
+    assert not m.realtime_busy
+    _, a = m.plan_start(0.02, 100.0)
+    _, b = m.plan_start(0.02, 100.0)
+    assert m.realtime_busy
+    m.release(a)
+    assert m.realtime_busy  # the other schedule still runs
+    m.release(b)
+    assert not m.realtime_busy
