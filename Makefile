@@ -35,7 +35,7 @@ screenshots: $(STAMP)
 	ARENA_SCREENSHOTS=docs/screenshots $(BIN)/pytest -m browser tests/web
 
 schema: $(STAMP)
-	$(BIN)/python -m server.protocol_schema
+	$(BIN)/python -m arena_core.protocol_schema
 
 test: $(STAMP)
 	$(BIN)/ruff check .

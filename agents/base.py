@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from server.core.types import NEUTRAL, Action, Observation, Outcome, Role
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.types import NEUTRAL, Action, Observation, Outcome, Role
 
 
 class Agent:

@@ -32,18 +32,8 @@ import websockets
 from websockets.asyncio.client import ClientConnection, connect
 
 from agents.base import Agent
-from server.core.geometry import FieldGeometry
-from server.core.types import (
-    Action,
-    Observation,
-    Outcome,
-    Pose,
-    Role,
-    Vec2,
-    plain_annotation,
-    sanitize_action,
-)
-from server.protocol import (
+from arena_core.geometry import FieldGeometry
+from arena_core.protocol import (
     ADMIN_TOKEN_ENV,
     SERVER_ADAPTER,
     CloseCode,
@@ -52,6 +42,16 @@ from server.protocol import (
     ObservationMsg,
     Welcome,
     admin_headers,
+)
+from arena_core.types import (
+    Action,
+    Observation,
+    Outcome,
+    Pose,
+    Role,
+    Vec2,
+    plain_annotation,
+    sanitize_action,
 )
 
 FINAL_CLOSES = {

@@ -13,8 +13,8 @@ import math
 from typing import Any
 
 from agents.base import Agent
-from server.core.geometry import FieldGeometry, wrap_angle
-from server.core.types import Action, Observation, Role
+from arena_core.geometry import FieldGeometry, wrap_angle
+from arena_core.types import Action, Observation, Role
 
 GAIN = 6.0  # proportional gain, per metre of error, on the walk fraction
 MIN_BALL_SPEED = 0.3  # m/s towards the goal line that counts as a shot

@@ -31,7 +31,7 @@ Human limits (``Operator``, every figure drawn from the keeper's own rng)
 
 docs/strategic_keeper.md gives the model and every parameter in full.
 
-Frame: the field frame of server/core/geometry.py; the keeper faces theta = pi.
+Frame: the field frame of arena_core/geometry.py; the keeper faces theta = pi.
 """
 
 from __future__ import annotations
@@ -43,8 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.base import Agent
-from server.core.geometry import FieldGeometry, wrap_angle
-from server.core.types import Action, Observation, Outcome, Role
+from arena_core.geometry import FieldGeometry, wrap_angle
+from arena_core.types import Action, Observation, Outcome, Role
 
 GAIN = 6.0  # walk fraction per metre of position error
 ANTICIPATION_S = 0.4  # how far ahead the striker's turn is extrapolated

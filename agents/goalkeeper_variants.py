@@ -27,8 +27,8 @@ from collections import deque
 
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
 from agents.registry import register
-from server.core.geometry import FieldGeometry
-from server.core.types import Action, Observation, Role
+from arena_core.geometry import FieldGeometry
+from arena_core.types import Action, Observation, Role
 
 SLOW_SPEED = 0.45  # fraction of HAG's walk command
 LATE_S = 0.5  # extra delay on the striker's heading, s

@@ -36,8 +36,8 @@ import numpy as np
 from agents.base import Agent
 from agents.registry import register
 from agents.striker_skills import aim_at, ball_at_foot, line_up, ready_to_kick
-from server.core.geometry import FieldGeometry
-from server.core.types import Action, Observation, Pose, Role, Vec2
+from arena_core.geometry import FieldGeometry
+from arena_core.types import Action, Observation, Pose, Role, Vec2
 
 SUBJECTS = 30
 STYLES = ("one-turn", "double-feint", "hesitant", "slow", "fast")

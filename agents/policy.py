@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
-from server.core.types import Action, Observation, Role
+from arena_core.types import Action, Observation, Role
 
 OBS_SIZE = 13
 ACT_SIZE = 4

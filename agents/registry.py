@@ -16,7 +16,7 @@ from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
 from agents.policy import is_policy_spec, policy_agent
 from agents.strikers_baseline import CornerStriker, FeintStriker, RandomStriker
-from server.core.types import Role
+from arena_core.types import Role
 
 if TYPE_CHECKING:
     from agents.bis.templates import Templates
@@ -61,7 +61,7 @@ def _load_optional() -> None:
     import importlib
 
     for module in (
-        "agents.bis.agent",
+        "agents.bis.striker",
         "agents.human_model",
         "agents.goalkeeper_strategic",
         "agents.goalkeeper_variants",

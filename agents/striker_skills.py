@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from server.core.geometry import FieldGeometry, wrap_angle
-from server.core.types import Action, Observation
+from arena_core.geometry import FieldGeometry, wrap_angle
+from arena_core.types import Action, Observation
 
 STAND_OFF = 0.05  # m between the robot's body and the ball when lined up
 POS_GAIN = 8.0

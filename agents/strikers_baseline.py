@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from agents.base import Agent
 from agents.striker_skills import aim_at, approach, line_up
-from server.core.types import NEUTRAL, Action, Observation, Role
+from arena_core.types import NEUTRAL, Action, Observation, Role
 
 CORNER_INSET = 0.10  # m inside the post: where a corner shot is aimed
 

@@ -1,6 +1,6 @@
 """Gymnasium and PettingZoo environments on the penalty game core.
 
-A package of its own, above ``server.core`` and ``agents``: it imports both,
+A package of its own, above ``arena_core`` and ``agents``: it imports both,
 nothing below it imports it, and its dependencies (gymnasium, pettingzoo) are
 the optional extra ``[env]``. Importing it registers the Gymnasium ids
 ``ShapingArena/Striker-v0`` and ``ShapingArena/Keeper-v0``; without the import,

@@ -28,10 +28,10 @@ import math
 
 import numpy as np
 
-from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from server.core.match import trial_seed
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, Outcome, Role, SensingConfig, TrialConfig
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.rollout import trial_seed
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, Outcome, Role, SensingConfig, TrialConfig
 
 OUTCOME_REWARD = {  # the striker's; the keeper gets the negation
     Outcome.GOAL: 1.0,

@@ -17,10 +17,10 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from agents.policy import OBS_HIGH, OBS_LOW, action_from_vector, observation_vector
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.types import Role, TrialConfig
 from arena_env.episode import Episode, trial_config
 from arena_env.render import TopView, ViserView
-from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from server.core.types import Role, TrialConfig
 
 AGENTS = ("striker", "keeper")
 RENDER_MODES = ["rgb_array", "human"]

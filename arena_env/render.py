@@ -15,8 +15,8 @@ import time
 
 import numpy as np
 
-from server.core.geometry import FieldGeometry
-from server.core.types import WorldState
+from arena_core.geometry import FieldGeometry
+from arena_core.types import WorldState
 
 GRASS = (34, 104, 48)
 LINE = (245, 245, 245)

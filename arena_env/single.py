@@ -19,12 +19,12 @@ import numpy as np
 from agents.base import Agent
 from agents.policy import action_from_vector, observation_vector
 from agents.registry import make_agent
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.rollout import agent_seed
+from arena_core.types import Role, TrialConfig
 from arena_env.episode import Episode, trial_config
 from arena_env.parallel import RENDER_MODES, action_space, observation_space
 from arena_env.render import TopView, ViserView
-from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from server.core.match import agent_seed
-from server.core.types import Role, TrialConfig
 
 
 class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):

@@ -15,15 +15,15 @@ import time
 
 import numpy as np
 
-from agents.bis.agent import BisStriker, relearned, variant_settings
 from agents.bis.demonstrations import load_demonstrations
 from agents.bis.regions import to_region_coords
 from agents.bis.shaping import ShapingModel
+from agents.bis.striker import BisStriker, relearned, variant_settings
 from agents.bis.templates import DEFAULT_DEMONSTRATIONS, data_path, learn, load_default
 from agents.registry import make_agent
-from server.core.match import iter_set
-from server.core.trace import COLUMNS
-from server.core.types import TrialConfig
+from arena_core.rollout import iter_set
+from arena_core.trace import COLUMNS
+from arena_core.types import TrialConfig
 
 
 def states_met(n_trials: int = 3) -> np.ndarray:

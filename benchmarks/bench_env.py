@@ -23,9 +23,9 @@ import numpy as np
 import arena_env
 from agents.policy import action_vector
 from agents.registry import make_agent
-from server.core.match import iter_set
-from server.core.trace import Trace
-from server.core.types import Role, TrialConfig
+from arena_core.rollout import iter_set
+from arena_core.trace import Trace
+from arena_core.types import Role, TrialConfig
 
 
 def full_trials(trials: int, seed: int) -> tuple[float, list[Trace]]:

@@ -53,7 +53,7 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from server_process import ServerProcess
 
-from server.commands.serve import loop_factory
+from arena_cli.commands.serve import loop_factory
 
 Counts = dict[str, int]
 

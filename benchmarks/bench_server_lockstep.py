@@ -47,7 +47,7 @@ def one_match(trials: int, loop: str) -> tuple[float, float, dict[str, object]]:
         seats: dict[str, dict[str, str]] = m["seats"]  # type: ignore[assignment]
         procs = [
             subprocess.Popen(
-                [sys.executable, "-m", "server.cli", "agent", "--agent", agent, "--role", role,
+                [sys.executable, "-m", "arena_cli.main", "agent", "--agent", agent, "--role", role,
                  "--url", url, "--token", seats[role]["token"], "--json", "-", "--loop", loop],
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,

@@ -31,7 +31,7 @@ from websockets.asyncio.client import connect
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from server_process import ServerProcess, Sleeper, percentiles_ms
 
-from server.commands.serve import loop_factory
+from arena_cli.commands.serve import loop_factory
 
 
 async def spectate(url: str, stop: asyncio.Event, counts: list[int]) -> None:

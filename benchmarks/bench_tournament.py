@@ -13,9 +13,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from server.tournament.plan import TournamentSpec
-from server.tournament.records import Records
-from server.tournament.runner import run_tournament
+from tournament.plan import TournamentSpec
+from tournament.runner import run_tournament
+from tournament.store import Records
 
 
 def timed(spec: TournamentSpec, workers: int, backend: str, db: Path) -> float:

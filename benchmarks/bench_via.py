@@ -20,9 +20,9 @@ from pathlib import Path
 
 import httpx
 
-from server.tournament.plan import TournamentSpec
-from server.tournament.records import Records
-from server.tournament.runner import run_tournament
+from tournament.plan import TournamentSpec
+from tournament.runner import run_tournament
+from tournament.store import Records
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -37,7 +37,7 @@ def free_port() -> int:
 def start_server(db: Path) -> tuple[subprocess.Popen[bytes], str]:
     port = free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "server.cli", "serve", "--port", str(port), "--db", str(db),
+        [sys.executable, "-m", "arena_cli.main", "serve", "--port", str(port), "--db", str(db),
          "--no-exhibition", "--log-level", "warning"],
         cwd=REPO,
     )  # fmt: skip

@@ -13,8 +13,8 @@ import argparse
 from collections import Counter
 
 from agents.registry import make_agent
-from server.core.match import play_set
-from server.tournament.stats import wilson_interval
+from arena_core.rollout import play_set
+from tournament.ratings import wilson_interval
 
 STRIKERS = ("corner", "feint", "random")
 

@@ -24,7 +24,7 @@ class ServerProcess:
             [
                 sys.executable,
                 "-m",
-                "server.cli",
+                "arena_cli.main",
                 "serve",
                 "--port",
                 "0",
@@ -79,7 +79,7 @@ class ServerProcess:
 SLEEPER_CODE = """
 import asyncio, json, sys, time
 sys.path.insert(0, {checkout!r})
-from server.commands.serve import loop_factory
+from arena_cli.commands.serve import loop_factory
 from server.metronome import Metronome
 
 async def main(seconds):

@@ -136,7 +136,7 @@ def train(args: argparse.Namespace) -> tuple[np.ndarray, list[dict[str, float]]]
 
 def arena(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "server.cli", *args],
+        [sys.executable, "-m", "arena_cli.main", *args],
         cwd=REPO, env=env, capture_output=True, text=True, check=True,
     )  # fmt: skip
 
@@ -158,7 +158,7 @@ def play_on_server(env: dict[str, str], trials: int, tmp: Path) -> None:
 
     log = (tmp / "serve.log").open("w")
     serve = subprocess.Popen(
-        [sys.executable, "-m", "server.cli", "serve", "--port", "0", "--no-exhibition",
+        [sys.executable, "-m", "arena_cli.main", "serve", "--port", "0", "--no-exhibition",
          "--db", str(tmp / "serve.sqlite3"), "--log-level", "warning"],
         cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT,
     )  # fmt: skip

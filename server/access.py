@@ -27,8 +27,8 @@ from starlette.datastructures import Headers
 from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
+from arena_core.protocol import Body
 from server.admission import Bucket
-from server.protocol import Body
 from server.settings import ServerSettings
 
 OPERATOR_COOKIE = "arena_operator"

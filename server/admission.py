@@ -19,7 +19,7 @@ from __future__ import annotations
 import msgspec
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from server.protocol import (
+from arena_core.protocol import (
     MAX_MESSAGE_BYTES,
     ClientAnnotation,
     ErrorCode,

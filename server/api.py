@@ -18,11 +18,7 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from agents import registry
-from server import mcap_export
-from server.access import holds_token, is_admin, require_admin, unauthorized
-from server.core.types import Role
-from server.hub import MatchHub, SeatError, TooManyWaiting
-from server.protocol import (
+from arena_core.protocol import (
     PROTOCOL_VERSION,
     AnnotationPatch,
     Demonstration,
@@ -39,6 +35,10 @@ from server.protocol import (
     TrialRecord,
     TrialResultMsg,
 )
+from arena_core.types import Role
+from server import mcap_export
+from server.access import holds_token, is_admin, require_admin, unauthorized
+from server.hub import MatchHub, SeatError, TooManyWaiting
 from server.trace_stream import trace_json
 
 RoleName = Literal["striker", "keeper"]

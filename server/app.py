@@ -20,11 +20,11 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from agents import registry
+from arena_core.protocol import PROTOCOL_VERSION, CloseCode
 from server import access, api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
 from server.hub import MatchHub
-from server.protocol import PROTOCOL_VERSION, CloseCode
 from server.records import Records
 from server.settings import ServerSettings
 
@@ -42,7 +42,7 @@ and <a href="/api/exhibition">the exhibition match</a>.</p>
 # 32 realtime matches some 150 000 objects are alive (the traces of the trials in
 # play hold tuple subclasses, which the collector never untracks), so each one took
 # 70-150 ms and came every few seconds. Finished trials are freed by reference
-# counting (server/core/trial.py keeps no cycle), so full collections are made rare:
+# counting (arena_core/trial.py keeps no cycle), so full collections are made rare:
 # one per 1000 collections of the middle generation (a few minutes of play) instead
 # of 10. The objects of the imported modules are frozen out of every collection.
 FULL_COLLECTION_EVERY = 1000

@@ -16,14 +16,7 @@ from collections import Counter
 
 from starlette.websockets import WebSocket
 
-from server import admission
-from server.access import origin_allowed
-from server.admission import Bucket, DecayingCount
-from server.core.types import Role
-from server.hub import MatchHub
-from server.matches import Match
-from server.outbox import ConnState, Outbox
-from server.protocol import (
+from arena_core.protocol import (
     ClientAnnotation,
     CloseCode,
     ErrorCode,
@@ -37,6 +30,13 @@ from server.protocol import (
     Welcome,
     encode,
 )
+from arena_core.types import Role
+from server import admission
+from server.access import origin_allowed
+from server.admission import Bucket, DecayingCount
+from server.hub import MatchHub
+from server.matches import Match
+from server.outbox import ConnState, Outbox
 from server.seats import Seat
 from server.settings import ServerSettings
 

@@ -1,4 +1,4 @@
-"""Core values to wire messages (``server.protocol`` models), encoded once per tick.
+"""Core values to wire messages (``arena_core.protocol`` models), encoded once per tick.
 
 A frame is encoded once and the same text goes to every client that gets it.
 """
@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import msgspec
 
-from server.core.types import Action, Event, Observation, Pose, Vec2, WorldState
-from server.protocol import (
+from arena_core.protocol import (
     ActionMsg,
     AnnotationFrame,
     EventMsg,
@@ -18,6 +17,7 @@ from server.protocol import (
     WorldStateMsg,
     encode,
 )
+from arena_core.types import Action, Event, Observation, Pose, Vec2, WorldState
 
 
 def pose_msg(p: Pose) -> PoseMsg:

@@ -14,15 +14,15 @@ import secrets
 import time
 
 from agents import registry
-from server.core.types import Role
+from arena_core.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
+from arena_core.types import Role
 from server.matches import ERROR_PREFIX, ROLES, SERVER_STOPPED, SET_COMPLETE, Match
 from server.metronome import Metronome
-from server.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
 from server.records import Records
 from server.seats import Seat, new_token
 from server.settings import ServerSettings
-from server.stats import TickStats
 from server.templates_library import TemplateLibrary, ref_of
+from server.tick_stats import TickStats
 
 log = logging.getLogger("arena.hub")
 EXHIBITION_BACKOFF_MAX_S = 60.0

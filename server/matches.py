@@ -2,7 +2,7 @@
 
 ``Match.run`` waits until every open seat has joined, resets the in-process
 agents once for the set (``agent_seed``) and plays ``trials`` trials with
-``trial_seed``, exactly as ``server.core.match.iter_set`` does, so a lockstep
+``trial_seed``, exactly as ``arena_core.rollout.iter_set`` does, so a lockstep
 match with remote agents gives the same trials as the in-process set.
 
 Each tick (``_tick``): in-process agents act on their observation, open seats
@@ -25,22 +25,8 @@ from collections.abc import Callable
 from concurrent.futures import Future
 
 from agents import registry
-from server import encoding
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import agent_seed, trial_seed
-from server.core.trial import PenaltyTrial
-from server.core.types import (
-    Action,
-    Role,
-    SensingConfig,
-    TrialConfig,
-    TrialResult,
-    plain_annotation,
-    sanitize_action,
-)
-from server.metronome import Metronome
-from server.outbox import Outbox
-from server.protocol import (
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.protocol import (
     ClientAnnotation,
     Clock,
     CloseCode,
@@ -58,10 +44,24 @@ from server.protocol import (
     TrialResultMsg,
     encode,
 )
+from arena_core.rollout import agent_seed, trial_seed
+from arena_core.trial import PenaltyTrial
+from arena_core.types import (
+    Action,
+    Role,
+    SensingConfig,
+    TrialConfig,
+    TrialResult,
+    plain_annotation,
+    sanitize_action,
+)
+from server import encoding
+from server.metronome import Metronome
+from server.outbox import Outbox
 from server.records import Records, TrialRow
 from server.seats import Seat
 from server.settings import ServerSettings
-from server.stats import TickStats
+from server.tick_stats import TickStats
 
 log = logging.getLogger("arena.match")
 ROLES = (Role.STRIKER, Role.KEEPER)
@@ -77,7 +77,7 @@ ERROR_PREFIX = "error: "  # end_reason of a match that crashed: "error: TypeErro
 def agent_wants_full_visibility(name: str) -> bool:
     """Whether the agent ``name`` (``NAME[:VARIANT]``) declares ``wants_full_visibility``.
 
-    The in-process runner (``server/tournament/play.py``) gives such an agent
+    The in-process runner (``tournament/sets.py``) gives such an agent
     exact sensing; the server does the same for a seat it plays or a
     ``remote_agent`` seat naming it, so lockstep over the network equals
     in-process. A remote seat's name is only a label: an unknown one is False.

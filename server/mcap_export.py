@@ -20,7 +20,7 @@ from typing import IO, Any
 
 from mcap.writer import Writer
 
-from server.records import unpack_trace
+from arena_core.packed_trace import unpack_trace
 
 TRIAL_GAP_S = 1.0
 MATCH_METADATA = (

@@ -20,7 +20,7 @@ from collections import deque
 
 from starlette.websockets import WebSocket, WebSocketState
 
-from server.protocol import CloseCode
+from arena_core.protocol import CloseCode
 
 
 class ConnState(enum.Enum):

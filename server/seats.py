@@ -26,10 +26,7 @@ from dataclasses import dataclass, field
 import msgspec
 
 from agents.base import Agent
-from server.admission import Bucket, DecayingCount
-from server.core.types import NEUTRAL, Action, Role
-from server.outbox import Outbox
-from server.protocol import (
+from arena_core.protocol import (
     ClientAnnotation,
     ErrorCode,
     ErrorMsg,
@@ -38,6 +35,9 @@ from server.protocol import (
     SeatKind,
     TemplatesRef,
 )
+from arena_core.types import NEUTRAL, Action, Role
+from server.admission import Bucket, DecayingCount
+from server.outbox import Outbox
 from server.settings import ServerSettings
 
 

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 from agents.bis.templates import TemplateFile, default_file
 from agents.registry import uses_templates
-from server.protocol import TemplateSet, TemplatesRef
+from arena_core.protocol import TemplateSet, TemplatesRef
 
 SHIPPED = "shipped"
 

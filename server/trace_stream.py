@@ -4,7 +4,7 @@
 then encoded in one call: a C call holds the GIL throughout, so a long trial's
 trace (or one with large annotations) stalled every match's tick for tens of
 milliseconds. Here nothing is built whole: the stored header's JSON text
-(columns, events, annotations: written by ``records.pack_trace``) is sent as it
+(columns, events, annotations: written by ``arena_core.packed_trace.pack_trace``) is sent as it
 is, and the rows are encoded 64 at a time, so the tick loop waits at most one
 piece (tens of microseconds) for the thread that serves it. The text parses to
 exactly ``unpack_trace(blob)``.
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from server.records import INT_COLUMNS
+from arena_core.packed_trace import INT_COLUMNS
 
 CHUNK_ROWS = 64
 CHUNK_BYTES = 64 * 1024
@@ -43,12 +43,12 @@ def _pieces(text: bytes) -> Iterator[bytes]:
 
 
 def trace_json(blob: bytes) -> Iterator[bytes]:
-    """The JSON of ``records.unpack_trace(blob)``, piece by piece."""
+    """The JSON of ``unpack_trace(blob)``, piece by piece."""
     raw = zlib.decompress(blob)
     header, _, data = raw.partition(b"\0")
     cut = header.find(_ROWS_KEY)
     if cut < 0:  # not the layout pack_trace writes: build it whole (old records)
-        from server.records import unpack_trace
+        from arena_core.packed_trace import unpack_trace
 
         yield json.dumps(_finite(unpack_trace(blob)), separators=(",", ":")).encode()
         return

@@ -8,7 +8,7 @@ that is unplugged sends the neutral input from the next tick on. Between trials
 which set the last recorded trial's ``successful`` annotation over REST. A
 dropped connection is joined again with the seat token within the server's
 grace period; Ctrl-C (``stop``) closes the websocket normally. Messages are the
-models of ``server.protocol``.
+models of ``arena_core.protocol``.
 """
 
 from __future__ import annotations
@@ -24,8 +24,7 @@ import httpx
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
-from server.core.types import Role
-from server.protocol import (
+from arena_core.protocol import (
     PROTOCOL_VERSION,
     SERVER_ADAPTER,
     ActionMsg,
@@ -48,6 +47,7 @@ from server.protocol import (
     Welcome,
     admin_headers,
 )
+from arena_core.types import Role
 from teleop.config import DEFAULT_CONFIG, TeleopConfig
 from teleop.mapping import Command, PadMapper
 from teleop.pad import Pad

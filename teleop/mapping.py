@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from server.core.types import NEUTRAL, Action, Role
+from arena_core.types import NEUTRAL, Action, Role
 from teleop.config import DEFAULT_CONFIG, AxisBinding, TeleopConfig
 from teleop.pad import PadState
 

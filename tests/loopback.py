@@ -14,7 +14,7 @@ from typing import Any
 import httpx
 import uvicorn
 
-from server.commands.serve import listen_socket, uvicorn_config
+from arena_cli.commands.serve import listen_socket, uvicorn_config
 from server.shutdown import ArenaServer
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,7 +52,17 @@ def start_serve_process(
     """
     with log.open("w") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "server.cli", "serve", "--port", "0", "--db", str(db), *args],
+            [
+                sys.executable,
+                "-m",
+                "arena_cli.main",
+                "serve",
+                "--port",
+                "0",
+                "--db",
+                str(db),
+                *args,
+            ],
             cwd=REPO,
             stdout=out,
             stderr=subprocess.STDOUT,

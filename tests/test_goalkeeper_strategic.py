@@ -10,10 +10,10 @@ from agents.goalkeeper_strategic import MACHINE, Habits, Operator, StrategicGoal
 from agents.registry import make_agent
 from agents.striker_skills import aim_at, line_up, ready_to_kick
 from agents.strikers_baseline import CornerStriker, FeintStriker
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import iter_set, play_trial
-from server.core.types import Action, Observation, Role
-from server.tournament.play import config_for
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.rollout import iter_set, play_trial
+from arena_core.types import Action, Observation, Role
+from tournament.sets import config_for
 
 SEEDS = range(100, 106)
 

@@ -8,7 +8,7 @@ import pytest
 from agents.bis.tactics import PSI, boundaries
 from agents.human_model import STYLES, HumanModelStriker, Subject
 from agents.registry import make_agent, names
-from server.core.match import iter_set
+from arena_core.rollout import iter_set
 
 
 def test_subjects_are_deterministic_and_differ() -> None:

@@ -1,7 +1,7 @@
 """What the viewer draws at one instant, read from the wire or from a stored trace.
 
 A ``Frame`` is the true world at one control tick (field frame of
-``server/core/geometry.py``: metres, radians). Live frames come from the
+``arena_core/geometry.py``: metres, radians). Live frames come from the
 server's spectator ``state`` messages (``WorldState`` fields as JSON), replay
 frames from ``Trace.to_json()``. Both readers accept poses as ``{"x", "y",
 "theta"}`` objects or ``[x, y, theta]`` lists and raise ``ValueError`` with a
@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from server.core.types import Pose, Vec2
+from arena_core.types import Pose, Vec2
 
 
 @dataclass(frozen=True, slots=True)

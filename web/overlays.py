@@ -245,7 +245,7 @@ class _Reader:
         return tuple(steps)
 
     def bis_current(self, data: Mapping[str, Any]) -> RegionShape | None:
-        """agents/bis/agent.py's form: ``region_mean`` with the two 2x2 (x, y) blocks."""
+        """agents/bis/striker.py's form: ``region_mean`` with the two 2x2 (x, y) blocks."""
         mean = _floats(data.get("region_mean"))
         if mean is None or len(mean) < 5:
             return None

@@ -1,6 +1,6 @@
 """The penalty field in viser's 3D scene: field, goals, robots, ball and the overlays.
 
-World frame = the field frame of ``server/core/geometry.py`` with z up (metres).
+World frame = the field frame of ``arena_core/geometry.py`` with z up (metres).
 ``FieldScene(target, geometry)`` draws the static field once, for every browser
 (``target`` a ``ViserServer``) or for one (a ``ClientHandle``: each viewer's own
 scene); ``show(frame)`` moves the robots and the ball and redraws the d*
@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import viser
 
-from server.core.geometry import FieldGeometry
-from server.core.metrics import blocking_point
+from arena_core.geometry import FieldGeometry
+from arena_core.metrics import blocking_point
 from web.frames import Frame
 from web.overlays import BisOverlay, Ellipse, RegionShape
 

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import viser
 
-from server.core.geometry import FieldGeometry
+from arena_core.geometry import FieldGeometry
 from web.archive import ArchiveError, match_label
 from web.frames import (
     NO_ACTIONS,

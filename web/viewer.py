@@ -23,7 +23,7 @@ from typing import Any
 
 import viser
 
-from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from web.archive import Archive, ArchiveError
 from web.overlays import bis_region_table
 from web.scene import place_camera

@@ -2,7 +2,7 @@
 
 A demonstration q is {t_i, s_i (striker pose), s'_i (keeper pose), a_i (striker
 inputs)}, i = 1..M, plus the trial's outcome and the success annotation. Poses
-are true poses in the field frame of ``server/core/geometry.py``; inputs are
+are true poses in the field frame of ``arena_core/geometry.py``; inputs are
 ``(dx, dy, dtheta, kick)`` as pressed, kick as 0 or 1.
 
 Sources, all read the same way (``load_demonstrations``):
@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from server.core.trace import COLUMNS, Trace
-from server.core.types import Outcome
+from arena_core.trace import COLUMNS, Trace
+from arena_core.types import Outcome
 
 FORMAT = "shaping-arena-demonstrations"
 FORMAT_VERSION = 1

@@ -3,7 +3,7 @@
 The demonstrators are the most skilled ``demonstrators`` of the 30 subjects
 (the paper's had prior experience with the robots). Each plays
 ``trials_per_subject`` trials against HAG in-process
-(``server.core.match``); every trial's trace goes through ``Trace.to_json()``
+(``arena_core.rollout``); every trial's trace goes through ``Trace.to_json()``
 and ``demonstrations.from_trace_json``, the path a trial played by a person on
 the server takes, and the successful ones (goals) are kept, in the order
 played, up to ``max_demos`` (the paper kept 29). ``arena learn
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from agents.bis.demonstrations import Demonstration, from_trace_json
 from agents.human_model import HumanModelStriker, Subject
 from agents.registry import make_agent
-from server.core.match import iter_set
+from arena_core.rollout import iter_set
 
 RECORD_SEED = 2013
 SUBJECTS = 30

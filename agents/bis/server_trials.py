@@ -25,8 +25,8 @@ from typing import Any
 import httpx
 
 from agents.bis.demonstrations import Demonstration, DemonstrationError, from_trace_json
-from server.protocol import admin_headers
-from server.records import unpack_trace
+from arena_core.packed_trace import unpack_trace
+from arena_core.protocol import admin_headers
 
 SEAT_KINDS = ("human", "remote_agent", "agent")
 REST_MATCH_LIMIT = 1000  # the most GET /api/matches answers with

@@ -25,8 +25,8 @@ import numpy as np
 from agents.bis import regions as reg
 from agents.bis import tactics as tac
 from agents.bis.demonstrations import Demonstration
-from server.core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from server.core.types import KickConfig
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.types import KickConfig
 
 FORMAT = "shaping-arena-templates"
 FORMAT_VERSION = 1

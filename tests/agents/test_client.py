@@ -8,10 +8,10 @@ import pytest
 from pydantic import ValidationError
 
 from agents.client import ObsFrame, decode_server_message, observation_from
+from arena_core.protocol import SERVER_ADAPTER, EventMsg, ObservationFrame
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, Role, TrialConfig
 from server import encoding
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, Role, TrialConfig
-from server.protocol import SERVER_ADAPTER, EventMsg, ObservationFrame
 
 
 def test_observation_frame_decodes_as_the_model_does() -> None:

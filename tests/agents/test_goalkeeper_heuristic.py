@@ -6,10 +6,10 @@ import pytest
 
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
 from agents.registry import make_agent
-from server.core.geometry import DEFAULT_GEOMETRY as G
-from server.core.match import play_set
-from server.core.trial import PenaltyTrial
-from server.core.types import (
+from arena_core.geometry import DEFAULT_GEOMETRY as G
+from arena_core.rollout import play_set
+from arena_core.trial import PenaltyTrial
+from arena_core.types import (
     Action,
     Observation,
     Outcome,

@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from agents.bis.agent import BisStriker, ExecutionParams
 from agents.bis.shaping import ShapingParams
+from agents.bis.striker import BisStriker, ExecutionParams
 from agents.registry import make_agent, names
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import iter_set
-from server.core.types import Observation, Outcome, Pose, Role, TrialConfig, Vec2
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.rollout import iter_set
+from arena_core.types import Observation, Outcome, Pose, Role, TrialConfig, Vec2
 from tests.bis.small import small_templates
 
 SHORT = TrialConfig(time_limit_s=15.0)

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from agents.bis.agent import BisStriker, ExecutionParams, Running
 from agents.bis.shaping import ShapingModel, ShapingParams, Step
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.types import Observation, Pose, Role, Vec2
+from agents.bis.striker import BisStriker, ExecutionParams, Running
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.types import Observation, Pose, Role, Vec2
 from tests.bis.small import small_templates
 
 

@@ -20,10 +20,10 @@ import math
 import numpy as np
 import pytest
 
-from agents.bis.agent import BisStriker
 from agents.bis.shaping import RegionGaussians, ShapingModel, ShapingParams
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.types import Role
+from agents.bis.striker import BisStriker
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.types import Role
 from tests.bis.small import small_templates
 
 FAR_OUT = np.array([2.0, 0.0, 0.2, 0.0, -1.2, 0.0])

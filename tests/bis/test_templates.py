@@ -18,10 +18,10 @@ from agents.bis.demonstrations import (
 from agents.bis.recording import experienced_subjects
 from agents.human_model import Subject
 from agents.registry import make_agent
-from server.cli import main
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import iter_set
-from server.core.types import Outcome, TrialConfig
+from arena_cli.main import main
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.rollout import iter_set
+from arena_core.types import Outcome, TrialConfig
 
 
 @pytest.fixture(scope="module")

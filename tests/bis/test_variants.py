@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.bis.agent import BisStriker, relearned, variant_settings
 from agents.bis.shaping import ShapingModel, ShapingParams
+from agents.bis.striker import BisStriker, relearned, variant_settings
 from agents.registry import make_agent
-from server.core.types import Role
+from arena_core.types import Role
 from tests.bis.small import small_templates
 
 

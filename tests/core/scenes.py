@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
-from server.core.trial import PenaltyTrial
-from server.core.types import NEUTRAL, Action, Event, SensingConfig, TrialConfig, Vec2
+from arena_core.trial import PenaltyTrial
+from arena_core.types import NEUTRAL, Action, Event, SensingConfig, TrialConfig, Vec2
 
 EXACT = SensingConfig(full_visibility=True)
 

@@ -9,7 +9,7 @@ import msgspec
 import numpy as np
 import pytest
 
-from server.core.types import NEUTRAL, Action, plain_annotation, plain_json, sanitize_action
+from arena_core.types import NEUTRAL, Action, plain_annotation, plain_json, sanitize_action
 
 
 def _types(a: Action) -> tuple[type, ...]:

@@ -6,9 +6,9 @@ import numpy as np
 import pymunk
 import pytest
 
-from server.core import chipmunk
-from server.core.field import build_field
-from server.core.geometry import DEFAULT_GEOMETRY
+from arena_core import chipmunk
+from arena_core.field import build_field
+from arena_core.geometry import DEFAULT_GEOMETRY
 
 
 def _drive(use_fast: bool, seed: int) -> list[tuple[float, float, float]]:

@@ -9,7 +9,7 @@ import pytest
 
 def arena(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "server.cli", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "arena_cli.main", *args], capture_output=True, text=True, timeout=120
     )
 
 

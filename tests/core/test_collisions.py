@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-from server.core.geometry import DEFAULT_GEOMETRY as G
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, Outcome, Pose, Vec2
+from arena_core.geometry import DEFAULT_GEOMETRY as G
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, Outcome, Pose, Vec2
 from tests.core.scenes import exact_config, run, shoot
 
 # A walk that keeps pushing into an obstacle sinks into it by about one control

@@ -8,10 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from agents.registry import make_agent
-from server.core.geometry import DEFAULT_GEOMETRY as G
-from server.core.match import play_set, play_trial
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, TrialConfig
+from arena_core.geometry import DEFAULT_GEOMETRY as G
+from arena_core.rollout import play_set, play_trial
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, TrialConfig
 
 
 def _trace(seed: int) -> list[tuple[object, ...]]:
@@ -23,7 +23,7 @@ def test_same_seed_gives_a_bit_identical_trace() -> None:
     for agent_seed in (1, 2):
         s1, k1 = make_agent("feint"), make_agent("hag")
         s2, k2 = make_agent("feint"), make_agent("hag")
-        from server.core.types import Role
+        from arena_core.types import Role
 
         for a, b in ((s1, s2), (k1, k2)):
             role = Role.STRIKER if a is s1 else Role.KEEPER

@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from server.core.geometry import DEFAULT_GEOMETRY as G
-from server.core.geometry import wrap_angle
+from arena_core.geometry import DEFAULT_GEOMETRY as G
+from arena_core.geometry import wrap_angle
 
 
 def test_dimensions_follow_the_paper_and_the_spl_rule_book() -> None:

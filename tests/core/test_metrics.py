@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from server.core.metrics import blocking_point, d_star
-from server.core.types import Pose
+from arena_core.metrics import blocking_point, d_star
+from arena_core.types import Pose
 
 LINE_X = 4.38
 

@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from server.core.geometry import DEFAULT_GEOMETRY as G
-from server.core.trial import PenaltyTrial, TrialOver
-from server.core.types import Action, Outcome, Pose, Vec2
+from arena_core.geometry import DEFAULT_GEOMETRY as G
+from arena_core.trial import PenaltyTrial, TrialOver
+from arena_core.types import Action, Outcome, Pose, Vec2
 from tests.core.scenes import exact_config, kinds, run, shoot
 
 KICK = Action(kick=True)

@@ -6,9 +6,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from server.core.sensing import Sensor
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, Pose, Role, SensingConfig, TrialConfig
+from arena_core.sensing import Sensor
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, Pose, Role, SensingConfig, TrialConfig
 
 QUIET = SensingConfig(
     opponent_delay_s=0.2,

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from server.core.trace import COLUMNS, WIDTH, Trace
-from server.core.types import Action, Observation, Pose, Vec2
+from arena_core.trace import COLUMNS, WIDTH, Trace
+from arena_core.types import Action, Observation, Pose, Vec2
 
 
 def _obs(tick: int, base: float) -> Observation:

@@ -17,11 +17,11 @@ from gymnasium.utils.env_checker import check_env
 import arena_env
 from agents.policy import action_from_vector, action_vector, observation_vector
 from agents.registry import make_agent
+from arena_core.rollout import iter_set
+from arena_core.types import Action, Outcome, Role
 from arena_env.parallel import PenaltyParallelEnv
-from server.core.match import iter_set
-from server.core.types import Action, Outcome, Role
-from server.tournament.play import config_for
 from tests.loopback import REPO
+from tournament.sets import config_for
 
 with warnings.catch_warnings():
     # pettingzoo.test imports its classic envs through a deprecated path (a warning on import)
@@ -53,7 +53,7 @@ def test_an_episode_replays_arena_play() -> None:
     """Episode i after reset(seed=S) is trial i of ``arena play --seed S``: same trace."""
     seed, trials = 5, 3
     out = subprocess.run(
-        [sys.executable, "-m", "server.cli", "play", "--striker", "feint", "--keeper", "hag",
+        [sys.executable, "-m", "arena_cli.main", "play", "--striker", "feint", "--keeper", "hag",
          "--trials", str(trials), "--seed", str(seed), "--json", "-"],
         cwd=REPO, capture_output=True, text=True, check=True,
     )  # fmt: skip

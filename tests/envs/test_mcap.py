@@ -78,7 +78,7 @@ def test_export_matches_the_traces(served: tuple[str, Path], tmp_path: Path) -> 
     out = tmp_path / "match.mcap"
     command = ["export", match_id, "--mcap", str(out), "--db", str(db)]
     done = subprocess.run(
-        [sys.executable, "-m", "server.cli", *command], cwd=REPO, capture_output=True, text=True
+        [sys.executable, "-m", "arena_cli.main", *command], cwd=REPO, capture_output=True, text=True
     )
     assert done.returncode == 0, done.stderr
     assert "2 trials" in done.stderr
@@ -148,7 +148,7 @@ def test_bad_exports_are_refused(served: tuple[str, Path], tmp_path: Path) -> No
     url, db = served
     r = httpx.get(f"{url}/api/matches/m_000000000000/export.mcap", timeout=10)
     assert r.status_code == 404
-    run = [sys.executable, "-m", "server.cli", "export"]
+    run = [sys.executable, "-m", "arena_cli.main", "export"]
     done = subprocess.run(
         [*run, "m_000000000000", "--mcap", str(tmp_path / "x.mcap"), "--db", str(db)],
         cwd=REPO, capture_output=True, text=True,

@@ -14,11 +14,11 @@ import pytest
 
 from agents.policy import PolicyAgent, is_policy_spec, load_callable
 from agents.registry import make_agent
-from server.cli import main
-from server.core.match import iter_set
-from server.core.types import Role
-from server.tournament.plan import set_seed
+from arena_cli.main import main
+from arena_core.rollout import iter_set
+from arena_core.types import Role
 from tests.loopback import REPO, start_serve_process
+from tournament.plan import set_seed
 
 SPEC = "tests.envs.policies:track_ball"
 FILE_SPEC = "tests/envs/policies.py:track_ball"
@@ -26,7 +26,7 @@ FILE_SPEC = "tests/envs/policies.py:track_ball"
 
 def arena(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "server.cli", *args],
+        [sys.executable, "-m", "arena_cli.main", *args],
         cwd=REPO, capture_output=True, text=True, check=check, timeout=240,
     )  # fmt: skip
 

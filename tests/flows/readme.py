@@ -89,7 +89,7 @@ def readme_emphasis(n: int) -> list[str]:
 def readme_argv(n: int, index: int = 0, subs: dict[str, str] | None = None) -> list[str]:
     """Command ``index`` of example ``n`` as argv, each ``subs`` key replaced by its value.
 
-    ``arena`` and ``.venv/bin/arena`` become ``python -m server.cli`` in the
+    ``arena`` and ``.venv/bin/arena`` become ``python -m arena_cli.main`` in the
     interpreter running the tests, ``.venv/bin/python`` that interpreter, so no
     PATH or checkout layout is assumed.
     """
@@ -105,7 +105,7 @@ def local_argv(argv: list[str]) -> list[str]:
     head = 3 if argv[:2] == ["taskset", "-c"] else 0
     out = [sys.executable if a == ".venv/bin/python" else a for a in argv]
     if len(out) > head and out[head] in ("arena", ".venv/bin/arena"):
-        out[head : head + 1] = [sys.executable, "-m", "server.cli"]
+        out[head : head + 1] = [sys.executable, "-m", "arena_cli.main"]
     return out
 
 

@@ -16,8 +16,8 @@ from typing import Any
 import pytest
 
 from agents.registry import make_agent
-from server.core.match import PlayedTrial, play_set
-from server.core.types import Role
+from arena_core.rollout import PlayedTrial, play_set
+from arena_core.types import Role
 from tests.flows.conftest import Served, ServeFactory
 from tests.flows.readme import local_argv, readme_argv
 from tests.loopback import REPO

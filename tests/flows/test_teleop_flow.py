@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from server.cli import main
+from arena_cli.main import main
 from tests.flows.conftest import Served, ServeFactory
 from tests.flows.readme import readme_argv
 
@@ -63,7 +63,7 @@ def teleop(argv: list[str], drive: Drive) -> int:
             time.sleep(0.2)
             os.kill(os.getpid(), signal.SIGINT)
 
-    assert argv[:3] == [argv[0], "-m", "server.cli"]
+    assert argv[:3] == [argv[0], "-m", "arena_cli.main"]
     t = threading.Thread(target=driver, daemon=True)
     t.start()
     status = main(argv[3:])

@@ -270,7 +270,7 @@ def test_serve_lan_flags(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Non
 
     monkeypatch.delenv("ARENA_ADMIN_TOKEN", raising=False)
 
-    from server.commands import serve
+    from arena_cli.commands import serve
 
     p = argparse.ArgumentParser()
     sub = p.add_subparsers()
@@ -294,7 +294,7 @@ def test_the_admin_token_from_the_environment(
     """ARENA_ADMIN_TOKEN keeps the token off the command line (other users' ps shows it)."""
     import argparse
 
-    from server.commands import serve
+    from arena_cli.commands import serve
 
     p = argparse.ArgumentParser()
     serve.register(p.add_subparsers())

@@ -15,8 +15,8 @@ from websockets.exceptions import ConnectionClosed
 
 from agents import registry
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
-from server.core.geometry import FieldGeometry
-from server.core.types import Role
+from arena_core.geometry import FieldGeometry
+from arena_core.types import Role
 from tests.server.conftest import (
     LiveServer,
     assert_still_ticking,

@@ -13,7 +13,7 @@ import httpx
 
 from agents.client import RemoteSeat
 from agents.registry import make_agent
-from server.core.types import Role
+from arena_core.types import Role
 from tests.loopback import start_serve_process
 
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from arena_core.protocol import SERVER_ADAPTER, ObservationFrame, StateFrame, encode
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, Role, TrialConfig
 from server import encoding
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, Role, TrialConfig
-from server.protocol import SERVER_ADAPTER, ObservationFrame, StateFrame, encode
 
 
 def test_frames_parse_back_to_the_models() -> None:

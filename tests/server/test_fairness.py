@@ -153,7 +153,7 @@ def test_serve_lan_as_the_operator_starts_it(tmp_path: Path) -> None:
 
 def test_serve_rejects_a_bad_per_address_limit(tmp_path: Path) -> None:
     r = subprocess.run(
-        [sys.executable, "-m", "server.cli", "serve", "--max-per-address", "-1",
+        [sys.executable, "-m", "arena_cli.main", "serve", "--max-per-address", "-1",
          "--db", str(tmp_path / "a.sqlite3")],
         capture_output=True, text=True, timeout=60,
     )  # fmt: skip

@@ -9,7 +9,7 @@ import sys
 
 import uvloop
 
-from server.commands.serve import listen_socket, loop_factory
+from arena_cli.commands.serve import listen_socket, loop_factory
 
 
 def test_auto_is_uvloop_and_asyncio_is_asyncio() -> None:
@@ -25,7 +25,7 @@ def test_auto_is_uvloop_and_asyncio_is_asyncio() -> None:
 def test_an_unknown_loop_is_a_usage_error() -> None:
     for command in ("serve", "agent"):
         done = subprocess.run(
-            [sys.executable, "-m", "server.cli", command, "--loop", "trio"],
+            [sys.executable, "-m", "arena_cli.main", command, "--loop", "trio"],
             capture_output=True,
             text=True,
             timeout=60,

@@ -17,7 +17,7 @@ from websockets.asyncio.client import connect
 
 from agents import registry
 from agents.base import Agent
-from server.core.types import Action, Observation, Role
+from arena_core.types import Action, Observation, Role
 from tests.server.conftest import TEST_SETTINGS, LiveServer, start_server
 
 

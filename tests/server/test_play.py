@@ -10,12 +10,12 @@ import httpx
 
 from agents.client import RemoteSeat
 from agents.registry import make_agent
-from server.core.match import agent_seed, iter_set
-from server.core.types import Role, TrialConfig
+from arena_core.protocol import MatchCreate
+from arena_core.rollout import agent_seed, iter_set
+from arena_core.types import Role, TrialConfig
 from server.matches import trial_config_for
-from server.protocol import MatchCreate
-from server.tournament.play import config_for
 from tests.server.conftest import LiveServer, recv_json, recv_until, send, ws_connect
+from tournament.sets import config_for
 
 QUICK = {"time_limit_s": 12.0}
 

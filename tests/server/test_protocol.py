@@ -7,7 +7,7 @@ import json
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from server.protocol import (
+from arena_core.protocol import (
     MAX_MESSAGE_BYTES,
     SERVER_ADAPTER,
     ClientAnnotation,

@@ -1,12 +1,12 @@
-"""docs/schema/ is generated from server.protocol; this fails when they disagree."""
+"""docs/schema/ is generated from arena_core.protocol; this fails when they disagree."""
 
 from __future__ import annotations
 
 import json
 from typing import get_args
 
-from server.protocol import ClientMessage, ServerMessage
-from server.protocol_schema import (
+from arena_core.protocol import ClientMessage, ServerMessage
+from arena_core.protocol_schema import (
     CLIENT_MESSAGES,
     SCHEMA_DIR,
     SERVER_MESSAGES,
@@ -17,7 +17,7 @@ from server.protocol_schema import (
 
 def test_checked_in_schema_matches_the_models() -> None:
     stale = differences()
-    assert stale == [], f"run `python -m server.protocol_schema`; stale: {stale}"
+    assert stale == [], f"run `python -m arena_core.protocol_schema`; stale: {stale}"
 
 
 def test_asyncapi_document_names_every_message() -> None:

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 
-from server.core.trace import COLUMNS
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, TrialConfig
-from server.records import PACK_CHUNK_ROWS, pack_trace, trace_header, unpack_trace
+from arena_core.packed_trace import PACK_CHUNK_ROWS, pack_trace, trace_header, unpack_trace
+from arena_core.trace import COLUMNS
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, TrialConfig
 
 
 def test_pack_round_trip_across_chunks_with_undefined_d_star() -> None:

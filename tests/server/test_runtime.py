@@ -6,9 +6,9 @@ import gc
 import weakref
 
 from agents.registry import make_agent
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.trial import PenaltyTrial
-from server.core.types import Role, TrialConfig
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Role, TrialConfig
 
 
 def test_a_finished_trial_is_freed_by_reference_counting() -> None:

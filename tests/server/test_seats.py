@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from server.core.types import NEUTRAL, Action, Role
-from server.protocol import ActionMsg, ClientAnnotation, Input, SeatKind
+from arena_core.protocol import ActionMsg, ClientAnnotation, Input, SeatKind
+from arena_core.types import NEUTRAL, Action, Role
 from server.seats import Seat
 
 LIMITS = (8, 0.02)  # 8 inputs a tick, 20 ms control period

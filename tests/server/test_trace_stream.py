@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 
-from server.core.trace import COLUMNS
-from server.core.trial import PenaltyTrial
-from server.core.types import Action, TrialConfig
-from server.records import pack_trace, unpack_trace
+from arena_core.packed_trace import pack_trace, unpack_trace
+from arena_core.trace import COLUMNS
+from arena_core.trial import PenaltyTrial
+from arena_core.types import Action, TrialConfig
 from server.trace_stream import CHUNK_ROWS, trace_json
 
 
@@ -52,7 +52,7 @@ def test_an_empty_trace() -> None:
 
 def test_the_header_is_written_as_json_dumps_would() -> None:
     """``header_json`` dumps item by item (short GIL holds) to the very same text."""
-    from server.records import header_json, trace_header
+    from arena_core.packed_trace import header_json, trace_header
 
     trial = PenaltyTrial(TrialConfig(), seed=5)
     for _ in range(400):  # walk at the ball and kick: kick (or kick_rejected) events

@@ -21,7 +21,7 @@ from typing import Any
 import httpx
 import pytest
 
-from server.core.types import Role
+from arena_core.types import Role
 from teleop.client import ClientOptions, TeleopClient
 from teleop.pad import DISCONNECTED, PadState, ScriptedPad, state
 from teleop.status import StatusLine
@@ -255,7 +255,7 @@ def test_ctrl_c_leaves_and_the_seat_is_released(
     # No pad here: the command falls back to the keyboard window (dummy video driver).
     proc = subprocess.Popen(
         [
-            *(sys.executable, "-m", "server.cli", "teleop", "--role", "striker"),
+            *(sys.executable, "-m", "arena_cli.main", "teleop", "--role", "striker"),
             *("--url", f"{live_server.url}/matches/{mid}", "--token", token),
         ],
         env=cli_env,

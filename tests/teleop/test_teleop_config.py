@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from server.core.types import Action, Role
+from arena_core.types import Action, Role
 from teleop.config import (
     DEFAULT_CONFIG,
     DEFAULT_TOML,

@@ -8,9 +8,9 @@ from collections.abc import Callable
 import pytest
 
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.trial import PenaltyTrial
-from server.core.types import NEUTRAL, Role, TrialConfig
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.trial import PenaltyTrial
+from arena_core.types import NEUTRAL, Role, TrialConfig
 from teleop.mapping import PadMapper
 from teleop.pad import PadState, ScriptedPad, state
 

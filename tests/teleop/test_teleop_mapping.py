@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from server.core.types import NEUTRAL, Action, Role
+from arena_core.types import NEUTRAL, Action, Role
 from teleop.config import DEFAULT_CONFIG, DEFAULT_DEAD_ZONE, TeleopConfig
 from teleop.mapping import PadMapper, apply_dead_zone
 from teleop.pad import AXES, BUTTONS, DISCONNECTED, ScriptedPad, state

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import pygame
 import pytest
 
-from server.core.types import Action, Role
+from arena_core.types import Action, Role
 from teleop.config import DEFAULT_KEYBOARD
 from teleop.mapping import PadMapper
 from teleop.pad import KeyboardPad, PadError, SdlPad, open_pad, parse_control

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 import pygame
 import pytest
 
-from server.core.types import NEUTRAL, Action, Role
+from arena_core.types import NEUTRAL, Action, Role
 from teleop.config import DEFAULT_KEYBOARD
 from teleop.mapping import PadMapper
 from teleop.pad import AXES, BUTTONS, SdlPad, open_pad

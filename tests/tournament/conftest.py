@@ -8,15 +8,15 @@ from pathlib import Path
 
 import pytest
 
-from server.tournament.plan import TournamentSpec
 from tests.loopback import start_serve_process
+from tournament.plan import TournamentSpec
 
 REPO = Path(__file__).resolve().parents[2]
 
 
 def arena(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "server.cli", *args],
+        [sys.executable, "-m", "arena_cli.main", *args],
         capture_output=True,
         text=True,
         timeout=timeout,

@@ -10,13 +10,13 @@ import pytest
 
 from agents import registry
 from agents.strikers_baseline import CornerStriker
-from server import cli
-from server.core.geometry import FieldGeometry
-from server.core.match import agent_seed
-from server.core.types import Action, Observation, Role
-from server.tournament.plan import TournamentSpec, set_seed, tasks_of
-from server.tournament.play import AgentCrash, play_batch, play_set
-from server.tournament.records import Records
+from arena_cli import main as cli
+from arena_core.geometry import FieldGeometry
+from arena_core.rollout import agent_seed
+from arena_core.types import Action, Observation, Role
+from tournament.plan import TournamentSpec, set_seed, tasks_of
+from tournament.sets import AgentCrash, play_batch, play_set
+from tournament.store import Records
 
 from .conftest import ServerProcess
 

@@ -8,19 +8,19 @@ from pathlib import Path
 
 import pytest
 
-from agents.bis.agent import BisStriker
+from agents.bis.striker import BisStriker
 from agents.registry import make_agent
-from server.core.match import iter_set
-from server.core.types import Role, TrialConfig
-from server.tournament.learning import (
+from arena_core.rollout import iter_set
+from arena_core.types import Role, TrialConfig
+from tests.tournament.conftest import arena
+from tournament.learning import (
     Cell,
     mean_interval,
     paired_difference,
     striker_pair,
     tournament_spec,
 )
-from server.tournament.play import SetRecord
-from tests.tournament.conftest import arena
+from tournament.sets import SetRecord
 
 
 def test_paired_interval_on_a_hand_made_table() -> None:

@@ -5,15 +5,15 @@ from pathlib import Path
 
 import pytest
 
-from server.tournament.paper import (
+from tournament.paper import (
     Experiment,
     d_star_histogram,
     experiments,
     run_experiments,
-    write_paper_report,
 )
-from server.tournament.play import d_star_series
-from server.tournament.records import Records
+from tournament.paper_report import write_paper_report
+from tournament.sets import d_star_series
+from tournament.store import Records
 
 from .conftest import arena
 
@@ -83,8 +83,8 @@ def test_quick_report_command(tmp_path: Path) -> None:
 
 
 def test_figure_7_with_intervals_pairs_bis_and_no_update_by_set(tmp_path: Path) -> None:
-    from server.tournament.paper import Outcome
-    from server.tournament.play import SetRecord
+    from tournament.paper import Outcome
+    from tournament.sets import SetRecord
 
     def sets(striker: str, rows: list[str]) -> list[SetRecord]:
         return [

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from server.tournament.plan import TournamentSpec, batches, set_seed, tasks_of
-from server.tournament.play import play_set
-from server.tournament.records import RecordError, Records
-from server.tournament.results import tournament_json
-from server.tournament.runner import BackendError, run_tournament
+from tournament.plan import TournamentSpec, batches, set_seed, tasks_of
+from tournament.results import tournament_json
+from tournament.runner import BackendError, run_tournament
+from tournament.sets import play_set
+from tournament.store import RecordError, Records
 
 from .conftest import REPO, arena
 
@@ -105,7 +105,7 @@ def test_sigkill_mid_tournament_then_resume(tmp_path: Path) -> None:
         "--db", str(db), "--name", "killme", "--no-progress",
     ]  # fmt: skip
     proc = subprocess.Popen(
-        [sys.executable, "-m", "server.cli", *args],
+        [sys.executable, "-m", "arena_cli.main", *args],
         cwd=REPO,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from server.tournament.stats import Game, bootstrap_ratings, fit_bradley_terry, wilson_interval
+from tournament.ratings import Game, bootstrap_ratings, fit_bradley_terry, wilson_interval
 
 
 def test_wilson_interval_hand_checked() -> None:

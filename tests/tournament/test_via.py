@@ -14,15 +14,15 @@ import pytest
 from agents import registry
 from agents.registry import make_agent
 from agents.strikers_baseline import FeintStriker
-from server import cli
-from server.core.types import TrialConfig
-from server.tournament.plan import TournamentSpec, set_seed, tasks_of
-from server.tournament.play import set_config
-from server.tournament.records import Records
-from server.tournament.report import write_tournament_report
-from server.tournament.results import tournament_json
-from server.tournament.runner import run_tournament
-from server.tournament.via import ViaError, base_url, config_difference, match_spec
+from arena_cli import main as cli
+from arena_core.types import TrialConfig
+from tournament.markdown import write_tournament_report
+from tournament.plan import TournamentSpec, set_seed, tasks_of
+from tournament.results import tournament_json
+from tournament.runner import run_tournament
+from tournament.sets import set_config
+from tournament.store import Records
+from tournament.via import ViaError, base_url, config_difference, match_spec
 
 from .conftest import ServerProcess, arena
 

@@ -8,9 +8,9 @@ from typing import Any
 import pytest
 
 from agents.registry import make_agent
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import PlayedTrial, play_trial
-from server.core.types import Role
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.rollout import PlayedTrial, play_trial
+from arena_core.types import Role
 from tests.web.live import LiveServer, start_server
 
 

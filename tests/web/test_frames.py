@@ -7,9 +7,9 @@ from typing import Any
 
 import pytest
 
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.match import PlayedTrial
-from server.core.metrics import d_star
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.metrics import d_star
+from arena_core.rollout import PlayedTrial
 from web.frames import frame_from_state, frame_from_state_message, frames_from_trace
 
 STATE = {

@@ -141,7 +141,7 @@ def test_reader_never_raises(data: object) -> None:
 
 
 def test_the_bis_agents_own_annotation() -> None:
-    # The keys agents/bis/agent.py writes: the current region's mean in region
+    # The keys agents/bis/striker.py writes: the current region's mean in region
     # coordinates and its two (x, y) covariance blocks; other regions by index,
     # resolved through the templates' region table.
     table = {

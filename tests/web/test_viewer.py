@@ -12,9 +12,9 @@ import viser
 from playwright.sync_api import Browser, Page, sync_playwright
 from viser import _messages
 
-from server.core.geometry import DEFAULT_GEOMETRY
-from server.core.metrics import blocking_point
-from server.core.types import Pose, Vec2
+from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.metrics import blocking_point
+from arena_core.types import Pose, Vec2
 from tests.web.live import CHROMIUM, CHROMIUM_ARGS, LiveServer, screenshot
 from web.frames import Frame
 from web.overlays import read_bis_annotation
@@ -349,7 +349,7 @@ def test_viewer_replays_bis_with_its_overlays_and_plots(live: LiveServer, browse
 def test_view_command_rejects_bad_arguments(
     argv: list[str], why: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from server.cli import main
+    from arena_cli.main import main
 
     with pytest.raises(SystemExit) as e:
         main(argv)

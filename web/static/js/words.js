@@ -12,7 +12,7 @@ export function count(n, one, many = `${one}s`) {
   return `${n} ${n === 1 ? one : many}`;
 }
 
-// The referee's reasons (server/core/referee.py) for a ball that did not score.
+// The referee's reasons (arena_core/referee.py) for a ball that did not score.
 const MISSED = {
   "ball out of play": "wide",
   "ball out before the kick": "ball out before the kick",

@@ -1,0 +1,463 @@
+"""The Bayesian interaction shaping striker, ``bis`` (the paper's ISS).
+
+Per control tick it estimates the joint state from its ``Observation`` (its
+own pose, the keeper's delayed pose brought forward by the keeper's velocity)
+and:
+  - when the current region (equation 4) is a target region and the keeper
+    is at least as far out as that region's keepers were, makes the short
+    last move (line up for the region's mean heading) and kicks once the
+    heading matches and the ball is at its foot;
+  - otherwise runs the current tactic; when the tactic ends it records the
+    keeper's responses (equation 13, measured on the same keeper estimate as
+    equation 4) and the region reached (equation 14), and
+    every u tactics samples (Algorithm 1) and selects (equation 12) a new
+    sequence, whose first tactic it runs next (from the nearest region with
+    tactics when it stands in a target region it may not kick from yet);
+  - when no sampled sequence reaches a target, and the tactic graph offers a
+    tactic nearer one, runs that tactic (section 3.3.2's fallback).
+
+Running a tactic (the paper: its action followed for dt, after which the
+striker expects to be at the tactic's target state): the demonstrated mean
+input is fed forward and a proportional term steers towards the tactic's
+target striker pose, so the demonstrator's pace is kept and the noisy walk is
+corrected. A moving tactic ends after dt or once its target pose is reached; a
+tactic whose mean input stays below psi on every axis runs its whole dt.
+``execution="mean"`` holds the mean action instead, as the paper words it.
+
+Variants: ``bis`` (defaults), ``bis:no-update`` (no belief updates),
+``bis:random`` (a uniformly random sampled sequence instead of equation 12),
+``bis:mean`` (mean-action execution).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.base import Agent
+from agents.bis.regions import to_region_coords
+from agents.bis.shaping import Choice, ShapingModel, ShapingParams, Step
+from agents.bis.templates import Templates, load_default
+from agents.registry import register
+from agents.striker_skills import ball_at_foot, line_up
+from arena_core.geometry import FieldGeometry, wrap_angle
+from arena_core.types import NEUTRAL, Action, Observation, Outcome, Role, Vec2
+
+POS_GAIN = 6.0
+TURN_GAIN = 3.0
+KICK_RETRY_S = 0.8  # a kick not seen within this long was rejected: carry on
+VELOCITY_WINDOW_S = 0.2  # the keeper's velocity is measured over this much of its track
+STEP_IN = 0.03  # m nearer the ball than striker_skills' kick spot, when stepping in
+
+_TEMPLATES: Templates | None = None
+# Per trial: sample+select decisions, sampled sequences whose last expected region
+# is a target (of N_S per decision), decisions taken by the fallback, completed
+# tactics, and those whose reached region was the expected one (eq. 14's rho_c = rho').
+DIAGNOSTICS = ("decisions", "reaching", "fallbacks", "tactics", "reached")
+
+
+def default_templates() -> Templates:
+    """The shipped templates, read once per process (they are immutable)."""
+    global _TEMPLATES
+    if _TEMPLATES is None:
+        _TEMPLATES = load_default()
+    return _TEMPLATES
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutionParams:
+    execution: str = "target"  # "target" (drive to the tactic's target pose) or "mean"
+    psi: float = 0.4
+    selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
+    # (The keeper part of a target region is ShapingParams.keeper_sd, one test for all.)
+    # Bring the keeper's delayed pose forward to now (see BisStriker._keeper_now).
+    predict_keeper: bool = True
+    # The striker part: its heading within this of the region's mean heading.
+    heading_tol: float = 0.08  # rad
+    # A moving tactic ends after dt or, with end_early, once its target pose is this near.
+    end_early: bool = True
+    reached_pos: float = 0.04  # m
+    reached_angle: float = 0.08  # rad
+    # A waiting tactic (mean input below psi): hold still, or drive to its target pose.
+    hold_still: bool = False
+    feed_forward: float = 1.0  # weight of the tactic's mean input added to the feedback
+    # Fallback along the tactic graph when no sampled sequence reaches a target.
+    descend: bool = True
+    # Equation 13 measures the keeper on the pose estimate equation 4 uses
+    # ("estimate": brought forward to now) or on the pose as received ("received").
+    respond_on: str = "estimate"
+
+
+@dataclass(slots=True)
+class Running:
+    """The tactic being executed and what was seen of the keeper since it began."""
+
+    step: Step
+    started: float
+    keeper: list[np.ndarray]
+    times: list[float]
+    waiting: bool
+
+
+class BisStriker(Agent):
+    name = "bis"
+    roles = (Role.STRIKER,)
+
+    def __init__(
+        self,
+        params: ShapingParams | None = None,
+        execution: ExecutionParams | None = None,
+        templates: Templates | None = None,
+    ) -> None:
+        super().__init__()
+        self.params = params or ShapingParams()
+        self.execution = execution or ExecutionParams()
+        self._templates = templates
+        self.model: ShapingModel | None = None
+        self._note: dict[str, Any] | None = None
+        self._published: dict[str, Any] | None = None
+
+    # --- lifecycle ---------------------------------------------------------------------
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        super().reset(geometry, role, seed)
+        templates = self._templates or default_templates()
+        self.model = ShapingModel(templates, self.params)  # beliefs afresh per set
+        self._published = None
+        # Per trial of the set: the counters of DIAGNOSTICS (learning harness).
+        self.diagnostics: list[dict[str, int]] = []
+
+    def start_trial(self, index: int) -> None:
+        self.running: Running | None = None
+        self.plan: list[Step] = []
+        self.choice: Choice | None = None
+        self.since_selection = 0
+        self.kick_t: float | None = None
+        self.region = -1
+        self._keeper_seen: list[tuple[float, float, float]] = []
+        self._keeper_est = np.zeros(3)  # the keeper pose eq. 13 measures, set per tick
+        self._diag = dict.fromkeys(DIAGNOSTICS, 0)
+
+    def end_trial(self, outcome: Outcome) -> None:
+        self.running = None
+        self.diagnostics.append(dict(self._diag))
+
+    # --- acting ------------------------------------------------------------------------
+
+    def act(self, obs: Observation) -> Action:
+        m = self.model
+        assert m is not None, "reset() before act()"
+        if obs.kicked:
+            return NEUTRAL
+        if self.kick_t is not None:
+            if obs.t - self.kick_t < KICK_RETRY_S:
+                return NEUTRAL
+            self.kick_t = None
+        keeper_now = self._keeper_now(obs)
+        # Equation 13's responses are moves of R' in the state space of the
+        # regions, so they are measured on the same keeper estimate as eq. 4.
+        self._keeper_est = (
+            np.array(keeper_now, dtype=float)
+            if self.execution.respond_on == "estimate"
+            else np.array(obs.opponent, dtype=float)
+        )
+        z = to_region_coords(np.array([*obs.own, *keeper_now]))
+        # One target-region test for eq. 4, Algorithm 1 and the kick (ShapingModel.locate).
+        self.region, keeper_ok = m.locate(z)
+        in_target = bool(m.is_target[self.region])
+        if keeper_ok:
+            # The joint state is in a target region with the keeper where the
+            # demonstrators' keepers were: finish the line-up and shoot.
+            if self.running is not None:
+                self._observe_keeper(obs)
+                self._complete(obs)
+            aim = float(m.templates.regions[self.region].mean[2])
+            self._annotate(obs)
+            if self._heading_ok(obs.own.theta, aim) and ball_at_foot(obs, self.geometry):
+                self.kick_t = obs.t
+                return Action(kick=True)
+            return self._line_up(obs, aim)
+        if self.running is not None:
+            self._observe_keeper(obs)
+            if self._finished(obs):
+                self._complete(obs)
+        if self.running is None:
+            start = m.nearest_shaping_region(z) if in_target else None
+            self._next_tactic(obs, z, start)
+        self._annotate(obs)
+        if self.running is None:
+            return NEUTRAL
+        return self._drive(obs)
+
+    def _keeper_now(self, obs: Observation) -> tuple[float, float, float]:
+        """The keeper's pose now: its exchanged pose is ``opponent_delay_s`` old.
+
+        The templates hold true joint states (the demonstrations' poses), so
+        the delayed pose is brought forward by the keeper's velocity over the
+        last ``VELOCITY_WINDOW_S`` of observations (equation 4 then compares
+        like with like). ``predict_keeper=False`` uses the pose as received.
+        """
+        k = obs.opponent
+        if not self.execution.predict_keeper:
+            return (k.x, k.y, k.theta)
+        seen = self._keeper_seen
+        seen.append((obs.t, k.x, k.y))
+        while len(seen) > 2 and obs.t - seen[1][0] >= VELOCITY_WINDOW_S:
+            seen.pop(0)
+        t0, x0, y0 = seen[0]
+        span = obs.t - t0
+        if span <= 0.0:
+            return (k.x, k.y, k.theta)
+        lead = obs.opponent_delay_s / span
+        return (k.x + (k.x - x0) * lead, k.y + (k.y - y0) * lead, k.theta)
+
+    def _keeper_in_target(self, z: np.ndarray, region: int) -> bool:
+        """The keeper part of a target region (``ShapingModel.keeper_part``)."""
+        assert self.model is not None
+        return self.model.keeper_part(z, region)
+
+    def _heading_ok(self, theta: float, aim: float) -> bool:
+        """The striker part of a target region: its heading, about the region's mean.
+
+        Within ``heading_tol`` of the region's mean heading (``aim``) on the
+        corner's side, and ``heading_tol / 2`` on the centre's side, where a
+        shot is easier to save.
+        """
+        off = math.copysign(1.0, aim) * wrap_angle(theta - aim)
+        tol = self.execution.heading_tol
+        return -0.5 * tol <= off <= tol
+
+    def _next_tactic(self, obs: Observation, z: np.ndarray, start: int | None = None) -> None:
+        m = self.model
+        assert m is not None
+        if not self.plan or self.since_selection >= self.params.u:
+            seqs = m.sample(z, self.rng, start)
+            d = self._diag
+            d["decisions"] += 1
+            d["reaching"] += sum(1 for q in seqs if q and m.is_target[q[-1].nxt])
+            if self.execution.selection == "random":
+                cands = [q for q in seqs if q]
+                self.choice = (
+                    None
+                    if not cands
+                    else Choice(cands[int(self.rng.integers(len(cands)))], 0.0, False, False)
+                )
+            else:
+                self.choice = m.select(seqs)
+                if self.execution.descend and (self.choice is None or self.choice.fallback):
+                    rho = m.locate(z)[0] if start is None else start
+                    step = m.descend(rho)
+                    last = None if self.choice is None else self.choice.sequence[-1].nxt
+                    if step is not None and (last is None or m.hops[step.nxt] < m.hops[last]):
+                        self.choice = Choice((step,), 0.0, bool(m.is_target[step.nxt]), True)
+            self.plan = list(self.choice.sequence) if self.choice else []
+            self.since_selection = 0
+            d["fallbacks"] += bool(self.choice is not None and self.choice.fallback)
+        if not self.plan:
+            return
+        step = self.plan.pop(0)
+        a = m.templates.tactics[step.tactic].action
+        waiting = bool(np.all(np.abs(a) <= self.execution.psi))
+        self.running = Running(step, obs.t, [self._keeper_est.copy()], [obs.t], waiting)
+
+    def _observe_keeper(self, obs: Observation) -> None:
+        r = self.running
+        assert r is not None
+        if obs.t - r.times[-1] >= self.params.n_bar - 1e-9:
+            r.keeper.append(self._keeper_est.copy())
+            r.times.append(obs.t)
+
+    def _finished(self, obs: Observation) -> bool:
+        r = self.running
+        assert r is not None and self.model is not None
+        elapsed = obs.t - r.started
+        dt = float(self.model.dt[r.step.tactic])
+        if elapsed >= dt:
+            return True
+        if r.waiting or self.execution.execution != "target" or not self.execution.end_early:
+            return False
+        target = self.model.templates.tactics[r.step.tactic].target_state
+        own = obs.own
+        return (
+            math.hypot(target[0] - own.x, target[1] - own.y) < self.execution.reached_pos
+            and abs(wrap_angle(float(target[2]) - own.theta)) < self.execution.reached_angle
+        )
+
+    def _complete(self, obs: Observation) -> None:
+        """Belief updates for the finished tactic (equations 13 and 14)."""
+        m, r = self.model, self.running
+        assert m is not None and r is not None
+        if r.times[-1] < obs.t - 1e-9:
+            r.keeper.append(self._keeper_est.copy())
+            r.times.append(obs.t)
+        m.update_responses(r.step.tactic, r.keeper, r.times)
+        m.update_reachability(r.step.prev, r.step.tactic, r.step.nxt, self.region)
+        m.update_duration(r.step.tactic, obs.t - r.started)
+        self._diag["tactics"] += 1
+        self._diag["reached"] += int(r.step.nxt == self.region)
+        self.since_selection += 1
+        self.running = None
+
+    def _drive(self, obs: Observation) -> Action:
+        r, m = self.running, self.model
+        assert r is not None and m is not None
+        tactic = m.templates.tactics[r.step.tactic]
+        if self.execution.execution == "mean":
+            a = tactic.action
+            return Action(float(a[0]), float(a[1]), float(a[2]))
+        if r.waiting and self.execution.hold_still:
+            return NEUTRAL
+        own = obs.own
+        tx, ty, tth = (float(v) for v in tactic.target_state[:3])
+        ex, ey = tx - own.x, ty - own.y
+        c, s = math.cos(own.theta), math.sin(own.theta)
+        # Feed-forward of the demonstrated input on a moving tactic keeps the
+        # demonstrator's pace through a chain of tactics (a P-controller alone
+        # brakes at every intermediate target); the feedback term steers.
+        ff = np.zeros(3) if r.waiting else self.execution.feed_forward * tactic.action
+        return Action(
+            _clip(ff[0] + POS_GAIN * (c * ex + s * ey)),
+            _clip(ff[1] + POS_GAIN * (-s * ex + c * ey)),
+            _clip(ff[2] + TURN_GAIN * wrap_angle(tth - own.theta)),
+        )
+
+    def _line_up(self, obs: Observation, aim: float) -> Action:
+        """The short last move: to the ball's kick spot for heading ``aim`` (the region's)."""
+        b = obs.ball
+        nearer = obs._replace(
+            ball=Vec2(b.x - STEP_IN * math.cos(aim), b.y - STEP_IN * math.sin(aim))
+        )
+        return line_up(nearer, aim, self.geometry)
+
+    # --- annotations -------------------------------------------------------------------
+
+    def _annotate(self, obs: Observation) -> None:
+        m = self.model
+        assert m is not None
+        region = m.templates.regions[self.region]
+        seq = self.choice.sequence if self.choice else ()
+        note: dict[str, Any] = {
+            "region": self.region,
+            "region_mean": [round(float(v), 3) for v in region.mean],
+            "region_cov_striker_xy": _block(region.cov, 0),
+            "region_cov_keeper_xy": _block(region.cov, 3),
+            "in_target": bool(m.is_target[self.region]),
+            "sequence": [s.tactic for s in seq],
+            "expected_regions": [s.nxt for s in seq],
+            "posterior": None if self.choice is None else round(self.choice.posterior, 4),
+            "fallback": bool(self.choice.fallback) if self.choice else False,
+            "tactic": None if self.running is None else self.running.step.tactic,
+            "expected_next_region": None if self.running is None else self.running.step.nxt,
+        }
+        if self._published is None:
+            note["targets"] = [int(i) for i in np.flatnonzero(m.is_target)]
+        self._note = note
+
+    def annotation(self) -> dict[str, object] | None:
+        note, self._note = self._note, None
+        if note is None or (self._published is not None and _same(note, self._published)):
+            return None
+        self._published = note
+        return note
+
+
+def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return all(a.get(k) == b.get(k) for k in a if k != "targets")
+
+
+def _block(cov: np.ndarray, i: int) -> list[list[float]]:
+    return [[round(float(cov[i + r, i + c]), 5) for c in (0, 1)] for r in (0, 1)]
+
+
+def _clip(v: float) -> float:
+    return max(-1.0, min(1.0, v))
+
+
+@dataclass(frozen=True, slots=True)
+class Variant:
+    """A named setting of the parameters (never a fork of the code)."""
+
+    doc: str
+    shaping: dict[str, Any]
+    execution: dict[str, Any]
+    delta: float | None = None  # relearn the shipped demonstrations with this delta
+
+
+# ``bis:A+B`` combines named variants; ``bis`` alone is DEFAULT_VARIANT.
+VARIANTS: dict[str, Variant] = {
+    "no-update": Variant("no belief updates (eqs. 13 and 14 off)", {"learn": False}, {}),
+    "random": Variant(
+        "a uniformly random sampled sequence instead of eq. 12", {}, {"selection": "random"}
+    ),
+    "mean": Variant(
+        "the paper's literal execution: each tactic's mean action for dt",
+        {},
+        {"execution": "mean"},
+    ),
+    "two-sided": Variant(
+        "eq. 4 and Algorithm 1 with target regions' full Gaussian in y' (before issue 13)",
+        {"one_sided": False},
+        {},
+    ),
+    "m8": Variant(
+        "eq. 13's bound m at least 8: responses averaged, not replaced", {"min_bound": 8}, {}
+    ),
+    "exec-dt": Variant(
+        "eq. 6 over each tactic's mean executed duration", {"eq6_duration": "executed"}, {}
+    ),
+    "u3": Variant("a new sequence every 3 tactics (u = 3)", {"u": 3}, {}),
+    "fine": Variant("regions at the paper's granularity: delta 1.0, 133 regions", {}, {}, 1.0),
+    "full-dt": Variant("every moving tactic runs its whole dt", {}, {"end_early": False}),
+}
+DEFAULT_VARIANT: tuple[str, ...] = ()
+# Parts that change only the belief updates: with no-update they change nothing.
+LEARNING_ONLY = frozenset({"m8", "exec-dt"})
+
+_RELEARNED: dict[float, Templates] = {}
+
+
+def relearned(delta: float) -> Templates:
+    """The shipped demonstrations learned again with region threshold ``delta`` (cached)."""
+    if delta not in _RELEARNED:
+        from agents.bis.demonstrations import load_demonstrations
+        from agents.bis.templates import DEFAULT_DEMONSTRATIONS, LearnParams, data_path, learn
+
+        demos = load_demonstrations(data_path(DEFAULT_DEMONSTRATIONS))
+        _RELEARNED[delta] = learn(demos, LearnParams(delta=delta))
+    return _RELEARNED[delta]
+
+
+def variant_settings(variant: str | None) -> tuple[ShapingParams, ExecutionParams, float | None]:
+    """The parameters of ``bis[:A+B...]``; ValueError naming the unknown part."""
+    tokens = list(DEFAULT_VARIANT) if variant is None else [v for v in variant.split("+") if v]
+    if variant is not None and not tokens:
+        raise ValueError(f"empty bis variant {variant!r}")
+    shaping: dict[str, Any] = {}
+    execution: dict[str, Any] = {}
+    delta = None
+    for tok in tokens:
+        v = VARIANTS.get(tok)
+        if v is None:
+            raise ValueError(f"unknown bis variant {tok!r}; known: {', '.join(VARIANTS)}")
+        shaping.update(v.shaping)
+        execution.update(v.execution)
+        delta = v.delta if v.delta is not None else delta
+    return ShapingParams(**shaping), ExecutionParams(**execution), delta
+
+
+def _factory(variant: str | None, templates: Templates | None = None) -> Agent:
+    """``templates``: play from these instead of the shipped ones (``arena ... --templates``).
+
+    A variant that relearns the regions (``fine``) relearns the shipped
+    demonstrations; with ``templates`` given, those are played as they are.
+    """
+    params, execution, delta = variant_settings(variant)
+    if templates is None and delta is not None:
+        templates = relearned(delta)
+    return BisStriker(params, execution, templates)
+
+
+register("bis", _factory, templated=True)

@@ -1,0 +1,1 @@
+"""The ``arena`` command: the top layer, which puts every other package together."""

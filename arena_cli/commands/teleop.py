@@ -1,0 +1,100 @@
+"""``arena teleop``: drive a robot of a match with a gamepad (or the keyboard).
+
+See docs/teleop.md for the mapping table, the config file and the keys.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import signal
+import sys
+from typing import TYPE_CHECKING
+
+from arena_cli.commands.common import non_negative_int, positive_int
+from arena_cli.main import UsageError
+from arena_core.types import Role
+
+if TYPE_CHECKING:  # the client pulls in pygame, httpx and websockets: imported when run
+    from teleop.client import ClientOptions
+    from teleop.pad import Pad
+    from teleop.status import StatusLine
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    p = sub.add_parser(
+        "teleop",
+        help="drive a robot of a match with a gamepad or the keyboard",
+        description="Drive the striker or the keeper of a match with a gamepad (SDL's game "
+        "controller layer, Xbox layout) or, with no pad, the keyboard of a small window. "
+        "Trials played this way are stored as demonstrations; Y/X (keys Y/N) mark the last "
+        "one successful or not.",
+    )
+    p.add_argument("--role", required=True, choices=[r.value for r in Role], help="seat to play")
+    p.add_argument(
+        "--url",
+        default="http://127.0.0.1:8000",
+        help="the match (ws://HOST:PORT/ws/matches/ID or http://HOST:PORT/matches/ID), or "
+        "just the server, to create a new match against an agent (default: %(default)s)",
+    )
+    p.add_argument("--token", help="the seat token (default: claim the open seat)")
+    p.add_argument(
+        "--pad", type=non_negative_int, help="game controller index (default: the first, or keys)"
+    )
+    p.add_argument("--config", metavar="FILE", help="mapping file (TOML, see docs/teleop.md)")
+    p.add_argument(
+        "--trials", type=positive_int, default=5, help="trials of a new match (default: 5)"
+    )
+    p.add_argument("--against", metavar="AGENT", help="the agent of a new match's other seat")
+    p.add_argument(
+        "--print-config", action="store_true", help="print the default mapping file and exit"
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from teleop.client import ClientOptions, parse_match_url
+    from teleop.config import DEFAULT_CONFIG, DEFAULT_TOML, ConfigError, load_config
+    from teleop.pad import PadError, open_pad
+    from teleop.status import StatusLine
+
+    if args.print_config:
+        sys.stdout.write(DEFAULT_TOML)
+        return 0
+    try:
+        config = load_config(args.config) if args.config else DEFAULT_CONFIG
+    except ConfigError as e:
+        raise UsageError(str(e)) from None
+    try:
+        parse_match_url(args.url)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+    options = ClientOptions(
+        role=Role(args.role),
+        url=args.url,
+        token=args.token,
+        config=config,
+        trials=args.trials,
+        opponent=args.against,
+    )
+    try:
+        pad = open_pad(args.pad, config.keyboard)
+    except PadError as e:
+        print(f"arena teleop: {e}", file=sys.stderr)
+        return 1
+    try:
+        return asyncio.run(_play(options, pad, StatusLine()))
+    finally:
+        pad.close()
+
+
+async def _play(options: ClientOptions, pad: Pad, status: StatusLine) -> int:
+    from teleop.client import TeleopClient
+
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    # Ctrl-C asks the loop to leave: the websocket is closed normally, marks in
+    # flight are finished, then the command returns.
+    loop.add_signal_handler(signal.SIGINT, stop.set)
+    loop.add_signal_handler(signal.SIGTERM, stop.set)
+    return await TeleopClient(options, pad, status, stop).run()

@@ -1,0 +1,128 @@
+"""Sets of trials between two in-process agents: the headless match.
+
+``play_set(striker, keeper, trials, seed)`` resets both agents once (an agent
+keeps what it learns across the trials of a set) and plays the trials with
+seeds derived from the set's seed, so a set is a function of its seed and the
+agents. ``play_trial`` is the single-trial loop; the server drives the same
+``PenaltyTrial`` one tick at a time instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.trace import Trace
+from arena_core.trial import PenaltyTrial
+from arena_core.types import (
+    Action,
+    Observation,
+    Outcome,
+    Role,
+    TrialConfig,
+    TrialResult,
+    plain_annotation,
+)
+
+
+class Player(Protocol):
+    """The agent interface as the core sees it (``agents.base.Agent`` implements it)."""
+
+    name: str
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None: ...
+    def start_trial(self, index: int) -> None: ...
+    def act(self, obs: Observation) -> Action: ...
+    def end_trial(self, outcome: Outcome) -> None: ...
+    def annotation(self) -> dict[str, object] | None: ...
+
+
+def trial_seed(set_seed: int, index: int) -> int:
+    """The seed of trial ``index`` of a set: stable, independent streams per trial."""
+    return int(np.random.SeedSequence([set_seed, index]).generate_state(1, np.uint32)[0])
+
+
+def agent_seed(set_seed: int, role: Role) -> int:
+    tag = 1 if role is Role.STRIKER else 2
+    return int(np.random.SeedSequence([set_seed, 1_000_003, tag]).generate_state(1, np.uint32)[0])
+
+
+@dataclass(frozen=True, slots=True)
+class PlayedTrial:
+    result: TrialResult
+    trace: Trace
+
+
+def play_trial(
+    striker: Player,
+    keeper: Player,
+    seed: int,
+    index: int = 0,
+    config: TrialConfig | None = None,
+    geometry: FieldGeometry = DEFAULT_GEOMETRY,
+    keep_annotations: bool = True,
+) -> PlayedTrial:
+    trial = PenaltyTrial(config, seed, index, geometry)
+    striker.start_trial(index)
+    keeper.start_trial(index)
+    notes = trial.trace.annotations
+    # Bound methods read once: this loop runs every control tick.
+    observe, step, referee = trial.observations, trial.step, trial.referee
+    s_act, k_act = striker.act, keeper.act
+    s_note, k_note = striker.annotation, keeper.annotation
+    while referee.outcome is None:
+        so, ko = observe()
+        sa = s_act(so)
+        ka = k_act(ko)
+        if keep_annotations:
+            note = s_note()
+            if note is not None:
+                notes.append((trial.tick, "striker", plain_annotation(note)))
+            note = k_note()
+            if note is not None:
+                notes.append((trial.tick, "keeper", plain_annotation(note)))
+        step(sa, ka)
+    outcome = trial.referee.outcome
+    assert outcome is not None
+    striker.end_trial(outcome)
+    keeper.end_trial(outcome)
+    return PlayedTrial(trial.result(), trial.trace)
+
+
+def iter_set(
+    striker: Player,
+    keeper: Player,
+    trials: int,
+    seed: int,
+    config: TrialConfig | None = None,
+    geometry: FieldGeometry = DEFAULT_GEOMETRY,
+    keep_annotations: bool = True,
+) -> Iterator[PlayedTrial]:
+    """Reset both agents for a new set, then yield each played trial as it ends."""
+    striker.reset(geometry, Role.STRIKER, agent_seed(seed, Role.STRIKER))
+    keeper.reset(geometry, Role.KEEPER, agent_seed(seed, Role.KEEPER))
+    for i in range(trials):
+        yield play_trial(
+            striker, keeper, trial_seed(seed, i), i, config, geometry, keep_annotations
+        )
+
+
+def play_set(
+    striker: Player,
+    keeper: Player,
+    trials: int,
+    seed: int,
+    config: TrialConfig | None = None,
+    geometry: FieldGeometry = DEFAULT_GEOMETRY,
+    on_trial: Callable[[PlayedTrial], None] | None = None,
+) -> list[TrialResult]:
+    results = []
+    for played in iter_set(striker, keeper, trials, seed, config, geometry):
+        if on_trial is not None:
+            on_trial(played)
+        results.append(played.result)
+    return results
