@@ -81,6 +81,27 @@ class CloseCode:
     TOO_MANY_CONNECTIONS = 4029
 
 
+# Close codes after which joining again cannot help, with what to tell a person. 1000 is the
+# match's end (or the client's own leave); the rest refuse the client for good. Any other
+# close (1001, 1006, 1011, 4011, 4029, ...) is a drop: join again with the same token.
+# agents.session_client and the browser (web/static/js/protocol.js, generated) read this table.
+FINAL_CLOSES: dict[int, str] = {
+    CloseCode.NORMAL: "the match is over",
+    CloseCode.JOIN_REQUIRED: "the server refused the join message",
+    CloseCode.BAD_TOKEN: "the seat token was refused (wrong, or the seat was freed)",
+    CloseCode.BAD_ORIGIN: "the server refused this client's origin",
+    CloseCode.MATCH_NOT_FOUND: "no such match, or it has ended",
+    CloseCode.TOO_MANY_ERRORS: "the server closed the connection after too many errors",
+    CloseCode.REPLACED: "another connection took this seat",
+}
+
+# The stick dead zone of every pad client (the browser's gamepad and ``arena teleop``):
+# |v| <= it is noise, above it the value is rescaled to (0, 1]. Microsoft's XInput documents
+# the Xbox 360 pad's left-stick noise floor as XINPUT_GAMEPAD_LEFT_THUMB_DEADZONE = 7849 of
+# 32767 (0.24); the right stick's is 8689 (0.27). Not the BIS activity threshold psi (0.4).
+STICK_DEAD_ZONE = 0.24
+
+
 class Clock(StrEnum):
     REALTIME = "realtime"
     LOCKSTEP = "lockstep"
