@@ -39,11 +39,26 @@ def test_plays_a_set_against_hag_and_learns() -> None:
     agent = make_agent("bis")
     assert isinstance(agent, BisStriker)
     notes = []
-    outcomes = []
+    played = []
     for p in iter_set(agent, make_agent("hag"), 3, 1, SHORT):
-        outcomes.append(p.result.outcome)
+        played.append(p)
         notes.extend(n for _, role, n in p.trace.annotations if role == "striker")
-    assert all(isinstance(o, Outcome) for o in outcomes)
+    # Three whole trials, each ended by the referee: the result is the trace's one outcome
+    # event, a kick (if any) is the trace's kick, and a trial without a kick ran to the limit.
+    assert [p.result.index for p in played] == [0, 1, 2]
+    for p in played:
+        ends = [e for e in p.trace.events if e.kind == "outcome"]
+        kicks = [e for e in p.trace.events if e.kind == "kick"]
+        assert [e.detail["outcome"] for e in ends] == [p.result.outcome.value]
+        assert ends[0].t == pytest.approx(p.result.duration_s)
+        if kicks:
+            assert p.result.kick_time_s == pytest.approx(kicks[0].t)
+            assert p.result.outcome is not Outcome.TIMEOUT
+        else:
+            assert p.result.outcome is Outcome.TIMEOUT
+            assert p.result.duration_s == pytest.approx(SHORT.time_limit_s)
+    # The striker shoots: seed 1 gives one kick in three trials (a goal) against HAG.
+    assert sum(p.result.kick_time_s is not None for p in played) >= 1
     assert agent.model is not None
     # Beliefs moved away from the templates during the set.
     assert agent.model.rd, "no reachability update happened"

@@ -6,6 +6,7 @@ import gzip
 import json
 from pathlib import Path
 
+import pymunk
 import pytest
 
 from agents.bis import templates as tpl
@@ -20,6 +21,7 @@ from agents.human_model import Subject
 from agents.registry import make_agent
 from arena_cli.main import main
 from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.robots import ball_in_reach
 from arena_core.rollout import iter_set
 from arena_core.types import Outcome, TrialConfig
 
@@ -153,10 +155,21 @@ def test_from_trace_in_process() -> None:
 
 
 def test_eq15_reach_is_the_foot_reach_unless_given() -> None:
-    # robot radius 0.12 + ball radius 0.0325 + KickConfig.reach 0.10 = 0.2525 m.
+    # Worked by hand from the field: a kick connects while the ball's centre lies in front of
+    # the robot's centre by at most the body's radius (0.12 m), the ball's radius (0.0325 m,
+    # the 65 mm ball) and the foot's reach beyond the body (0.10 m):
+    # 0.12 + 0.0325 + 0.10 = 0.2525 m, the kicking distance of equation 15 by default.
     g = DEFAULT_GEOMETRY
-    expected = g.robot_radius + g.ball_radius + TrialConfig().kick.reach
-    assert tpl.LearnParams().reach(g) == pytest.approx(expected)
+    assert tpl.LearnParams().reach(g) == pytest.approx(0.2525, abs=1e-12)
+    # It is where the core's kick stops connecting: a ball 1 mm inside is in reach, 1 mm out not.
+    kick = TrialConfig().kick
+    robot = pymunk.Body()  # at the origin, facing +x
+
+    def in_reach(x: float) -> bool:
+        return ball_in_reach(robot, (x, 0.0), g.robot_radius, g.ball_radius, kick.reach, 0.07)
+
+    assert in_reach(0.2515) and not in_reach(0.2535)
+    # The paper's 190 mm, when given, is used as it is.
     assert tpl.LearnParams(target_reach=0.19).reach(g) == 0.19
 
 

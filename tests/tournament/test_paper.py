@@ -62,7 +62,12 @@ def test_report_says_which_experiments_could_not_run(tmp_path: Path) -> None:
     assert "- Ghost vs HAG: unknown agent" in md
     assert "| BIS vs HAG | not run |" in md
     assert "BIS vs HAG >= 55%: could not run" in md
-    assert "| feint vs strategic keeper | 0/20 |" in md or "| feint vs strategic keeper | " in md
+    # The row counts the goals of the sets that were played, read from their stored outcomes.
+    feint = outcomes[1].sets
+    goals = sum(o == "goal" for s in feint for o in s.outcomes)
+    trials = sum(len(s.outcomes) for s in feint)
+    assert trials == plan[1].sets * plan[1].trials
+    assert f"| feint vs strategic keeper | {goals}/{trials} |" in md
 
 
 def test_quick_report_command(tmp_path: Path) -> None:
