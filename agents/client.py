@@ -5,9 +5,10 @@ agent's lifecycle from the server's messages, exactly as the in-process runner
 does: ``reset`` with the seat's ``agent_seed`` on the first welcome,
 ``start_trial`` on each ``trial_start``, ``act`` on each observation (its
 ``annotation`` sent before the input of the same tick), ``end_trial`` on each
-``outcome``. It returns when the match ends. A dropped connection is retried
-with the same token within the server's grace period; the agent keeps its
-state and the input numbering continues from the server's ``last_seq``.
+``outcome``. It returns when the match ends. The connection is an
+``agents.session_client.SessionClient``: a dropped one is joined again with the
+same token; the agent keeps its state and the input numbering continues from
+the server's ``last_seq``.
 
 Actions are clamped as the core clamps them in-process, and the command of the
 other role (a keeper's kick, a striker's dive: ignored in-process) is left
@@ -21,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import gc
 import json
+import math
 import sys
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
@@ -29,14 +31,14 @@ from urllib.parse import urlsplit, urlunsplit
 import httpx
 import msgspec
 import websockets
-from websockets.asyncio.client import ClientConnection, connect
+from websockets.asyncio.client import ClientConnection
 
 from agents.base import Agent
+from agents.session_client import SessionClient, SessionLost, SessionRefused
 from arena_core.geometry import FieldGeometry
 from arena_core.protocol import (
     ADMIN_TOKEN_ENV,
     SERVER_ADAPTER,
-    CloseCode,
     ErrorMsg,
     EventMsg,
     ObservationMsg,
@@ -53,15 +55,6 @@ from arena_core.types import (
     plain_annotation,
     sanitize_action,
 )
-
-FINAL_CLOSES = {
-    CloseCode.NORMAL,
-    CloseCode.BAD_TOKEN,
-    CloseCode.MATCH_NOT_FOUND,
-    CloseCode.BAD_ORIGIN,
-    CloseCode.REPLACED,
-    CloseCode.JOIN_REQUIRED,
-}
 
 
 class ClientError(RuntimeError):
@@ -198,7 +191,14 @@ class RemoteSeat:
         self.token = token
         self.client = client or f"agents.client/{agent.name}"
         self.verbose = verbose
-        self.seq = 0
+        self.session = SessionClient(
+            self.url,
+            role,
+            token,
+            self.client,
+            first_join_for_s=math.inf,
+            rejoin_for_s=math.inf,
+        )
         self.was_reset = False
         self.trial = -1
         self.in_trial = False
@@ -206,44 +206,35 @@ class RemoteSeat:
         self.result = RemoteResult()
 
     async def run(self, retries: int = 10) -> RemoteResult:
-        attempt = 0
-        while True:
-            try:
-                async with connect(self.url, max_size=2**22, compression=None) as ws:
-                    attempt = 0
-                    if await self._session(ws):
-                        return self.result
-            except (websockets.ConnectionClosed, OSError, TimeoutError):
-                pass  # dropped or refused at the transport: try again
-            attempt += 1
-            if attempt > retries:
-                raise ClientError(f"gave up after {retries} reconnection attempts")
-            self.result.reconnects += 1
-            await asyncio.sleep(min(0.2 * attempt, 2.0))
-
-    async def _session(self, ws: ClientConnection) -> bool:
-        join = {"type": "join", "role": self.role.value, "token": self.token, "client": self.client}
-        await ws.send(json.dumps(join))
-        # The first message (the welcome, or an error) says which clock the match runs.
-        # Lockstep reads each message straight off the connection: every observation
-        # is answered, and a reader task would add a task switch to each round trip.
+        """Play until the match ends; ``retries`` failed joins in a row give up."""
+        session = self.session
+        session.max_attempts = retries
         try:
-            first = await ws.recv()
-        except websockets.ConnectionClosed:
-            return self._closed(ws)
-        if await self._handle(decode_server_message(first)):
-            return True
+            async with session:
+                async for link in session:
+                    self.result.reconnects = session.attempts
+                    self._welcome(link.welcome)
+                    try:
+                        if await self._play(link.ws):
+                            return self.result
+                    except websockets.ConnectionClosed:
+                        continue  # dropped: the session joins again with the token
+        except (SessionRefused, SessionLost) as e:
+            self.result.reconnects = session.attempts
+            raise ClientError(str(e)) from None
+        return self.result  # closed with 1000: the match is over
+
+    async def _play(self, ws: ClientConnection) -> bool:
+        # The welcome says which clock the match runs. Lockstep reads each message
+        # straight off the connection: every observation is answered, and a reader task
+        # would add a task switch to each round trip.
         if self.lockstep:
             return await self._lockstep_session(ws)
         return await self._realtime_session(ws)
 
     async def _lockstep_session(self, ws: ClientConnection) -> bool:
         while True:
-            try:
-                text = await ws.recv()
-            except websockets.ConnectionClosed:
-                return self._closed(ws)
-            m = decode_server_message(text)
+            m = decode_server_message(await ws.recv())
             if isinstance(m, ObsFrame):
                 await self._act(ws, m)
             elif await self._handle(m):
@@ -270,18 +261,9 @@ class RemoteSeat:
                     elif await self._handle(m):
                         return True
                 if len(texts) < len(batch):  # the reader saw the connection close
-                    return self._closed(ws)
+                    await ws.recv()  # raises ConnectionClosed, with the close code
         finally:
             reader.cancel()
-
-    def _closed(self, ws: ClientConnection) -> bool:
-        """True: the match is over; False: reconnect; raises when the server refused us."""
-        code = ws.close_code
-        if code == CloseCode.NORMAL:
-            return True
-        if code in FINAL_CLOSES:
-            raise ClientError(f"closed by the server: {code} {ws.close_reason or ''}".strip())
-        return False
 
     async def _handle(self, m: object) -> bool:
         if isinstance(m, Welcome):
@@ -297,8 +279,6 @@ class RemoteSeat:
     def _welcome(self, w: Welcome) -> None:
         self.lockstep = w.clock.value == "lockstep"
         snap = w.snapshot
-        if snap.last_seq is not None:
-            self.seq = max(self.seq, snap.last_seq)
         if not self.was_reset:
             fields = FieldGeometry.__dataclass_fields__
             geometry = FieldGeometry(**{k: v for k, v in w.geometry.items() if k in fields})
@@ -336,10 +316,9 @@ class RemoteSeat:
         if note is not None:
             data = plain_annotation(note)  # numpy values become plain JSON, as in-process
             await ws.send(json.dumps({"type": "annotation", "tick": f.tick, "data": data}))
-        self.seq += 1
         msg = {
             "type": "input",
-            "seq": self.seq,
+            "seq": self.session.next_seq(),
             "tick": f.tick,
             "action": wire_action(action, self.role),
         }
