@@ -9,7 +9,6 @@ The handler only reads: everything it sends goes through the connection's
 from __future__ import annotations
 
 import asyncio
-import hmac
 import logging
 import time
 from collections import Counter
@@ -26,8 +25,6 @@ from arena_core.protocol import (
     Leave,
     Ping,
     Pong,
-    SeatKind,
-    Welcome,
     encode,
 )
 from arena_core.types import Role
@@ -35,9 +32,9 @@ from server import admission
 from server.access import origin_allowed
 from server.admission import Bucket, DecayingCount
 from server.hub import MatchHub
+from server.match_rules import Refusal
 from server.matches import Match
 from server.outbox import ConnState, Outbox
-from server.seats import Seat
 from server.settings import ServerSettings
 
 log = logging.getLogger("arena.ws")
@@ -105,7 +102,7 @@ class Connection:
         self.errors = DecayingCount(s.errors_decay_per_s, now)  # a seat's: seats.py
         self.seat_bytes: Bucket | None = None  # a seat holder's byte budget, from its seat
         self.match: Match | None = None
-        self.seat: Seat | None = None
+        self.role: Role | None = None  # the seat this connection joined, if it did
         self._pings = s.max_pings_per_s
         self._ping_at = now
         self.left: str | None = None  # why a player gave its seat up on purpose, if it did
@@ -205,8 +202,8 @@ class Connection:
         s, w = self.settings, self.watchers
         if w.total >= s.max_connections:
             why = f"the server has {w.total} spectators (limit {s.max_connections})"
-        elif len(match.spectators) >= s.max_connections_per_match:
-            why = f"this match has {len(match.spectators)} spectators (limit)"
+        elif (full := match.spectators_full()) is not None:
+            why = full
         elif w.by_address[self.address] >= s.max_spectators_per_address:
             why = f"{s.max_spectators_per_address} spectators from your address already"
         else:
@@ -220,48 +217,19 @@ class Connection:
         if msg.role == "spectator":
             if not self._admit_watcher(match):
                 return False
-            match.spectators.add(self.out)
+            self.out.state = ConnState.JOINED
             self.match = match
-            self._welcome(match, None, False, False)
+            match.watch(self.out)  # its welcome first
             return True
         role = Role(msg.role)
-        seat = match.seats[role]
-        if seat.kind is SeatKind.AGENT:
-            self.fail(ErrorCode.BAD_TOKEN, f"the {role.value} is played by the server", 4001)
+        got = match.join_seat(role, msg.token, self.out, msg.client, msg.with_state)
+        if isinstance(got, Refusal):
+            self.fail(got.code, got.message, got.close)
             return False
-        if (
-            msg.token is None
-            or seat.token is None
-            or not hmac.compare_digest(msg.token.encode(), seat.token.encode())
-        ):
-            self.fail(ErrorCode.BAD_TOKEN, "missing or wrong seat token", CloseCode.BAD_TOKEN)
-            return False
-        seat.claimed = True
-        self.match, self.seat = match, seat
-        self.seat_bytes, self.errors = seat.budget(self.settings)
-        match.join_seat(
-            seat,
-            self.out,
-            msg.client,
-            msg.with_state,
-            lambda resumed: self._welcome(match, role, resumed, msg.with_state),
-        )
-        return True
-
-    def _welcome(self, match: Match, role: Role | None, resumed: bool, with_state: bool) -> None:
         self.out.state = ConnState.JOINED
-        w = Welcome(
-            role="spectator" if role is None else role.value,
-            resumed=resumed,
-            match=match.info(),
-            geometry=match.geometry.to_dict(),
-            trial_config=match.config_dict(),
-            clock=match.spec.clock,
-            control_dt=match.config.control_dt,
-            seeds=match.seeds(role),
-            snapshot=match.snapshot(role, with_state),
-        )
-        self.out.event(encode(w))
+        self.match, self.role = match, role
+        self.seat_bytes, self.errors = match.seat_budget(role)
+        return True
 
     def _dispatch(self, msg: object) -> None:
         match = self.match
@@ -274,8 +242,8 @@ class Connection:
             return self.error(ErrorMsg(code=ErrorCode.ALREADY_JOINED, message="joined already"))
         if isinstance(msg, Leave):
             return self._leave_now(match)
-        seat = self.seat
-        if seat is None or seat.client is not self.out:
+        role = self.role
+        if role is None or not match.holds_seat(role, self.out):
             kind = "input" if isinstance(msg, Input) else "annotation"
             return self.error(
                 ErrorMsg(code=ErrorCode.WRONG_ROLE, message="spectators only watch", ref=kind)
@@ -283,9 +251,9 @@ class Connection:
         now = time.monotonic()  # the match loop's clock (matches.py)
         err: ErrorMsg | None = None
         if isinstance(msg, Input):
-            err = match.take_input(seat, msg, now)
+            err = match.take_input(role, msg, now)
         elif isinstance(msg, ClientAnnotation):
-            err = match.take_annotation(seat, msg, now)
+            err = match.take_annotation(role, msg, now)
         if err is not None:
             self.error(err)
         return None
@@ -300,12 +268,11 @@ class Connection:
                 ErrorMsg(code=ErrorCode.RATE_LIMITED, message="too many pings", ref="ping")
             )
         self._pings -= 1.0
-        trial = match.trial
         pong = Pong(
             id=msg.id,
             client_time=msg.client_time,
             server_time=time.time(),
-            tick=trial.tick if trial is not None else 0,
+            tick=match.current_tick,
         )
         self.out.event(encode(pong))
         return None
@@ -313,19 +280,19 @@ class Connection:
     def _leave_now(self, match: Match) -> None:
         """``leave``: free the seat (a spectator just goes), then close normally."""
         self.left = "left"
-        if self.seat is not None:
-            match.release_seat(self.seat, self.out, "left")
+        if self.role is not None:
+            match.release_seat(self.role, self.out, "left")
         else:
-            match.spectators.discard(self.out)
+            match.unwatch(self.out)
         self.out.close(CloseCode.NORMAL, "left")
 
     def _leave(self) -> None:
         match = self.match
         if match is None:
             return
-        if self.seat is None:
-            match.spectators.discard(self.out)
+        if self.role is None:
+            match.unwatch(self.out)
         elif self.left is not None:
-            match.release_seat(self.seat, self.out, self.left)
+            match.release_seat(self.role, self.out, self.left)
         else:
-            match.leave_seat(self.seat, self.out)
+            match.leave_seat(self.role, self.out)

@@ -16,7 +16,9 @@ import time
 from agents import registry
 from arena_core.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
 from arena_core.types import Role
-from server.matches import ERROR_PREFIX, ROLES, SERVER_STOPPED, SET_COMPLETE, Match
+from server.match_effects import ERROR_PREFIX, SERVER_STOPPED, SET_COMPLETE
+from server.match_rules import ROLES
+from server.matches import Match
 from server.metronome import Metronome
 from server.records import Records
 from server.seats import Seat, new_token

@@ -1,17 +1,20 @@
-"""The match runtime: one asyncio task drives a set of ``PenaltyTrial`` tick by tick.
+"""The match runner: the asyncio shell around one match's rules (``server.match_rules``).
 
-``Match.run`` waits until every open seat has joined, resets the in-process
-agents once for the set (``agent_seed``) and plays ``trials`` trials with
-``trial_seed``, exactly as ``arena_core.rollout.iter_set`` does, so a lockstep
+``Match`` does the I/O the rules ask for as data: it queues their messages to
+the connections' outboxes, keeps their timers on the loop (``call_later``),
+hands finished trials to the record writer and, once a row is committed, tells
+the rules so (``trial_recorded``). It also owns the order in time: waiting for
+the seats, the agents' resets off the loop, the intermissions, and each tick's
+wake-up:
+
+- realtime: an absolute schedule on the metronome (``server/metronome.py``),
+  whose phase slot spreads matches over the control period;
+- lockstep: when the rules wait for inputs, a future that their ``TickDue``
+  resolves; a match of in-process agents only (nothing to wait for) gives the
+  loop back after ``LOCKSTEP_SLICE_S`` of its own work.
+
+It plays a set exactly as ``arena_core.rollout.iter_set`` does, so a lockstep
 match with remote agents gives the same trials as the in-process set.
-
-Each tick (``_tick``): in-process agents act on their observation, open seats
-give the input their clock allows (``Seat.action_for_tick``), the trial steps,
-events and the next tick's frames go into every client's outbox. Nothing in a
-tick awaits a client. The realtime clock sleeps to an absolute schedule; the
-lockstep clock waits on a future that the last expected input (or the
-deadline timer, or a disconnection) resolves. A finished trial goes to the
-record writer; its ``trial_recorded`` event is sent when the row is committed.
 """
 
 from __future__ import annotations
@@ -25,12 +28,9 @@ from collections.abc import Callable
 from concurrent.futures import Future
 
 from agents import registry
-from arena_core.geometry import DEFAULT_GEOMETRY
+from arena_core.geometry import FieldGeometry
 from arena_core.protocol import (
     ClientAnnotation,
-    Clock,
-    CloseCode,
-    ErrorCode,
     ErrorMsg,
     Input,
     MatchCreate,
@@ -39,38 +39,37 @@ from arena_core.protocol import (
     SeatKind,
     SeatSpec,
     Seeds,
-    SensingSpec,
     Snapshot,
-    TrialResultMsg,
-    encode,
 )
-from arena_core.rollout import agent_seed, trial_seed
 from arena_core.trial import PenaltyTrial
-from arena_core.types import (
-    Action,
-    Role,
-    SensingConfig,
-    TrialConfig,
-    TrialResult,
-    plain_annotation,
-    sanitize_action,
+from arena_core.types import Role, SensingConfig, TrialConfig, TrialResult
+from server import match_views
+from server.admission import Bucket, DecayingCount
+from server.match_effects import (
+    SET_COMPLETE,
+    CancelTimer,
+    Close,
+    Frame,
+    Peer,
+    RecordEvent,
+    RecordStart,
+    RecordTrial,
+    Send,
+    SetTimer,
+    TickDue,
+    error_reason,
 )
-from server import encoding
+from server.match_rules import MatchRules, Refusal
 from server.metronome import Metronome
-from server.outbox import Outbox
-from server.records import Records, TrialRow
+from server.records import Records
 from server.seats import Seat
 from server.settings import ServerSettings
 from server.tick_stats import TickStats
 
 log = logging.getLogger("arena.match")
-ROLES = (Role.STRIKER, Role.KEEPER)
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
 LOCKSTEP_SLICE_S = 0.0005  # a lockstep match of in-process agents yields after this much work
 LOCKSTEP_REST_S = 0.002  # ... and rests this long when realtime trials are running
-SET_COMPLETE = "set complete"
-SERVER_STOPPED = "server stopped"
-ERROR_PREFIX = "error: "  # end_reason of a match that crashed: "error: TypeError: ..."
 
 
 @functools.lru_cache(maxsize=256)
@@ -114,10 +113,6 @@ def trial_config_for(spec: MatchCreate) -> TrialConfig:
     return cfg
 
 
-def result_msg(r: TrialResult) -> TrialResultMsg:
-    return TrialResultMsg.model_validate(r.to_json())
-
-
 class Match:
     def __init__(
         self,
@@ -131,52 +126,202 @@ class Match:
         metronome: Metronome | None = None,
     ) -> None:
         self.id = match_id
-        self.spec = spec
-        self.seats = seats
-        self.settings = settings
         self.records = records
         self.stats = stats
-        self.keep_traces = keep_traces
         self.metronome = metronome or Metronome()  # not started: asyncio.sleep's precision
-        self.config = trial_config_for(spec)
-        self.geometry = DEFAULT_GEOMETRY
-        self.lockstep = spec.clock is Clock.LOCKSTEP
-        default_pause = 0.0 if self.lockstep else 2.0
-        self.intermission_s = (
-            spec.intermission_s if spec.intermission_s is not None else default_pause
+        self.rules = MatchRules(
+            match_id, spec, seats, settings, trial_config_for(spec), time.time(), keep_traces
         )
-        self.spectators: set[Outbox] = set()
-        self.status = MatchStatus.WAITING
-        self.created_at = time.time()
-        self.ended_at: float | None = None
-        self.end_reason: str | None = None
         self.next_match: Callable[[], str | None] | None = None
-        self.trial_index = 0
-        self.trial: PenaltyTrial | None = None
-        self.results: list[TrialResult] = []
         self.overruns = 0
         self._end = asyncio.Event()
         self._seats_changed = asyncio.Event()
         self._ready: asyncio.Future[None] | None = None
+        self._timers: dict[str, asyncio.TimerHandle] = {}
         self._pending_records: list[asyncio.Future[None]] = []
         self._task: asyncio.Task[None] | None = None
-        self._limits = (settings.max_inputs_per_tick, self.config.control_dt)
 
-    # --- lifecycle ----------------------------------------------------------------------
+    # --- the rules' state, read-only -------------------------------------------------------
+
+    @property
+    def spec(self) -> MatchCreate:
+        return self.rules.spec
+
+    @property
+    def seats(self) -> dict[Role, Seat]:
+        return self.rules.seats
+
+    @property
+    def config(self) -> TrialConfig:
+        return self.rules.config
+
+    @property
+    def geometry(self) -> FieldGeometry:
+        return self.rules.geometry
+
+    @property
+    def status(self) -> MatchStatus:
+        return self.rules.status
+
+    @property
+    def ended(self) -> bool:
+        return self.rules.ended
+
+    @property
+    def end_reason(self) -> str | None:
+        return self.rules.end_reason
+
+    @property
+    def created_at(self) -> float:
+        return self.rules.created_at
+
+    @property
+    def trial(self) -> PenaltyTrial | None:
+        return self.rules.trial
+
+    @property
+    def results(self) -> list[TrialResult]:
+        return self.rules.results
+
+    @property
+    def spectators(self) -> frozenset[Peer]:
+        return frozenset(self.rules.spectators)
+
+    def clients(self) -> list[Peer]:
+        return self.rules.clients()
+
+    def config_dict(self) -> dict[str, object]:
+        return match_views.config_dict(self.rules)
+
+    def seeds(self, role: Role | None) -> Seeds:
+        return match_views.seeds(self.rules, role)
+
+    def info(self, with_tokens: bool = False) -> MatchInfo:
+        return match_views.info(self.rules, with_tokens)
+
+    def snapshot(self, role: Role | None, with_state: bool) -> Snapshot:
+        return match_views.snapshot(self.rules, role, with_state)
+
+    # --- doing what the rules ask --------------------------------------------------------
+
+    def _apply(self) -> None:
+        for e in self.rules.effects():
+            kind = type(e)
+            if kind is Frame:
+                e.peer.frame(e.text, e.kind)  # type: ignore[union-attr]
+            elif kind is Send:
+                for peer in e.peers:  # type: ignore[union-attr]
+                    peer.event(e.text)  # type: ignore[union-attr]
+            elif kind is Close:
+                e.peer.close(e.code, e.reason)  # type: ignore[union-attr]
+            elif kind is SetTimer:
+                self._set_timer(e.key, e.at)  # type: ignore[union-attr]
+            elif kind is CancelTimer:
+                handle = self._timers.pop(e.key, None)  # type: ignore[union-attr]
+                if handle is not None:
+                    handle.cancel()
+            elif kind is TickDue:
+                ready = self._ready
+                if ready is not None and not ready.done():
+                    ready.set_result(None)
+            elif kind is RecordEvent:
+                assert isinstance(e, RecordEvent)
+                self.records.add_event(self.id, e.trial, e.tick, e.kind, e.detail)
+            elif kind is RecordTrial:
+                assert isinstance(e, RecordTrial)
+                fut = self.records.add_trial(e.row)
+                self._pending_records.append(self._acknowledge(fut, e.result, e.misses))
+            elif kind is RecordStart:
+                self.records.start_match(self.id)
+
+    def _set_timer(self, key: str, at: float) -> None:
+        old = self._timers.pop(key, None)
+        if old is not None:
+            old.cancel()
+        loop = asyncio.get_running_loop()
+        self._timers[key] = loop.call_later(max(0.0, at - time.monotonic()), self._fire, key)
+
+    def _fire(self, key: str) -> None:
+        self._timers.pop(key, None)
+        self.rules.timer_fired(key, time.monotonic())
+        self._apply()
+
+    def _acknowledge(
+        self, fut: Future[None], result: TrialResult, misses: dict[str, int]
+    ) -> asyncio.Future[None]:
+        async def ack() -> None:
+            try:
+                await asyncio.wrap_future(fut)
+            except Exception:
+                log.exception("trial %d of %s was not recorded", result.index, self.id)
+                return
+            self.rules.trial_recorded(result, misses)
+            self._apply()
+
+        return asyncio.ensure_future(ack())
+
+    # --- what connections call (server/connections.py) --------------------------------
+
+    def join_seat(
+        self, role: Role, token: str | None, peer: Peer, name: str, with_state: bool
+    ) -> Refusal | bool:
+        """Seat ``peer`` as ``role`` if ``token`` is right: resumed, or why not (nothing sent)."""
+        got = self.rules.join_seat(role, token, peer, name, with_state)
+        self._apply()
+        if not isinstance(got, Refusal):
+            self._seats_changed.set()
+        return got
+
+    def holds_seat(self, role: Role, peer: Peer) -> bool:
+        return self.rules.holds_seat(role, peer)
+
+    def seat_budget(self, role: Role) -> tuple[Bucket, DecayingCount]:
+        """The seat holder's byte budget and error count, kept across its connections."""
+        return self.rules.seats[role].budget(self.rules.settings)
+
+    @property
+    def current_tick(self) -> int:
+        return self.rules.current_tick
+
+    def spectators_full(self) -> str | None:
+        return self.rules.spectators_full()
+
+    def watch(self, peer: Peer) -> None:
+        """Add a spectator (admitted by the caller): its welcome is queued."""
+        self.rules.add_spectator(peer)
+        self._apply()
+
+    def unwatch(self, peer: Peer) -> None:
+        self.rules.remove_spectator(peer)
+
+    def leave_seat(self, role: Role, peer: Peer) -> None:
+        """The connection dropped: neutral at once, the seat kept for the grace period."""
+        self.rules.leave_seat(role, peer, time.monotonic())
+        self._apply()
+
+    def release_seat(self, role: Role, peer: Peer, reason: str) -> None:
+        """The player left on purpose (``leave``, or a normal close): free the seat at once."""
+        self.rules.release_seat(role, peer, reason)
+        self._apply()
+
+    def take_input(self, role: Role, msg: Input, now: float) -> ErrorMsg | None:
+        err = self.rules.take_input(role, msg, now)
+        self._apply()
+        return err
+
+    def take_annotation(self, role: Role, msg: ClientAnnotation, now: float) -> ErrorMsg | None:
+        return self.rules.take_annotation(role, msg, now)
+
+    # --- lifecycle ------------------------------------------------------------------------
 
     def start(self) -> None:
         self._task = asyncio.get_running_loop().create_task(self._run(), name=f"match {self.id}")
 
-    @property
-    def ended(self) -> bool:
-        return self.status is MatchStatus.ENDED
-
     def end(self, reason: str) -> None:
         """Stop the match at once (an unfinished trial is not recorded)."""
-        if self.end_reason is None:
-            self.end_reason = reason
+        self.rules.end(reason)
         self._end.set()
-        self._wake_lockstep()
+        self._apply()
 
     async def wait_done(self) -> None:
         if self._task is not None:
@@ -187,36 +332,14 @@ class Match:
             await self._play_set()
         except Exception as e:
             log.exception("match %s failed", self.id)
-            self.end_reason = self.end_reason or error_reason(e)
+            rules = self.rules
+            rules.end_reason = rules.end_reason or error_reason(e)
         finally:
             await self._finish()
 
     async def _play_set(self) -> None:
-        if not await self._wait_for_seats():
-            return
-        self.status = MatchStatus.RUNNING
-        self.records.start_match(self.id)
-        seed = self.spec.seed
-        for seat in self.seats.values():
-            if seat.agent is not None:
-                # Off the event loop: a reset may build the agent's model (BIS: 5-20 ms
-                # of numpy), which on the loop would stall every other match's ticks.
-                await asyncio.to_thread(
-                    seat.agent.reset, self.geometry, seat.role, agent_seed(seed, seat.role)
-                )
-        for i in range(self.spec.trials):
-            self.trial_index = i
-            if self.intermission_s > 0 and await self._sleep_or_end(self.intermission_s):
-                return
-            if self._end.is_set():
-                return
-            await self._play_trial(i, trial_seed(seed, i))
-            if self._end.is_set():
-                return
-        self.end_reason = SET_COMPLETE
-
-    async def _wait_for_seats(self) -> bool:
-        while not all(s.connected for s in self.seats.values() if s.is_open):
+        rules = self.rules
+        while rules.waiting_for_seats:
             self._seats_changed.clear()
             waiter = asyncio.ensure_future(self._seats_changed.wait())
             ender = asyncio.ensure_future(self._end.wait())
@@ -224,8 +347,19 @@ class Match:
             waiter.cancel()
             ender.cancel()
             if self._end.is_set():
-                return False
-        return True
+                return
+        resets = rules.begin()
+        self._apply()
+        for reset in resets:
+            # Off the event loop: a reset may build the agent's model (BIS: 5-20 ms
+            # of numpy), which on the loop would stall every other match's ticks.
+            await asyncio.to_thread(reset)
+        while (i := rules.next_trial()) is not None:
+            if rules.intermission_s > 0 and await self._sleep_or_end(rules.intermission_s):
+                return
+            if self._end.is_set():
+                return
+            await self._play_trial(i)
 
     async def _sleep_or_end(self, seconds: float) -> bool:
         try:
@@ -235,23 +369,12 @@ class Match:
         return True
 
     async def _finish(self) -> None:
-        self.status = MatchStatus.ENDED
-        self.ended_at = time.time()
-        self.trial = None
-        reason = self.end_reason or "ended"
+        rules = self.rules
+        reason = rules.finish(time.time())
         if self._pending_records:
             await asyncio.gather(*self._pending_records, return_exceptions=True)
-        if reason == SET_COMPLETE:
-            goals = sum(r.outcome.value == "goal" for r in self.results)
-            self._broadcast(
-                encoding.event(
-                    "set_end",
-                    self.trial_index,
-                    0,
-                    0.0,
-                    {"results": [r.to_json() for r in self.results], "goals": goals},
-                )
-            )
+        rules.set_end()
+        self._apply()
         nxt = None
         if self.next_match is not None and reason == SET_COMPLETE:
             try:
@@ -259,28 +382,21 @@ class Match:
             except Exception:
                 log.exception("could not start the next match after %s", self.id)
         try:
-            await asyncio.wrap_future(self.records.end_match(self.id, self.ended_at, reason))
+            ended_at = rules.ended_at or time.time()
+            await asyncio.wrap_future(self.records.end_match(self.id, ended_at, reason))
         except Exception:
             log.exception("could not record the end of %s", self.id)
-        self._broadcast(
-            encoding.event(
-                "match_end", self.trial_index, 0, 0.0, {"reason": reason, "next_match": nxt}
-            )
-        )
-        for seat in self.seats.values():
-            if seat.grace is not None:
-                seat.grace.cancel()
-                seat.grace = None
-        # A server that stops says so with 1001 (going away), after match_end.
-        code = CloseCode.GOING_AWAY if reason == SERVER_STOPPED else CloseCode.NORMAL
-        for c in self.clients():
-            c.close(code, "server shutting down" if code == CloseCode.GOING_AWAY else "match over")
+        rules.match_end(nxt)
+        self._apply()
+        for handle in self._timers.values():
+            handle.cancel()
+        self._timers.clear()
 
-    # --- one trial ----------------------------------------------------------------------
+    # --- one trial ------------------------------------------------------------------------
 
-    async def _play_trial(self, index: int, seed: int) -> None:
-        if self.lockstep:
-            await self._run_trial(index, seed, None)
+    async def _play_trial(self, index: int) -> None:
+        if self.rules.lockstep:
+            await self._run_trial(index, None)
             return
         # Realtime: the trial's schedule takes the least used phase slot of the
         # control period (server/metronome.py), and its set-up (a new field, the
@@ -291,46 +407,28 @@ class Match:
         start, slot = metronome.plan_start(self.config.control_dt, time.monotonic())
         try:
             await metronome.sleep_until(start)
-            await self._run_trial(index, seed, start)
+            await self._run_trial(index, start)
         finally:
             metronome.release(slot)
 
-    async def _run_trial(self, index: int, seed: int, start: float | None) -> None:
+    async def _run_trial(self, index: int, start: float | None) -> None:
         """Play one trial; ``start`` is the realtime schedule's tick 0, None in lockstep."""
-        trial = PenaltyTrial(self.config, seed, index, self.geometry)
-        self.trial = trial
-        for seat in self.seats.values():
-            seat.new_trial()
-            if seat.agent is not None:
-                seat.agent.start_trial(index)
-        self._broadcast(
-            encoding.event(
-                "trial_start",
-                index,
-                0,
-                0.0,
-                {
-                    "index": index,
-                    "trial_seed": seed,
-                    "set_seed": self.spec.seed,
-                    "agent_seeds": self._agent_seeds(),
-                    "time_limit_s": self.config.time_limit_s,
-                },
-            )
-        )
-        self._send_frames(trial)
+        rules = self.rules
+        trial = rules.start_trial(index)
+        self._apply()
         # The clock of the schedule and of the inputs' arrival (connections.py) is
         # time.monotonic, not loop.time: under uvloop the latter counts whole
         # milliseconds. Ticks wake on the metronome (server/metronome.py), whose
         # thread is precise to tens of microseconds where loop timers are not.
         clock = time.monotonic
+        ended = self._end.is_set
         if start is None:
             # In-process agents only never wait for inputs: such a match gives the loop
             # back after LOCKSTEP_SLICE_S of its own work (a tick count would let a slow
             # agent's ticks hold every realtime match up for 16 of them).
             since = clock()
-            while not trial.done and not self._end.is_set():
-                waited = await self._await_inputs(trial.tick)
+            while not trial.done and not ended():
+                waited = await self._await_inputs(clock())
                 now = clock()
                 if waited:
                     since = now
@@ -342,12 +440,13 @@ class Match:
                     await asyncio.sleep(rest)
                     since = clock()
                     now = since
-                self._tick(trial, now)
+                rules.tick(trial, now)
+                self._apply()
         else:
             dt = self.config.control_dt
             sleep_until = self.metronome.sleep_until
             k = 0
-            while not trial.done and not self._end.is_set():
+            while not trial.done and not ended():
                 k += 1
                 due = start + k * dt
                 await sleep_until(due)
@@ -357,338 +456,21 @@ class Match:
                 if late > MAX_BEHIND_TICKS * dt:
                     start = now - k * dt
                     self.overruns += 1
-                self._tick(trial, now)
+                rules.tick(trial, now)
+                self._apply()
         if trial.done:
-            self._trial_over(trial)
+            rules.trial_over(trial)
+            self._apply()
 
-    def _tick(self, trial: PenaltyTrial, now: float) -> None:
-        if trial.done:
-            return
-        tick = trial.tick
-        actions: dict[Role, Action] = {}
-        notes = trial.trace.annotations
-        for role in ROLES:
-            seat = self.seats[role]
-            if seat.agent is not None:
-                # The one boundary of an agent's output (numpy values become floats).
-                actions[role] = sanitize_action(seat.agent.act(trial.observation(role)))
-                note = seat.agent.annotation()
-                if note is not None:
-                    seat.notes.append((tick, plain_annotation(note)))
-            else:
-                actions[role] = seat.action_for_tick(tick, now, self.lockstep, self.settings.hold_s)
-        for role in ROLES:  # striker first, as in-process, so traces compare equal
-            seat = self.seats[role]
-            for note_tick, data in seat.notes:
-                notes.append((note_tick, role.value, data))
-                self._to_watchers(
-                    encoding.annotation(self.trial_index, note_tick, role.value, data)
-                )
-            seat.notes.clear()
-        for role in ROLES:
-            seat = self.seats[role]
-            if seat.agent is not None:
-                seat.applied = actions[role]
-        events = trial.step(actions[Role.STRIKER], actions[Role.KEEPER])
-        for e in events:
-            self._broadcast(encoding.core_event(self.trial_index, e))
-        if self.lockstep:
-            for role in ROLES:
-                seat = self.seats[role]
-                if seat.is_open and seat.connected and not seat.answered(tick):
-                    self._broadcast(
-                        encoding.event(
-                            "input_missed",
-                            self.trial_index,
-                            tick,
-                            tick * self.config.control_dt,
-                            {"role": role.value, "misses": seat.misses},
-                        )
-                    )
-        if not trial.done:
-            self._send_frames(trial)
-
-    def _trial_over(self, trial: PenaltyTrial) -> None:
-        result = trial.result()
-        self.results.append(result)
-        outcome = result.outcome
-        for seat in self.seats.values():
-            if seat.agent is not None:
-                seat.agent.end_trial(outcome)
-        misses = {r.value: self.seats[r].misses for r in ROLES}
-        humans = tuple(r.value for r in ROLES if self.seats[r].kind is SeatKind.HUMAN)
-        row = TrialRow(self.id, result, trial.trace, misses, humans, self.keep_traces)
-        fut = self.records.add_trial(row)
-        self._pending_records.append(self._acknowledge(fut, result, misses))
-
-    def _acknowledge(
-        self, fut: Future[None], result: TrialResult, misses: dict[str, int]
-    ) -> asyncio.Future[None]:
-        async def ack() -> None:
-            try:
-                await asyncio.wrap_future(fut)
-            except Exception:
-                log.exception("trial %d of %s was not recorded", result.index, self.id)
-                return
-            self._broadcast(
-                encoding.event(
-                    "trial_recorded",
-                    result.index,
-                    0,
-                    0.0,
-                    {"result": result.to_json(), "misses": misses},
-                )
-            )
-
-        return asyncio.ensure_future(ack())
-
-    # --- seats and clients --------------------------------------------------------------
-
-    def join_seat(
-        self,
-        seat: Seat,
-        client: Outbox,
-        name: str,
-        with_state: bool,
-        welcome: Callable[[bool], None],
-    ) -> bool:
-        """Give ``seat`` to ``client`` (taking it over from an older connection); resumed?
-
-        ``welcome(resumed)`` queues the client's welcome before the seat's
-        outbox is attached, so the welcome is always the first message the
-        client gets; its own ``seat_joined`` / ``seat_resumed`` follows.
-        """
-        old = seat.client
-        if old is not None and old is not client:
-            old.event(_replaced())
-            old.close(CloseCode.REPLACED, "replaced")
-            seat.client = None
-        resumed = seat.ever_joined
-        if seat.grace is not None:
-            seat.grace.cancel()
-            seat.grace = None
-        seat.client_name = name
-        seat.with_state = with_state
-        seat.ever_joined = True
-        welcome(resumed)
-        seat.client = client
-        kind = "seat_resumed" if resumed else "seat_joined"
-        self._seat_event(kind, {"role": seat.role.value, "client": name})
-        self._seats_changed.set()
-        return resumed
-
-    def leave_seat(self, seat: Seat, client: Outbox) -> None:
-        """The connection dropped: neutral at once, the seat kept for the grace period."""
-        if seat.client is not client:
-            return  # replaced already
-        seat.drop()
-        self._wake_lockstep()
-        if self.ended:
-            return
-        self._seat_event("seat_dropped", {"role": seat.role.value, "client": seat.client_name})
-        loop = asyncio.get_running_loop()
-        seat.grace = loop.call_later(self.settings.grace_s, self._free_seat, seat)
-
-    def release_seat(self, seat: Seat, client: Outbox, reason: str) -> None:
-        """The player left on purpose (``leave``, or a normal close): free the seat at once."""
-        if seat.client is not client:
-            return  # replaced already
-        seat.drop()
-        self._wake_lockstep()
-        if self.ended:
-            return
-        seat.free()
-        self._seat_event(
-            "seat_freed", {"role": seat.role.value, "client": seat.client_name, "reason": reason}
-        )
-
-    def _free_seat(self, seat: Seat) -> None:
-        seat.grace = None
-        if seat.client is not None or self.ended:
-            return
-        seat.free()
-        self._seat_event(
-            "seat_freed",
-            {"role": seat.role.value, "client": seat.client_name, "reason": "grace_expired"},
-        )
-
-    def _seat_event(self, kind: str, detail: dict[str, object]) -> None:
-        trial = self.trial
-        tick = trial.tick if trial is not None and not trial.done else 0
-        t = tick * self.config.control_dt
-        self._broadcast(encoding.event(kind, self.trial_index, tick, t, detail))
-        self.records.add_event(self.id, self.trial_index, tick, kind, detail)
-
-    def take_input(self, seat: Seat, msg: Input, now: float) -> ErrorMsg | None:
-        trial = self.trial
-        tick = trial.tick if trial is not None and not trial.done else None
-        err = seat.take_input(msg, now, tick, self.lockstep, self._limits)
-        if err is None and self._ready is not None:
-            self._wake_lockstep()
-        return err
-
-    def take_annotation(self, seat: Seat, msg: ClientAnnotation, now: float) -> ErrorMsg | None:
-        trial = self.trial
-        tick = trial.tick if trial is not None and not trial.done else None
-        return seat.take_annotation(msg, now, tick, self._limits)
-
-    # --- lockstep -----------------------------------------------------------------------
-
-    def _awaited(self, tick: int) -> list[Seat]:
-        return [
-            s for s in self.seats.values() if s.is_open and s.connected and not s.answered(tick)
-        ]
-
-    async def _await_inputs(self, tick: int) -> bool:
-        if not self._awaited(tick):
+    async def _await_inputs(self, now: float) -> bool:
+        """Lockstep: wait for the rules' ``TickDue`` if they wait for inputs; whether they did."""
+        if not self.rules.needs_inputs(now):
             return False
-        loop = asyncio.get_running_loop()
-        fut: asyncio.Future[None] = loop.create_future()
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
         self._ready = fut
-        timer = loop.call_later(self.spec.lockstep_deadline_s, _resolve, fut)
+        self._apply()  # the deadline timer
         try:
             await fut
         finally:
-            timer.cancel()
             self._ready = None
         return True
-
-    def _wake_lockstep(self) -> None:
-        fut = self._ready
-        if fut is None or fut.done():
-            return
-        trial = self.trial
-        if trial is None or self._end.is_set() or not self._awaited(trial.tick):
-            fut.set_result(None)
-
-    # --- sending ------------------------------------------------------------------------
-
-    def clients(self) -> list[Outbox]:
-        players = [s.client for s in self.seats.values() if s.client is not None]
-        return players + list(self.spectators)
-
-    def _broadcast(self, text: str) -> None:
-        for c in self.clients():
-            c.event(text)
-
-    def _to_watchers(self, text: str) -> None:
-        for c in self.spectators:
-            c.event(text)
-        for s in self.seats.values():
-            if s.client is not None and s.with_state:
-                s.client.event(text)
-
-    def time_left(self, trial: PenaltyTrial) -> float:
-        return max(0.0, self.config.time_limit_s - trial.t)
-
-    def _send_frames(self, trial: PenaltyTrial) -> None:
-        left = self.time_left(trial)
-        state_text: str | None = None
-        for role in ROLES:
-            seat = self.seats[role]
-            c = seat.client
-            if c is None:
-                continue
-            c.frame(
-                encoding.observation_frame(
-                    self.trial_index, trial.observation(role), left, seat.ack_seq
-                ),
-                "observation",
-            )
-            if seat.with_state:
-                state_text = state_text or self._state_text(trial, left)
-                c.frame(state_text, "state")
-        if self.spectators:
-            state_text = state_text or self._state_text(trial, left)
-            for c in self.spectators:
-                c.frame(state_text, "state")
-
-    def _state_text(self, trial: PenaltyTrial, left: float) -> str:
-        s, k = self.seats[Role.STRIKER], self.seats[Role.KEEPER]
-        return encoding.state_frame(
-            self.trial_index, trial.state(), left, (s.applied, k.applied), (s.ack_seq, k.ack_seq)
-        )
-
-    # --- describing ---------------------------------------------------------------------
-
-    def _agent_seeds(self) -> dict[str, int]:
-        return {r.value: agent_seed(self.spec.seed, r) for r in ROLES}
-
-    def config_dict(self) -> dict[str, object]:
-        return dataclasses.asdict(self.config)
-
-    def seeds(self, role: Role | None) -> Seeds:
-        seeds = self._agent_seeds()
-        return Seeds(
-            set_seed=self.spec.seed,
-            agent_seed=None if role is None else seeds[role.value],
-            agent_seeds=seeds,  # type: ignore[arg-type]
-        )
-
-    def info(self, with_tokens: bool = False) -> MatchInfo:
-        return MatchInfo(
-            id=self.id,
-            label=self.spec.label,
-            status=self.status,
-            clock=self.spec.clock,
-            trials=self.spec.trials,
-            seed=self.spec.seed,
-            time_limit_s=self.config.time_limit_s,
-            control_dt=self.config.control_dt,
-            sensing=SensingSpec.model_validate(self.spec.sensing.model_dump()),
-            seats={r.value: self.seats[r].info(with_tokens) for r in ROLES},
-            trial=self.trial_index,
-            results=[result_msg(r) for r in self.results],
-            lockstep_deadline_s=self.spec.lockstep_deadline_s,
-            intermission_s=self.intermission_s,
-            hold_s=self.settings.hold_s,
-            grace_s=self.settings.grace_s,
-            created_at=self.created_at,
-            ended_at=self.ended_at,
-            end_reason=self.end_reason if self.ended else None,
-            misses={r.value: self.seats[r].total_misses for r in ROLES},
-            has_study=self.spec.study is not None,
-            ws_path=f"/ws/matches/{self.id}",
-            spectators=len(self.spectators),
-        )
-
-    def snapshot(self, role: Role | None, with_state: bool) -> Snapshot:
-        trial = self.trial
-        in_trial = trial is not None and not trial.done
-        obs = state = None
-        if trial is not None and in_trial:
-            left = self.time_left(trial)
-            if role is not None:
-                obs = encoding.observation_msg(trial.observation(role))
-            if role is None or with_state:
-                state = encoding.state_msg(trial.state())
-        else:
-            left = self.config.time_limit_s
-        return Snapshot(
-            status=self.status,
-            trial=self.trial_index,
-            in_trial=in_trial,
-            tick=trial.tick if trial is not None else 0,
-            t=trial.t if trial is not None else 0.0,
-            time_left_s=left,
-            results=[result_msg(r) for r in self.results],
-            last_seq=None if role is None else self.seats[role].last_seq,
-            observation=obs,
-            state=state,
-        )
-
-
-def error_reason(e: BaseException) -> str:
-    """A crashed match's ``end_reason``: ``error: TypeError: what it said`` (one line, bounded)."""
-    text = " ".join(str(e).split())
-    reason = f"{ERROR_PREFIX}{type(e).__name__}" + (f": {text}" if text else "")
-    return reason if len(reason) <= 200 else reason[:199] + "…"
-
-
-def _replaced() -> str:
-    return encode(ErrorMsg(code=ErrorCode.REPLACED, message="this seat joined from elsewhere"))
-
-
-def _resolve(fut: asyncio.Future[None]) -> None:
-    if not fut.done():
-        fut.set_result(None)

@@ -17,7 +17,6 @@ shorter than a tick is not lost.
 
 from __future__ import annotations
 
-import asyncio
 import math
 import secrets
 import time
@@ -37,7 +36,7 @@ from arena_core.protocol import (
 )
 from arena_core.types import NEUTRAL, Action, Role
 from server.admission import Bucket, DecayingCount
-from server.outbox import Outbox
+from server.match_effects import Peer
 from server.settings import ServerSettings
 
 
@@ -60,11 +59,11 @@ class Seat:
     templates: TemplatesRef | None = None  # the shaping templates that agent plays from
     token: str | None = None
     claimed: bool = False
-    client: Outbox | None = None
+    client: Peer | None = None  # the connection holding the seat (server/outbox.py)
     client_name: str = ""
     with_state: bool = False
     ever_joined: bool = False
-    grace: asyncio.TimerHandle | None = None
+    in_grace: bool = False  # dropped: its grace timer runs (server/match_rules.py)
     last_seq: int | None = None
     ack_seq: int | None = None  # newest seq applied in a step
     applied: Action = NEUTRAL
