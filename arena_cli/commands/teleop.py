@@ -16,7 +16,7 @@ from arena_cli.main import UsageError
 from arena_core.types import Role
 
 if TYPE_CHECKING:  # the client pulls in pygame, httpx and websockets: imported when run
-    from teleop.client import ClientOptions
+    from teleop.pad_client import ClientOptions
     from teleop.pad import Pad
     from teleop.status import StatusLine
 
@@ -53,7 +53,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from teleop.client import ClientOptions, parse_match_url
+    from teleop.pad_client import ClientOptions, parse_match_url
     from teleop.config import DEFAULT_CONFIG, DEFAULT_TOML, ConfigError, load_config
     from teleop.pad import PadError, open_pad
     from teleop.status import StatusLine
@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 async def _play(options: ClientOptions, pad: Pad, status: StatusLine) -> int:
-    from teleop.client import TeleopClient
+    from teleop.pad_client import TeleopClient
 
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from arena_cli.main import main
-from teleop.client import MatchAddress, parse_match_url
+from teleop.pad_client import MatchAddress, parse_match_url
 from teleop.config import DEFAULT_CONFIG, DEFAULT_TOML, load_config
 
 

@@ -22,7 +22,7 @@ import httpx
 import pytest
 
 from arena_core.types import Role
-from teleop.client import ClientOptions, TeleopClient
+from teleop.pad_client import ClientOptions, TeleopClient
 from teleop.pad import DISCONNECTED, PadState, ScriptedPad, state
 from teleop.status import StatusLine
 

@@ -7,8 +7,8 @@ that is unplugged sends the neutral input from the next tick on. Between trials
 (no frames) the pad is still polled at the control rate for the mark buttons,
 which set the last recorded trial's ``successful`` annotation over REST. A
 dropped connection is joined again with the seat token within the server's
-grace period; Ctrl-C (``stop``) closes the websocket normally. Messages are the
-models of ``arena_core.protocol``.
+grace period (``agents.session_client``); Ctrl-C (``stop``) closes the websocket
+normally. Messages are the models of ``arena_core.protocol``.
 """
 
 from __future__ import annotations
@@ -21,24 +21,22 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 import httpx
-from websockets.asyncio.client import ClientConnection, connect
-from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+from websockets.asyncio.client import ClientConnection
+from websockets.exceptions import ConnectionClosed
 
+from agents.session_client import Link, SessionClient, SessionLost, SessionRefused
 from arena_core.protocol import (
     PROTOCOL_VERSION,
     SERVER_ADAPTER,
     ActionMsg,
     AnnotationPatch,
     Clock,
-    CloseCode,
     ErrorMsg,
     EventMsg,
     Input,
-    Join,
     MatchCreate,
     MatchInfo,
     ObservationFrame,
-    Ping,
     Pong,
     SeatKind,
     SeatSpec,
@@ -57,16 +55,6 @@ CLIENT_NAME = "arena-teleop/1"
 # The opponent of a match the client creates, by the person's own role: a striker
 # plays against HAG, a keeper against the BIS striker (the paper's two studies).
 DEFAULT_OPPONENT = {Role.STRIKER: "hag", Role.KEEPER: "bis"}
-
-# Close codes after which joining again cannot help.
-_FATAL_CLOSE = {
-    CloseCode.JOIN_REQUIRED: "the server refused the join",
-    CloseCode.BAD_TOKEN: "the seat token was refused (wrong, or the seat was freed)",
-    CloseCode.BAD_ORIGIN: "the server refused this client's origin",
-    CloseCode.MATCH_NOT_FOUND: "the match does not exist or has ended",
-    CloseCode.REPLACED: "another connection took this seat",
-    CloseCode.TOO_MANY_ERRORS: "the server closed the connection after too many errors",
-}
 
 
 class TeleopError(Exception):
@@ -146,12 +134,11 @@ class TeleopClient:
         self.address = parse_match_url(options.url)
         self.match_id: str | None = self.address.match_id
         self.token: str | None = options.token
-        self.seq = 0
+        self.session: SessionClient | None = None
         self.latest_tick: int | None = None  # tick of the newest observation (being) answered
         self.joins = 0  # welcomes received: 1 + the number of reconnections
         self.marks: list[tuple[int, bool]] = []  # (trial index, successful) stored by the server
         self.match_over = False
-        self._ws: ClientConnection | None = None
         self._http: httpx.AsyncClient | None = None
         self._pad_connected: bool | None = None
         self._finished: int | None = None  # last trial with an outcome
@@ -159,8 +146,7 @@ class TeleopClient:
         self._pending_mark: bool | None = None
         self._in_trial = False
         self._tasks: set[asyncio.Task[None]] = set()
-        self._ping_id = 0
-        self._grace_s = 10.0
+        self._attempt = 0  # reconnection attempts since the last drop
         self._role_key: Literal["striker", "keeper"] = (
             "striker" if options.role is Role.STRIKER else "keeper"
         )
@@ -223,82 +209,73 @@ class TeleopClient:
 
     async def _connect_loop(self) -> None:
         assert self.match_id is not None
-        url = self.address.ws_url(self.match_id)
-        dropped_at: float | None = None
-        attempt = 0
-        while not self.stop.is_set():
-            try:
-                async with connect(
-                    url, open_timeout=5, close_timeout=2, ping_interval=2, ping_timeout=4
-                ) as ws:
-                    self._ws = ws
-                    welcome = await self._join(ws)
-                    if dropped_at is not None:
-                        self.status.say("reconnected: the seat is resumed")
-                    dropped_at, attempt = None, 0
-                    await self._session(ws, welcome)
-                    return  # the match ended, or the player left (the close is normal)
-            except ConnectionClosed as e:
-                code = e.rcvd.code if e.rcvd is not None else None
-                if self.match_over:
-                    return
-                if code in _FATAL_CLOSE:
-                    raise TeleopError(_FATAL_CLOSE[code]) from None
-            except (OSError, TimeoutError, InvalidHandshake, InvalidURI) as e:
-                if self.joins == 0:
-                    raise TeleopError(f"cannot connect to {url}: {e}") from None
-            finally:
-                self._ws = None
-            now = time.monotonic()
-            if dropped_at is None:
-                dropped_at = now
-                self.status.say("connection lost: reconnecting with the seat token")
-            if now - dropped_at > self._grace_s:
-                raise TeleopError(f"no connection for {self._grace_s:.0f} s: the seat is lost")
-            attempt += 1
-            self.status.update(connection=f"reconnecting ({attempt})", rtt_ms=None)
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self.stop.wait(), min(0.1 * 2**attempt, 1.0))
+        session = SessionClient(
+            self.address.ws_url(self.match_id),
+            self.role,
+            self.token,
+            CLIENT_NAME,
+            stop=self.stop,
+            first_join_for_s=0.0,  # a server that cannot be reached is said at once
+            ping_every_s=self.options.ping_interval_s,
+            keepalive=(2.0, 4.0),
+            open_timeout_s=5.0,
+            close_timeout_s=2.0,
+            on_status=self._on_status,
+        )
+        self.session = session
+        try:
+            async with session:
+                async for link in session:
+                    self._welcome(link.welcome)
+                    try:
+                        await self._session(link)
+                        return  # the match ended, or the player left (the close is normal)
+                    except ConnectionClosed:
+                        if self.match_over:
+                            return
+        except (SessionRefused, SessionLost) as e:
+            raise TeleopError(str(e)) from None
 
-    async def _join(self, ws: ClientConnection) -> Welcome:
-        join = Join(type="join", role=self.role.value, token=self.token, client=CLIENT_NAME)
-        await ws.send(join.model_dump_json())
-        first = SERVER_ADAPTER.validate_json(await ws.recv())
-        # The server may broadcast this seat's own ``seat_joined`` event just before
-        # the welcome; events before the welcome carry nothing the snapshot lacks.
-        for _ in range(100):
-            if not isinstance(first, EventMsg):
-                break
-            first = SERVER_ADAPTER.validate_json(await ws.recv())
-        if isinstance(first, ErrorMsg):
-            raise TeleopError(f"the server refused to join: {first.code.value}: {first.message}")
-        if not isinstance(first, Welcome):
-            raise TeleopError(f"the server answered the join with {first.type!r}")
-        if first.protocol_version != PROTOCOL_VERSION:
-            self.status.say(f"server speaks protocol {first.protocol_version}, this client 1")
+    def _on_status(self, state: str, detail: str) -> None:
+        if state != "reconnecting" or self.joins == 0:
+            return
+        if self._attempt == 0:
+            self.status.say("connection lost: reconnecting with the seat token")
+        self._attempt += 1
+        self.status.update(connection=f"reconnecting ({self._attempt})", rtt_ms=None)
+
+    def _welcome(self, welcome: Welcome) -> None:
+        if welcome.protocol_version != PROTOCOL_VERSION:
+            self.status.say(f"server speaks protocol {welcome.protocol_version}, this client 1")
+        if self._attempt:
+            self.status.say("reconnected: the seat is resumed")
+        self._attempt = 0
         self.joins += 1
-        self._grace_s = first.match.grace_s
-        snap = first.snapshot
-        self.seq = max(self.seq, snap.last_seq or 0)
+        snap = welcome.snapshot
         if snap.results:
             self._finished = self._recorded = max(self._recorded or -1, snap.results[-1].index)
         self.status.update(
             connection="connected",
             role=self.role.value,
-            trials=first.match.trials,
+            trials=welcome.match.trials,
             trial=snap.trial + 1,
             time_left_s=snap.time_left_s if snap.in_trial else None,
         )
-        return first
+
+    @property
+    def seq(self) -> int:
+        """The newest input seq sent (continued above the server's ``last_seq``)."""
+        return self.session.seq if self.session is not None else 0
 
     def drop_connection(self) -> None:
         """Cut the connection without a closing handshake, as a network fault does."""
-        if self._ws is not None:
-            self._ws.transport.abort()
+        if self.session is not None:
+            self.session.drop()
 
     # --- one connected session -----------------------------------------------------------
 
-    async def _session(self, ws: ClientConnection, welcome: Welcome) -> None:
+    async def _session(self, link: Link) -> None:
+        ws, welcome = link.ws, link.welcome
         dt = welcome.control_dt
         realtime = welcome.clock is Clock.REALTIME
         snap = welcome.snapshot
@@ -306,19 +283,8 @@ class TeleopClient:
         if snap.in_trial and snap.observation is not None:
             await self._answer(ws, snap.tick)
         next_poll = time.monotonic() + dt
-        next_ping = time.monotonic()
         while not self.stop.is_set():
-            now = time.monotonic()
-            if now >= next_ping:
-                self._ping_id += 1
-                await ws.send(
-                    Ping(type="ping", id=self._ping_id, client_time=now).model_dump_json()
-                )
-                next_ping = now + self.options.ping_interval_s
-            try:
-                text = await asyncio.wait_for(ws.recv(), max(0.0, min(next_poll, next_ping) - now))
-            except TimeoutError:
-                text = None
+            text = await link.recv(max(0.0, next_poll - time.monotonic()))
             if text is not None:
                 msg = SERVER_ADAPTER.validate_json(text)
                 if isinstance(msg, ObservationFrame):
@@ -335,19 +301,23 @@ class TeleopClient:
                 else:
                     self._poll()  # between trials: marks, a pad unplugged, quit
                 next_poll = time.monotonic() + dt
-        await ws.close(CloseCode.NORMAL, "player left")
+        assert self.session is not None
+        await self.session.close("player left")
 
     async def _answer(self, ws: ClientConnection, tick: int) -> None:
+        assert self.session is not None
         self.latest_tick = tick
         action = self._poll().action
-        self.seq += 1
-        msg = Input(type="input", seq=self.seq, tick=tick, action=ActionMsg(**action._asdict()))
+        seq = self.session.next_seq()
+        msg = Input(type="input", seq=seq, tick=tick, action=ActionMsg(**action._asdict()))
         await ws.send(msg.model_dump_json())
 
     def _handle(self, msg: Any) -> bool:
         """Non-frame messages; True when the match is over."""
-        if isinstance(msg, Pong) and msg.client_time is not None:
-            self.status.update(rtt_ms=(time.monotonic() - msg.client_time) * 1000.0)
+        if isinstance(msg, Pong) and msg.client_time is not None and self.session is not None:
+            self.session.saw_pong(msg.client_time)
+            rtt = self.session.rtt_s
+            self.status.update(rtt_ms=None if rtt is None else rtt * 1000.0)
         elif isinstance(msg, ErrorMsg):
             self.status.say(f"server error {msg.code.value}: {msg.message}")
         elif isinstance(msg, EventMsg):
