@@ -7,15 +7,14 @@ import asyncio
 import sys
 
 from agents.client import ClientError, play_remote, settle_heap
-from arena_cli.commands.common import agent_for, write_json
-from arena_cli.commands.serve import add_loop_option, loop_factory
+from arena_cli.commands.common import add_loop_option, agent_for, loop_factory, write_json
 from arena_cli.commands.templates_option import (
     add_templates_option,
     striker_with,
     templates_from,
     templates_used,
 )
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from arena_core.types import Role
 
 

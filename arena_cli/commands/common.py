@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import sys
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
-from agents.base import Agent
-from agents.registry import make_agent
-from arena_cli.main import UsageError
-from arena_core.types import Role
+from arena_cli.errors import UsageError
+
+if TYPE_CHECKING:
+    from agents.base import Agent
+    from arena_core.types import Role
 
 
 def _int_at_least(text: str, low: int) -> int:
@@ -32,6 +35,8 @@ def positive_int(text: str) -> int:
 
 
 def agent_for(spec: str, role: Role) -> Agent:
+    from agents.registry import make_agent  # every agent's modules: only when one is played
+
     try:
         return make_agent(spec, role, policies=True)
     except ValueError as e:
@@ -49,3 +54,32 @@ def write_json(path: str, data: Any) -> None:
             f.write(text)
     except OSError as e:
         raise UsageError(f"cannot write {path}: {e.strerror}") from None
+
+
+LOOPS = ("auto", "uvloop", "asyncio")
+
+
+def add_loop_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--loop",
+        default="auto",
+        choices=LOOPS,
+        help="event loop: uvloop (the default when installed, 'auto') or asyncio's own",
+    )
+
+
+def loop_factory(name: str) -> Callable[[], asyncio.AbstractEventLoop]:
+    """The event loop to run under: uvloop, when installed, unless ``asyncio`` is asked.
+
+    uvloop's transports and callbacks cost a fraction of asyncio's pure-Python
+    ones, which is most of a lockstep round trip (docs/server.md, "Measured figures").
+    """
+    if name != "asyncio":
+        try:
+            import uvloop
+        except ImportError:
+            if name == "uvloop":
+                raise UsageError("--loop uvloop: uvloop is not installed") from None
+        else:
+            return uvloop.new_event_loop
+    return asyncio.new_event_loop

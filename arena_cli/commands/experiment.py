@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from arena_cli.commands.common import non_negative_int, positive_int, write_json
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from tournament import learning
 from tournament.plan import SpecError
 from tournament.runner import SetFailed, default_workers, run_tournament

@@ -8,7 +8,7 @@ import sqlite3
 import sys
 from pathlib import Path
 
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from server.mcap_export import ExportError, write_match
 
 

@@ -18,7 +18,7 @@ import resource
 import secrets
 import socket
 
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from server.settings import LOOPBACK_HOSTS, ServerSettings
 
 LAN_TCP_PER_ADDRESS = 128

@@ -35,7 +35,7 @@ from agents.bis.server_trials import (
     select,
     sqlite_trials,
 )
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 
 
 def _positive_float(text: str) -> float:

@@ -7,7 +7,7 @@ import sys
 
 from arena_cli.commands.common import positive_int
 from arena_cli.commands.templates_option import add_templates_option, templates_from
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from tournament.paper import experiments, run_experiments
 from tournament.paper_report import write_paper_report
 from tournament.runner import default_workers

@@ -9,15 +9,17 @@ import errno
 import logging
 import socket
 import sys
-from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 from urllib.parse import urlsplit
 
-import uvicorn
-
 from arena_cli.commands import lan
-from arena_cli.main import UsageError
+from arena_cli.commands.common import add_loop_option, loop_factory
+from arena_cli.errors import UsageError
 from server.settings import DEFAULT_DB, DEFAULT_STATIC, ServerSettings
+
+if TYPE_CHECKING:
+    import uvicorn
 
 TRANSPORT_MAX_BYTES = 1024 * 1024  # frames above this are refused by the transport (1009)
 WS_PING_INTERVAL_S = 20.0  # uvicorn pings each websocket; no pong in time: closed (1011)
@@ -58,35 +60,6 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
     add_templates_option(p, many=True)
     p.set_defaults(func=run)
-
-
-LOOPS = ("auto", "uvloop", "asyncio")
-
-
-def add_loop_option(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--loop",
-        default="auto",
-        choices=LOOPS,
-        help="event loop: uvloop (the default when installed, 'auto') or asyncio's own",
-    )
-
-
-def loop_factory(name: str) -> Callable[[], asyncio.AbstractEventLoop]:
-    """The event loop to run under: uvloop, when installed, unless ``asyncio`` is asked.
-
-    uvloop's transports and callbacks cost a fraction of asyncio's pure-Python
-    ones, which is most of a lockstep round trip (docs/server.md, "Measured figures").
-    """
-    if name != "asyncio":
-        try:
-            import uvloop
-        except ImportError:
-            if name == "uvloop":
-                raise UsageError("--loop uvloop: uvloop is not installed") from None
-        else:
-            return uvloop.new_event_loop
-    return asyncio.new_event_loop
 
 
 def settings_from(args: argparse.Namespace) -> ServerSettings:
@@ -131,6 +104,8 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
 
 def uvicorn_config(app: object, log_level: str = "warning") -> uvicorn.Config:
     """uvicorn's settings, with the transport limits of the app's settings (server/transport.py)."""
+    import uvicorn
+
     from server.transport import protocols
 
     state = getattr(app, "state", None)

@@ -12,12 +12,12 @@ import sys
 from typing import TYPE_CHECKING
 
 from arena_cli.commands.common import non_negative_int, positive_int
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from arena_core.types import Role
 
 if TYPE_CHECKING:  # the client pulls in pygame, httpx and websockets: imported when run
-    from teleop.pad_client import ClientOptions
     from teleop.pad import Pad
+    from teleop.pad_client import ClientOptions
     from teleop.status import StatusLine
 
 
@@ -53,9 +53,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from teleop.pad_client import ClientOptions, parse_match_url
     from teleop.config import DEFAULT_CONFIG, DEFAULT_TOML, ConfigError, load_config
     from teleop.pad import PadError, open_pad
+    from teleop.pad_client import ClientOptions, parse_match_url
     from teleop.status import StatusLine
 
     if args.print_config:

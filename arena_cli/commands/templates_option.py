@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 
 if TYPE_CHECKING:  # the templates need scipy: imported when a command runs, not to parse it
     from agents.base import Agent

@@ -22,7 +22,7 @@ from arena_cli.commands.templates_option import (
     check_templated,
     templates_from,
 )
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 from tournament.plan import SpecError, TournamentSpec, load_config, spec_from_mapping
 from tournament.ratings import wilson_interval
 from tournament.results import grouped, tournament_json

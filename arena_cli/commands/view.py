@@ -7,7 +7,7 @@ import signal
 import threading
 from urllib.parse import urlsplit
 
-from arena_cli.main import UsageError
+from arena_cli.errors import UsageError
 
 
 def _port(text: str) -> int:
