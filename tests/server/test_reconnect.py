@@ -4,11 +4,37 @@ from __future__ import annotations
 
 import asyncio
 import sqlite3
+import time
 from typing import Any
 
 import httpx
 
 from tests.server.conftest import LiveServer, drop, recv_json, recv_until, send, ws_connect
+
+
+def events_once_ended(
+    live: LiveServer, match_id: str, timeout_s: float = 20.0
+) -> list[tuple[str, str]]:
+    """The match's stored seat events, read once its end is committed.
+
+    The records writer commits in order, so once the match row says ``ended`` every event
+    of the match before its end is in the file too (the writer thread runs behind the loop).
+    """
+    deadline = time.monotonic() + timeout_s
+    while True:
+        conn = sqlite3.connect(live.db)
+        try:
+            row = conn.execute("SELECT status FROM matches WHERE id = ?", (match_id,)).fetchone()
+            if row is not None and row[0] == "ended":
+                rows = conn.execute(
+                    "SELECT kind, detail_json FROM match_events WHERE match_id = ? ORDER BY id",
+                    (match_id,),
+                ).fetchall()
+                return [(k, d) for k, d in rows]
+        finally:
+            conn.close()
+        assert time.monotonic() < deadline, f"match {match_id} not recorded as ended"
+        time.sleep(0.02)
 
 
 def _match(live: LiveServer, clock: str = "lockstep") -> dict[str, Any]:
@@ -84,18 +110,17 @@ def test_after_grace_the_seat_is_freed_once(live: LiveServer) -> None:
             w = await recv_json(again)
             assert w["type"] == "welcome" and w["resumed"] is False
             await drop(again)
-            await asyncio.sleep(live.hub.settings.grace_s + 0.3)  # a second drop, a second freeing
+            # A second drop, a second freeing: waited for as the spectator sees it.
+            freed, _ = await recv_until(spec, lambda x: x.get("kind") == "seat_freed", 10)
+            assert freed["detail"]["reason"] == "grace_expired"
+            async with httpx.AsyncClient(base_url=live.http, timeout=10) as http:
+                r = await http.post(f"/api/matches/{m['id']}/end")
+                assert r.status_code == 200, r.text
+            _, seen = await recv_until(spec, lambda x: x.get("kind") == "match_end", 10)
+            assert "seat_freed" not in [x.get("kind") for x in seen]
 
-    asyncio.run(asyncio.wait_for(go(), 20))
-    httpx.post(f"{live.http}/api/matches/{m['id']}/end")
-    conn = sqlite3.connect(live.db)
-    kinds = [
-        k
-        for (k,) in conn.execute(
-            "SELECT kind FROM match_events WHERE match_id = ? ORDER BY id", (m["id"],)
-        )
-    ]
-    conn.close()
+    asyncio.run(asyncio.wait_for(go(), 30))
+    kinds = [k for k, _ in events_once_ended(live, m["id"])]
     assert kinds == [
         "seat_joined",
         "seat_dropped",
