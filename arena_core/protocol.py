@@ -88,11 +88,11 @@ class CloseCode:
 FINAL_CLOSES: dict[int, str] = {
     CloseCode.NORMAL: "the match is over",
     CloseCode.JOIN_REQUIRED: "the server refused the join message",
-    CloseCode.BAD_TOKEN: "the seat token was refused (wrong, or the seat was freed)",
+    CloseCode.BAD_TOKEN: "the seat token was refused (wrong, or the seat was freed after a drop)",
     CloseCode.BAD_ORIGIN: "the server refused this client's origin",
     CloseCode.MATCH_NOT_FOUND: "no such match, or it has ended",
     CloseCode.TOO_MANY_ERRORS: "the server closed the connection after too many errors",
-    CloseCode.REPLACED: "another connection took this seat",
+    CloseCode.REPLACED: "this seat was opened in another connection (a tab, a window, a client)",
 }
 
 # The stick dead zone of every pad client (the browser's gamepad and ``arena teleop``):

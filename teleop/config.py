@@ -17,13 +17,13 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from arena_core.protocol import STICK_DEAD_ZONE
 from teleop.pad import AXES, BUTTONS, parse_control
 
-# Microsoft's XInput documents the Xbox 360 pad's stick noise floor as
-# XINPUT_GAMEPAD_LEFT_THUMB_DEADZONE = 7849 of 32767 (0.24); the right stick's is
-# 8689 (0.27). The paper's activity threshold (section 3.2) is the same idea:
-# inputs under it are the device's noise. 0.24 is used for every stick axis.
-DEFAULT_DEAD_ZONE = 0.24
+# The one stick dead zone of the pad clients, defined in arena_core.protocol (the browser's
+# gamepad reads the same value from the generated web/static/js/protocol.js): XInput's
+# documented noise floor of the Xbox 360 pad's left stick, 0.24, for every stick axis.
+DEFAULT_DEAD_ZONE = STICK_DEAD_ZONE
 
 
 class ConfigError(Exception):

@@ -4,19 +4,14 @@
 // events (each server message). A dropped connection is retried with
 // exponential backoff and the same seat token, which resumes the seat within
 // the server's grace period; input seqs continue above `snapshot.last_seq`.
+// The Python clients share agents/session_client.py; this is its browser twin. The
+// close codes after which retrying cannot help (and what to tell the player) and
+// the message names come from protocol.js, generated from arena_core/protocol.py.
+
+import { CLIENT_MSG, CLOSE, FINAL_CLOSES, SERVER_MSG } from "./protocol.js";
 
 const BACKOFF_S = [0.5, 1, 2, 4, 8];
 const PING_EVERY_MS = 1000;
-
-// Close codes after which retrying cannot help, with what to tell the player.
-const FINAL = {
-  1000: "the match is over",
-  4000: "the server refused the join message (a bug in this page)",
-  4001: "your seat token no longer works: the seat was freed after the disconnection",
-  4003: "the server refused this page's origin",
-  4004: "no such match, or it has ended",
-  4010: "this seat was opened in another tab or window",
-};
 
 export function wsUrl(matchId, loc = window.location) {
   const scheme = loc.protocol === "https:" ? "wss" : "ws";
@@ -62,7 +57,7 @@ export class MatchConnection extends EventTarget {
     }
     this.ws = ws;
     ws.onopen = () => {
-      const join = { type: "join", role: this.role, client: this.client };
+      const join = { type: CLIENT_MSG.JOIN, role: this.role, client: this.client };
       if (this.role !== "spectator") {
         join.token = this.token;
         join.with_state = this.withState;
@@ -82,15 +77,15 @@ export class MatchConnection extends EventTarget {
     } catch {
       return;
     }
-    if (msg.type === "welcome") {
+    if (msg.type === SERVER_MSG.WELCOME) {
       this.attempt = 0;
       const last = msg.snapshot ? msg.snapshot.last_seq : null;
       if (typeof last === "number" && last >= this.seq) this.seq = last;
       this.setState("connected", msg.resumed ? "seat resumed" : this.joinedOnce ? "rejoined" : "");
       this.joinedOnce = true;
-    } else if (msg.type === "pong" && typeof msg.client_time === "number") {
+    } else if (msg.type === SERVER_MSG.PONG && typeof msg.client_time === "number") {
       this.rttMs = performance.now() - msg.client_time;
-    } else if (msg.type === "error") {
+    } else if (msg.type === SERVER_MSG.ERROR) {
       this.errors.push(msg);
       if (this.errors.length > 20) this.errors.shift();
     }
@@ -105,9 +100,9 @@ export class MatchConnection extends EventTarget {
       this.setState("closed", "left the match");
       return;
     }
-    const final = FINAL[e.code];
+    const final = FINAL_CLOSES[e.code];
     if (final) {
-      this.setState(e.code === 1000 ? "ended" : "failed", final, { code: e.code });
+      this.setState(e.code === CLOSE.NORMAL ? "ended" : "failed", final, { code: e.code });
       return;
     }
     this.scheduleRetry(`connection lost (code ${e.code})`);
@@ -125,7 +120,7 @@ export class MatchConnection extends EventTarget {
     this.stopPings();
     const ping = () => {
       this.pingId += 1;
-      this.send({ type: "ping", id: this.pingId, client_time: performance.now() });
+      this.send({ type: CLIENT_MSG.PING, id: this.pingId, client_time: performance.now() });
     };
     ping();
     this.pingTimer = setInterval(ping, PING_EVERY_MS);
@@ -147,12 +142,12 @@ export class MatchConnection extends EventTarget {
   sendInput(tick, action) {
     if (this.state !== "connected") return false;
     this.seq += 1;
-    return this.send({ type: "input", seq: this.seq, tick, action });
+    return this.send({ type: CLIENT_MSG.INPUT, seq: this.seq, tick, action });
   }
 
   close() {
     this.closedByUs = true;
     clearTimeout(this.retryTimer);
-    if (this.ws) this.ws.close(1000);
+    if (this.ws) this.ws.close(CLOSE.NORMAL);
   }
 }

@@ -5,11 +5,14 @@
 // field so that the human's robot starts facing up the screen, so "forward" is
 // up and "left" is left at the start.
 //
-// Dead zone: as the paper treats inputs under an activity threshold psi as
-// device noise (section 3.2.1), a stick value with |v| < psi is sent as exactly
-// 0; above it, the value is rescaled so the output still grows from 0 to 1.
+// Dead zone: a stick value with |v| <= psi is the device's noise and is sent as
+// exactly 0; above it, the value is rescaled so the output still grows from 0 to 1.
+// The default is the one stick dead zone of arena_core/protocol.py (arena teleop
+// uses it too), read from the generated protocol module.
 
-export const DEFAULT_DEAD_ZONE = 0.2;
+import { STICK_DEAD_ZONE } from "./protocol.js";
+
+export const DEFAULT_DEAD_ZONE = STICK_DEAD_ZONE;
 
 export const KEY_HELP = {
   striker: [
@@ -33,11 +36,11 @@ export const KEY_HELP = {
   ],
 };
 
-/** |v| < psi is noise (0); above, rescale so that psi..1 maps to 0..1. */
+/** |v| <= psi is noise (0); above, rescale so that psi..1 maps to 0..1. */
 export function deadZone(v, psi) {
   if (!Number.isFinite(v)) return 0;
   const a = Math.abs(v);
-  if (a < psi) return 0;
+  if (a <= psi) return 0;
   return Math.sign(v) * Math.min(1, (a - psi) / (1 - psi));
 }
 

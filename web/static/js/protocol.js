@@ -84,11 +84,11 @@ export const CLOSE = Object.freeze({
 export const FINAL_CLOSES = Object.freeze({
   "1000": "the match is over",
   "4000": "the server refused the join message",
-  "4001": "the seat token was refused (wrong, or the seat was freed)",
+  "4001": "the seat token was refused (wrong, or the seat was freed after a drop)",
   "4003": "the server refused this client's origin",
   "4004": "no such match, or it has ended",
   "4008": "the server closed the connection after too many errors",
-  "4010": "another connection took this seat"
+  "4010": "this seat was opened in another connection (a tab, a window, a client)"
 });
 
 // A stick value with |v| <= it is noise.
