@@ -3,8 +3,8 @@
 ``play_set(striker, keeper, trials, seed)`` resets both agents once (an agent
 keeps what it learns across the trials of a set) and plays the trials with
 seeds derived from the set's seed, so a set is a function of its seed and the
-agents. ``play_trial`` is the single-trial loop; the server drives the same
-``PenaltyTrial`` one tick at a time instead.
+agents. ``play_trial`` is the single-trial loop: ``arena_core.tick.play_tick`` until
+the referee gives the outcome; the server plays the same ticks, one at a time.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from typing import Protocol
 import numpy as np
 
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.tick import play_tick
 from arena_core.trace import Trace
 from arena_core.trial import PenaltyTrial
 from arena_core.types import (
@@ -25,7 +26,6 @@ from arena_core.types import (
     Role,
     TrialConfig,
     TrialResult,
-    plain_annotation,
 )
 
 
@@ -69,23 +69,9 @@ def play_trial(
     trial = PenaltyTrial(config, seed, index, geometry)
     striker.start_trial(index)
     keeper.start_trial(index)
-    notes = trial.trace.annotations
-    # Bound methods read once: this loop runs every control tick.
-    observe, step, referee = trial.observations, trial.step, trial.referee
-    s_act, k_act = striker.act, keeper.act
-    s_note, k_note = striker.annotation, keeper.annotation
+    referee = trial.referee
     while referee.outcome is None:
-        so, ko = observe()
-        sa = s_act(so)
-        ka = k_act(ko)
-        if keep_annotations:
-            note = s_note()
-            if note is not None:
-                notes.append((trial.tick, "striker", plain_annotation(note)))
-            note = k_note()
-            if note is not None:
-                notes.append((trial.tick, "keeper", plain_annotation(note)))
-        step(sa, ka)
+        play_tick(trial, striker, keeper, keep_annotations=keep_annotations)
     outcome = trial.referee.outcome
     assert outcome is not None
     striker.end_trial(outcome)

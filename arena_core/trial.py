@@ -287,13 +287,21 @@ class PenaltyTrial:
         self, striker_action: Action = NEUTRAL, keeper_action: Action = NEUTRAL
     ) -> list[Event]:
         """Advance one control tick; returns the events of this tick (the outcome last)."""
+        return self.advance(striker_action, keeper_action)[2]
+
+    def advance(
+        self, striker_action: Action, keeper_action: Action
+    ) -> tuple[Action, Action, list[Event]]:
+        """``step``, also returning the two actions as applied (after ``sanitize_action``).
+
+        The striker's command (a kick) is applied before the keeper's (a dive).
+        """
         referee = self.referee
         if referee.outcome is not None:
             raise TrialOver(f"trial {self.index} is over: {referee.outcome}")
         if self._obs_tick != self.tick:
             self._observe_all()
-        sa = sanitize_action(striker_action)
-        ka = sanitize_action(keeper_action)
+        sa, ka = sanitize_action(striker_action), sanitize_action(keeper_action)
         if sa.kick or self._kick_pressed:
             self._command_kick(sa.kick)
         if ka.dive:
@@ -343,20 +351,14 @@ class PenaltyTrial:
         self.last_d_star = d_star(s, k, self._line_x)
         outcome = referee.judge(self.t, bx, by, sp)
         if outcome is not None:
-            self._pending.append(
-                Event(
-                    self.tick,
-                    self.t,
-                    "outcome",
-                    {"outcome": outcome.value, "reason": referee.reason},
-                )
-            )
+            detail: dict[str, object] = {"outcome": outcome.value, "reason": referee.reason}
+            self._pending.append(Event(self.tick, self.t, "outcome", detail))
         events = self._pending
         if events:
             self._pending = []
             self.trace.events.extend(events)
-            return events
-        return []
+            return sa, ka, events
+        return sa, ka, []
 
     def result(self) -> TrialResult:
         if self.referee.outcome is None:
