@@ -8,7 +8,7 @@ import pytest
 from agents.base import Agent
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.rollout import play_trial
-from arena_core.tick import Tick, play_tick
+from arena_core.tick import Received, Tick, play_tick
 from arena_core.trial import PenaltyTrial, TrialOver
 from arena_core.types import NEUTRAL, Action, Observation, Pose
 from tests.core.scenes import exact_config
@@ -85,7 +85,7 @@ def test_received_annotations_keep_their_ticks_before_the_players() -> None:
         trial.step()
     log: list[str] = []
     keeper = Logged("keeper", log)
-    received = ([(2, {"a": 1}), (3, {"a": 2})], [(1, {"b": 1})])
+    received: tuple[Received, Received] = ([(2, {"a": 1}), (3, {"a": 2})], [(1, {"b": 1})])
     got = play_tick(trial, NEUTRAL, keeper, received)
     assert got.annotations == (
         (2, "striker", {"a": 1}),
