@@ -20,10 +20,8 @@ from typing import Any, TypeVar
 
 import httpx
 import pytest
-from playwright.sync_api import Browser, Page, sync_playwright
 
 from tests.loopback import start_serve_process
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS
 
 
 @dataclass
@@ -117,30 +115,6 @@ def arena_serve(tmp_path: Path) -> Iterator[ServeFactory]:
             s.stop()
         text = s.log_text()
         assert "Traceback" not in text, f"arena serve logged a traceback:\n{text}"
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    """Debian's headless Chromium, as the page's users run it."""
-    assert Path(CHROMIUM).exists(), (
-        "the browser flows need Debian's chromium: apt-get install chromium"
-    )
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
-
-
-@pytest.fixture
-def page(browser: Browser) -> Iterator[Page]:
-    """A fresh page at 1280x800; any uncaught error in it fails the test."""
-    ctx = browser.new_context(viewport={"width": 1280, "height": 800})
-    pg = ctx.new_page()
-    errors: list[str] = []
-    pg.on("pageerror", lambda e: errors.append(str(e)))
-    yield pg
-    ctx.close()
-    assert not errors, f"uncaught errors in the page: {errors}"
 
 
 def run_async(coro: Coroutine[Any, Any, T]) -> T:

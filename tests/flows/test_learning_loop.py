@@ -23,10 +23,10 @@ import httpx
 import pytest
 from playwright.sync_api import sync_playwright
 
+from tests.chromium import CHROMIUM, CHROMIUM_ARGS
 from tests.flows.conftest import Served, ServeFactory
 from tests.flows.readme import local_argv, readme_argv, readme_emphasis
 from tests.loopback import REPO
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS
 
 STUDY_TRIALS = 8
 FEINT_TRIALS = 20  # README example 23

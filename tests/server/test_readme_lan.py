@@ -20,9 +20,9 @@ import httpx
 import pytest
 from playwright.sync_api import sync_playwright
 
+from tests.chromium import CHROMIUM, CHROMIUM_ARGS
 from tests.flows.readme import readme_argv, readme_emphasis, readme_text
 from tests.loopback import REPO
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS
 
 
 @dataclass

@@ -21,17 +21,6 @@ from server.settings import ServerSettings
 from tests.loopback import serve_in_thread
 from web import STATIC_DIR
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 # Where the browser tests save their screenshots: a scratch folder, so that a
 # test run leaves the checkout clean; `make screenshots` points it at
 # docs/screenshots (the README's pictures) with ARENA_SCREENSHOTS. Only the

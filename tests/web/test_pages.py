@@ -17,28 +17,17 @@ from typing import Any
 
 import httpx
 import pytest
-from playwright.sync_api import Browser, Page, Response, sync_playwright
+from playwright.sync_api import Browser, Page, Response
 
 from tests.flows.readme import readme_argv
 from tests.loopback import REPO
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS, LiveServer, screenshot, start_server
+from tests.web.live import LiveServer, screenshot, start_server
 
 pytestmark = pytest.mark.browser
 
 SIZES = [(1280, 800), (1920, 1080), (390, 844)]
 VIEWER_URL = "http://127.0.0.1:8181/"
 README_SIZES = {(1280, 800): "{}.png", (390, 844): "{}-phone.png"}
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    assert Path(CHROMIUM).exists(), (
-        "the browser tests need Debian's chromium: apt-get install chromium"
-    )
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")

@@ -9,13 +9,13 @@ from collections.abc import Callable, Iterator
 import numpy as np
 import pytest
 import viser
-from playwright.sync_api import Browser, Page, sync_playwright
+from playwright.sync_api import Browser, Page
 from viser import _messages
 
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.metrics import blocking_point
 from arena_core.types import Pose, Vec2
-from tests.web.live import CHROMIUM, CHROMIUM_ARGS, LiveServer, screenshot
+from tests.web.live import LiveServer, screenshot
 from web.frames import Frame
 from web.overlays import read_bis_annotation
 from web.plots import MAX_POINTS, thinned
@@ -141,14 +141,6 @@ def test_plot_thinning_keeps_the_cursor_and_the_last_sample() -> None:
 
 
 # --- in a browser -------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield b
-        b.close()
 
 
 def wait_text(page: Page, text: str, timeout_ms: float = 20000) -> None:
