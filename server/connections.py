@@ -32,9 +32,9 @@ from server import admission
 from server.access import origin_allowed
 from server.admission import Bucket, DecayingCount
 from server.hub import MatchHub
-from server.match_rules import Refusal
 from server.matches import Match
 from server.outbox import ConnState, Outbox
+from server.seat_rules import Refusal
 from server.settings import ServerSettings
 
 log = logging.getLogger("arena.ws")

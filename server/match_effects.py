@@ -5,14 +5,16 @@ The rules never touch a socket, a timer or the database: each event they take
 runner (``server.matches.Match``) drains with ``MatchRules.effects()`` and
 carries out in order. A test reads the same list.
 
-Effects are named tuples, not dataclasses: a realtime match makes a few of
-them every tick for each client, and a tuple is the cheapest record Python
-builds.
+Effects are slotted dataclasses, compared by class and fields, and never
+changed once made. They are not frozen: a realtime match makes a few of them
+every tick for each client, and a frozen dataclass costs three times as much to
+build (1.9 against 0.6 us here).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from dataclasses import dataclass
+from typing import Protocol
 
 from arena_core.types import Role, TrialResult
 from server.records import TrialRow
@@ -43,14 +45,16 @@ class Peer(Protocol):
     async def wait_closed(self, timeout: float = 5.0) -> None: ...
 
 
-class Send(NamedTuple):
+@dataclass(slots=True)
+class Send:
     """Queue the event ``text`` to each of ``peers``, in order."""
 
     peers: tuple[Peer, ...]
     text: str
 
 
-class Frame(NamedTuple):
+@dataclass(slots=True)
+class Frame:
     """Queue the frame ``text`` (``kind``: observation or state; newest wins) to ``peer``."""
 
     peer: Peer
@@ -58,7 +62,8 @@ class Frame(NamedTuple):
     kind: str
 
 
-class Close(NamedTuple):
+@dataclass(slots=True)
+class Close:
     """Close ``peer``'s connection with ``code`` once its queue is sent."""
 
     peer: Peer
@@ -66,26 +71,31 @@ class Close(NamedTuple):
     reason: str
 
 
-class SetTimer(NamedTuple):
+@dataclass(slots=True)
+class SetTimer:
     """Call ``MatchRules.timer_fired(key, now)`` at ``at`` (the clock of ``now``)."""
 
     key: str
     at: float
 
 
-class CancelTimer(NamedTuple):
+@dataclass(slots=True)
+class CancelTimer:
     key: str
 
 
-class TickDue(NamedTuple):
+@dataclass(slots=True)
+class TickDue:
     """Lockstep: the inputs awaited for the current tick are in (or will not come): play it."""
 
 
-class RecordStart(NamedTuple):
+@dataclass(slots=True)
+class RecordStart:
     """Every open seat has joined: store the match as running."""
 
 
-class RecordEvent(NamedTuple):
+@dataclass(slots=True)
+class RecordEvent:
     """Store a seat event (joined, dropped, freed...) of trial ``trial`` at ``tick``."""
 
     trial: int
@@ -94,7 +104,8 @@ class RecordEvent(NamedTuple):
     detail: dict[str, object]
 
 
-class RecordTrial(NamedTuple):
+@dataclass(slots=True)
+class RecordTrial:
     """Store a finished trial; once committed, call ``MatchRules.trial_recorded``."""
 
     row: TrialRow

@@ -18,34 +18,21 @@ seats (``waiting_for_seats``), resets the agents off the loop, then for each
 
 from __future__ import annotations
 
-import hmac
 from collections.abc import Callable
 from functools import partial
-from typing import NamedTuple
 
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.protocol import (
-    ClientAnnotation,
     Clock,
     CloseCode,
-    ErrorCode,
-    ErrorMsg,
-    Input,
     MatchCreate,
     MatchStatus,
     SeatKind,
-    encode,
 )
 from arena_core.rollout import agent_seed, trial_seed
+from arena_core.tick import play_tick
 from arena_core.trial import PenaltyTrial
-from arena_core.types import (
-    Action,
-    Role,
-    TrialConfig,
-    TrialResult,
-    plain_annotation,
-    sanitize_action,
-)
+from arena_core.types import Role, TrialConfig, TrialResult
 from server import encoding, match_views
 from server.match_effects import (
     DEADLINE,
@@ -56,30 +43,21 @@ from server.match_effects import (
     Effect,
     Frame,
     Peer,
-    RecordEvent,
     RecordStart,
     RecordTrial,
-    Send,
     SetTimer,
     TickDue,
     grace_timer,
 )
 from server.records import TrialRow
+from server.seat_rules import SeatRules
 from server.seats import Seat
 from server.settings import ServerSettings
 
 ROLES = (Role.STRIKER, Role.KEEPER)
 
 
-class Refusal(NamedTuple):
-    """Why a join was refused: the error to send and the close code that follows."""
-
-    code: ErrorCode
-    message: str
-    close: int
-
-
-class MatchRules:
+class MatchRules(SeatRules):
     def __init__(
         self,
         match_id: str,
@@ -125,10 +103,6 @@ class MatchRules:
     # --- state --------------------------------------------------------------------------
 
     @property
-    def ended(self) -> bool:
-        return self.status is MatchStatus.ENDED
-
-    @property
     def waiting_for_seats(self) -> bool:
         return not all(s.connected for s in self.seats.values() if s.is_open)
 
@@ -136,131 +110,6 @@ class MatchRules:
     def current_tick(self) -> int:
         """The tick of the trial being played (or the last one), 0 before any."""
         return self.trial.tick if self.trial is not None else 0
-
-    def _live_tick(self) -> int | None:
-        trial = self.trial
-        return trial.tick if trial is not None and not trial.done else None
-
-    def clients(self) -> list[Peer]:
-        players = [s.client for s in self.seats.values() if s.client is not None]
-        return players + list(self.spectators)
-
-    # --- joining and leaving ------------------------------------------------------------
-
-    def join_seat(
-        self, role: Role, token: str | None, peer: Peer, name: str, with_state: bool
-    ) -> Refusal | bool:
-        """Give the seat to ``peer`` if ``token`` is its token (taking it over from an older
-        connection): whether it resumed, or why not.
-
-        The welcome is queued before the seat's peer is attached, so it is always the
-        first message the client gets; its own ``seat_joined`` / ``seat_resumed`` follows.
-        """
-        seat = self.seats[role]
-        if seat.kind is SeatKind.AGENT:
-            return Refusal(ErrorCode.BAD_TOKEN, f"the {role.value} is played by the server", 4001)
-        if (
-            token is None
-            or seat.token is None
-            or not hmac.compare_digest(token.encode(), seat.token.encode())
-        ):
-            return Refusal(ErrorCode.BAD_TOKEN, "missing or wrong seat token", CloseCode.BAD_TOKEN)
-        seat.claimed = True
-        old = seat.client
-        out = self._out
-        if old is not None and old is not peer:
-            out.append(Send((old,), _REPLACED))
-            out.append(Close(old, CloseCode.REPLACED, "replaced"))
-            seat.client = None
-        resumed = seat.ever_joined
-        if seat.in_grace:
-            out.append(CancelTimer(grace_timer(role)))
-            seat.in_grace = False
-        seat.client_name = name
-        seat.with_state = with_state
-        seat.ever_joined = True
-        out.append(Send((peer,), match_views.welcome_text(self, role, resumed, with_state)))
-        seat.client = peer
-        kind = "seat_resumed" if resumed else "seat_joined"
-        self._seat_event(kind, {"role": role.value, "client": name})
-        return resumed
-
-    def holds_seat(self, role: Role, peer: Peer) -> bool:
-        return self.seats[role].client is peer
-
-    def spectators_full(self) -> str | None:
-        """Why one more spectator cannot watch this match, or None if one can."""
-        n = len(self.spectators)
-        return (
-            f"this match has {n} spectators (limit)"
-            if n >= self.settings.max_connections_per_match
-            else None
-        )
-
-    def add_spectator(self, peer: Peer) -> None:
-        self.spectators.add(peer)
-        self._out.append(Send((peer,), match_views.welcome_text(self, None, False, False)))
-
-    def remove_spectator(self, peer: Peer) -> None:
-        self.spectators.discard(peer)
-
-    def leave_seat(self, role: Role, peer: Peer, now: float) -> None:
-        """The connection dropped: neutral at once, the seat kept for the grace period."""
-        seat = self.seats[role]
-        if seat.client is not peer:
-            return  # replaced already
-        seat.drop()
-        self._wake()
-        if self.ended:
-            return
-        self._seat_event("seat_dropped", {"role": role.value, "client": seat.client_name})
-        seat.in_grace = True
-        self._out.append(SetTimer(grace_timer(role), now + self.settings.grace_s))
-
-    def release_seat(self, role: Role, peer: Peer, reason: str) -> None:
-        """The player left on purpose (``leave``, or a normal close): free the seat at once."""
-        seat = self.seats[role]
-        if seat.client is not peer:
-            return  # replaced already
-        seat.drop()
-        self._wake()
-        if self.ended:
-            return
-        seat.free()
-        self._seat_event(
-            "seat_freed", {"role": role.value, "client": seat.client_name, "reason": reason}
-        )
-
-    def timer_fired(self, key: str, now: float) -> None:
-        if key == DEADLINE:
-            if self._waiting_inputs:
-                self._waiting_inputs = False
-                self._out.append(TickDue())
-            return
-        for role, seat in self.seats.items():
-            if key == grace_timer(role) and seat.in_grace:
-                seat.in_grace = False
-                if seat.client is None and not self.ended:
-                    seat.free()
-                    detail: dict[str, object] = {"role": role.value, "client": seat.client_name}
-                    self._seat_event("seat_freed", detail | {"reason": "grace_expired"})
-
-    def _seat_event(self, kind: str, detail: dict[str, object]) -> None:
-        tick = self._live_tick() or 0
-        t = tick * self.config.control_dt
-        self._broadcast(encoding.event(kind, self.trial_index, tick, t, detail))
-        self._out.append(RecordEvent(self.trial_index, tick, kind, detail))
-
-    # --- inputs -------------------------------------------------------------------------
-
-    def take_input(self, role: Role, msg: Input, now: float) -> ErrorMsg | None:
-        err = self.seats[role].take_input(msg, now, self._live_tick(), self.lockstep, self._limits)
-        if err is None:
-            self._wake()
-        return err
-
-    def take_annotation(self, role: Role, msg: ClientAnnotation, now: float) -> ErrorMsg | None:
-        return self.seats[role].take_annotation(msg, now, self._live_tick(), self._limits)
 
     # --- the set ------------------------------------------------------------------------
 
@@ -307,6 +156,16 @@ class MatchRules:
         self._send_frames(trial)
         return trial
 
+    def _welcome_text(self, role: Role | None, resumed: bool, with_state: bool) -> str:
+        return match_views.welcome_text(self, role, resumed, with_state)
+
+    def timer_fired(self, key: str, now: float) -> None:
+        if key != DEADLINE:
+            self._grace_over(key)
+        elif self._waiting_inputs:
+            self._waiting_inputs = False
+            self._out.append(TickDue())
+
     def needs_inputs(self, now: float) -> bool:
         """Lockstep: whether the current tick waits for inputs; if so a ``TickDue`` follows
         (when the last input arrives, a seat drops, the match ends or the deadline passes)."""
@@ -339,32 +198,23 @@ class MatchRules:
         if trial.done:
             return
         tick = trial.tick
-        actions: dict[Role, Action] = {}
-        notes = trial.trace.annotations
-        for role in ROLES:
-            seat = self.seats[role]
-            if seat.agent is not None:
-                # The one boundary of an agent's output (numpy values become floats).
-                actions[role] = sanitize_action(seat.agent.act(trial.observation(role)))
-                note = seat.agent.annotation()
-                if note is not None:
-                    seat.notes.append((tick, plain_annotation(note)))
-            else:
-                actions[role] = seat.action_for_tick(tick, now, self.lockstep, self.settings.hold_s)
-        for role in ROLES:  # striker first, as in-process, so traces compare equal
-            seat = self.seats[role]
-            for note_tick, data in seat.notes:
-                notes.append((note_tick, role.value, data))
-                self._to_watchers(
-                    encoding.annotation(self.trial_index, note_tick, role.value, data)
-                )
-            seat.notes.clear()
-        for role in ROLES:
-            seat = self.seats[role]
-            if seat.agent is not None:
-                seat.applied = actions[role]
-        events = trial.step(actions[Role.STRIKER], actions[Role.KEEPER])
-        for e in events:
+        s, k = self.seats[Role.STRIKER], self.seats[Role.KEEPER]
+        # The order of a tick is the core's (arena_core/tick.py), as in-process: a seat's
+        # agent acts there; an open seat's input for the tick is what its clock allows.
+        hold = self.settings.hold_s
+        lock = self.lockstep
+        sa = s.agent if s.agent is not None else s.action_for_tick(tick, now, lock, hold)
+        ka = k.agent if k.agent is not None else k.action_for_tick(tick, now, lock, hold)
+        played = play_tick(trial, sa, ka, (s.notes, k.notes))
+        s.notes.clear()
+        k.notes.clear()
+        for note_tick, role, data in played.annotations:
+            self._to_watchers(encoding.annotation(self.trial_index, note_tick, role, data))
+        if s.agent is not None:
+            s.applied = played.striker_action
+        if k.agent is not None:
+            k.applied = played.keeper_action
+        for e in played.events:
             self._broadcast(encoding.core_event(self.trial_index, e))
         if self.lockstep:
             for role in ROLES:
@@ -439,14 +289,6 @@ class MatchRules:
 
     # --- sending ------------------------------------------------------------------------
 
-    def _broadcast(self, text: str) -> None:
-        self._out.append(Send(tuple(self.clients()), text))
-
-    def _to_watchers(self, text: str) -> None:
-        peers = list(self.spectators)
-        peers += [s.client for s in self.seats.values() if s.client is not None and s.with_state]
-        self._out.append(Send(tuple(peers), text))
-
     def _send_frames(self, trial: PenaltyTrial) -> None:
         left = match_views.time_left(self, trial)
         state_text: str | None = None
@@ -476,6 +318,3 @@ class MatchRules:
         return encoding.state_frame(
             self.trial_index, trial.state(), left, (s.applied, k.applied), (s.ack_seq, k.ack_seq)
         )
-
-
-_REPLACED = encode(ErrorMsg(code=ErrorCode.REPLACED, message="this seat joined from elsewhere"))

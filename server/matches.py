@@ -20,15 +20,11 @@ match with remote agents gives the same trials as the in-process set.
 from __future__ import annotations
 
 import asyncio
-import dataclasses
-import functools
 import logging
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
 
-from agents import registry
-from arena_core.geometry import FieldGeometry
 from arena_core.protocol import (
     ClientAnnotation,
     ErrorMsg,
@@ -36,15 +32,11 @@ from arena_core.protocol import (
     MatchCreate,
     MatchInfo,
     MatchStatus,
-    SeatKind,
-    SeatSpec,
-    Seeds,
-    Snapshot,
 )
-from arena_core.trial import PenaltyTrial
-from arena_core.types import Role, SensingConfig, TrialConfig, TrialResult
+from arena_core.types import Role, TrialResult
 from server import match_views
 from server.admission import Bucket, DecayingCount
+from server.match_config import trial_config_for
 from server.match_effects import (
     SET_COMPLETE,
     CancelTimer,
@@ -59,9 +51,10 @@ from server.match_effects import (
     TickDue,
     error_reason,
 )
-from server.match_rules import MatchRules, Refusal
+from server.match_rules import MatchRules
 from server.metronome import Metronome
 from server.records import Records
+from server.seat_rules import Refusal
 from server.seats import Seat
 from server.settings import ServerSettings
 from server.tick_stats import TickStats
@@ -70,47 +63,6 @@ log = logging.getLogger("arena.match")
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
 LOCKSTEP_SLICE_S = 0.0005  # a lockstep match of in-process agents yields after this much work
 LOCKSTEP_REST_S = 0.002  # ... and rests this long when realtime trials are running
-
-
-@functools.lru_cache(maxsize=256)
-def agent_wants_full_visibility(name: str) -> bool:
-    """Whether the agent ``name`` (``NAME[:VARIANT]``) declares ``wants_full_visibility``.
-
-    The in-process runner (``tournament/sets.py``) gives such an agent
-    exact sensing; the server does the same for a seat it plays or a
-    ``remote_agent`` seat naming it, so lockstep over the network equals
-    in-process. A remote seat's name is only a label: an unknown one is False.
-    """
-    try:
-        agent = registry.make_agent(name)
-    except Exception:  # a label that names no agent, or a variant its factory refuses
-        return False
-    return bool(getattr(agent, "wants_full_visibility", False))
-
-
-def _seat_full_visibility(seat: SeatSpec) -> bool:
-    if seat.kind is SeatKind.HUMAN or seat.agent is None:
-        return False
-    return agent_wants_full_visibility(seat.agent)
-
-
-def trial_config_for(spec: MatchCreate) -> TrialConfig:
-    """The core's config of a match: its sensing for both robots, exact for an agent asking."""
-    base = TrialConfig()
-    delay, full = spec.sensing.opponent_delay_s, spec.sensing.full_visibility
-
-    def sensing(cfg: SensingConfig, seat: SeatSpec) -> SensingConfig:
-        exact = full or _seat_full_visibility(seat)
-        return dataclasses.replace(cfg, opponent_delay_s=delay, full_visibility=exact)
-
-    cfg = dataclasses.replace(
-        base,
-        time_limit_s=spec.time_limit_s,
-        striker_sensing=sensing(base.striker_sensing, spec.striker),
-        keeper_sensing=sensing(base.keeper_sensing, spec.keeper),
-    )
-    cfg.validate()
-    return cfg
 
 
 class Match:
@@ -144,20 +96,8 @@ class Match:
     # --- the rules' state, read-only -------------------------------------------------------
 
     @property
-    def spec(self) -> MatchCreate:
-        return self.rules.spec
-
-    @property
     def seats(self) -> dict[Role, Seat]:
         return self.rules.seats
-
-    @property
-    def config(self) -> TrialConfig:
-        return self.rules.config
-
-    @property
-    def geometry(self) -> FieldGeometry:
-        return self.rules.geometry
 
     @property
     def status(self) -> MatchStatus:
@@ -176,14 +116,6 @@ class Match:
         return self.rules.created_at
 
     @property
-    def trial(self) -> PenaltyTrial | None:
-        return self.rules.trial
-
-    @property
-    def results(self) -> list[TrialResult]:
-        return self.rules.results
-
-    @property
     def spectators(self) -> frozenset[Peer]:
         return frozenset(self.rules.spectators)
 
@@ -193,46 +125,36 @@ class Match:
     def config_dict(self) -> dict[str, object]:
         return match_views.config_dict(self.rules)
 
-    def seeds(self, role: Role | None) -> Seeds:
-        return match_views.seeds(self.rules, role)
-
     def info(self, with_tokens: bool = False) -> MatchInfo:
         return match_views.info(self.rules, with_tokens)
-
-    def snapshot(self, role: Role | None, with_state: bool) -> Snapshot:
-        return match_views.snapshot(self.rules, role, with_state)
 
     # --- doing what the rules ask --------------------------------------------------------
 
     def _apply(self) -> None:
         for e in self.rules.effects():
-            kind = type(e)
-            if kind is Frame:
-                e.peer.frame(e.text, e.kind)  # type: ignore[union-attr]
-            elif kind is Send:
-                for peer in e.peers:  # type: ignore[union-attr]
-                    peer.event(e.text)  # type: ignore[union-attr]
-            elif kind is Close:
-                e.peer.close(e.code, e.reason)  # type: ignore[union-attr]
-            elif kind is SetTimer:
-                self._set_timer(e.key, e.at)  # type: ignore[union-attr]
-            elif kind is CancelTimer:
-                handle = self._timers.pop(e.key, None)  # type: ignore[union-attr]
-                if handle is not None:
-                    handle.cancel()
-            elif kind is TickDue:
-                ready = self._ready
-                if ready is not None and not ready.done():
-                    ready.set_result(None)
-            elif kind is RecordEvent:
-                assert isinstance(e, RecordEvent)
-                self.records.add_event(self.id, e.trial, e.tick, e.kind, e.detail)
-            elif kind is RecordTrial:
-                assert isinstance(e, RecordTrial)
-                fut = self.records.add_trial(e.row)
-                self._pending_records.append(self._acknowledge(fut, e.result, e.misses))
-            elif kind is RecordStart:
-                self.records.start_match(self.id)
+            match e:  # the most frequent first: frames and events, every tick
+                case Frame(peer, text, kind):
+                    peer.frame(text, kind)
+                case Send(peers, text):
+                    for peer in peers:
+                        peer.event(text)
+                case Close(peer, code, reason):
+                    peer.close(code, reason)
+                case SetTimer(key, at):
+                    self._set_timer(key, at)
+                case CancelTimer(key):
+                    if (handle := self._timers.pop(key, None)) is not None:
+                        handle.cancel()
+                case TickDue():
+                    if (ready := self._ready) is not None and not ready.done():
+                        ready.set_result(None)
+                case RecordEvent(trial, tick, kind, detail):
+                    self.records.add_event(self.id, trial, tick, kind, detail)
+                case RecordTrial(row, result, misses):
+                    fut = self.records.add_trial(row)
+                    self._pending_records.append(self._acknowledge(fut, result, misses))
+                case RecordStart():
+                    self.records.start_match(self.id)
 
     def _set_timer(self, key: str, at: float) -> None:
         old = self._timers.pop(key, None)
@@ -404,7 +326,7 @@ class Match:
         # at whatever moment the intermission ended: set-up is the biggest burst
         # of work a match makes, and in another match's slot it made its ticks late.
         metronome = self.metronome
-        start, slot = metronome.plan_start(self.config.control_dt, time.monotonic())
+        start, slot = metronome.plan_start(self.rules.config.control_dt, time.monotonic())
         try:
             await metronome.sleep_until(start)
             await self._run_trial(index, start)
@@ -443,7 +365,7 @@ class Match:
                 rules.tick(trial, now)
                 self._apply()
         else:
-            dt = self.config.control_dt
+            dt = self.rules.config.control_dt
             sleep_until = self.metronome.sleep_until
             k = 0
             while not trial.done and not ended():

@@ -36,8 +36,9 @@ from server.match_effects import (
     TickDue,
     grace_timer,
 )
-from server.match_rules import MatchRules, Refusal
+from server.match_rules import MatchRules
 from server.matches import trial_config_for
+from server.seat_rules import Refusal
 from server.seats import Seat
 from server.settings import ServerSettings
 
