@@ -179,11 +179,14 @@ class RegionGaussians:
         self._os_mu = self.means[self._os, 4]
         self._os_side = self.side[self._os]
         self._os_floor = self.keeper_floor[self._os]
+        # The comparison thresholds of ``beyond``, computed once (the same values).
+        self.floor_eps = self.keeper_floor - 1e-12
+        self._os_floor_eps = self._os_floor - 1e-12
 
     def beyond(self, y_keeper: np.ndarray | float) -> np.ndarray:
         """(..., R): the keeper on region r's side and at least its floor out (any region)."""
         yk = np.asarray(y_keeper, dtype=float)[..., None]
-        return self.side * yk >= self.keeper_floor - 1e-12
+        return self.side * yk >= self.floor_eps
 
     def log_pdf(self, z: np.ndarray) -> np.ndarray:
         """log N(z | mu_r, Sigma_r) for (..., 6) states: shape (..., R).
@@ -194,12 +197,20 @@ class RegionGaussians:
         z = np.asarray(z, dtype=float)
         r, k = self.means.shape
         out = z @ self._w_all - self._b_all
-        q = np.square(out[..., : self._rk].reshape(*z.shape[:-1], r, k)).sum(axis=-1)
+        # Squared whitened components summed left to right, k = 0..5: the order of
+        # numpy's reduction over a short axis, in a few calls on (..., R) views
+        # instead of one reduction that costs more per element than the sum.
+        sq = np.square(out[..., : self._rk]).reshape(*z.shape[:-1], r, k)
+        q = sq[..., 0] + sq[..., 1]
+        for i in range(2, k):
+            q += sq[..., i]
         if len(self._os):
             yk = z[..., 4:5]
-            delta = (self._os_mu - yk) * (self._os_side * yk >= self._os_floor - 1e-12)
+            delta = (self._os_mu - yk) * (self._os_side * yk >= self._os_floor_eps)
             q[..., self._os_at] += delta * (2.0 * out[..., self._rk :] + delta * self._os_ww)
-        return self.log_norm - 0.5 * q
+        q *= -0.5
+        q += self.log_norm
+        return q
 
     def mahalanobis2(self, z: np.ndarray, r: int) -> float:
         """Squared Mahalanobis distance of one state from region r."""
@@ -241,6 +252,8 @@ class ShapingModel:
         self.region_tactics = [np.array(r.tactics, dtype=np.int64) for r in regions]
         tactics = templates.tactics
         self.dt = np.array([t.dt for t in tactics])
+        self._dt_list: list[float] = self.dt.tolist()
+        self._is_target_list: list[bool] = self.is_target.tolist()
         # The striker part of each tactic's target state, in region coordinates.
         self.target_z = to_region_coords(np.array([t.target_state for t in tactics]))
         self.region_of_tactic = np.full(len(tactics), -1, dtype=np.int64)
@@ -311,7 +324,8 @@ class ShapingModel:
         Equation 15's theta * y' < 0 is one-sided too: a keeper further out is
         at least as good for the striker.
         """
-        return bool(self.gauss.beyond(float(np.asarray(z)[4]))[r])
+        g = self.gauss
+        return bool(g.side[r] * float(np.asarray(z)[4]) >= g.floor_eps[r])
 
     def locate(self, z: np.ndarray) -> tuple[int, bool]:
         """The region of joint state ``z`` and whether ``z`` is in a target region.
@@ -340,7 +354,7 @@ class ShapingModel:
         if not self.params.one_sided:
             return nxt
         g = self.gauss
-        bad = self.is_target[nxt] & (g.side[nxt] * states[:, 4] < g.keeper_floor[nxt] - 1e-12)
+        bad = self.is_target[nxt] & (g.side[nxt] * states[:, 4] < g.floor_eps[nxt])
         if bad.any():
             nxt[bad] = (lp[bad] + self._no_tactics_penalty).argmax(axis=-1)
         return nxt
@@ -385,46 +399,52 @@ class ShapingModel:
         u_resp = rng.random((p.l_s, n, self._max_segments))
         first = self.locate(z)[0] if start is None else start
         rho = np.full(n, first, dtype=np.int64)
-        states = np.tile(np.asarray(z, dtype=float), (n, 1))
-        hist = np.full((3, p.l_s, n), -1, dtype=np.int64)  # tau, rho_-1, rho_+1 per pass
-        active = ~self.is_target[rho] & (self._n_tactics[rho] > 0)
-        passes = 0
+        # Only the keeper part of a predicted state carries over to the next pass:
+        # the striker part is the chosen tactic's target (``_target_striker``).
+        keeper = np.tile(np.asarray(z, dtype=float)[3:], (n, 1))
+        idx = np.flatnonzero(self._extendable[rho])  # the sequences still being extended
+        passes = []
         for j in range(p.l_s):
-            idx = np.flatnonzero(active)
             if len(idx) == 0:
                 break
-            passes = j + 1
             r = rho[idx]
             # Equation 5: inverse-CDF draw over each region's tactics.
             k = (self._tactic_cdf[r] < u_tactic[j, idx, None]).sum(axis=1)
             tau = self._tactic_ids[r, np.minimum(k, self._n_tactics[r] - 1)]
             # Equation 6: ceil(dt / n_bar) responses drawn from tau.{r}, summed (weighted).
-            counts = self._resp_count[tau]
-            picks = np.minimum(
-                (u_resp[j, idx] * counts[:, None]).astype(np.int64), counts[:, None] - 1
-            )
+            counts = self._resp_count[tau][:, None]
+            picks = np.minimum((u_resp[j, idx] * counts).astype(np.int64), counts - 1)
             resp = self._resp_pad[tau[:, None], picks]
-            keeper = states[idx, 3:] + (self._seg_weight[tau][:, None, :] @ resp)[:, 0, :]
+            kp = keeper[idx] + (self._seg_weight[tau][:, None, :] @ resp)[:, 0, :]
+            kp[:, 2] = np.remainder(kp[:, 2] + math.pi, 2.0 * math.pi) - math.pi
             new = np.empty((len(idx), 6))
-            new[:, :3] = self.target_z[tau, :3]
-            new[:, 3:] = keeper
-            new[:, _HEADINGS] = np.remainder(new[:, _HEADINGS] + math.pi, 2.0 * math.pi) - math.pi
+            new[:, :3] = self._target_striker[tau]
+            new[:, 3:] = kp
             nxt = self._locate_many(new)
-            hist[0, j, idx] = tau
-            hist[1, j, idx] = r
-            hist[2, j, idx] = nxt
-            states[idx] = new
+            passes.append((idx, tau, r, nxt))
+            keeper[idx] = kp
             rho[idx] = nxt
-            active[idx] = ~self.is_target[nxt] & (self._n_tactics[nxt] > 0)
-        cols = hist[:, :passes].transpose(2, 1, 0).tolist()  # (n, passes, 3)
-        steps = [[Step(*c) for c in seq if c[0] >= 0] for seq in cols]
-        return [tuple(q) for q in steps]
+            idx = idx[self._extendable[nxt]]
+        seqs: list[list[Step]] = [[] for _ in range(n)]
+        for ids, taus, prevs, nxts in passes:
+            for i, t, a, b in zip(
+                ids.tolist(), taus.tolist(), prevs.tolist(), nxts.tolist(), strict=True
+            ):
+                seqs[i].append(Step(t, a, b))
+        return [tuple(q) for q in seqs]
 
     def _build_caches(self) -> None:
         """Padded arrays behind the vectorised sampler (rebuilt rows on every update)."""
         n_t = np.array([len(t) for t in self.region_tactics], dtype=np.int64)
         width = max(1, int(n_t.max()))
         self._n_tactics = n_t
+        # Algorithm 1 extends a sequence from a region that is no target and has tactics.
+        self._extendable = ~self.is_target & (n_t > 0)
+        # A tactic's target striker pose in region coordinates, heading wrapped to
+        # [-pi, pi) as Algorithm 1 wraps a predicted state.
+        self._target_striker = self.target_z[:, :3].copy()
+        h = self._target_striker[:, 2]
+        self._target_striker[:, 2] = np.remainder(h + math.pi, 2.0 * math.pi) - math.pi
         self._no_tactics_penalty = np.where(n_t > 0, 0.0, -np.inf)
         self._tactic_ids = np.zeros((self.n_regions, width), dtype=np.int64)
         self._tactic_cdf = np.full((self.n_regions, width), 2.0)
@@ -473,7 +493,8 @@ class ShapingModel:
 
     def prior(self, seqs: list[tuple[Step, ...]]) -> np.ndarray:
         """Equation 8: beta(tau s) * T^-1(tau s) / sum over the samples of T^-1."""
-        inv_t = np.array([1.0 / sum(self.dt[s.tactic] for s in q) if q else 0.0 for q in seqs])
+        dt = self._dt_list
+        inv_t = np.array([1.0 / sum(dt[s.tactic] for s in q) if q else 0.0 for q in seqs])
         total = inv_t.sum()
         betas = np.array([self.beta_of(q) for q in seqs])
         return betas * (inv_t / total if total > 0 else inv_t)
@@ -488,10 +509,29 @@ class ShapingModel:
         )
         return self.beta_of(seq) / len(seq) * total
 
+    def _likelihoods(self, seqs: list[tuple[Step, ...]]) -> list[float]:
+        """``likelihood`` of each sequence: the same arithmetic in the same order, inlined."""
+        g = self.params.gamma
+        beta = self.params.beta
+        rd = self.rd
+        target = self._is_target_list
+        powers = [g**i for i in range(max((len(q) for q in seqs), default=0))]
+        out = []
+        for q in seqs:
+            if not q:
+                out.append(0.0)
+                continue
+            total = 0.0
+            for gi, s in zip(powers, q, strict=False):  # powers: as many as the longest
+                p = rd.get((s.prev, s.tactic, s.nxt))
+                total += gi * (1.0 if p is None else float(p[s.nxt]))
+            out.append((1.0 if target[q[-1].nxt] else beta) / len(q) * total)
+        return out
+
     def posterior(self, seqs: list[tuple[Step, ...]]) -> np.ndarray:
         """Equations 7 and 11: likelihood * prior / normalisation."""
         prior = self.prior(seqs)
-        joint = np.array([self.likelihood(q) for q in seqs]) * prior
+        joint = np.array(self._likelihoods(seqs)) * prior
         z = joint.sum()
         if z > 0:
             return joint / z
@@ -517,7 +557,7 @@ class ShapingModel:
             float(post[best]),
             self.is_target[cands[best][-1].nxt],
             fallback,
-            tuple(float(x) for x in post),
+            tuple(post.tolist()),
         )
 
     # --- belief updates: equations 13 and 14 ----------------------------------------
