@@ -4,13 +4,25 @@ and a player that also watches the state still gets its observation every tick."
 from __future__ import annotations
 
 import asyncio
-import sqlite3
-import time
+import json
+from collections.abc import Iterator
+from dataclasses import replace
 from typing import Any
 
 import httpx
+import pytest
 
-from tests.server.conftest import LiveServer, drop, recv_json, recv_until, send, ws_connect
+from tests.server.conftest import (
+    TEST_SETTINGS,
+    LiveServer,
+    drop,
+    recv_json,
+    recv_until,
+    send,
+    start_server,
+    ws_connect,
+)
+from tests.server.test_reconnect import events_once_ended
 
 
 def _match(live: LiveServer, clock: str = "realtime", **kw: Any) -> dict[str, Any]:
@@ -24,15 +36,6 @@ def _match(live: LiveServer, clock: str = "realtime", **kw: Any) -> dict[str, An
     }
     body.update(kw)
     return live.create(**body)
-
-
-def _events(live: LiveServer, match_id: str) -> list[tuple[str, str]]:
-    conn = sqlite3.connect(live.db)
-    rows = conn.execute(
-        "SELECT kind, detail_json FROM match_events WHERE match_id = ? ORDER BY id", (match_id,)
-    ).fetchall()
-    conn.close()
-    return [(k, d) for k, d in rows]
 
 
 def test_welcome_comes_before_the_seats_own_join_event(live: LiveServer) -> None:
@@ -71,52 +74,108 @@ def test_welcome_comes_before_the_seats_own_join_event(live: LiveServer) -> None
     httpx.post(f"{live.http}/api/matches/{m['id']}/end")
 
 
-def _leave_case(live: LiveServer, how: str) -> None:
-    m = _match(live)
-    token = m["seats"]["striker"]["token"]
-    grace = live.hub.settings.grace_s
+@pytest.fixture(scope="module")
+def long_grace(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A server whose grace period (3 s) is long next to a message's way on a loaded machine."""
+    s = start_server(
+        tmp_path_factory.mktemp("grace") / "arena.sqlite3", replace(TEST_SETTINGS, grace_s=3.0)
+    )
+    yield s
+    s.stop()
 
-    async def go() -> float:
-        async with ws_connect(live.ws(m["id"])) as spec:
+
+SeatEvent = tuple[str, str, str | None]  # kind, role, reason
+
+
+async def seat_events_until(
+    spec: Any, kind: str, role: str, timeout: float = 20.0
+) -> list[SeatEvent]:
+    """The spectator's seat events up to and including the first ``kind`` of ``role``."""
+    out: list[SeatEvent] = []
+
+    def seat_event(x: dict[str, Any]) -> bool:
+        if x.get("type") != "event" or not str(x.get("kind", "")).startswith("seat_"):
+            return False
+        out.append((x["kind"], x["detail"]["role"], x["detail"].get("reason")))
+        return x["kind"] == kind and x["detail"]["role"] == role
+
+    await recv_until(spec, seat_event, timeout)
+    return out
+
+
+def _leave_case(live: LiveServer, how: str) -> None:
+    """The striker leaves while the keeper's grace period runs: its seat is freed first.
+
+    No clock is read; the keeper's grace periods are the reference. The keeper's connection
+    drops first, so its grace period is running when the striker leaves: a seat freed "at
+    once" is freed before that period ends (one freed by a grace period of its own would come
+    after it). Then the keeper's seat, claimed again, is dropped again: that grace period
+    started after the leave, so a timer the leave might have started fires before it ends,
+    and a second freeing of the striker's (still empty) seat would show before the keeper's.
+    """
+    m = _match(live, keeper={"kind": "human"})
+    tokens = {r: m["seats"][r]["token"] for r in ("striker", "keeper")}
+
+    async def go() -> list[SeatEvent]:
+        async with (
+            ws_connect(live.ws(m["id"])) as spec,
+            httpx.AsyncClient(base_url=live.http, timeout=10) as http,
+        ):
             await send(spec, type="join", role="spectator")
             await recv_json(spec)
+            keeper = await ws_connect(live.ws(m["id"]))
+            await send(keeper, type="join", role="keeper", token=tokens["keeper"], client="k")
             ws = await ws_connect(live.ws(m["id"]))
-            await send(ws, type="join", role="striker", token=token, client="me")
+            await send(ws, type="join", role="striker", token=tokens["striker"], client="me")
             await recv_until(ws, lambda x: x["type"] == "observation")
-            t0 = time.monotonic()
+            await drop(keeper)
+            seen = await seat_events_until(spec, "seat_dropped", "keeper")
             if how == "left":
                 await send(ws, type="leave")
                 await asyncio.wait_for(ws.wait_closed(), 5)
                 assert ws.close_code == 1000  # the server closes normally after a leave
             else:
                 await ws.close()  # close code 1000
-            freed, seen = await recv_until(spec, lambda x: x.get("kind") == "seat_freed", 5)
-            waited = time.monotonic() - t0
-            assert freed["detail"] == {"role": "striker", "client": "me", "reason": how}
-            assert "seat_dropped" not in [x.get("kind") for x in seen]
+            seen += await seat_events_until(spec, "seat_freed", "keeper")
             # the token is gone and the seat can be claimed again at once
             async with ws_connect(live.ws(m["id"])) as late:
-                await send(late, type="join", role="striker", token=token)
+                await send(late, type="join", role="striker", token=tokens["striker"])
                 assert (await recv_json(late))["code"] == "bad_token"
-            claim = httpx.post(f"{live.http}/api/matches/{m['id']}/seats/striker")
-            assert claim.status_code == 200 and claim.json()["token"] != token
-            await asyncio.sleep(grace + 0.3)  # no second freeing when a grace period would end
-            return waited
+            claim = await http.post(f"/api/matches/{m['id']}/seats/striker")
+            assert claim.status_code == 200 and claim.json()["token"] != tokens["striker"]
+            # the keeper again: a grace period that starts after the leave's
+            claim = await http.post(f"/api/matches/{m['id']}/seats/keeper")
+            assert claim.status_code == 200
+            keeper = await ws_connect(live.ws(m["id"]))
+            await send(keeper, type="join", role="keeper", token=claim.json()["token"])
+            assert (await recv_json(keeper))["type"] == "welcome"
+            await drop(keeper)
+            seen += await seat_events_until(spec, "seat_freed", "keeper")
+            assert (await http.post(f"/api/matches/{m['id']}/end")).status_code == 200
+            return seen
 
-    waited = asyncio.run(asyncio.wait_for(go(), 20))
-    # freed at once, not after the grace period (0.6 s here); generous for a loaded machine
-    assert waited < grace, f"seat freed after {waited:.2f} s"
-    httpx.post(f"{live.http}/api/matches/{m['id']}/end")
-    kinds = [k for k, _ in _events(live, m["id"])]
-    assert kinds == ["seat_joined", "seat_freed"]
+    seen = asyncio.run(asyncio.wait_for(go(), 60))
+    assert seen == [
+        ("seat_joined", "keeper", None),
+        ("seat_joined", "striker", None),
+        ("seat_dropped", "keeper", None),
+        ("seat_freed", "striker", how),  # at once: before the keeper's grace period ended
+        ("seat_freed", "keeper", "grace_expired"),
+        ("seat_joined", "keeper", None),
+        ("seat_dropped", "keeper", None),
+        ("seat_freed", "keeper", "grace_expired"),  # and no second freeing of the striker
+    ]
+    stored = [(k, json.loads(d)) for k, d in events_once_ended(live, m["id"])]
+    assert [(k, d["role"], d.get("reason")) for k, d in stored] == seen
+    assert stored[3][1] == {"role": "striker", "client": "me", "reason": how}
 
 
-def test_leave_message_frees_the_seat_at_once(live: LiveServer) -> None:
-    _leave_case(live, "left")
+def test_leave_message_frees_the_seat_at_once(long_grace: LiveServer) -> None:
+    _leave_case(long_grace, "left")
 
 
-def test_normal_close_frees_the_seat_at_once(live: LiveServer) -> None:
-    _leave_case(live, "closed")
+def test_normal_close_frees_the_seat_at_once(long_grace: LiveServer) -> None:
+    _leave_case(long_grace, "closed")
 
 
 def test_spectator_leave_closes_normally(live: LiveServer) -> None:
