@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-import time
+import threading
 from collections.abc import Iterator
 from typing import Any
 
@@ -300,62 +300,83 @@ def test_connection_limit_per_match(live: LiveServer, background: str) -> None:
     _end(live, m)
 
 
+async def _states(live: LiveServer, match_id: str, n: int) -> list[tuple[int, int]]:
+    """``n`` state frames of ``match_id`` from a spectator that joins now: (trial, tick) each.
+
+    A fresh connection: its handshake, welcome and frames are all made by the server's loop
+    from now on, so they cannot be frames that were already on their way.
+    """
+    async with ws_connect(live.ws(match_id)) as ws:
+        await send(ws, type="join", role="spectator")
+        assert (await recv_json(ws, 20.0))["type"] == "welcome"
+        ticks: list[tuple[int, int]] = []
+        while len(ticks) < n:
+            m = await recv_json(ws, 20.0)
+            if m["type"] == "state":
+                ticks.append((m["trial"], m["tick"]))
+    assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
+    return ticks
+
+
 def test_reader_that_stops_reading_does_not_slow_the_match(
     live: LiveServer, background: str
 ) -> None:
     async def go() -> None:
         async with ws_connect(live.ws(background), max_queue=1) as lazy:
             await send(lazy, type="join", role="spectator")
-            await asyncio.sleep(1.5)  # the lazy spectator reads nothing meanwhile
+            # The lazy spectator reads nothing while the match plays 75 ticks (1.5 s of match
+            # time at 50 Hz) as another spectator sees them; then it still ticks on time.
+            await _states(live, background, 75)
             await assert_still_ticking(live, background)
             await assert_still_ticking(live, background)
 
     _run(go())
 
 
-class _SlowResetKeeper(HeuristicGoalkeeper):
-    """HAG whose reset takes seconds, as a big learned model's might."""
+class _GatedResetKeeper(HeuristicGoalkeeper):
+    """HAG whose reset lasts until the test lets it go, as a big learned model's might."""
 
     name = "slow-reset"
 
+    def __init__(self, entered: threading.Event, release: threading.Event) -> None:
+        super().__init__()
+        self.entered, self.release = entered, release
+
     def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
-        time.sleep(3.0)
+        self.entered.set()
+        self.release.wait(60.0)
         super().reset(geometry, role, seed)
 
 
 def test_a_slow_agent_reset_does_not_stall_other_matches(live: LiveServer, background: str) -> None:
-    registry.register("slow-reset", lambda variant: _SlowResetKeeper())
+    entered, release = threading.Event(), threading.Event()
+    registry.register("slow-reset", lambda variant: _GatedResetKeeper(entered, release))
     created: list[dict[str, Any]] = []
 
-    async def go() -> float:
-        async with ws_connect(live.ws(background)) as ws:
-            await send(ws, type="join", role="spectator")
-            assert (await recv_json(ws))["type"] == "welcome"
-            async with httpx.AsyncClient(base_url=live.http) as http:
-                r = await http.post(
-                    "/api/matches",
-                    json={
-                        "trials": 1,
-                        "striker": {"kind": "agent", "agent": "feint"},
-                        "keeper": {"kind": "agent", "agent": "slow-reset"},
-                    },
-                )
-                created.append(r.json())
-            # the new match's agents are reset now, for 3 s: the largest gap between
-            # two state frames of the other match, over the next 2 s
-            last = t0 = time.monotonic()
-            gap = 0.0
-            while time.monotonic() - t0 < 2.0:
-                m = await recv_json(ws, 10.0)
-                if m["type"] == "state":
-                    now = time.monotonic()
-                    gap, last = max(gap, now - last), now
-            return gap
+    async def go() -> list[tuple[int, int]]:
+        async with httpx.AsyncClient(base_url=live.http, timeout=20) as http:
+            r = await http.post(
+                "/api/matches",
+                json={
+                    "trials": 1,
+                    "striker": {"kind": "agent", "agent": "feint"},
+                    "keeper": {"kind": "agent", "agent": "slow-reset"},
+                },
+            )
+            assert r.status_code == 201, r.text
+            created.append(r.json())
+        assert await asyncio.to_thread(entered.wait, 30.0), "the slow reset never began"
+        # The new match's keeper is inside its reset, and stays there until released: the
+        # other match still sends a second of frames to a spectator that joins now.
+        ticks = await _states(live, background, 50)
+        assert not release.is_set() and entered.is_set()
+        return ticks
 
     try:
-        gap = _run(go())
+        ticks = _run(go())
     finally:
+        release.set()
         for m in created:
             _end(live, m)
         registry.unregister("slow-reset")
-    assert gap < 1.0, f"the other match sent no frame for {gap:.2f} s"  # 0.02 s at 50 Hz
+    assert len(ticks) == 50
