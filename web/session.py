@@ -29,6 +29,7 @@ import viser
 
 from arena_core.geometry import FieldGeometry
 from web.archive import ArchiveError, match_label
+from web.camera import place_camera
 from web.frames import (
     NO_ACTIONS,
     Actions,
@@ -39,7 +40,7 @@ from web.frames import (
 )
 from web.overlays import read_bis_annotation
 from web.plots import TrialPlots
-from web.scene import OVERLAY_PARTS, FieldScene, place_camera
+from web.scene import OVERLAY_PARTS, FieldScene
 from web.spectator import Spectator
 
 if TYPE_CHECKING:

@@ -25,8 +25,8 @@ import viser
 
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from web.archive import Archive, ArchiveError
+from web.camera import place_camera
 from web.overlays import bis_region_table
-from web.scene import place_camera
 from web.session import Session
 from web.spectator import Spectator
 

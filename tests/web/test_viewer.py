@@ -16,10 +16,11 @@ from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.metrics import blocking_point
 from arena_core.types import Pose, Vec2
 from tests.web.live import LiveServer, screenshot
+from web.camera import TOP_HEIGHT, place_camera
 from web.frames import Frame
 from web.overlays import read_bis_annotation
 from web.plots import MAX_POINTS, thinned
-from web.scene import TOP_HEIGHT, FieldScene, place_camera
+from web.scene import FieldScene
 from web.session import Session
 from web.viewer import Viewer
 
