@@ -4,8 +4,10 @@
 ``arena play --seed S`` (trial seed ``trial_seed(S, 0)``, agents reset with
 ``agent_seed(S, role)``), and each ``reset()`` without a seed goes on to the
 next trial of the same set, so episode i after ``reset(seed=S)`` is trial i of
-that command. The step is the core's own ``PenaltyTrial.step``, the one the
-server and the tournaments drive; nothing here touches the physics.
+that command. A tick is the core's one tick path, ``arena_core.tick.play_tick``,
+the one the server, the tournaments and ``arena play`` run; nothing here touches
+the physics. The sensing comes from the seats' needs through the core's
+``trial_config``, as for a match.
 
 Rewards: at the outcome, +1 to the striker and -1 to the keeper for a goal, the
 reverse for a save or a miss; 0 otherwise. A timeout (no kick within the time
@@ -23,15 +25,16 @@ core's trial tick by tick.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
 
+from arena_core import tick
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.rollout import trial_seed
+from arena_core.tick import SeatNeeds, Side, play_tick
 from arena_core.trial import PenaltyTrial
-from arena_core.types import Action, Outcome, Role, SensingConfig, TrialConfig
+from arena_core.types import Outcome, Role, TrialConfig
 
 OUTCOME_REWARD = {  # the striker's; the keeper gets the negation
     Outcome.GOAL: 1.0,
@@ -46,21 +49,22 @@ def trial_config(
     full_visibility: bool | dict[Role, bool] = False,
     time_limit_s: float | None = None,
 ) -> TrialConfig:
-    """The trial config of an environment: exact sensing for the roles asked, a time limit."""
-    cfg = config or TrialConfig()
+    """The trial config of an environment: exact sensing for the roles asked, a time limit.
+
+    ``full_visibility``: for both roles, or per role (a learner's flag and its
+    opponent's ``seat_needs``); the core's ``arena_core.tick.trial_config`` applies it.
+    """
     full = (
         full_visibility
         if isinstance(full_visibility, dict)
         else dict.fromkeys((Role.STRIKER, Role.KEEPER), full_visibility)
     )
-    if full.get(Role.STRIKER):
-        cfg = dataclasses.replace(cfg, striker_sensing=SensingConfig(full_visibility=True))
-    if full.get(Role.KEEPER):
-        cfg = dataclasses.replace(cfg, keeper_sensing=SensingConfig(full_visibility=True))
-    if time_limit_s is not None:
-        cfg = dataclasses.replace(cfg, time_limit_s=time_limit_s)
-    cfg.validate()
-    return cfg
+    return tick.trial_config(
+        SeatNeeds(full_visibility=bool(full.get(Role.STRIKER))),
+        SeatNeeds(full_visibility=bool(full.get(Role.KEEPER))),
+        config,
+        time_limit_s=time_limit_s,
+    )
 
 
 class Episode:
@@ -97,11 +101,15 @@ class Episode:
         )
         return new_set
 
-    def step(self, striker: Action, keeper: Action) -> float:
-        """One control tick (its events go to the trace); the striker's reward (keeper: negated)."""
+    def step(self, striker: Side, keeper: Side) -> float:
+        """One control tick (its events go to the trace); the striker's reward (keeper: negated).
+
+        Each side is an ``Action`` (a learner's) or an agent that acts on its own
+        observation of this tick (a single-agent env's opponent), as ``play_tick`` takes them.
+        """
         trial = self.trial
         assert trial is not None, "reset() before step()"
-        trial.step(striker, keeper)
+        play_tick(trial, striker, keeper, keep_annotations=False)
         outcome = trial.referee.outcome
         reward = 0.0 if outcome is None else OUTCOME_REWARD[outcome]
         if self.shaping:

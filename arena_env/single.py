@@ -21,6 +21,7 @@ from agents.policy import action_from_vector, observation_vector
 from agents.registry import make_agent
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.rollout import agent_seed
+from arena_core.tick import needs_of
 from arena_core.types import Role, TrialConfig
 from arena_env.episode import Episode, trial_config
 from arena_env.parallel import RENDER_MODES, action_space, observation_space
@@ -48,9 +49,9 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         self.render_mode = render_mode
         self.opponent_name = opponent or self.default_opponent
         self.opponent: Agent = make_agent(self.opponent_name, self.role.other, policies=True)
-        full = {
+        full = {  # the opponent's sensing is what its seat_needs ask, as in a tournament
             self.role: full_visibility,
-            self.role.other: bool(getattr(self.opponent, "wants_full_visibility", False)),
+            self.role.other: needs_of(self.opponent).full_visibility,
         }
         cfg = trial_config(config, full, time_limit_s)
         self.episode = Episode(cfg, geometry, shaping, ticks_per_step)
@@ -83,12 +84,11 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         if trial is None or trial.referee.outcome is not None:
             raise RuntimeError("the trial is over: call reset()")
         mine = action_from_vector(action, self.role)
-        opponent_act, theirs_index = self.opponent.act, 1 - self._mine
-        striker_learns, referee = self._mine == 0, trial.referee
+        opponent, referee = self.opponent, trial.referee
+        striker, keeper = (mine, opponent) if self._mine == 0 else (opponent, mine)
         r = 0.0
         for _ in range(ep.ticks_per_step):
-            theirs = opponent_act(trial.observations()[theirs_index])
-            r += ep.step(mine, theirs) if striker_learns else ep.step(theirs, mine)
+            r += ep.step(striker, keeper)  # the opponent acts on its observation of the tick
             if referee.outcome is not None:
                 self.opponent.end_trial(referee.outcome)
                 break
