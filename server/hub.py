@@ -103,7 +103,7 @@ class MatchHub:
         self.records.add_match(
             {
                 "id": match_id,
-                "created_at": match.created_at,
+                "created_at": match.rules.created_at,
                 "label": spec.label,
                 "clock": spec.clock.value,
                 "trials": spec.trials,

@@ -112,10 +112,6 @@ class Match:
         return self.rules.end_reason
 
     @property
-    def created_at(self) -> float:
-        return self.rules.created_at
-
-    @property
     def spectators(self) -> frozenset[Peer]:
         return frozenset(self.rules.spectators)
 
@@ -336,30 +332,28 @@ class Match:
     async def _run_trial(self, index: int, start: float | None) -> None:
         """Play one trial; ``start`` is the realtime schedule's tick 0, None in lockstep."""
         rules = self.rules
+        clock = time.monotonic
+        if start is None:
+            await self._give_way()  # the set-up (a new field, the agents' start) is work too
+        since = clock()
         trial = rules.start_trial(index)
         self._apply()
         # The clock of the schedule and of the inputs' arrival (connections.py) is
         # time.monotonic, not loop.time: under uvloop the latter counts whole
         # milliseconds. Ticks wake on the metronome (server/metronome.py), whose
         # thread is precise to tens of microseconds where loop timers are not.
-        clock = time.monotonic
         ended = self._end.is_set
         if start is None:
             # In-process agents only never wait for inputs: such a match gives the loop
             # back after LOCKSTEP_SLICE_S of its own work (a tick count would let a slow
             # agent's ticks hold every realtime match up for 16 of them).
-            since = clock()
             while not trial.done and not ended():
                 waited = await self._await_inputs(clock())
                 now = clock()
                 if waited:
                     since = now
                 elif now - since > LOCKSTEP_SLICE_S:
-                    # Realtime trials first: while any runs, rest after each slice (a
-                    # lockstep match then takes at most a fifth of the loop), else just
-                    # let the others run.
-                    rest = LOCKSTEP_REST_S if self.metronome.realtime_busy else 0.0
-                    await asyncio.sleep(rest)
+                    await self._give_way()
                     since = clock()
                     now = since
                 rules.tick(trial, now)
@@ -383,6 +377,10 @@ class Match:
         if trial.done:
             rules.trial_over(trial)
             self._apply()
+
+    async def _give_way(self) -> None:
+        """Lockstep: yield the loop; rest while realtime trials run (at most 1/5 of the loop)."""
+        await asyncio.sleep(LOCKSTEP_REST_S if self.metronome.realtime_busy else 0.0)
 
     async def _await_inputs(self, now: float) -> bool:
         """Lockstep: wait for the rules' ``TickDue`` if they wait for inputs; whether they did."""
