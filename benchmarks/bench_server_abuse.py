@@ -2,12 +2,16 @@
 
     .venv/bin/python benchmarks/bench_server_abuse.py [--matches 8] [--seconds 8]
         [--attacks cost,malformed,pings,stalled,lockstep,annotations] [--stalled-seconds 40]
-        [--rounds 1] [-- arena serve flags]
+        [--rounds 1] [--attacker-address 127.0.0.2] [-- arena serve flags]
 
 The server runs in its own process (``arena serve``, default limits) with
 ``--matches`` realtime agent matches (feint vs HAG, 50 Hz) and a spectator of
-each. Each phase resets the server's tick statistics, runs for ``--seconds``
-and reads them back (``GET /api/stats``); a quiet phase comes first and last.
+each. The attackers' websockets come from ``--attacker-address`` (127.0.0.2, a
+loopback address standing for another machine on the LAN; 127.0.0.1, the
+server's own machine, is exempt from the reconnect limits, so
+``--attacker-address 127.0.0.1`` measures the server without them). Each phase
+resets the server's tick statistics, runs for ``--seconds`` and reads them
+back (``GET /api/stats``); a quiet phase comes first and last.
 The attacks, from this process:
 
 - cost: a seat's holder sends 48 KiB inputs with 5000 unknown keys, 150 a second
@@ -21,8 +25,9 @@ The attacks, from this process:
 - lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out;
 - annotations: a seat's holder sends 8 annotations of 60 KB every tick.
 
-Printed per phase: tick lateness p50/p99/p99.9/max, the server's RSS at the
-phase's end and its growth since the start, and what the attacker saw; then
+Printed per phase: tick lateness p50/p99/p99.9/max, the server process's CPU
+(a share of one core: what the attack costs it, whatever the machine's load),
+the server's RSS at the phase's end and its growth since the start, and what the attacker saw; then
 the median p99 of each kind of phase. ``--rounds N`` repeats the attacks, each
 after a quiet phase of its own, so that the shared machine's bursts of load
 fall on quiet and attacked phases alike.
@@ -56,6 +61,7 @@ from server_process import ServerProcess
 from arena_cli.commands.serve import loop_factory
 
 Counts = dict[str, int]
+ATTACKER = {"address": "127.0.0.2"}  # --attacker-address
 
 
 class Target:
@@ -66,6 +72,13 @@ class Target:
         self.port, self.http, self.proc = srv.port, srv.http, srv.proc
         self.ws, self.create = srv.ws, srv.create
         self.ids: list[str] = []
+
+
+def cpu_s(pid: int) -> float:
+    """User and system CPU seconds of process ``pid`` so far."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def rss_mb(pid: int) -> float:
@@ -92,6 +105,7 @@ async def raw_ws(port: int, path: str, rcvbuf: int = 4096) -> socket.socket:
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     s.setblocking(False)
+    s.bind((ATTACKER["address"], 0))
     await loop.sock_connect(s, ("127.0.0.1", port))
     key = base64.b64encode(os.urandom(16)).decode()
     await loop.sock_sendall(
@@ -105,9 +119,21 @@ async def raw_ws(port: int, path: str, rcvbuf: int = 4096) -> socket.socket:
     while b"\r\n\r\n" not in head:
         chunk = await loop.sock_recv(s, 1)
         if not chunk:
+            s.close()
             raise ConnectionError("closed in the handshake")
         head += chunk
+    if not head.startswith(b"HTTP/1.1 101"):
+        s.close()
+        raise Refused(head.split(b" ")[1].decode())
     return s
+
+
+class Refused(ConnectionError):
+    """The handshake was answered with this status (429: the reconnect limits)."""
+
+
+def attacker_connect(url: str) -> Any:
+    return connect(url, compression=None, max_queue=None, local_addr=(ATTACKER["address"], 0))
 
 
 async def spectate(url: str, stop: asyncio.Event) -> None:
@@ -125,7 +151,11 @@ async def reconnecting(
     while not stop.is_set():
         try:
             await session()
-        except (ConnectionClosed, ConnectionError, OSError, InvalidStatus):
+        except (Refused, InvalidStatus) as e:
+            status = e.args[0] if isinstance(e, Refused) else e.response.status_code
+            counts[f"refused {status}"] = counts.get(f"refused {status}", 0) + 1
+            await asyncio.sleep(0.05)
+        except (ConnectionClosed, ConnectionError, OSError):
             counts["closed by the server"] = counts.get("closed by the server", 0) + 1
             await asyncio.sleep(0.05)
 
@@ -160,7 +190,7 @@ async def attack_cost(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
     counts["message bytes"] = len(costly)
 
     async def session() -> None:
-        async with connect(srv.ws(str(m["id"])), compression=None, max_queue=None) as ws:
+        async with attacker_connect(srv.ws(str(m["id"]))) as ws:
             await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
             drain = asyncio.create_task(_drain(ws, counts, stop))
 
@@ -180,7 +210,7 @@ async def attack_malformed(srv: Target, stop: asyncio.Event, counts: Counts) -> 
     target = srv.ws(srv.ids[0])
 
     async def session() -> None:
-        async with connect(target, compression=None, max_queue=None) as ws:
+        async with attacker_connect(target) as ws:
             await ws.send(json.dumps({"type": "join", "role": "spectator"}))
             drain = asyncio.create_task(_drain(ws, counts, stop))
 
@@ -265,7 +295,7 @@ async def attack_annotations(srv: Target, stop: asyncio.Event, counts: Counts) -
     note = json.dumps({"type": "annotation", "tick": 0, "data": {"x": "a" * 60_000}})
 
     async def session() -> None:
-        async with connect(srv.ws(str(m["id"])), compression=None, max_queue=None) as ws:
+        async with attacker_connect(srv.ws(str(m["id"]))) as ws:
             await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
             drain = asyncio.create_task(_drain(ws, counts, stop))
 
@@ -304,8 +334,10 @@ async def phase(srv: Target, seconds: float, attack: str | None) -> dict[str, An
         await asyncio.sleep(0.5)  # the attack under way before the figures start
     async with httpx.AsyncClient() as c:
         await c.post(f"{srv.http}/api/stats/reset")
+        cpu0, t0 = cpu_s(srv.proc.pid), time.monotonic()
         await asyncio.sleep(seconds)
         stats: dict[str, Any] = (await c.get(f"{srv.http}/api/stats", timeout=30)).json()
+        stats["cpu"] = (cpu_s(srv.proc.pid) - cpu0) / (time.monotonic() - t0)
     stop.set()
     if task is not None:
         try:
@@ -338,11 +370,11 @@ async def main(args: argparse.Namespace) -> None:
         print(
             f"server abuse: {args.matches} realtime matches (feint vs HAG, 50 Hz) and a "
             f"spectator each, {args.seconds:.0f} s a phase, {os.cpu_count()} cores; "
-            f"RSS {rss0:.0f} MB after warm-up"
+            f"RSS {rss0:.0f} MB after warm-up; attackers from {ATTACKER['address']}"
         )
         print(
             f"  {'phase':12s} {'p50 ms':>7s} {'p99 ms':>7s} {'p99.9 ms':>8s} {'max ms':>7s} "
-            f"{'ticks':>6s} {'RSS MB':>7s} {'growth':>7s}   attacker"
+            f"{'ticks':>6s} {'cpu':>5s} {'RSS MB':>7s} {'growth':>7s}   attacker"
         )
         results = []
         attacks = args.attacks.split(",")
@@ -363,7 +395,8 @@ async def main(args: argparse.Namespace) -> None:
             p999, top = s.get("p999_ms", nan), s.get("max_ms", nan)
             print(
                 f"  {name:12s} {p50:7.3f} {p99:7.3f} {p999:8.3f} {top:7.2f} "
-                f"{s.get('ticks', 0):6.0f} {s['rss_mb']:7.1f} {s['rss_mb'] - rss0:+7.1f}   {seen}",
+                f"{s.get('ticks', 0):6.0f} {s['cpu']:5.2f} {s['rss_mb']:7.1f} "
+                f"{s['rss_mb'] - rss0:+7.1f}   {seen}",
                 flush=True,
             )
 
@@ -394,7 +427,13 @@ if __name__ == "__main__":
     ap.add_argument(
         "--rounds", type=int, default=1, help="attacks repeated, each after a quiet phase"
     )
+    ap.add_argument(
+        "--attacker-address",
+        default=ATTACKER["address"],
+        help="the attackers' source address (127.0.0.1 is exempt from the reconnect limits)",
+    )
     ap.add_argument("serve", nargs="*", help="extra arena serve flags (after --)")
     a = ap.parse_args()
+    ATTACKER["address"] = a.attacker_address
     with asyncio.Runner(loop_factory=loop_factory("auto")) as runner:
         runner.run(main(a))

@@ -12,9 +12,15 @@
 - ``DecayingCount``: errors that are forgiven at a steady rate, so a client that
   had a bad moment (a network stall, then a burst of late inputs) is not closed.
 - ``BodyLimit``: REST request bodies above a size are refused (413).
+- ``ReconnectGuard``: new websockets per address, a budget a second, and a
+  back-off for an address whose connection was cut for abuse (a flood of pings,
+  too many errors), so a client that is cut cannot come straight back.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import msgspec
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -155,6 +161,80 @@ class DecayingCount:
                 self.at += forgiven / self.decay
         self.value += 1
         return self.value
+
+
+@dataclass(slots=True)
+class _Address:
+    handshakes: Bucket
+    until: float = 0.0  # refused until then (a back-off)
+    backoff_s: float = 0.0
+    offended_at: float = -math.inf
+
+
+class ReconnectGuard:
+    """Who may open a websocket now: a budget per address and a back-off after abuse.
+
+    ``admit(host, now)`` is 0 for a new websocket that may go ahead, else the
+    seconds to wait (the 429's ``Retry-After``). ``offended(host, now)`` is called
+    when a connection of ``host`` is cut for abuse: its next websockets are refused
+    for ``backoff_s``, doubled at each offence up to ``backoff_max_s``; an address
+    without an offence for twice that starts again from ``backoff_s``. Addresses in
+    ``exempt`` are never limited; at most ``max_addresses`` are remembered (the
+    oldest forgotten first).
+    """
+
+    def __init__(
+        self,
+        rate: float,
+        burst: float,
+        backoff_s: float,
+        backoff_max_s: float,
+        exempt: tuple[str, ...] = (),
+        max_addresses: int = 4096,
+    ) -> None:
+        self.rate, self.burst = rate, burst
+        self.backoff_s, self.backoff_max_s = backoff_s, backoff_max_s
+        self.exempt = frozenset(exempt)
+        self.max_addresses = max_addresses
+        self.addresses: dict[str, _Address] = {}
+
+    def _entry(self, host: str, now: float) -> _Address:
+        e = self.addresses.get(host)
+        if e is None:
+            if len(self.addresses) >= self.max_addresses:
+                self._forget(now)
+            e = self.addresses[host] = _Address(Bucket(self.rate, self.burst, now))
+        return e
+
+    def _forget(self, now: float) -> None:
+        """Drops the addresses with nothing held against them; else the oldest one."""
+        forgive = 2 * self.backoff_max_s
+        for host, e in list(self.addresses.items()):
+            if e.handshakes.peek(now) >= self.burst and now - e.offended_at > forgive:
+                del self.addresses[host]
+        if len(self.addresses) >= self.max_addresses:
+            del self.addresses[next(iter(self.addresses))]
+
+    def admit(self, host: str, now: float) -> float:
+        if host in self.exempt or self.rate <= 0:
+            return 0.0
+        e = self._entry(host, now)
+        if e.until > now:
+            return e.until - now
+        if e.handshakes.take(1.0, now):
+            return 0.0
+        return (1.0 - e.handshakes.level) / self.rate
+
+    def offended(self, host: str, now: float) -> None:
+        if host in self.exempt or self.backoff_s <= 0:
+            return
+        e = self._entry(host, now)
+        if now - e.offended_at > 2 * self.backoff_max_s:
+            e.backoff_s = self.backoff_s
+        else:
+            e.backoff_s = min(self.backoff_max_s, max(self.backoff_s, 2 * e.backoff_s))
+        e.offended_at = now
+        e.until = max(e.until, now + e.backoff_s)
 
 
 class BodyLimit:

@@ -53,9 +53,19 @@ class ServerSettings:
     # time to send a request's headers, time a write may wait for the peer to read
     max_tcp_per_address: int = 0
     header_timeout_s: float = 10.0
+    body_timeout_s: float = 10.0  # a request's body must arrive within this of its headers
     write_timeout_s: float = 10.0
     max_write_buffer_bytes: int = 4 * 1024 * 1024  # pongs and frames not yet read by the peer
     control_frames_per_s: float = 10.0  # websocket pings and pongs a client sends (burst 2x)
+    # new websockets per address (a second, burst); an address whose connection was cut
+    # for abuse (pings, pongs left unread, 1007, 1009, 4008) is refused (429) for the
+    # back-off, doubled at each offence; the exempt addresses (the server's own machine's
+    # programs: tools, tests) are never limited
+    websockets_per_s: float = 10.0
+    websocket_burst: float = 30.0
+    abuse_backoff_s: float = 1.0
+    abuse_backoff_max_s: float = 30.0
+    reconnect_exempt: tuple[str, ...] = ("127.0.0.1", "::1")
     # the kernel's send buffer of each connection (0: its autotuning, up to megabytes):
     # bounded, so that a peer that stops reading backs writes up within seconds
     socket_send_buffer_bytes: int = 64 * 1024

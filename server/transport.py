@@ -19,6 +19,12 @@ frame. So, per connection:
   took the event loop from every match (they cost nothing to send);
 - per address: at most ``max_tcp_per_address`` open connections (0: no limit);
   more are closed at once;
+- a request's body must arrive within ``body_timeout_s`` of its headers, or the
+  request is answered 408 and the connection closed (a body sent a byte a second);
+- new websockets per address (``admission.ReconnectGuard``): a budget a second,
+  and a back-off after a connection of the address was cut for abuse (the
+  control-frame budget, the pong cap, 1007, 1009, 4008); a websocket refused by
+  either is answered 429 with ``Retry-After`` before the app sees it;
 - the kernel's send buffer of a connection is ``socket_send_buffer_bytes``, not
   autotuned to megabytes, so a stalled reader backs the writes up within
   seconds (at a spectator's 20 KB/s) and the write timeout can start;
@@ -30,18 +36,29 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
+import math
 import socket
 from collections import Counter
 from typing import Any
 
+import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
-from server.admission import Bucket
+from arena_core.protocol import CloseCode
+from server.admission import Bucket, ReconnectGuard
 from server.settings import ServerSettings
 
 FAILED_CLOSE_WAIT_S = 5.0
 PARSE_PIECE_BYTES = 8192
+# closes the app sends that count as abuse for the reconnect back-off
+ABUSE_CLOSES = frozenset({int(CloseCode.TOO_MANY_ERRORS)})
+_SLOW_BODY = b'{"detail":"the request body came too slowly"}'
+REQUEST_TIMEOUT = (
+    b"HTTP/1.1 408 Request Timeout\r\ncontent-type: application/json\r\n"
+    b"content-length: %d\r\nconnection: close\r\n\r\n%s" % (len(_SLOW_BODY), _SLOW_BODY)
+)
 
 
 class AddressBook:
@@ -86,9 +103,34 @@ class _WriteWatch:
             self.timer = None
 
 
+def _too_many(wait_s: float) -> list[h11.Event]:
+    retry = max(1, math.ceil(wait_s))
+    body = json.dumps(
+        {"detail": f"too many new connections from this address: retry after {retry} s"}
+    ).encode()
+    headers = [
+        (b"content-type", b"application/json"),
+        (b"content-length", str(len(body)).encode()),
+        (b"retry-after", str(retry).encode()),
+        (b"connection", b"close"),
+    ]
+    return [
+        h11.Response(status_code=429, headers=headers, reason=b"Too Many Requests"),
+        h11.Data(data=body),
+        h11.EndOfMessage(),
+    ]
+
+
 def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[asyncio.Protocol]]:
     """The HTTP and websocket protocol classes to give ``uvicorn.Config(http=, ws=)``."""
     book = AddressBook(settings.max_tcp_per_address)
+    guard = ReconnectGuard(
+        settings.websockets_per_s,
+        settings.websocket_burst,
+        settings.abuse_backoff_s,
+        settings.abuse_backoff_max_s,
+        settings.reconnect_exempt,
+    )
 
     class GuardedWebSocket(WebSocketsSansIOProtocol):
         def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -117,11 +159,16 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             super().resume_writing()
             self._watch.resumed()
 
+        def _abort_for_abuse(self) -> None:
+            if not self.transport.is_closing():
+                guard.offended(self._host, self.loop.time())
+            self.transport.abort()
+
         def _control_frame(self) -> bool:
             """Within the control-frame budget; else the connection is aborted."""
             if self._control.take(1.0, self.loop.time()):
                 return True
-            self.transport.abort()
+            self._abort_for_abuse()
             return False
 
         def handle_ping(self) -> None:
@@ -130,7 +177,7 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
                 return
             if self.transport.get_write_buffer_size() > settings.max_write_buffer_bytes:
                 self.conn.data_to_send()  # the pong is not kept either
-                self.transport.abort()
+                self._abort_for_abuse()
                 return
             super().handle_ping()
 
@@ -141,6 +188,11 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
         def handle_events(self) -> None:
             if not self.transport.is_closing():  # frames parsed after an abort: dropped
                 super().handle_events()
+
+        async def send(self, message: Any) -> None:
+            if message["type"] == "websocket.close" and message.get("code") in ABUSE_CLOSES:
+                guard.offended(self._host, self.loop.time())
+            await super().send(message)
 
         def data_received(self, data: bytes) -> None:
             if self._failing:
@@ -163,6 +215,7 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             if self._failing:
                 return
             self._failing = True
+            guard.offended(self._host, self.loop.time())
             close = self.conn.close_sent
             code = close.code if close is not None else 1002
             reason = close.reason if close is not None else ""
@@ -181,8 +234,10 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             super().__init__(*args, **kwargs)
             self._watch = _WriteWatch(self.loop, settings.write_timeout_s)
             self._headers_timer: asyncio.TimerHandle | None = None
+            self._body_timer: asyncio.TimerHandle | None = None
             self._timed_cycle: object = None
             self._host: str | None = None
+            self._discarding = False  # a 408 was sent: what the peer still sends is dropped
 
         def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
             host = _peer(transport)
@@ -219,11 +274,40 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             if self._headers_timer is not None:
                 self._headers_timer.cancel()
                 self._headers_timer = None
+            self._disarm_body()
+
+        def _disarm_body(self) -> None:
+            if self._body_timer is not None:
+                self._body_timer.cancel()
+                self._body_timer = None
 
         def data_received(self, data: bytes) -> None:
+            if self._discarding:
+                return
             super().data_received(data)
             if self._headers_timer is not None and self.cycle is not self._timed_cycle:
                 self._disarm()  # a new request's headers are in
+                if self.cycle is not None and self.cycle.more_body:
+                    self._body_timer = self.loop.call_later(
+                        settings.body_timeout_s, self._body_timed_out
+                    )
+            elif self._body_timer is not None and (self.cycle is None or not self.cycle.more_body):
+                self._disarm_body()  # the body is in
+
+        def _body_timed_out(self) -> None:
+            """408 for a body that trickles; the app's read ends as a disconnect."""
+            self._body_timer = None
+            cycle = self.cycle
+            if cycle is None or not cycle.more_body or self.transport.is_closing():
+                return
+            if not cycle.response_started:
+                self.transport.write(REQUEST_TIMEOUT)
+            cycle.disconnected = True
+            cycle.message_event.set()
+            self._discarding = True
+            if self.transport.can_write_eof():
+                self.transport.write_eof()
+            self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
 
         def on_response_complete(self) -> None:
             done = self.cycle
@@ -234,6 +318,12 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
 
         def handle_websocket_upgrade(self, event: Any) -> None:
             self._disarm()
+            wait = guard.admit(self._host or "?", self.loop.time())
+            if wait > 0:  # answered here: the websocket protocol and the app never run
+                for e in _too_many(wait):
+                    self.transport.write(self.conn.send(e) or b"")
+                self.transport.close()
+                return
             if self._host is not None:
                 book.release(self._host)  # the websocket protocol counts it from now on
                 self._host = None

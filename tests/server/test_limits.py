@@ -36,6 +36,7 @@ from tests.server.conftest import (
 LIMITS = replace(
     TEST_SETTINGS,
     header_timeout_s=1.0,
+    body_timeout_s=1.0,
     write_timeout_s=1.5,
     join_timeout_s=1.0,
     max_write_buffer_bytes=256 * 1024,
@@ -110,6 +111,38 @@ def test_half_sent_request_is_dropped_after_the_header_timeout(server: LiveServe
     assert LIMITS.header_timeout_s * 0.8 <= took < LIMITS.header_timeout_s + 3.0
     s.close()
     assert httpx.get(f"{server.http}/api/health").status_code == 200
+
+
+def test_a_body_that_trickles_is_answered_408_after_the_body_timeout(
+    server: LiveServer,
+) -> None:
+    s = rawclient.tcp(server.port)
+    s.sendall(
+        b"POST /api/matches HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+        b"Content-Type: application/json\r\nContent-Length: 200\r\n\r\n{"
+    )
+    t0 = time.monotonic()
+    got = b""
+    s.settimeout(0.3)
+    while time.monotonic() - t0 < LIMITS.body_timeout_s + 5.0:
+        with contextlib.suppress(BrokenPipeError):
+            s.sendall(b" ")  # a byte at a time, never the whole body
+        try:
+            chunk = s.recv(65536)
+        except TimeoutError:
+            continue
+        if not chunk:
+            break
+        got += chunk
+    took = time.monotonic() - t0
+    assert got.startswith(b"HTTP/1.1 408"), got
+    assert b"too slowly" in got
+    assert LIMITS.body_timeout_s * 0.8 <= took < LIMITS.body_timeout_s + 3.0
+    s.close()
+    # a body sent at once is unaffected, on the same server
+    r = httpx.post(f"{server.http}/api/matches", json={"trials": 1})
+    assert r.status_code == 201, r.text
+    _end(server, r.json())
 
 
 def test_an_idle_keep_alive_connection_gets_its_timeout_again(server: LiveServer) -> None:
