@@ -6,11 +6,10 @@ in the server's REST records (the trial's stored trace), never in the page.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Page, expect
 
 from tests.web.live import CuttingProxy, LiveServer
 
@@ -104,10 +103,14 @@ def test_gamepad_striker_walks_and_dead_zone_drops_noise(live: LiveServer, page:
     page.add_init_script(GAMEPAD_STUB)
     mid = start_custom(page, live.http, "striker", "hag", trials=1, limit_s=3)
     wait_in_trial(page)
+    x0 = page.evaluate("() => window.arena.game.buffer.latest().state.striker.x")
     # Left stick fully up (forward) and right stick drifting by 0.1: noise under the 0.2 dead zone.
     page.evaluate("() => { window.__pad.axes = [0.05, -1, 0.1, 0]; }")
-    time.sleep(1.2)
-    assert page.inner_text("[data-hud=source]") == "gamepad"
+    expect(page.locator("[data-hud=source]")).to_have_text("gamepad")
+    # Held until the page draws the striker 0.15 m on: every input meanwhile carried the noise.
+    page.wait_for_function(
+        f"() => window.arena.game.buffer.latest().state.striker.x > {x0 + 0.15}", timeout=10000
+    )
     page.evaluate("() => { window.__pad.axes = [0, 0, 0, 0]; }")
     live.wait_trials(mid, 1)
     trace = live.trace(mid, 0)
@@ -128,7 +131,12 @@ def test_gamepad_keeper_dives_to_the_stick_side(live: LiveServer, page: Page) ->
         "() => { window.__pad.axes = [-0.9, 0, 0, 0];"
         " window.__pad.buttons[0] = {pressed: true, value: 1}; }"
     )
-    time.sleep(0.3)
+    # A held until the page draws the keeper diving (the server took the dive), then let go.
+    page.wait_for_function(
+        "() => { const f = window.arena.game.buffer.latest();"
+        " return Boolean(f) && f.state.keeper_dive !== 0; }",
+        timeout=10000,
+    )
     page.evaluate("() => { window.__pad.buttons[0] = {pressed: false, value: 0}; }")
     live.wait_trials(mid, 1)
     dives = [e for e in live.trace(mid, 0)["events"] if e["kind"] == "dive"]
@@ -147,10 +155,10 @@ def test_reconnection_resumes_the_seat(live: LiveServer, page: Page) -> None:
         )
         assert "reconnecting" in page.inner_text("[data-hud=conn]")
         page.wait_for_function("() => window.arena.game.conn.state === 'connected'", timeout=10000)
-        page.wait_for_selector("[data-hud=banner]:has-text('seat resumed')", timeout=5000)
-        # After the resume the same seat still drives the robot.
-        page.keyboard.down("KeyW")
-        time.sleep(1.0)
+        expect(page.locator("[data-hud=banner]")).to_contain_text("seat resumed")
+        # After the resume the same seat still drives the robot: W held until it has walked.
+        x1 = page.evaluate("() => window.arena.game.buffer.latest().state.striker.x")
+        hold_until(page, "KeyW", f"s.striker.x > {x1 + 0.15}")
         page.keyboard.up("KeyW")
         seq_after = page.evaluate("() => window.arena.game.conn.seq")
         errors = page.evaluate("() => window.arena.game.conn.errors.map((e) => e.code)")
