@@ -191,6 +191,40 @@ def cells(variants: Sequence[str], keepers: Sequence[str], sets: Sequence[SetRec
     return out
 
 
+def pooled_sets(paths: Sequence[str | Path], seed: int, trials: int, sets: int) -> list[SetRecord]:
+    """Every stored set of seed ``seed`` (``trials`` a set, index < ``sets``) in these databases.
+
+    Set i of any tournament seeded ``seed`` has the seed ``set_seed(seed, i)``,
+    so cells played by separate commands (or a control stored by an earlier
+    run) pair up. A pairing stored twice must have the same outcomes, else
+    ValueError: the two were not played by the same code. Tournaments with a
+    time limit or their own templates are other conditions and are left out.
+    """
+    from tournament.store import Records
+
+    by: dict[tuple[str, str, int], SetRecord] = {}
+    for path in paths:
+        with Records(path) as records:
+            names = [row[0] for row in records.db.execute("SELECT name FROM tournament_runs")]
+            for name in names:
+                spec = records.spec_of(name)
+                if spec is None or (spec.seed, spec.trials) != (seed, trials):
+                    continue
+                if spec.time_limit_s is not None or spec.templates is not None:
+                    continue  # other conditions than the experiment's
+                for s in records.sets_of(name):
+                    if s.set_index >= sets:
+                        continue
+                    key = (s.striker, s.keeper, s.set_index)
+                    old = by.setdefault(key, s)
+                    if old.outcomes != s.outcomes:
+                        raise ValueError(
+                            f"{s.striker} vs {s.keeper}, set {s.set_index}: stored twice with "
+                            f"different outcomes ({old.tournament} and {s.tournament} in {path})"
+                        )
+    return sorted(by.values(), key=lambda s: (s.striker, s.keeper, s.set_index))
+
+
 # --- diagnostics: BIS's counters over the set ------------------------------------------
 
 
@@ -436,3 +470,55 @@ def write_outputs(
     path = out_dir / "learning.md"
     path.write_text(markdown(spec, variants, found, diagnostics, figures), encoding="utf-8")
     return path
+
+
+def pool_main(argv: Sequence[str] | None = None) -> int:
+    """``python -m tournament.learning DB... --variants V --keepers K``: cells from stored sets.
+
+    Plays nothing: pairs the sets that ``arena experiment learning`` or
+    ``arena tournament`` runs stored in the given databases (``pooled_sets``)
+    and writes the same JSON and markdown as the harness.
+    """
+    import argparse
+    import json
+    import sys
+
+    p = argparse.ArgumentParser(prog="python -m tournament.learning", description=pool_main.__doc__)
+    p.add_argument("db", nargs="+", help="databases to read the sets from")
+    p.add_argument("--variants", required=True, help="comma-separated, as the harness's")
+    p.add_argument("--keepers", default=",".join(DEFAULT_KEEPERS))
+    p.add_argument("--sets", type=int, default=20)
+    p.add_argument("--trials", type=int, default=25)
+    p.add_argument("--seed", type=int, default=2026)
+    p.add_argument("--json", metavar="PATH")
+    p.add_argument("--out", metavar="DIR")
+    args = p.parse_args(argv)
+    variants, keepers = args.variants.split(","), args.keepers.split(",")
+    try:
+        pooled = pooled_sets(args.db, args.seed, args.trials, args.sets)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    found = cells(variants, keepers, pooled)
+    spec = TournamentSpec(
+        tuple(dict.fromkeys(n for v in variants for n in striker_pair(v))),
+        tuple(keepers),
+        args.sets,
+        args.trials,
+        args.seed,
+    )
+    for c in found:
+        short = " (fewer sets)" if len(c.learn) < args.sets else ""
+        print(f"{c.variant} vs {c.keeper}: {len(c.learn)} sets{short}, learning "
+              f"{100 * c.rate('learn').mean:.1f}%, no-update {100 * c.rate('control').mean:.1f}%, "
+              f"effect {c.effect().pct()} points")  # fmt: skip
+    if args.json:
+        text = json.dumps(learning_json(spec, variants, found), indent=2)
+        Path(args.json).write_text(text + "\n", encoding="utf-8")
+    if args.out:
+        print(f"report: {write_outputs(Path(args.out), spec, variants, found)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(pool_main())
