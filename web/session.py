@@ -6,9 +6,11 @@ through ``client.scene`` and ``client.gui``, so two people watching never
 share a slider, a speed or a camera. A session is in one of three modes:
 
 - ``idle``: nothing to show yet;
-- ``live``: a spectator of a running match (its own websocket); the frames of the
-  current trial are kept, so a paused live view can step and seek within them
-  and Play returns to the newest frame;
+- ``live``: watching a running match through the viewer's feed of it (one
+  spectator connection per match, shared by the browsers on it:
+  ``web/feeds.py``); the frames of the current trial are kept (its last
+  ``MAX_LIVE_FRAMES``), so a paused live view can step and seek within them and
+  Play returns to the newest frame;
 - ``replay``: a stored trial from the REST API, played at the session's speed.
 
 Unless a match was pinned (chosen in the list, or ``arena view --match``), a
@@ -17,7 +19,6 @@ live session moves on to the newest live match when the one it follows ends.
 
 from __future__ import annotations
 
-import asyncio
 import bisect
 import threading
 import time
@@ -30,6 +31,7 @@ import viser
 from arena_core.geometry import FieldGeometry
 from web.archive import ArchiveError, match_label
 from web.camera import place_camera
+from web.feeds import Notes, Subscription
 from web.frames import (
     NO_ACTIONS,
     Actions,
@@ -41,7 +43,6 @@ from web.frames import (
 from web.overlays import read_bis_annotation
 from web.plots import TrialPlots
 from web.scene import OVERLAY_PARTS, FieldScene
-from web.spectator import Spectator
 
 if TYPE_CHECKING:
     from web.viewer import Viewer
@@ -52,6 +53,9 @@ NONE = "(none)"
 STATUS_EVERY_S = 0.2
 TRAILS_EVERY_S = 0.1
 PLOT_PANEL_PX = 330
+# a live trial's frames kept for stepping and the plots: the last two minutes at 50 Hz
+# (a trial may last an hour); past it the oldest tenth goes
+MAX_LIVE_FRAMES = 6000
 
 
 @dataclass
@@ -72,10 +76,16 @@ class Timeline:
         )
         return cls(list(tf.frames), acts, ests, tf)
 
-    def add(self, f: Frame, actions: Actions) -> None:
+    def add(self, f: Frame, actions: Actions, keep: int = MAX_LIVE_FRAMES) -> int:
+        """Appends a frame; the number of oldest frames dropped to keep at most ``keep``."""
         self.frames.append(f)
         self.actions.append(actions)
         self.estimates.append(None)  # a spectator is not sent the striker's observation
+        if len(self.frames) <= keep:
+            return 0
+        drop = len(self.frames) - keep + keep // 10
+        del self.frames[:drop], self.actions[:drop], self.estimates[:drop]
+        return drop
 
     @property
     def duration_s(self) -> float:
@@ -114,11 +124,10 @@ class Session:
         self.playing = True  # live: following the newest frame; replay: playing
         self.speed = 1.0
         self.replay_t = 0.0
-        self.notes: dict[str, dict[str, Any]] = {}
+        self.notes = Notes()  # a live match's annotations (bounded)
         self.frames_shown = 0
         self.states_received = 0
-        self.spectator: Spectator | None = None
-        self._stop: asyncio.Event | None = None
+        self.sub: Subscription | None = None  # the live match's feed
         self._status_drawn = 0.0
         self._trails_drawn = 0.0
         self._slider_drawn = 0.0
@@ -396,29 +405,25 @@ class Session:
             self.plots.clear()
             self.scene.show_trails(None)
             self.scene.show_overlay(None)
-            spectator = Spectator(
-                self.viewer.base_url, match_id, lambda m: self._on_message(m, spectator)
-            )
-            self.spectator = spectator
-            self._stop = self.viewer.run_spectator(spectator)
+            self.sub = self.viewer.subscribe(match_id, self._on_message)
         self.draw_status(force=True)
 
     def _stop_spectator(self) -> None:
-        if self._stop is not None:
-            self.viewer.stop_spectator(self._stop)
-        self.spectator, self._stop = None, None
+        if self.sub is not None:
+            self.viewer.unsubscribe(self.sub)
+        self.sub = None
 
     @property
     def live_over(self) -> bool:
         return self.mode == "live" and self.status.connection in ("ended", "failed")
 
-    def _on_message(self, m: dict[str, Any], source: Spectator) -> None:
+    def _on_message(self, m: dict[str, Any], source: Subscription) -> None:
         kind = m.get("type")
         nxt: str | None = None
         ask_why = False
         with self.lock:
-            if self.mode != "live" or source is not self.spectator:
-                return  # a spectator that was replaced meanwhile
+            if self.mode != "live" or source is not self.sub:
+                return  # a subscription that was replaced meanwhile
             st = self.status
             if kind == "state":
                 self._on_state(m)
@@ -431,9 +436,7 @@ class Session:
             elif kind == "event":
                 nxt = self._on_event(m)
             elif kind == "annotation":
-                data = m.get("data")
-                if isinstance(data, dict):
-                    self.notes.setdefault(str(m.get("role")), {}).update(data)
+                if self.notes.update(m.get("role"), m.get("data")):
                     self._redraw_overlay()
             elif kind == "error":
                 st.detail = f"server error {m.get('code')}: {m.get('message')}"
@@ -441,17 +444,17 @@ class Session:
             threading.Thread(target=self._read_end_reason, args=(source,), daemon=True).start()
         self.draw_status(force=kind != "state")
         if nxt and not self.pinned:
-            # Off this (the websocket's) thread: following starts a new spectator.
+            # Off this (the viewer loop's) thread: following subscribes anew.
             threading.Thread(target=self.follow, args=(nxt,), daemon=True).start()
 
-    def _read_end_reason(self, source: Spectator) -> None:
+    def _read_end_reason(self, source: Subscription) -> None:
         try:
             info = self.viewer.archive.match(source.match_id)
         except ArchiveError as e:
             self._set_detail(str(e))
             return
         with self.lock:
-            if source is not self.spectator:
+            if source is not self.sub:
                 return
             self.status.end_reason = info.get("end_reason") or self.status.end_reason
             self.status.results = list(info.get("results") or self.status.results)
@@ -471,7 +474,8 @@ class Session:
         ):
             self._new_trial(trial)
         self.status.time_left_s = m.get("time_left_s")
-        self.timeline.add(f, actions_from_state_message(m))
+        dropped = self.timeline.add(f, actions_from_state_message(m))
+        self.index = max(0, self.index - dropped)
         if self.playing:
             self._show(len(self.timeline.frames) - 1, live=True)
         else:  # paused: the plots still grow, the scene stays where the person put it
@@ -483,9 +487,7 @@ class Session:
         self.timeline = Timeline()
         self.index = 0
         self.playing = True
-        for note in self.notes.values():  # keep what the agent sent once (targets)
-            for key in ("region", "region_mean", "sequence", "tactic"):
-                note.pop(key, None)
+        self.notes.new_trial()  # keeps what the agent sent once (targets)
         self.plots.clear()
         self.scene.show_trails(None)
         self._redraw_overlay()
@@ -657,7 +659,7 @@ def status_markdown(s: Session) -> str:
             f"trial {st.trial + 1} of {st.trials or '?'}{shown} · time left {left} · "
             f"{goals} {'goal' if goals == 1 else 'goals'} in {len(st.results)}"
         )
-        rtt = s.spectator.rtt_s if s.spectator else None
+        rtt = s.sub.rtt_s if s.sub else None
         lines.append(
             f"connection: {st.connection}" + (f" · rtt {rtt * 1000:.0f} ms" if rtt else "")
         )

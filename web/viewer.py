@@ -4,11 +4,13 @@
 opens it gets a ``Session`` (web/session.py) of its own: its own match, time,
 speed, scene, plots and GUI, built with viser's per-client handles. The viewer
 itself holds what they share: the REST archive, the match list (polled every
-``POLL_S``), the event loop their spectators run on, and the playback thread.
+``POLL_S``), the playback thread, and the spectators (``web/feeds.py``): one
+connection per match, whatever the number of browsers watching it, on the
+viewer's event loop.
 A session that follows no pinned match follows the server's exhibition, else
 the newest running match, and moves on when its match ends.
 
-Threads: spectators on the viewer's asyncio loop, replays on the playback
+Threads: feeds (and their subscriptions) on the viewer's asyncio loop, replays on the playback
 thread, GUI callbacks on viser's pool, the match list on the poll thread; each
 session's lock guards its state, ``close()`` stops them all before viser.
 """
@@ -19,6 +21,7 @@ import asyncio
 import contextlib
 import dataclasses
 import threading
+from collections.abc import Callable
 from typing import Any
 
 import viser
@@ -26,9 +29,9 @@ import viser
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from web.archive import Archive, ArchiveError
 from web.camera import place_camera
+from web.feeds import Feed, Message, Subscription
 from web.overlays import bis_region_table
 from web.session import Session
-from web.spectator import Spectator
 
 PLAYBACK_DT = 0.02
 POLL_S = 2.0
@@ -58,6 +61,7 @@ class Viewer:
         self.requested_match = match_id
         self.regions = bis_region_table()
         self.sessions: dict[int, Session] = {}
+        self.feeds: dict[str, Feed] = {}  # the live one of each match (the loop's)
         self.playback_ticks = 0  # rounds of the playback thread (tests wait on it)
         self._lock = threading.RLock()
         self._matches: list[dict[str, Any]] = []
@@ -140,18 +144,57 @@ class Viewer:
         with self._lock:
             return list(self.sessions.values())
 
-    # --- spectators (on the viewer's loop) ----------------------------------------
+    # --- spectators: one feed a match (on the viewer's loop) ----------------------
 
-    def run_spectator(self, spectator: Spectator) -> asyncio.Event:
-        """Start ``spectator`` on the viewer's loop; set the returned event to stop it."""
-        stop = asyncio.Event()  # bound to the viewer's loop on first use
-        if self._loop.is_running() or not self._stop.is_set():
-            asyncio.run_coroutine_threadsafe(spectator.run(stop), self._loop)
-        return stop
+    def subscribe(
+        self, match_id: str, on_message: Callable[[Message, Subscription], None]
+    ) -> Subscription:
+        """From any thread: ``on_message`` gets ``match_id``'s messages, on the viewer's loop.
 
-    def stop_spectator(self, stop: asyncio.Event) -> None:
-        if self._loop.is_running():
-            self._loop.call_soon_threadsafe(stop.set)
+        The match's feed is joined if one runs, else started; end with ``unsubscribe``.
+        """
+        sub = Subscription(match_id, on_message)
+        self._on_loop(self._subscribe, sub)
+        return sub
+
+    def unsubscribe(self, sub: Subscription) -> None:
+        sub.cancelled = True
+        self._on_loop(self._unsubscribe, sub)
+
+    def _on_loop(self, fn: Callable[[Subscription], None], sub: Subscription) -> None:
+        if not self._loop.is_closed():
+            with contextlib.suppress(RuntimeError):  # closed meanwhile
+                self._loop.call_soon_threadsafe(fn, sub)
+
+    def _subscribe(self, sub: Subscription) -> None:
+        if sub.cancelled or self._stop.is_set():
+            return
+        feed = self.feeds.get(sub.match_id)
+        if feed is None or feed.done:
+            feed = self.feeds[sub.match_id] = Feed(self.base_url, sub.match_id)
+            self._loop.create_task(self._run_feed(feed))
+        feed.subscribe(sub)
+
+    async def _run_feed(self, feed: Feed) -> None:
+        try:
+            await feed.run()
+        finally:
+            if self.feeds.get(feed.match_id) is feed:
+                del self.feeds[feed.match_id]
+
+    def _unsubscribe(self, sub: Subscription) -> None:
+        feed = sub.feed
+        if feed is None:
+            return
+        feed.unsubscribe(sub)
+        if not feed.subscriptions:  # the last browser left: the connection goes
+            feed.stop.set()
+            if self.feeds.get(feed.match_id) is feed:
+                del self.feeds[feed.match_id]
+
+    def feed_count(self) -> int:
+        """Open spectator connections to the server."""
+        return sum(1 for f in list(self.feeds.values()) if not f.done)
 
     # --- the shared match list ----------------------------------------------------
 
