@@ -10,8 +10,8 @@ wake-up:
 - realtime: an absolute schedule on the metronome (``server/metronome.py``),
   whose phase slot spreads matches over the control period;
 - lockstep: when the rules wait for inputs, a future that their ``TickDue``
-  resolves; a match of in-process agents only (nothing to wait for) gives the
-  loop back after ``LOCKSTEP_SLICE_S`` of its own work.
+  resolves; a match of in-process agents only (nothing to wait for) works in
+  the gaps between realtime ticks, a slice at a time (``lockstep_pacing.py``).
 
 It plays a set exactly as ``arena_core.rollout.iter_set`` does, so a lockstep
 match with remote agents gives the same trials as the in-process set.
@@ -36,6 +36,7 @@ from arena_core.protocol import (
 from arena_core.types import Role, TrialResult
 from server import match_views
 from server.admission import Bucket, DecayingCount
+from server.lockstep_pacing import LockstepPacer
 from server.match_config import trial_config_for
 from server.match_effects import (
     SET_COMPLETE,
@@ -61,8 +62,6 @@ from server.tick_stats import TickStats
 
 log = logging.getLogger("arena.match")
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
-LOCKSTEP_SLICE_S = 0.0005  # a lockstep match of in-process agents yields after this much work
-LOCKSTEP_REST_S = 0.002  # ... and rests this long when realtime trials are running
 
 
 class Match:
@@ -92,6 +91,8 @@ class Match:
         self._timers: dict[str, asyncio.TimerHandle] = {}
         self._pending_records: list[asyncio.Future[None]] = []
         self._task: asyncio.Task[None] | None = None
+        dt = self.rules.config.control_dt
+        self._pacer = LockstepPacer(self.metronome, dt) if self.rules.lockstep else None
 
     # --- the rules' state, read-only -------------------------------------------------------
 
@@ -331,33 +332,34 @@ class Match:
 
     async def _run_trial(self, index: int, start: float | None) -> None:
         """Play one trial; ``start`` is the realtime schedule's tick 0, None in lockstep."""
-        rules = self.rules
-        clock = time.monotonic
-        if start is None:
-            await self._give_way()  # the set-up (a new field, the agents' start) is work too
-        since = clock()
-        trial = rules.start_trial(index)
-        self._apply()
+        rules, pacer = self.rules, self._pacer
         # The clock of the schedule and of the inputs' arrival (connections.py) is
         # time.monotonic, not loop.time: under uvloop the latter counts whole
         # milliseconds. Ticks wake on the metronome (server/metronome.py), whose
         # thread is precise to tens of microseconds where loop timers are not.
+        clock = time.monotonic
+        if pacer is not None:  # the set-up (a new field, the agents' start) is work too
+            await pacer.give_way()
+            await pacer.make_room(pacer.setup_room)
+        began = clock()
+        trial = rules.start_trial(index)
+        self._apply()
         ended = self._end.is_set
         if start is None:
-            # In-process agents only never wait for inputs: such a match gives the loop
-            # back after LOCKSTEP_SLICE_S of its own work (a tick count would let a slow
-            # agent's ticks hold every realtime match up for 16 of them).
+            assert pacer is not None
+            pacer.measured_setup(clock() - began)
+            # A match of in-process agents never waits for inputs: it works in the gaps
+            # between realtime ticks, a slice at a time (server/lockstep_pacing.py).
             while not trial.done and not ended():
-                waited = await self._await_inputs(clock())
+                if await self._await_inputs(clock()):
+                    pacer.since = clock()
+                else:
+                    await pacer.slice_over(clock())
+                    await pacer.make_room(pacer.tick_room)
                 now = clock()
-                if waited:
-                    since = now
-                elif now - since > LOCKSTEP_SLICE_S:
-                    await self._give_way()
-                    since = clock()
-                    now = since
                 rules.tick(trial, now)
                 self._apply()
+                pacer.measured_tick(clock() - now)
         else:
             dt = self.rules.config.control_dt
             sleep_until = self.metronome.sleep_until
@@ -377,10 +379,6 @@ class Match:
         if trial.done:
             rules.trial_over(trial)
             self._apply()
-
-    async def _give_way(self) -> None:
-        """Lockstep: yield the loop; rest while realtime trials run (at most 1/5 of the loop)."""
-        await asyncio.sleep(LOCKSTEP_REST_S if self.metronome.realtime_busy else 0.0)
 
     async def _await_inputs(self, now: float) -> bool:
         """Lockstep: wait for the rules' ``TickDue`` if they wait for inputs; whether they did."""

@@ -30,6 +30,7 @@ import asyncio
 import heapq
 import itertools
 import logging
+import math
 import threading
 import time
 
@@ -87,6 +88,17 @@ class Metronome:
     def realtime_busy(self) -> bool:
         """Whether any realtime trial holds a phase slot now (a heuristic read, no lock)."""
         return any(self._phase_use)
+
+    def next_due(self) -> float:
+        """The earliest wake-up asked for (a realtime tick, ``time.monotonic()``), inf if none.
+
+        Read without the lock (one list item, atomic under the GIL): lockstep work
+        consults it to stay clear of the next realtime tick (server/matches.py).
+        """
+        try:
+            return self._heap[0][0]
+        except IndexError:
+            return math.inf
 
     @property
     def running(self) -> bool:
