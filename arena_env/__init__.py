@@ -13,6 +13,7 @@ from __future__ import annotations
 import gymnasium
 
 from arena_env.parallel import PenaltyParallelEnv, parallel_env
+from arena_env.vector import async_vector_env
 
 STRIKER_ID = "ShapingArena/Striker-v0"
 KEEPER_ID = "ShapingArena/Keeper-v0"
@@ -24,4 +25,4 @@ for _id, _entry in (
     if _id not in gymnasium.registry:
         gymnasium.register(_id, entry_point=_entry)
 
-__all__ = ["KEEPER_ID", "STRIKER_ID", "PenaltyParallelEnv", "parallel_env"]
+__all__ = ["KEEPER_ID", "STRIKER_ID", "PenaltyParallelEnv", "async_vector_env", "parallel_env"]

@@ -14,8 +14,11 @@ Run: .venv/bin/python benchmarks/bench_env.py [--trials N] [--vector-steps S]
 from __future__ import annotations
 
 import argparse
+import multiprocessing as mp
 import os
+import statistics
 import time
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -26,6 +29,11 @@ from agents.registry import make_agent
 from arena_core.rollout import iter_set
 from arena_core.trace import Trace
 from arena_core.types import Role, TrialConfig
+
+SETUPS = {
+    "default": "gymnasium's defaults",
+    "arena": "arena_env.async_vector_env",
+}
 
 
 def full_trials(trials: int, seed: int) -> tuple[float, list[Trace]]:
@@ -54,23 +62,123 @@ def env_steps(actions: list[list[np.ndarray]], seed: int) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-def vector_rate(workers: int, steps: int, ticks_per_step: int = 1) -> float:
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` so far (Linux /proc; 0.0 elsewhere)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _keeper(ticks_per_step: int) -> gym.Env[np.ndarray, np.ndarray]:
+    return gym.make(arena_env.KEEPER_ID, opponent="feint", ticks_per_step=ticks_per_step)
+
+
+def _bare(steps: int, ticks_per_step: int, start: Any, done: Any) -> None:
+    """One process stepping its own Keeper-v0 in-process: the vector env's work, no pipes."""
+    env = _keeper(ticks_per_step)
+    env.reset(seed=0)
+    act = np.zeros(4)
+    env.step(act)
+    start.wait()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(act)
+        if terminated or truncated:
+            env.reset()
+    done.put(time.perf_counter() - t0)
+
+
+def bare_rate(procs: int, steps: int, ticks_per_step: int) -> float:
+    """Steps per second summed over ``procs`` processes each stepping its own env, no pipes.
+
+    The ideal of ``procs`` workers on this machine at this moment: the same CPU work in
+    as many processes, started together, with nothing between them.
+    """
+    ctx = mp.get_context("fork")
+    start, done = ctx.Barrier(procs), ctx.Queue()
+    ps = [
+        ctx.Process(target=_bare, args=(steps, ticks_per_step, start, done)) for _ in range(procs)
+    ]
+    for p in ps:
+        p.start()
+    wall = max(done.get() for _ in ps)
+    for p in ps:
+        p.join()
+    return procs * steps / wall
+
+
+class VectorRun(NamedTuple):
+    rate: float  # env steps per second, summed over the workers
+    main_us: float  # the main process's CPU per vector step
+    worker_us: float  # each worker's CPU per env step (mean over the workers)
+
+
+def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> VectorRun:
     """Steps per second summed over ``workers`` Keeper-v0 envs in an AsyncVectorEnv."""
-    envs = gym.vector.AsyncVectorEnv(
-        [
-            lambda: gym.make(arena_env.KEEPER_ID, opponent="feint", ticks_per_step=ticks_per_step)
-            for _ in range(workers)
-        ]
-    )
+    fns = [lambda: _keeper(ticks_per_step)] * workers
+    if setup == "default":
+        envs = gym.vector.AsyncVectorEnv(fns)
+    else:
+        envs = arena_env.async_vector_env(
+            arena_env.KEEPER_ID, workers, opponent="feint", ticks_per_step=ticks_per_step
+        )
     envs.reset(seed=0)
     act = np.zeros((workers, 4))
     envs.step(act)
+    pids = [p.pid or 0 for p in envs.processes]
+    w0, c0 = [_cpu_s(p) for p in pids], time.process_time()
     t0 = time.perf_counter()
     for _ in range(steps):
         envs.step(act)  # autoreset: a finished trial starts the next one
     dt = time.perf_counter() - t0
+    main = time.process_time() - c0
+    worker = sum(_cpu_s(p) - w for p, w in zip(pids, w0, strict=True)) / workers
     envs.close()
-    return workers * steps / dt
+    return VectorRun(workers * steps / dt, 1e6 * main / steps, 1e6 * worker / steps)
+
+
+def scaling(ticks_per_step: int, steps: int, rounds: int) -> None:
+    """2 workers against 1, in interleaved rounds: bare processes, and both vector setups."""
+    bare: dict[int, list[float]] = {1: [], 2: []}
+    vec: dict[tuple[str, int], list[VectorRun]] = {}
+    for _ in range(rounds):  # interleaved, so every figure sees the same machine
+        for n in (1, 2):
+            bare[n].append(bare_rate(n, steps * 4, ticks_per_step))
+        for setup in SETUPS:
+            for n in (1, 2):
+                vec.setdefault((setup, n), []).append(vector_rate(n, steps, ticks_per_step, setup))
+    k = ticks_per_step
+
+    def ratios(one: list[float], two: list[float], target: str = "") -> str:
+        each = statistics.median(b / a for a, b in zip(one, two, strict=True))
+        return f"ratio {max(two) / max(one):.2f} ({target}median of the rounds' {each:.2f})"
+
+    print(
+        f"ticks_per_step={k}: steps/s summed over the processes, best of {rounds} "
+        "interleaved rounds; ratio: best 2 against best 1"
+    )
+    print(
+        f"  bare processes, no pipes (the ideal): 1 {max(bare[1]):6.0f}, "
+        f"2 {max(bare[2]):6.0f}; {ratios(bare[1], bare[2])}"
+    )
+    for setup in SETUPS:
+        one, two = vec[(setup, 1)], vec[(setup, 2)]
+        print(
+            f"  AsyncVectorEnv, {SETUPS[setup]}: 1 worker {max(r.rate for r in one):6.0f} "
+            f"({max(r.rate for r in one) * k:.0f} ticks/s), 2 workers "
+            f"{max(r.rate for r in two):6.0f}; "
+            f"{ratios([r.rate for r in one], [r.rate for r in two], 'target 1.7; ')}"
+        )
+        print(
+            "    CPU per vector step: main "
+            f"{statistics.median(r.main_us for r in one):.0f} us (1 worker), "
+            f"{statistics.median(r.main_us for r in two):.0f} us (2); each worker "
+            f"{statistics.median(r.worker_us for r in one):.0f} us (1), "
+            f"{statistics.median(r.worker_us for r in two):.0f} us (2)"
+        )
 
 
 def main() -> None:
@@ -78,7 +186,10 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=30, help="trials of feint vs HAG (default 30)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=3, help="runs of each; best figures")
-    ap.add_argument("--vector-steps", type=int, default=20000, help="steps per worker")
+    ap.add_argument(
+        "--vector-steps", type=int, default=4000, help="steps per worker and run (default 4000)"
+    )
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved rounds of the vector runs")
     args = ap.parse_args()
     print(f"{os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}")
     full_s, env_s = float("inf"), float("inf")
@@ -96,14 +207,8 @@ def main() -> None:
     print(f"Striker-v0 vs hag, feint's actions:     {env_rate:9.0f} steps/s")
     print(f"ratio env / full trial: {env_rate / full_rate:.2f} (target 0.8)")
     for k in (1, 10):
-        n_steps = max(1, args.vector_steps // k)
-        one = max(vector_rate(1, n_steps, k) for _ in range(args.repeat))
-        two = max(vector_rate(2, n_steps, k) for _ in range(args.repeat))
-        print(
-            f"AsyncVectorEnv Keeper-v0 vs feint, ticks_per_step={k}: "
-            f"1 worker {one:.0f} steps/s ({one * k:.0f} ticks/s), 2 workers {two:.0f} steps/s; "
-            f"ratio {two / one:.2f} (target 1.7)"
-        )
+        scaling(k, max(1, args.vector_steps // k), args.rounds)
+    print(f"load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

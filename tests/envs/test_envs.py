@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import httpx
@@ -151,6 +153,34 @@ def test_vector_envs_step(mode: str) -> None:
         truncations += int(truncated.sum())
     assert truncations >= 4
     envs.close()
+
+
+def test_async_vector_env_steps_as_the_sync_one_with_its_workers_pinned() -> None:
+    kwargs: dict[str, Any] = {"opponent": "feint", "time_limit_s": 1.0}
+    cpus = os.sched_getaffinity(0)
+    fast = arena_env.async_vector_env(arena_env.KEEPER_ID, 3, **kwargs)
+    sync = gym.make_vec(arena_env.KEEPER_ID, num_envs=3, vectorization_mode="sync", **kwargs)
+    try:
+        # the workers, each on a core of its own in turn; this process stays where it was
+        # (AsyncVectorEnv builds its first env here too, to read the spaces)
+        assert os.sched_getaffinity(0) == cpus
+        pinned = [os.sched_getaffinity(p.pid or 0) for p in fast.processes]
+        assert pinned == [{sorted(cpus)[i % len(cpus)]} for i in range(3)]
+        got, _ = fast.reset(seed=3)
+        want, _ = sync.reset(seed=3)
+        assert np.array_equal(got, want)
+        rng = np.random.default_rng(0)
+        for _ in range(60):  # past the 1 s time limit: an autoreset in every env
+            act = rng.uniform(-1.0, 1.0, (3, 4))
+            got_step, want_step = fast.step(act), sync.step(act)
+            for a, b in zip(got_step[:4], want_step[:4], strict=True):
+                assert np.array_equal(a, b)
+            assert got_step[4]["tick"].tolist() == want_step[4]["tick"].tolist()
+    finally:
+        fast.close()
+        sync.close()
+    with pytest.raises(ValueError, match="num_envs must be at least 1"):
+        arena_env.async_vector_env(arena_env.KEEPER_ID, 0)
 
 
 def test_rgb_array_top_view() -> None:

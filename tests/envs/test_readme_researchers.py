@@ -127,9 +127,12 @@ def test_45_mcap_export(server: tuple[str, Path], tmp_path: Path) -> None:
 
 def test_46_the_benchmark_prints_its_figures() -> None:
     argv = [*readme_argv(46), "--trials", "2", "--repeat", "1", "--vector-steps", "100"]
-    out = run(argv)
+    out = run([*argv, "--rounds", "1"])
     assert re.search(r"ratio env / full trial: \d+\.\d\d", out)
-    assert len(re.findall(r"ratio \d+\.\d\d \(target 1\.7\)", out)) == 2
+    # per ticks_per_step (1 and 10): the bare processes' ideal, then both vector setups
+    assert len(re.findall(r"no pipes \(the ideal\).*ratio \d+\.\d\d", out)) == 2
+    assert len(re.findall(r"ratio \d+\.\d\d \(target 1\.7; ", out)) == 4
+    assert len(re.findall(r"CPU per vector step: main \d+ us", out)) == 4
 
 
 def test_the_python_snippet_runs() -> None:
