@@ -158,13 +158,10 @@ class MatchHub:
         match = self.matches.get(match_id)
         if match is None or match.ended:
             raise SeatError(404, f"no running match {match_id!r}")
-        seat = match.seats[Role(role)]
-        if not seat.is_open:
-            raise SeatError(400, f"the {role} seat is played by the server")
-        if seat.claimed or seat.connected:
-            raise SeatError(409, f"the {role} seat is taken")
-        # Always a new token: the creator's (in the create answer) is never handed on.
-        return seat.claim()
+        got = match.rules.claim_seat(Role(role))
+        if isinstance(got, tuple):
+            raise SeatError(*got)
+        return got
 
     # --- exhibition ---------------------------------------------------------------------
 

@@ -116,6 +116,16 @@ class SeatRules:
         self._seat_event(kind, {"role": role.value, "client": name})
         return resumed
 
+    def claim_seat(self, role: Role) -> str | tuple[int, str]:
+        """A new token for a free open seat, or (HTTP status, why not). Always a new token:
+        the creator's (in the create answer) is never handed on."""
+        seat = self.seats[role]
+        if not seat.is_open:
+            return 400, f"the {role.value} seat is played by the server"
+        if seat.claimed or seat.connected:
+            return 409, f"the {role.value} seat is taken"
+        return seat.claim()
+
     def holds_seat(self, role: Role, peer: Peer) -> bool:
         return self.seats[role].client is peer
 

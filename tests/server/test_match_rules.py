@@ -333,3 +333,16 @@ def test_a_set_of_agents_plays_the_in_process_trials_and_ends() -> None:
     assert watcher.got[-1]["detail"] == {"reason": SET_COMPLETE, "next_match": "m_next"}
     assert watcher.closed == CloseCode.NORMAL
     assert kinds.count("event:trial_start") == 2
+
+
+def test_a_claim_mints_a_new_token_for_a_free_open_seat_only() -> None:
+    m = rules(keeper=SeatSpec(kind=SeatKind.AGENT, agent="hag"))
+    assert m.claim_seat(K) == (400, "the keeper seat is played by the server")
+    a = Client("a")
+    m.join_seat(S, "tok-s", a, "a", False)
+    assert m.claim_seat(S) == (409, "the striker seat is taken")
+    m.release_seat(S, a, "left")
+    token = m.claim_seat(S)
+    assert isinstance(token, str) and token != "tok-s" and len(token) == 32
+    assert m.claim_seat(S) == (409, "the striker seat is taken")  # claimed, not yet joined
+    assert m.join_seat(S, token, Client("b"), "b", False) is False
