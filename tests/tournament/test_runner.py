@@ -97,6 +97,9 @@ def _stored_keys(db: Path, name: str) -> list[tuple[int, int, int]]:
     return [tuple(r) for r in rows]
 
 
+STORED_SETS = "SELECT pairing, set_index, seed, elapsed_s FROM tournament_sets WHERE tournament = ?"
+
+
 def test_sigkill_mid_tournament_then_resume(tmp_path: Path) -> None:
     db = tmp_path / "arena.sqlite3"
     args = [
@@ -110,18 +113,41 @@ def test_sigkill_mid_tournament_then_resume(tmp_path: Path) -> None:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    deadline = time.monotonic() + 60
-    while len(_stored_keys(db, "killme")) < 2 and time.monotonic() < deadline:
-        time.sleep(0.02)
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=10)
-    partial = _stored_keys(db, "killme")
+    try:
+        # Polled, with a deadline generous for a loaded machine: two sets stored.
+        deadline = time.monotonic() + 180
+        while len(_stored_keys(db, "killme")) < 2:
+            assert proc.poll() is None, f"the tournament exited early ({proc.returncode})"
+            assert time.monotonic() < deadline, "no two sets stored in 180 s"
+            time.sleep(0.02)
+        # Hold the database's write lock: the runner can store no further set, so it is
+        # killed part-way whatever the machine's speed (its next store waits on the lock).
+        gate = sqlite3.connect(db, timeout=30)
+        gate.execute("BEGIN IMMEDIATE")
+        rows = gate.execute(STORED_SETS, ("killme",)).fetchall()
+        partial = [tuple(r[:3]) for r in rows]
+        assert proc.poll() is None, "the tournament ended before it was killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+        gate.rollback()
+        gate.close()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
     assert 2 <= len(partial) < 12, "the runner should have been killed part-way"
+    assert sorted(partial) == sorted(_stored_keys(db, "killme"))  # nothing half-written
     res = arena(*args, "--resume", "--json", str(tmp_path / "resumed.json"))
     assert res.returncode == 0, res.stderr
     keys = _stored_keys(db, "killme")
     assert len(keys) == len(set(keys)) == 12  # no set missing, none doubled
     assert set(partial) <= set(keys)
+    # Resumed, not restarted: the sets stored before the kill are kept, not played again
+    # (a set played again would record another elapsed_s).
+    con = sqlite3.connect(db)
+    after = {tuple(r[:3]): r[3] for r in con.execute(STORED_SETS, ("killme",))}
+    con.close()
+    assert all(after[tuple(r[:3])] == r[3] for r in rows)
     fresh = arena(*args[:-5], "--db", str(tmp_path / "b.sqlite3"), "--json", "-", "--no-progress")
     assert fresh.returncode == 0, fresh.stderr
     assert (tmp_path / "resumed.json").read_text() == fresh.stdout
