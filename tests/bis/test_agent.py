@@ -20,7 +20,7 @@ from tests.bis.small import small_templates
 SHORT = TrialConfig(time_limit_s=15.0)
 
 
-def play(spec: str, trials: int, seed: int) -> list[tuple[str, list[list[object]]]]:
+def play(spec: str, trials: int, seed: int) -> list[tuple[str, object]]:
     out = []
     for p in iter_set(make_agent(spec), make_agent("hag"), trials, seed, SHORT):
         out.append((p.result.outcome.value, p.trace.to_json()["rows"]))
@@ -38,7 +38,7 @@ def test_registered_with_variants() -> None:
 def test_plays_a_set_against_hag_and_learns() -> None:
     agent = make_agent("bis")
     assert isinstance(agent, BisStriker)
-    notes = []
+    notes: list[dict[str, object]] = []
     played = []
     for p in iter_set(agent, make_agent("hag"), 3, 1, SHORT):
         played.append(p)
