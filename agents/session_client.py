@@ -34,13 +34,14 @@ import json
 import math
 import random
 import time
+from collections import deque
 from collections.abc import AsyncIterator, Callable, Iterator
 from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
 
 from websockets.asyncio.client import ClientConnection, connect
-from websockets.exceptions import ConnectionClosed, InvalidStatus, InvalidURI
+from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus, InvalidURI
 
 from arena_core.protocol import FINAL_CLOSES, SERVER_ADAPTER, CloseCode, ErrorMsg, Welcome
 from arena_core.types import Role
@@ -148,6 +149,7 @@ class SessionClient:
     joins: int = 0  # welcomes received
     attempts: int = 0  # connection attempts after the first
     errors: list[ErrorMsg] = field(default_factory=list)
+    waits: deque[float] = field(default_factory=lambda: deque(maxlen=64))  # newest back-offs
     rtt_s: float | None = None
     ws: ClientConnection | None = None
     _ping_id: int = 0
@@ -220,6 +222,7 @@ class SessionClient:
                 raise SessionLost(f"no connection for {limit:.0f} s: the seat is lost")
             delays = delays or self.backoff.delays(self.rng)
             delay = next(delays)
+            self.waits.append(delay)
             self.attempts += 1
             self._status("reconnecting", f"{why}; retrying in {delay:.1f} s")
             await self._wait(delay)
@@ -243,7 +246,7 @@ class SessionClient:
             if status < 500 and status != 429:
                 raise SessionLost(f"cannot connect to {self.url}: {e}") from None
             return f"{type(e).__name__}: {e}"
-        except (OSError, TimeoutError) as e:
+        except (OSError, TimeoutError, InvalidHandshake) as e:  # refused, cut, timed out
             return f"{type(e).__name__}: {e}"
         self.ws = ws
         try:
@@ -261,7 +264,8 @@ class SessionClient:
             join["token"] = self.token
         if self.with_state:
             join["with_state"] = True
-        await ws.send(json.dumps(join))
+        with contextlib.suppress(ConnectionClosed):  # refused at once: its error is still read
+            await ws.send(json.dumps(join))
         early: list[str | bytes] = []
         error: ErrorMsg | None = None
         while True:
