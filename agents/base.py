@@ -14,12 +14,21 @@ from __future__ import annotations
 import numpy as np
 
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
+from arena_core.tick import NO_NEEDS, SeatNeeds
 from arena_core.types import NEUTRAL, Action, Observation, Outcome, Role
 
 
 class Agent:
     name: str = "agent"
     roles: tuple[Role, ...] = (Role.STRIKER, Role.KEEPER)
+    # What the agent asks of its seat (exact sensing, say), declared once here on its
+    # class; every runner reads it with arena_core.tick.needs_of or registry.seat_needs.
+    seat_needs: SeatNeeds = NO_NEEDS
+
+    @property
+    def wants_full_visibility(self) -> bool:
+        """The older spelling of ``seat_needs.full_visibility``, read-only."""
+        return self.seat_needs.full_visibility
 
     def __init__(self) -> None:
         self.geometry: FieldGeometry = DEFAULT_GEOMETRY

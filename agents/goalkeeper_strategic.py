@@ -6,8 +6,8 @@ over the trials of a set. Yet he is a person at a gamepad, and the paper's
 striker still scored 36.8% against him. This keeper models both sides:
 
 Strengths
-- Full visibility: ``wants_full_visibility`` asks the runner for exact,
-  undelayed sensing (``SensingConfig(full_visibility=True)``).
+- Full visibility: ``seat_needs`` asks every runner for exact, undelayed
+  sensing (``SensingConfig(full_visibility=True)``; see ``arena_core.tick``).
 - Anticipation: the shot line is read from the striker's heading pushed ahead
   by its turning rate, blended with the bearing from the striker to the ball,
   and the kick's wind-up is read when the striker stands still behind the ball.
@@ -44,6 +44,7 @@ import numpy as np
 
 from agents.base import Agent
 from arena_core.geometry import FieldGeometry, wrap_angle
+from arena_core.tick import SeatNeeds
 from arena_core.types import Action, Observation, Outcome, Role
 
 GAIN = 6.0  # walk fraction per metre of position error
@@ -163,7 +164,7 @@ MACHINE = Operator(
 class StrategicGoalkeeper(Agent):
     name = "strategic"
     roles = (Role.KEEPER,)
-    wants_full_visibility = True
+    seat_needs = SeatNeeds(full_visibility=True)
 
     def __init__(self, learning: bool = True, operator: Operator | None = None) -> None:
         super().__init__()
@@ -427,7 +428,7 @@ def _dead(v: float, zone: float) -> float:
 def _register() -> None:
     from agents.registry import register
 
-    register("strategic", _factory)
+    register("strategic", _factory, needs=StrategicGoalkeeper.seat_needs)
 
 
 def _factory(variant: str | None) -> StrategicGoalkeeper:

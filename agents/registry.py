@@ -16,6 +16,7 @@ from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
 from agents.policy import is_policy_spec, policy_agent
 from agents.strikers_baseline import CornerStriker, FeintStriker, RandomStriker
+from arena_core.tick import NO_NEEDS, SeatNeeds, needs_of
 from arena_core.types import Role
 
 if TYPE_CHECKING:
@@ -33,21 +34,67 @@ _REGISTRY: dict[str, Factory] = {
 
 
 _TEMPLATED: dict[str, TemplatedFactory] = {}
+# what the agent's class declares as seat_needs, read from the class, not an instance
+_NEEDS: dict[str, SeatNeeds] = {
+    "hag": HeuristicGoalkeeper.seat_needs,
+    "corner": CornerStriker.seat_needs,
+    "feint": FeintStriker.seat_needs,
+    "random": RandomStriker.seat_needs,
+}
+_BUILT_NEEDS: dict[str, SeatNeeds] = {}  # read from a built agent, for entries without
 
 
-def register(name: str, factory: Callable[..., Agent], templated: bool = False) -> None:
-    """``templated``: the factory takes ``(variant, templates)``, templates None for the shipped."""
+def register(
+    name: str,
+    factory: Callable[..., Agent],
+    templated: bool = False,
+    needs: SeatNeeds | None = None,
+) -> None:
+    """``templated``: the factory takes ``(variant, templates)``, templates None for the shipped.
+
+    ``needs``: the agent class's ``seat_needs``, so that ``seat_needs(name)`` reads it
+    without building the agent; without it, ``seat_needs`` builds one once to read it.
+    """
     if templated:
         _TEMPLATED[name] = factory
         _REGISTRY[name] = lambda variant: factory(variant, None)
     else:
         _REGISTRY[name] = factory
+    _NEEDS.pop(name, None)
+    _BUILT_NEEDS.clear()
+    if needs is not None:
+        _NEEDS[name] = needs
 
 
 def unregister(name: str) -> None:
     """Remove ``name`` (tests that register an agent of their own take it away again)."""
     _REGISTRY.pop(name, None)
     _TEMPLATED.pop(name, None)
+    _NEEDS.pop(name, None)
+    _BUILT_NEEDS.clear()
+
+
+def seat_needs(spec: str) -> SeatNeeds:
+    """What the agent ``NAME[:VARIANT]`` asks of its seat (``arena_core.tick.SeatNeeds``).
+
+    The one reader by name, for the server and ``--via``: a seat's agent name is
+    all they have. A name the registry does not know (a remote seat's mere label,
+    or a Python policy) needs nothing.
+    """
+    if is_policy_spec(spec):
+        return NO_NEEDS
+    _load_optional()
+    name = spec.partition(":")[0]
+    if name in _NEEDS:
+        return _NEEDS[name]
+    if name not in _REGISTRY:
+        return NO_NEEDS
+    if spec not in _BUILT_NEEDS:
+        try:
+            _BUILT_NEEDS[spec] = needs_of(make_agent(spec))
+        except Exception:  # a variant its factory refuses: the server refuses the seat too
+            _BUILT_NEEDS[spec] = NO_NEEDS
+    return _BUILT_NEEDS[spec]
 
 
 def uses_templates(spec: str) -> bool:

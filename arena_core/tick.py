@@ -136,12 +136,12 @@ def needs_of(player: object) -> SeatNeeds:
     A player that only says ``wants_full_visibility = True`` (the older spelling,
     kept for agents written against it) asks for exact sensing too.
     """
-    needs = getattr(player, "seat_needs", None)
-    if isinstance(needs, SeatNeeds) and needs != NO_NEEDS:
-        return needs
-    if getattr(player, "wants_full_visibility", False):
-        return SeatNeeds(full_visibility=True)
-    return needs if isinstance(needs, SeatNeeds) else NO_NEEDS
+    needs = getattr(player, "seat_needs", NO_NEEDS)
+    if not isinstance(needs, SeatNeeds):
+        raise TypeError(f"{player!r}: seat_needs must be a SeatNeeds, not {type(needs).__name__}")
+    if getattr(player, "wants_full_visibility", False) is True and not needs.full_visibility:
+        return dataclasses.replace(needs, full_visibility=True)
+    return needs
 
 
 def trial_config(

@@ -1,56 +1,33 @@
-"""A match's trial config from its create request: the sensing of each seat, declared once.
+"""A match's trial config from its create request: the sensing of each seat.
 
-An agent that declares ``wants_full_visibility`` gets exact sensing, in a seat
-the server plays or a ``remote_agent`` seat naming it, as the in-process runner
-(``tournament/sets.py``) gives it, so lockstep over the network equals in-process.
+What a seat's agent needs (exact sensing, say) is declared once, by the agent's
+class (``seat_needs``), read by name with ``agents.registry.seat_needs``, in a
+seat the server plays or a ``remote_agent`` seat naming it; ``arena_core.tick.
+trial_config`` turns it into sensing, as for the in-process runner
+(``tournament/sets.py``), so lockstep over the network equals in-process.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import functools
-
 from agents import registry
 from arena_core.protocol import MatchCreate, SeatKind, SeatSpec
-from arena_core.types import SensingConfig, TrialConfig
+from arena_core.tick import NO_NEEDS, SeatNeeds, trial_config
+from arena_core.types import TrialConfig
 
 
-@functools.lru_cache(maxsize=256)
-def agent_wants_full_visibility(name: str) -> bool:
-    """Whether the agent ``name`` (``NAME[:VARIANT]``) declares ``wants_full_visibility``.
-
-    The in-process runner (``tournament/sets.py``) gives such an agent
-    exact sensing; the server does the same for a seat it plays or a
-    ``remote_agent`` seat naming it, so lockstep over the network equals
-    in-process. A remote seat's name is only a label: an unknown one is False.
-    """
-    try:
-        agent = registry.make_agent(name)
-    except Exception:  # a label that names no agent, or a variant its factory refuses
-        return False
-    return bool(getattr(agent, "wants_full_visibility", False))
-
-
-def _seat_full_visibility(seat: SeatSpec) -> bool:
+def seat_needs(seat: SeatSpec) -> SeatNeeds:
+    """A seat's needs: its agent's, by name (a remote seat's name is only a label)."""
     if seat.kind is SeatKind.HUMAN or seat.agent is None:
-        return False
-    return agent_wants_full_visibility(seat.agent)
+        return NO_NEEDS
+    return registry.seat_needs(seat.agent)
 
 
 def trial_config_for(spec: MatchCreate) -> TrialConfig:
     """The core's config of a match: its sensing for both robots, exact for an agent asking."""
-    base = TrialConfig()
-    delay, full = spec.sensing.opponent_delay_s, spec.sensing.full_visibility
-
-    def sensing(cfg: SensingConfig, seat: SeatSpec) -> SensingConfig:
-        exact = full or _seat_full_visibility(seat)
-        return dataclasses.replace(cfg, opponent_delay_s=delay, full_visibility=exact)
-
-    cfg = dataclasses.replace(
-        base,
+    return trial_config(
+        seat_needs(spec.striker),
+        seat_needs(spec.keeper),
+        opponent_delay_s=spec.sensing.opponent_delay_s,
+        full_visibility=spec.sensing.full_visibility,
         time_limit_s=spec.time_limit_s,
-        striker_sensing=sensing(base.striker_sensing, spec.striker),
-        keeper_sensing=sensing(base.keeper_sensing, spec.keeper),
     )
-    cfg.validate()
-    return cfg

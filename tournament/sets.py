@@ -10,7 +10,6 @@ line instead of a traceback from a worker.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -19,33 +18,22 @@ from agents.bis.templates import TemplateError, Templates, load_file
 from agents.registry import make_agent
 from arena_core.geometry import FieldGeometry
 from arena_core.rollout import iter_set
-from arena_core.types import Action, Observation, Outcome, Role, SensingConfig, TrialConfig
+from arena_core.tick import needs_of, trial_config
+from arena_core.types import Action, Observation, Outcome, Role, TrialConfig
 from tournament.plan import SetTask
 
 
-def wants_full_visibility(agent: object) -> bool:
-    """An agent declares exact sensing with a class attribute ``wants_full_visibility = True``."""
-    return bool(getattr(agent, "wants_full_visibility", False))
-
-
 def config_for(striker: Agent, keeper: Agent, base: TrialConfig | None = None) -> TrialConfig:
-    """The trial config for a pairing: full visibility for the side whose agent asks for it."""
-    cfg = base or TrialConfig()
-    if wants_full_visibility(striker):
-        cfg = dataclasses.replace(cfg, striker_sensing=SensingConfig(full_visibility=True))
-    if wants_full_visibility(keeper):
-        cfg = dataclasses.replace(cfg, keeper_sensing=SensingConfig(full_visibility=True))
-    return cfg
+    """The trial config for a pairing: exact sensing for the side whose agent needs it
+    (its ``seat_needs``, read as the server reads it: ``arena_core.tick``)."""
+    return trial_config(needs_of(striker), needs_of(keeper), base)
 
 
 def set_config(
     task: SetTask, striker: Agent, keeper: Agent, base: TrialConfig | None = None
 ) -> TrialConfig:
     """The trial config of a set: the pairing's sensing and the tournament's time limit."""
-    cfg = config_for(striker, keeper, base)
-    if task.time_limit_s is not None:
-        cfg = dataclasses.replace(cfg, time_limit_s=task.time_limit_s)
-    return cfg
+    return trial_config(needs_of(striker), needs_of(keeper), base, time_limit_s=task.time_limit_s)
 
 
 class AgentCrash(Exception):
@@ -68,6 +56,7 @@ class GuardedAgent(Agent):
         super().__init__()
         self.agent = agent
         self.roles = agent.roles
+        self.seat_needs = needs_of(agent)
         self.label = label
         self.role = role
         self.name = agent.name

@@ -11,13 +11,13 @@ mode's for the same seeds, and the records, the JSON and the report are the
 same.
 
 What keeps them equal:
-  - the match's trial config is the one the in-process runner uses. The
-    server gives a seat whose agent name declares ``wants_full_visibility``
-    (the ``strategic`` keeper) exact sensing, as ``play.config_for`` does;
-    each set checks the config the server itself reports (the ``trial_config``
-    of a spectator's ``welcome``) before its seats join, and a set the server
-    would play otherwise is an error rather than a different result (an agent
-    registered only in this process, say, is a mere label to the server);
+  - the tick is the same code (``arena_core.tick.play_tick``) in both, and so
+    is the trial config: both read the seats' needs (``seat_needs``, exact
+    sensing for the ``strategic`` keeper) and build it with
+    ``arena_core.tick.trial_config``. Each set still checks the config the
+    server reports (the ``trial_config`` of a spectator's ``welcome``) before
+    its seats join: an agent registered only in this process, say, is a mere
+    label to the server, and such a set is an error, not a different result;
   - the lockstep deadline is the protocol's longest (30 s): a missed input
     would change the trial, and a set the server reports misses for is an
     error too.
@@ -52,7 +52,7 @@ from arena_core.protocol import (
     SensingSpec,
 )
 from arena_core.types import Role, TrialConfig
-from server.matches import trial_config_for
+from server.match_config import trial_config_for
 from tournament.plan import BackendError, SetTask, TournamentSpec, tasks_of
 from tournament.sets import (
     BatchResult,
