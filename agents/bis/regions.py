@@ -18,9 +18,9 @@ says little about the interaction, counts little.
 Grouping: complete-linkage agglomerative clustering (scipy) cut at delta, so
 every pair of tactics in a group is within delta of each other, which is the
 paper's condition. Each group's input states give mu and Sigma; Sigma is the
-sample covariance plus ``REG_FRACTION**2 * SCALES**2`` on the diagonal, so a
-one-tactic group is still a proper normal distribution, half a
-scale wide.
+maximum-likelihood covariance (divided by n, not n - 1) plus
+``REG_FRACTION**2 * SCALES**2`` on the diagonal, so a one-tactic group is still a
+proper normal distribution, half a scale wide.
 """
 
 from __future__ import annotations
