@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import json
 import signal
 import subprocess
 import time
@@ -70,6 +71,20 @@ class Served:
             assert self.proc.poll() is None, f"arena serve exited: {self.log_text()}"
             assert time.monotonic() < deadline, f"not reached in {timeout_s} s: {what}"
             time.sleep(0.1)
+
+    def wait_trial_time(self, match_id: str, t_s: float, timeout_s: float = 60.0) -> float:
+        """Watch the match as a spectator until its live trial's clock reaches ``t_s``."""
+        from websockets.sync.client import connect
+
+        deadline = time.monotonic() + timeout_s
+        with connect(f"{self.ws}/ws/matches/{match_id}", open_timeout=10) as ws:
+            ws.send(json.dumps({"type": "join", "role": "spectator"}))
+            while True:
+                left = deadline - time.monotonic()
+                assert left > 0, f"the trial's clock did not reach {t_s} s in {timeout_s} s"
+                msg = json.loads(ws.recv(timeout=left))
+                if msg.get("type") == "state" and msg["t"] >= t_s:
+                    return float(msg["t"])
 
     def log_text(self) -> str:
         return self.log.read_text(errors="replace")

@@ -60,8 +60,7 @@ def teleop(argv: list[str], drive: Drive) -> int:
         except BaseException as e:
             failures.append(e)
         finally:
-            time.sleep(0.2)
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, as the player stops it
 
     assert argv[:3] == [argv[0], "-m", "arena_cli.main"]
     t = threading.Thread(target=driver, daemon=True)
@@ -199,10 +198,10 @@ def test_example_20_a_mapping_printed_edited_and_used(
         m = wait_seat(served, "striker")
         seen["id"] = m["id"]
         pad = pads[0]
-        # The old forward axis, held over the trial's start (it begins after a 2 s pause):
-        # with the edited mapping it must do nothing.
+        # The old forward axis, held over the trial's first second (it begins after a 2 s
+        # pause): with the edited mapping it must do nothing.
         pad.axis("lefty", -1.0)
-        time.sleep(4.0)
+        served.wait_trial_time(m["id"], 1.0)
         pad.axis("lefty", 0.0)
         forward = pad.axis
         pad.axis = lambda name, v: forward("righty" if name == "lefty" else name, v)
