@@ -236,6 +236,35 @@ def test_viewer_follows_a_live_match_and_then_the_next_one(
 
 
 @pytest.mark.browser
+def test_browsers_on_one_match_are_one_spectator_of_the_server(
+    live: LiveServer, browser: Browser
+) -> None:
+    mid = agents_match(live, trials=100, limit_s=20)  # still running when the pages are up
+    viewer = Viewer(live.http, port=0).start()
+    try:
+        pages, sessions = [], []
+        for _ in range(3):
+            pages.append(open_viewer(browser, viewer))
+            sessions.append(session_of(viewer, _ids(viewer, sessions)))
+        for s in sessions:
+            seen = s.states_received
+            wait_for(lambda s=s, n=seen: s.states_received > n + 5, what="each browser's frames")
+            assert s.status.match_id == mid and s.mode == "live"
+        assert live.get(f"/api/matches/{mid}")["spectators"] == 1
+        assert viewer.feed_count() == 1
+        for p in pages:
+            p.context.close()
+        wait_for(lambda: live.get(f"/api/matches/{mid}")["spectators"] == 0, what="closed")
+    finally:
+        viewer.close()
+        live.end(mid)
+
+
+def _ids(viewer: Viewer, sessions: list[Session]) -> set[int]:
+    return {cid for cid, x in viewer.sessions.items() if x in sessions}
+
+
+@pytest.mark.browser
 def test_two_browsers_step_seek_and_play_at_their_own_speeds(
     live: LiveServer, browser: Browser
 ) -> None:
