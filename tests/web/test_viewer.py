@@ -242,13 +242,14 @@ def test_browsers_on_one_match_are_one_spectator_of_the_server(
     mid = agents_match(live, trials=100, limit_s=20)  # still running when the pages are up
     viewer = Viewer(live.http, port=0).start()
     try:
-        pages, sessions = [], []
+        pages: list[Page] = []
+        sessions: list[Session] = []
         for _ in range(3):
             pages.append(open_viewer(browser, viewer))
             sessions.append(session_of(viewer, _ids(viewer, sessions)))
         for s in sessions:
             seen = s.states_received
-            wait_for(lambda s=s, n=seen: s.states_received > n + 5, what="each browser's frames")
+            wait_for(lambda: s.states_received > seen + 5, what="each browser's frames")  # noqa: B023
             assert s.status.match_id == mid and s.mode == "live"
         assert live.get(f"/api/matches/{mid}")["spectators"] == 1
         assert viewer.feed_count() == 1
