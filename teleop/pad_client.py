@@ -24,7 +24,7 @@ import httpx
 from websockets.asyncio.client import ClientConnection
 from websockets.exceptions import ConnectionClosed
 
-from agents.session_client import Link, SessionClient, SessionLost, SessionRefused
+from agents.session_client import Backoff, Link, SessionClient, SessionLost, SessionRefused
 from arena_core.protocol import (
     PROTOCOL_VERSION,
     SERVER_ADAPTER,
@@ -215,6 +215,7 @@ class TeleopClient:
             self.token,
             CLIENT_NAME,
             stop=self.stop,
+            backoff=Backoff(first_s=0.2, max_s=1.0),  # within the seat's grace period
             first_join_for_s=0.0,  # a server that cannot be reached is said at once
             ping_every_s=self.options.ping_interval_s,
             keepalive=(2.0, 4.0),

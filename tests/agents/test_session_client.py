@@ -110,6 +110,7 @@ async def play_striker(url: str, token: str, drop_after: int, frames_after: int)
                             session.drop()
                         if session.joins == 2 and len(played.observed[-1]) == frames_after:
                             await session.close("done")
+                            return played
             except ConnectionClosed:
                 continue
     return played
@@ -144,7 +145,7 @@ def test_a_dropped_seat_resumes_its_numbering_and_frames(server: tuple[str, str]
     # The server applied each input answering a frame at the next step: every state frame
     # of the resumed connection (after its first) carries the action sent for its tick - 1.
     resumed = [s for s in p.states if s["tick"] > resumed_at + 1]
-    assert len(resumed) >= 29
+    assert [s["tick"] for s in resumed][:28] == list(range(resumed_at + 2, resumed_at + 30))
     for state in resumed:
         ((seq, dx),) = p.sent[state["tick"] - 1]
         assert state["ack_seq"]["striker"] == seq
