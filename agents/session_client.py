@@ -23,7 +23,8 @@ places, each for a reason: the back-off is reset by a ``welcome`` (a server that
 the TCP connection and closes 4029 at once is not retried in a loop); the delays start
 at 0.2 s, where websockets' are module settings that start at up to 5 s and grow from
 3.1 s (a seat is freed after its grace period, 10 s by default); and the close codes of
-our protocol, not only the HTTP handshake, decide what is final.
+our protocol, not only the HTTP handshake, decide what is final. A handshake answered
+429 waits at least its ``Retry-After`` (the server's reconnect limit, docs/protocol.md).
 """
 
 from __future__ import annotations
@@ -155,6 +156,7 @@ class SessionClient:
     _ping_id: int = 0
     _closed_by_us: bool = False
     _pinger: asyncio.Task[None] | None = None
+    _retry_after_s: float = 0.0  # a 429's Retry-After: the next wait is at least this
 
     @property
     def role_name(self) -> str:
@@ -221,7 +223,8 @@ class SessionClient:
                     raise SessionLost(f"cannot connect to {self.url}: {why}")
                 raise SessionLost(f"no connection for {limit:.0f} s: the seat is lost")
             delays = delays or self.backoff.delays(self.rng)
-            delay = next(delays)
+            delay = max(next(delays), self._retry_after_s)
+            self._retry_after_s = 0.0
             self.waits.append(delay)
             self.attempts += 1
             self._status("reconnecting", f"{why}; retrying in {delay:.1f} s")
@@ -245,6 +248,8 @@ class SessionClient:
             status = e.response.status_code
             if status < 500 and status != 429:
                 raise SessionLost(f"cannot connect to {self.url}: {e}") from None
+            if status == 429:  # too many handshakes from this address: wait as told
+                self._retry_after_s = _seconds(e.response.headers.get("Retry-After"))
             return f"{type(e).__name__}: {e}"
         except (OSError, TimeoutError, InvalidHandshake) as e:  # refused, cut, timed out
             return f"{type(e).__name__}: {e}"
@@ -337,6 +342,14 @@ class SessionClient:
                 ping = {"type": "ping", "id": self._ping_id, "client_time": time.monotonic()}
                 await ws.send(json.dumps(ping))
                 await asyncio.sleep(every_s)
+
+
+def _seconds(header: str | None) -> float:
+    """A ``Retry-After`` of delta-seconds (the form our server sends); 0 for anything else."""
+    try:
+        return max(0.0, float(header or 0))
+    except ValueError:
+        return 0.0
 
 
 def _type_of(text: str | bytes) -> str | None:

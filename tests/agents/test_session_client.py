@@ -333,6 +333,41 @@ def test_back_off_grows_while_refused_and_starts_again_after_a_join(
         assert step / 2 <= wait <= step
 
 
+def test_a_429_handshake_waits_its_retry_after() -> None:
+    """A server that answers every handshake 429 with Retry-After: 1 (as the arena server
+    does past its reconnect limit) is tried again no sooner than that."""
+    answered: list[bytes] = []
+
+    async def refuse(r: asyncio.StreamReader, w: asyncio.StreamWriter) -> None:
+        answered.append(await r.readuntil(b"\r\n\r\n"))
+        w.write(b"HTTP/1.1 429 Too Many Requests\r\nRetry-After: 1\r\nContent-Length: 0\r\n\r\n")
+        await w.drain()
+        w.close()
+
+    async def main() -> SessionClient:
+        server = await asyncio.start_server(refuse, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        stop = asyncio.Event()
+        session = SessionClient(
+            f"ws://127.0.0.1:{port}/ws/matches/m_1",
+            "spectator",
+            stop=stop,
+            backoff=Backoff(first_s=0.01, max_s=0.01),
+            first_join_for_s=float("inf"),
+            on_status=lambda state, _: stop.set() if len(answered) >= 2 else None,
+        )
+        async with session:
+            async for _ in session:
+                raise AssertionError("joined through a 429")
+        server.close()
+        await server.wait_closed()
+        return session
+
+    session = asyncio.run(asyncio.wait_for(main(), 20))
+    assert len(answered) >= 2 and session.joins == 0
+    assert list(session.waits)[:2] == [1.0, 1.0]  # not the 0.01 s of the back-off
+
+
 def test_backoff_delays_double_up_to_the_cap_within_the_jitter() -> None:
     delays = Backoff(first_s=0.2, factor=2.0, max_s=2.0, jitter=0.5).delays(random.Random(1))
     got = [next(delays) for _ in range(8)]
