@@ -255,7 +255,11 @@ class SessionClient:
             return f"{type(e).__name__}: {e}"
         self.ws = ws
         try:
-            return await self._join(ws)
+            async with asyncio.timeout(self.open_timeout_s):
+                return await self._join(ws)
+        except TimeoutError:
+            ws.transport.abort()  # not a close: a seat's server keeps it for the grace period
+            return f"no welcome within {self.open_timeout_s:g} s"
         except ConnectionClosed:
             code = ws.close_code
             if code in FINAL_CLOSES:
@@ -273,18 +277,14 @@ class SessionClient:
             await ws.send(json.dumps(join))
         early: list[str | bytes] = []
         error: ErrorMsg | None = None
-        while True:
-            text = await ws.recv()
-            if _type_of(text) != "welcome":
-                msg = SERVER_ADAPTER.validate_json(text) if _type_of(text) == "error" else None
-                if isinstance(msg, ErrorMsg):
-                    self.errors.append(msg)
-                    error = msg
-                elif error is None:
-                    early.append(text)
-                continue
-            welcome = Welcome.model_validate_json(text)
-            break
+        while (kind := _type_of(text := await ws.recv())) != "welcome":
+            msg = SERVER_ADAPTER.validate_json(text) if kind == "error" else None
+            if isinstance(msg, ErrorMsg):
+                self.errors.append(msg)  # the close that follows says whether it is final
+                error = msg
+            elif error is None:
+                early.append(text)
+        welcome = Welcome.model_validate_json(text)
         last = welcome.snapshot.last_seq
         self.seq = max(self.seq, last or 0)
         if self.rejoin_for_s is None and welcome.role != "spectator":
