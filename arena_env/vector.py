@@ -22,6 +22,7 @@ from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 
 def _pinned(
@@ -40,11 +41,26 @@ def _pinned(
     return make
 
 
+class PlainActionsAsyncVectorEnv(gym.vector.AsyncVectorEnv):
+    """An ``AsyncVectorEnv`` that sends each worker its action as a tuple of Python floats.
+
+    Gymnasium pickles each env's action row, a numpy array, into the worker's pipe:
+    about 20 us to pickle and 10 to unpickle, against 5 and 1 for four floats. The
+    arena's envs take any four numbers (``agents.policy.action_from_vector``), and
+    float64 to a Python float is exact, so a trace is the same either way.
+    """
+
+    def step_async(self, actions: Any) -> None:
+        rows = np.asarray(actions, dtype=np.float64).tolist()
+        super().step_async([tuple(r) for r in rows])
+
+
 def async_vector_env(
     env_id: str,
     num_envs: int,
     *,
     pin_workers: bool = True,
+    plain_actions: bool = True,
     copy: bool = False,
     context: str | None = None,
     **kwargs: Any,
@@ -52,8 +68,9 @@ def async_vector_env(
     """``num_envs`` copies of ``gym.make(env_id, **kwargs)``, one per worker process.
 
     ``pin_workers``: worker i runs on core i modulo the cores available (Linux; a
-    no-op where ``os.sched_setaffinity`` is missing). ``copy``, ``context``: as
-    ``gymnasium.vector.AsyncVectorEnv``'s.
+    no-op where ``os.sched_setaffinity`` is missing). ``plain_actions``: a
+    ``PlainActionsAsyncVectorEnv``, else gymnasium's own class. ``copy``,
+    ``context``: as ``gymnasium.vector.AsyncVectorEnv``'s.
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be at least 1, not {num_envs}")
@@ -61,4 +78,5 @@ def async_vector_env(
     if pin_workers and hasattr(os, "sched_setaffinity"):
         cpus = list(sorted(os.sched_getaffinity(0)))
     fns = [_pinned(env_id, cpus[i % len(cpus)], kwargs) for i in range(num_envs)]
-    return gym.vector.AsyncVectorEnv(fns, copy=copy, context=context)
+    cls = PlainActionsAsyncVectorEnv if plain_actions else gym.vector.AsyncVectorEnv
+    return cls(fns, copy=copy, context=context)

@@ -82,16 +82,20 @@ def _bare(steps: int, ticks_per_step: int, start: Any, done: Any) -> None:
     env.reset(seed=0)
     act = np.zeros(4)
     env.step(act)
+    each = np.empty(steps)
+    clock = time.perf_counter
     start.wait()
-    t0 = time.perf_counter()
-    for _ in range(steps):
+    t0 = clock()
+    for i in range(steps):
+        t = clock()
         _, _, terminated, truncated, _ = env.step(act)
         if terminated or truncated:
             env.reset()
-    done.put(time.perf_counter() - t0)
+        each[i] = clock() - t
+    done.put((clock() - t0, float(np.median(each))))
 
 
-def bare_rate(procs: int, steps: int, ticks_per_step: int) -> float:
+def bare_rate(procs: int, steps: int, ticks_per_step: int) -> Run:
     """Steps per second summed over ``procs`` processes each stepping its own env, no pipes.
 
     The ideal of ``procs`` workers on this machine at this moment: the same CPU work in
@@ -104,19 +108,20 @@ def bare_rate(procs: int, steps: int, ticks_per_step: int) -> float:
     ]
     for p in ps:
         p.start()
-    wall = max(done.get() for _ in ps)
+    got = [done.get() for _ in ps]
     for p in ps:
         p.join()
-    return procs * steps / wall
+    return Run(procs * steps / max(w for w, _ in got), sum(1.0 / m for _, m in got), 0.0, 0.0)
 
 
-class VectorRun(NamedTuple):
-    rate: float  # env steps per second, summed over the workers
+class Run(NamedTuple):
+    rate: float  # env steps per second, summed over the processes (all steps over the time)
+    median_rate: float  # the same from the median step time (what others' runs did not slow)
     main_us: float  # the main process's CPU per vector step
     worker_us: float  # each worker's CPU per env step (mean over the workers)
 
 
-def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> VectorRun:
+def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> Run:
     """Steps per second summed over ``workers`` Keeper-v0 envs in an AsyncVectorEnv."""
     fns = [lambda: _keeper(ticks_per_step)] * workers
     if setup == "default":
@@ -129,21 +134,26 @@ def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> Ve
     act = np.zeros((workers, 4))
     envs.step(act)
     pids = [p.pid or 0 for p in envs.processes]
+    each = np.empty(steps)
+    clock = time.perf_counter
     w0, c0 = [_cpu_s(p) for p in pids], time.process_time()
-    t0 = time.perf_counter()
-    for _ in range(steps):
+    t0 = clock()
+    for i in range(steps):
+        t = clock()
         envs.step(act)  # autoreset: a finished trial starts the next one
-    dt = time.perf_counter() - t0
+        each[i] = clock() - t
+    dt = clock() - t0
     main = time.process_time() - c0
     worker = sum(_cpu_s(p) - w for p, w in zip(pids, w0, strict=True)) / workers
     envs.close()
-    return VectorRun(workers * steps / dt, 1e6 * main / steps, 1e6 * worker / steps)
+    median = workers / float(np.median(each))
+    return Run(workers * steps / dt, median, 1e6 * main / steps, 1e6 * worker / steps)
 
 
 def scaling(ticks_per_step: int, steps: int, rounds: int) -> None:
     """2 workers against 1, in interleaved rounds: bare processes, and both vector setups."""
-    bare: dict[int, list[float]] = {1: [], 2: []}
-    vec: dict[tuple[str, int], list[VectorRun]] = {}
+    bare: dict[int, list[Run]] = {1: [], 2: []}
+    vec: dict[tuple[str, int], list[Run]] = {}
     for _ in range(rounds):  # interleaved, so every figure sees the same machine
         for n in (1, 2):
             bare[n].append(bare_rate(n, steps * 4, ticks_per_step))
@@ -152,26 +162,25 @@ def scaling(ticks_per_step: int, steps: int, rounds: int) -> None:
                 vec.setdefault((setup, n), []).append(vector_rate(n, steps, ticks_per_step, setup))
     k = ticks_per_step
 
-    def ratios(one: list[float], two: list[float], target: str = "") -> str:
-        each = statistics.median(b / a for a, b in zip(one, two, strict=True))
-        return f"ratio {max(two) / max(one):.2f} ({target}median of the rounds' {each:.2f})"
+    def figures(one: list[Run], two: list[Run], target: str = "") -> str:
+        best1, best2 = max(r.rate for r in one), max(r.rate for r in two)
+        each = statistics.median(b.rate / a.rate for a, b in zip(one, two, strict=True))
+        med1 = statistics.median(r.median_rate for r in one)
+        med2 = statistics.median(r.median_rate for r in two)
+        return (
+            f"1: {best1:6.0f} ({best1 * k:.0f} ticks/s), 2: {best2:6.0f}; "
+            f"ratio {best2 / best1:.2f} ({target}median of the rounds' {each:.2f}); "
+            f"median step: 1 {med1:.0f}, 2 {med2:.0f}, ratio {med2 / med1:.2f}"
+        )
 
     print(
         f"ticks_per_step={k}: steps/s summed over the processes, best of {rounds} "
         "interleaved rounds; ratio: best 2 against best 1"
     )
-    print(
-        f"  bare processes, no pipes (the ideal): 1 {max(bare[1]):6.0f}, "
-        f"2 {max(bare[2]):6.0f}; {ratios(bare[1], bare[2])}"
-    )
+    print(f"  bare processes, no pipes (the ideal): {figures(bare[1], bare[2])}")
     for setup in SETUPS:
         one, two = vec[(setup, 1)], vec[(setup, 2)]
-        print(
-            f"  AsyncVectorEnv, {SETUPS[setup]}: 1 worker {max(r.rate for r in one):6.0f} "
-            f"({max(r.rate for r in one) * k:.0f} ticks/s), 2 workers "
-            f"{max(r.rate for r in two):6.0f}; "
-            f"{ratios([r.rate for r in one], [r.rate for r in two], 'target 1.7; ')}"
-        )
+        print(f"  AsyncVectorEnv, {SETUPS[setup]}: {figures(one, two, 'target 1.7; ')}")
         print(
             "    CPU per vector step: main "
             f"{statistics.median(r.main_us for r in one):.0f} us (1 worker), "
