@@ -23,6 +23,7 @@ import httpx
 import pytest
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
+from server.admission import ReconnectGuard
 from tests.server import rawclient
 from tests.server.conftest import (
     TEST_SETTINGS,
@@ -182,3 +183,17 @@ def test_new_websockets_of_an_address_are_budgeted(tmp_path: Path) -> None:
         httpx.post(f"{s.http}/api/matches/{m['id']}/end")
     finally:
         s.stop()
+
+
+def test_the_guard_remembers_a_bounded_number_of_addresses() -> None:
+    guard = ReconnectGuard(1.0, 1.0, backoff_s=1.0, backoff_max_s=4.0, max_addresses=3)
+    for i in range(10):
+        guard.offended(f"10.0.0.{i}", now=100.0)
+    assert len(guard.addresses) == 3
+    assert guard.admit("10.0.0.9", now=100.5) == 0.5  # the newest offender: still refused
+    assert guard.admit("10.0.0.0", now=100.5) == 0.0  # forgotten: a fresh budget
+    # the back-off doubles while offences keep coming, and starts over after a clean spell
+    guard.offended("10.0.0.9", now=101.0)
+    assert guard.admit("10.0.0.9", now=101.0) == 2.0
+    guard.offended("10.0.0.9", now=120.0)
+    assert guard.admit("10.0.0.9", now=120.0) == 1.0
