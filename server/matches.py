@@ -377,6 +377,8 @@ class Match:
                 rules.tick(trial, now)
                 self._apply()
         if trial.done:
+            if pacer is not None:  # the agents' end of trial, the row handed to the writer
+                await pacer.make_room(pacer.setup_room)
             rules.trial_over(trial)
             self._apply()
 
