@@ -8,11 +8,14 @@ is the work around the pipes, and this sets up what is ours to set:
 - each worker process is pinned to its own core (``os.sched_setaffinity``, round
   robin over the cores this process may use), so the scheduler does not stack two
   workers woken by the same process on one core while the other idles;
+- each worker gets its action as four Python floats, not a pickled numpy row
+  (``PlainActionsAsyncVectorEnv``);
 - ``copy=False``: the batch of observations is the shared-memory array itself, not
   a deep copy a step (read it before the next ``step``, or copy it yourself);
 - observations come back through shared memory (gymnasium's default).
 
-``pin_workers=False`` and ``copy=True`` give gymnasium's own behaviour back.
+``pin_workers=False``, ``plain_actions=False`` and ``copy=True`` give gymnasium's own
+behaviour back.
 """
 
 from __future__ import annotations
@@ -45,7 +48,8 @@ class PlainActionsAsyncVectorEnv(gym.vector.AsyncVectorEnv):
     """An ``AsyncVectorEnv`` that sends each worker its action as a tuple of Python floats.
 
     Gymnasium pickles each env's action row, a numpy array, into the worker's pipe:
-    about 20 us to pickle and 10 to unpickle, against 5 and 1 for four floats. The
+    14-28 us to pickle and 4-11 to unpickle here, against 3-6 and under 2 for four
+    floats (docs/envs.md, "Vector environments"). The
     arena's envs take any four numbers (``agents.policy.action_from_vector``), and
     float64 to a Python float is exact, so a trace is the same either way.
     """
