@@ -29,7 +29,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
 
 from arena_core.trial import PenaltyTrial
 from arena_core.types import (
@@ -41,6 +41,7 @@ from arena_core.types import (
     plain_annotation,
 )
 
+_new: Any = tuple.__new__  # a NamedTuple without its Python-level __new__ (this runs every tick)
 Note = tuple[int, str, dict[str, object]]  # (tick, role, data): an annotation in the trace
 Received = Sequence[tuple[int, dict[str, object]]]  # a side's annotations from before this tick
 
@@ -81,34 +82,33 @@ def play_tick(
     """
     tick = trial.tick
     so, ko = trial.observations()
-    sa = striker if isinstance(striker, tuple) else striker.act(so)
-    ka = keeper if isinstance(keeper, tuple) else keeper.act(ko)
+    # A side that is a tuple is an Action already; a player acts on its observation.
+    sp: Actor | None
+    kp: Actor | None
+    sa, sp = (striker, None) if isinstance(striker, tuple) else (striker.act(so), striker)
+    ka, kp = (keeper, None) if isinstance(keeper, tuple) else (keeper.act(ko), keeper)
     notes: tuple[Note, ...] = ()
-    if received is not None or keep_annotations:
-        notes = tuple(_notes(tick, "striker", striker, received, 0, keep_annotations)) + tuple(
-            _notes(tick, "keeper", keeper, received, 1, keep_annotations)
-        )
-        if notes:
-            trial.trace.annotations.extend(notes)
+    s_note = sp.annotation() if keep_annotations and sp is not None else None
+    k_note = kp.annotation() if keep_annotations and kp is not None else None
+    if received is not None or s_note is not None or k_note is not None:
+        mine = _notes(tick, "striker", s_note, received, 0)
+        notes = (*mine, *_notes(tick, "keeper", k_note, received, 1))
+        trial.trace.annotations.extend(notes)
     sa, ka, events = trial.advance(sa, ka)
-    return Tick(tick, sa, ka, notes, events)
+    tick_: Tick = _new(Tick, (tick, sa, ka, notes, events))
+    return tick_
 
 
 def _notes(
     tick: int,
     role: str,
-    side: Side,
+    note: dict[str, object] | None,
     received: tuple[Received, Received] | None,
     i: int,
-    keep: bool,
 ) -> list[Note]:
-    out: list[Note] = []
-    if received is not None:
-        out.extend((t, role, data) for t, data in received[i])
-    if keep and not isinstance(side, tuple):
-        note = side.annotation()
-        if note is not None:
-            out.append((tick, role, plain_annotation(note)))
+    out: list[Note] = [] if received is None else [(t, role, data) for t, data in received[i]]
+    if note is not None:
+        out.append((tick, role, plain_annotation(note)))
     return out
 
 
