@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 from arena_cli.main import main
-from teleop.pad_client import MatchAddress, parse_match_url
 from teleop.config import DEFAULT_CONFIG, DEFAULT_TOML, load_config
+from teleop.pad_client import MatchAddress, parse_match_url
 
 
 def test_print_config_prints_the_default_file(

@@ -22,8 +22,8 @@ import httpx
 import pytest
 
 from arena_core.types import Role
-from teleop.pad_client import ClientOptions, TeleopClient
 from teleop.pad import DISCONNECTED, PadState, ScriptedPad, state
+from teleop.pad_client import ClientOptions, TeleopClient
 from teleop.status import StatusLine
 
 from .live_server import LiveServer, live_server
