@@ -1,4 +1,4 @@
-// The play page: ?match=ID&role=striker|keeper|spectator[&deadzone=0.2].
+// The play page: ?match=ID&role=striker|keeper|spectator[&deadzone=0.3].
 // The seat token comes from sessionStorage (put there by the lobby), or from
 // the URL fragment #token=... (then moved to sessionStorage and removed).
 // When the match is over an end screen shows the set's results, why it ended,
