@@ -320,8 +320,8 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             self._disarm()
             wait = guard.admit(self._host or "?", self.loop.time())
             if wait > 0:  # answered here: the websocket protocol and the app never run
-                for e in _too_many(wait):
-                    self.transport.write(self.conn.send(e) or b"")
+                # one write: each is a send(2), most of what a refusal costs on loopback
+                self.transport.write(b"".join(self.conn.send(e) or b"" for e in _too_many(wait)))
                 self.transport.close()
                 return
             if self._host is not None:
