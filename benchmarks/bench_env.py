@@ -7,8 +7,14 @@
 2. ``gymnasium.vector.AsyncVectorEnv`` of ``Keeper-v0`` against feint, 2 workers
    against 1, the same number of steps per worker (target: at least 1.7x on a
    2-core machine), with one control tick per step and with ``ticks_per_step=10``
-   (each step then carries ten ticks of work for the same cost of the pipes).
-Run: .venv/bin/python benchmarks/bench_env.py [--trials N] [--vector-steps S]
+   (each step then carries ten ticks of work for the same cost of the pipes): with
+   gymnasium's defaults, with ``arena_env.async_vector_env`` unpinned and pinned,
+   beside two bare processes doing the same env steps without pipes (the ideal of
+   this machine at that moment), in interleaved rounds. Each setup's line: the best
+   rate of the rounds, the median of the rounds' ratios, the rate from the median
+   step time (what other people's runs on a shared machine barely move), then the
+   CPU per step of the main process and of each worker (Linux /proc).
+Run: .venv/bin/python benchmarks/bench_env.py [--trials N] [--vector-steps S] [--rounds R]
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ from arena_core.types import Role, TrialConfig
 
 SETUPS = {
     "default": "gymnasium's defaults",
+    "unpinned": "arena_env.async_vector_env(pin_workers=False)",
     "arena": "arena_env.async_vector_env",
 }
 
@@ -128,7 +135,11 @@ def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> Ru
         envs = gym.vector.AsyncVectorEnv(fns)
     else:
         envs = arena_env.async_vector_env(
-            arena_env.KEEPER_ID, workers, opponent="feint", ticks_per_step=ticks_per_step
+            arena_env.KEEPER_ID,
+            workers,
+            pin_workers=setup == "arena",
+            opponent="feint",
+            ticks_per_step=ticks_per_step,
         )
     envs.reset(seed=0)
     act = np.zeros((workers, 4))
@@ -151,7 +162,7 @@ def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> Ru
 
 
 def scaling(ticks_per_step: int, steps: int, rounds: int) -> None:
-    """2 workers against 1, in interleaved rounds: bare processes, and both vector setups."""
+    """2 workers against 1, in interleaved rounds: bare processes, and the vector setups."""
     bare: dict[int, list[Run]] = {1: [], 2: []}
     vec: dict[tuple[str, int], list[Run]] = {}
     for _ in range(rounds):  # interleaved, so every figure sees the same machine
