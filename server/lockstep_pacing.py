@@ -16,6 +16,11 @@ short, it must keep away from the instants at which realtime ticks fall due.
   loop back to the other connections;
 - ``give_way()``: while realtime trials run, rest ``LOCKSTEP_REST_S`` at each
   such yield (a lockstep match then takes at most a fifth of the loop).
+
+Measured with 8 realtime and 2 lockstep matches (feint vs HAG) in one process, on
+the shared 2-core VM at load 8-9: the realtime ticks due while a lockstep callback
+ran fell from 39% (slices and rests only) to 5-8%, and those callbacks' p99 from
+8-10 ms to 3-5 ms of wall time (three runs each).
 """
 
 from __future__ import annotations
