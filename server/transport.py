@@ -42,7 +42,6 @@ import socket
 from collections import Counter
 from typing import Any
 
-import h11
 from uvicorn.protocols.http.h11_impl import H11Protocol
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
 
@@ -103,22 +102,17 @@ class _WriteWatch:
             self.timer = None
 
 
-def _too_many(wait_s: float) -> list[h11.Event]:
+def _too_many(wait_s: float) -> bytes:
+    """The 429 to a websocket handshake, written as is (the connection closes after it)."""
     retry = max(1, math.ceil(wait_s))
     body = json.dumps(
         {"detail": f"too many new connections from this address: retry after {retry} s"}
     ).encode()
-    headers = [
-        (b"content-type", b"application/json"),
-        (b"content-length", str(len(body)).encode()),
-        (b"retry-after", str(retry).encode()),
-        (b"connection", b"close"),
-    ]
-    return [
-        h11.Response(status_code=429, headers=headers, reason=b"Too Many Requests"),
-        h11.Data(data=body),
-        h11.EndOfMessage(),
-    ]
+    return (
+        b"HTTP/1.1 429 Too Many Requests\r\ncontent-type: application/json\r\n"
+        b"content-length: %d\r\nretry-after: %d\r\nconnection: close\r\n\r\n%s"
+        % (len(body), retry, body)
+    )
 
 
 def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[asyncio.Protocol]]:
@@ -321,7 +315,7 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             wait = guard.admit(self._host or "?", self.loop.time())
             if wait > 0:  # answered here: the websocket protocol and the app never run
                 # one write: each is a send(2), most of what a refusal costs on loopback
-                self.transport.write(b"".join(self.conn.send(e) or b"" for e in _too_many(wait)))
+                self.transport.write(_too_many(wait))
                 self.transport.close()
                 return
             if self._host is not None:
