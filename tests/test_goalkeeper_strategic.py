@@ -6,7 +6,8 @@ import pytest
 
 from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
-from agents.goalkeeper_strategic import MACHINE, Habits, Operator, StrategicGoalkeeper
+from agents.goalkeeper_operator import MACHINE, Habits, Operator
+from agents.goalkeeper_strategic import StrategicGoalkeeper
 from agents.registry import make_agent
 from agents.striker_skills import aim_at, line_up, ready_to_kick
 from agents.strikers_baseline import CornerStriker, FeintStriker
