@@ -13,6 +13,7 @@ from arena_cli.commands.templates_option import (
     templates_used,
 )
 from arena_core.rollout import iter_set
+from arena_core.tick import needs_of, trial_config
 from arena_core.types import Role
 
 
@@ -38,7 +39,10 @@ def run(args: argparse.Namespace) -> int:
     # With --json -, stdout carries the JSON alone; the per-trial lines go to stderr.
     out = sys.stderr if args.json == "-" else sys.stdout
     trials = []
-    for played in iter_set(striker, keeper, args.trials, args.seed, keep_annotations=False):
+    # What each seat asks for (the strategic keeper: exact sensing), as every runner gives it.
+    config = trial_config(needs_of(striker), needs_of(keeper))
+    played_set = iter_set(striker, keeper, args.trials, args.seed, config, keep_annotations=False)
+    for played in played_set:
         r = played.result
         trials.append(r.to_json())
         kick = "-" if r.kick_time_s is None else f"{r.kick_time_s:.2f}s"

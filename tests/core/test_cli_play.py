@@ -77,3 +77,32 @@ def test_bad_arguments_give_one_line_and_status_2(args: tuple[str, ...], message
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("arena: error: ")
     assert message in lines[0]
+
+
+def test_play_gives_the_strategic_keeper_the_exact_sensing_it_asks_for() -> None:
+    from agents.registry import make_agent
+    from arena_core.rollout import play_set
+    from arena_core.tick import needs_of, trial_config
+    from arena_core.types import Role, TrialConfig
+
+    res = arena(
+        "play", "--striker", "feint", "--keeper", "strategic", "--trials", "2", "--json", "-"
+    )
+    assert res.returncode == 0, res.stderr
+    got = [
+        (t["outcome"], t["duration_s"], t["kick_time_s"]) for t in json.loads(res.stdout)["trials"]
+    ]
+
+    def locally(config_of: str) -> list[tuple[str, float, float | None]]:
+        striker, keeper = make_agent("feint", Role.STRIKER), make_agent("strategic", Role.KEEPER)
+        config = (
+            trial_config(needs_of(striker), needs_of(keeper))
+            if config_of == "needs"
+            else TrialConfig()
+        )
+        assert (config_of == "needs") == config.keeper_sensing.full_visibility
+        results = play_set(striker, keeper, 2, 0, config)
+        return [(r.outcome.value, r.duration_s, r.kick_time_s) for r in results]
+
+    assert got == locally("needs")
+    assert got != locally("default"), "the keeper's delayed, noisy sensing gives other trials"
