@@ -35,6 +35,7 @@ LOCKSTEP_REST_S = 0.002  # ... and rests this long when realtime trials are runn
 MIN_ROOM_S = 0.0003  # room kept before the next realtime tick, at least
 ROOM_MARGIN_S = 0.0002  # wait this much past a realtime tick's due time before working
 SETUP_ROOM_S = 0.002  # a trial's set-up needs this much room before its cost is measured
+MIN_SLEEP_S = 0.001  # the event loop's timer granularity (server/metronome.py)
 
 
 class LockstepPacer:
@@ -66,7 +67,10 @@ class LockstepPacer:
             return False
         give_up = now + self.longest_wait_s
         while (now := clock()) < give_up and (gap := next_due() - now) < need:
-            await asyncio.sleep(max(gap, 0.0) + ROOM_MARGIN_S)
+            # Never less than the loop's timer granularity: uvloop counts whole
+            # milliseconds and may fire early, so a shorter sleep spun the loop (and
+            # kept the GIL from the metronome) through the very due time it waits out.
+            await asyncio.sleep(max(gap + ROOM_MARGIN_S, MIN_SLEEP_S))
         self.since = clock()
         return True
 
