@@ -11,6 +11,9 @@ realtime due times that fell inside a lockstep callback, and by how much such a
 callback outlasted the due time: the lateness the lockstep matches cause, apart from
 what the machine's own load causes (which the lateness figures include).
 Run it at two commits with ``PYTHONPATH`` to compare (server/lockstep_pacing.py).
+It runs on asyncio's own loop, whose callbacks it can time; the server runs on uvloop
+(timers in whole milliseconds), which only ``bench_server_abuse.py --attacks lockstep``
+measures.
 """
 
 from __future__ import annotations
