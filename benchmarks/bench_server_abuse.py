@@ -117,7 +117,7 @@ async def raw_ws(port: int, path: str, rcvbuf: int = 4096) -> socket.socket:
     )
     head = b""
     while b"\r\n\r\n" not in head:
-        chunk = await loop.sock_recv(s, 1)
+        chunk = await loop.sock_recv(s, 4096)  # the server sends nothing after its head
         if not chunk:
             s.close()
             raise ConnectionError("closed in the handshake")
