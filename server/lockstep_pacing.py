@@ -17,10 +17,12 @@ short, it must keep away from the instants at which realtime ticks fall due.
 - ``give_way()``: while realtime trials run, rest ``LOCKSTEP_REST_S`` at each
   such yield (a lockstep match then takes at most a fifth of the loop).
 
-Measured with 8 realtime and 2 lockstep matches (feint vs HAG) in one process, on
-the shared 2-core VM at load 8-9: the realtime ticks due while a lockstep callback
-ran fell from 39% (slices and rests only) to 5-8%, and those callbacks' p99 from
-8-10 ms to 3-5 ms of wall time (three runs each).
+Measured on the shared 2-core VM. In one process (benchmarks/bench_lockstep_pacing.py,
+8 realtime and 2 lockstep matches of feint vs HAG): the realtime ticks due while a
+lockstep callback ran fell from 32-39% (slices and rests only) to 0.6-8%. Through a
+real server (bench_server_abuse.py --attacks lockstep --rounds 2, load 1-2.6): realtime
+p99 over quiet +4.9 and +5.7 ms before, +3.4 and +3.5 ms with this pacing (target +2 ms:
+not met), at a quarter fewer lockstep trials played (103-117 against 139-152 a phase).
 """
 
 from __future__ import annotations
