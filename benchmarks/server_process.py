@@ -45,13 +45,14 @@ class ServerProcess:
             raise RuntimeError(f"server did not start: {line}")
         self.port = int(found.group(1))
         self.http = f"http://127.0.0.1:{self.port}"
-        for _ in range(400):
+        deadline = time.monotonic() + 60  # a loaded machine: seconds to import and bind
+        while time.monotonic() < deadline:
             try:
                 httpx.get(f"{self.http}/api/health", timeout=1)
                 return
             except httpx.TransportError:
                 time.sleep(0.025)
-        raise RuntimeError("server did not answer")
+        raise RuntimeError("server did not answer in 60 s")
 
     def ws(self, match_id: str) -> str:
         return f"ws://127.0.0.1:{self.port}/ws/matches/{match_id}"
