@@ -15,6 +15,7 @@ from urllib.parse import urlsplit
 
 from arena_cli.commands import lan
 from arena_cli.commands.common import add_loop_option, loop_factory
+from arena_cli.commands.limit_option import add_limit_option, apply_limits
 from arena_cli.errors import UsageError
 from server.settings import DEFAULT_DB, DEFAULT_STATIC, ServerSettings
 
@@ -49,6 +50,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     )
     p.add_argument("--static", type=Path, default=DEFAULT_STATIC, help="browser client directory")
     lan.add_options(p)
+    add_limit_option(p)
     p.add_argument(
         "--viewer-url",
         metavar="URL",
@@ -99,7 +101,8 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         template_files=files,
         viewer_url=viewer_url,
     )
-    return lan.apply(args, settings)  # --lan, --allow-host, --max-per-address
+    settings = lan.apply(args, settings)  # --lan, --allow-host, --max-per-address
+    return apply_limits(args, settings)  # --limit NAME=VALUE, over the preset
 
 
 def uvicorn_config(app: object, log_level: str = "warning") -> uvicorn.Config:
