@@ -19,11 +19,9 @@ live session moves on to the newest live match when the one it follows ends.
 
 from __future__ import annotations
 
-import bisect
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
 import viser
@@ -33,16 +31,14 @@ from web.archive import ArchiveError, match_label
 from web.camera import place_camera
 from web.feeds import Notes, Subscription
 from web.frames import (
-    NO_ACTIONS,
-    Actions,
-    Frame,
-    TraceFrames,
     actions_from_state_message,
     frame_from_state_message,
 )
 from web.overlays import read_bis_annotation
 from web.plots import TrialPlots
 from web.scene import OVERLAY_PARTS, FieldScene
+from web.status_panel import Status, outcome_words, status_markdown
+from web.timeline import Timeline
 
 if TYPE_CHECKING:
     from web.viewer import Viewer
@@ -53,62 +49,6 @@ NONE = "(none)"
 STATUS_EVERY_S = 0.2
 TRAILS_EVERY_S = 0.1
 PLOT_PANEL_PX = 330
-# a live trial's frames kept for stepping and the plots: the last two minutes at 50 Hz
-# (a trial may last an hour); past it the oldest tenth goes
-MAX_LIVE_FRAMES = 6000
-
-
-@dataclass
-class Timeline:
-    """One trial's frames (live: as they arrive; replay: the whole trace) and the plots' signals."""
-
-    frames: list[Frame] = field(default_factory=list)
-    actions: list[Actions] = field(default_factory=list)
-    estimates: list[tuple[float, float] | None] = field(default_factory=list)
-    notes: TraceFrames | None = None  # a replay's annotations, by tick
-
-    @classmethod
-    def of_trace(cls, tf: TraceFrames) -> Timeline:
-        n = len(tf.frames)
-        acts = list(tf.actions) if len(tf.actions) == n else [NO_ACTIONS] * n
-        ests: list[tuple[float, float] | None] = (
-            list(tf.keeper_estimates) if len(tf.keeper_estimates) == n else [None] * n
-        )
-        return cls(list(tf.frames), acts, ests, tf)
-
-    def add(self, f: Frame, actions: Actions, keep: int = MAX_LIVE_FRAMES) -> int:
-        """Appends a frame; the number of oldest frames dropped to keep at most ``keep``."""
-        self.frames.append(f)
-        self.actions.append(actions)
-        self.estimates.append(None)  # a spectator is not sent the striker's observation
-        if len(self.frames) <= keep:
-            return 0
-        drop = len(self.frames) - keep + keep // 10
-        del self.frames[:drop], self.actions[:drop], self.estimates[:drop]
-        return drop
-
-    @property
-    def duration_s(self) -> float:
-        return self.frames[-1].t if self.frames else 0.0
-
-    def index_at(self, t: float) -> int:
-        """The last frame at or before ``t`` (clamped)."""
-        times = [f.t for f in self.frames]
-        return max(0, min(len(times) - 1, bisect.bisect_right(times, t + 1e-9) - 1))
-
-
-@dataclass
-class Status:
-    match_id: str | None = None
-    label: str = ""
-    connection: str = "idle"
-    detail: str = ""
-    trial: int = 0  # 0-based, as on the wire; shown from 1
-    trials: int = 0
-    time_left_s: float | None = None
-    results: list[dict[str, Any]] = field(default_factory=list)
-    last_outcome: str = ""
-    end_reason: str | None = None
 
 
 class Session:
@@ -601,72 +541,3 @@ class Session:
 
 def _ignore_event(fn: Callable[[], None]) -> Callable[[Any], None]:
     return lambda _: fn()
-
-
-def outcome_words(detail: dict[str, Any]) -> str:
-    """The referee's outcome and reason in the browser pages' words (web/static/js/words.js)."""
-    outcome, reason = str(detail.get("outcome", "?")), str(detail.get("reason", ""))
-    if outcome == "goal":
-        return "goal"
-    if outcome == "saved":
-        return "saved"
-    if outcome == "timeout":
-        return "time up"
-    if outcome == "missed":
-        why = {
-            "ball out of play": "wide",
-            "ball at rest before the line": "stopped short",
-            "ball still rolling at the settle limit": "stopped short",
-            "ball in the goal without a kick": "no kick",
-            "ball out before the kick": "out before the kick",
-        }.get(reason)
-        return f"missed: {why}" if why else "missed"
-    return outcome
-
-
-def end_reason_words(reason: str | None) -> str:
-    r = (reason or "").strip()
-    if r in ("", "ended"):
-        return "the match is over"
-    if r == "set complete":
-        return "all trials played"
-    if r == "ended by admin":
-        return "an operator ended it"
-    if r.startswith("error:") or r == "server error":
-        return f"the match failed ({r})"
-    return r
-
-
-def status_markdown(s: Session) -> str:
-    st = s.status
-    goals = sum(1 for r in st.results if r.get("outcome") == "goal")
-    name = st.match_id or "no match"
-    if st.label:
-        name += f" · {st.label[:40]}"
-    state = "playing" if s.playing else "paused"
-    pin = " · pinned" if s.pinned else ""
-    lines = [f"**{name}** · {s.mode} · {state} · speed {s.speed:g}x{pin}"]
-    n = len(s.timeline.frames)
-    if s.mode == "replay" and n:
-        lines.append(
-            f"trial {st.trial + 1} of {st.trials or '?'} · t = {s.timeline.frames[s.index].t:.2f}"
-            f" / {s.timeline.duration_s:.2f} s · tick {s.timeline.frames[s.index].tick}"
-        )
-    elif s.mode == "live":
-        left = "-" if st.time_left_s is None else f"{float(st.time_left_s):.1f} s"
-        shown = f" · t = {s.timeline.frames[s.index].t:.2f} s" if n else ""
-        lines.append(
-            f"trial {st.trial + 1} of {st.trials or '?'}{shown} · time left {left} · "
-            f"{goals} {'goal' if goals == 1 else 'goals'} in {len(st.results)}"
-        )
-        rtt = s.sub.rtt_s if s.sub else None
-        lines.append(
-            f"connection: {st.connection}" + (f" · rtt {rtt * 1000:.0f} ms" if rtt else "")
-        )
-    if st.last_outcome:
-        lines.append(f"last: {st.last_outcome}")
-    if st.end_reason:
-        lines.append(f"ended: {end_reason_words(st.end_reason)}")
-    if st.detail and st.connection not in ("connected", "ended"):
-        lines.append(f"_{st.detail[:160]}_")
-    return "  \n".join(lines)

@@ -1,6 +1,6 @@
 """What the viewer keeps of a live match, and its one spectator connection per match.
 
-The bounds (``web.feeds.Notes``, ``web.session.Timeline``) are checked on their
+The bounds (``web.feeds.Notes``, ``web.timeline.Timeline``) are checked on their
 own; the shared feed against a real match server on loopback: several
 subscriptions to one match are one spectator of the server, a late one gets the
 match as it stands, and the connection goes when the last one leaves.
@@ -18,7 +18,7 @@ from arena_core.types import Pose, Vec2
 from tests.web.live import LiveServer
 from web.feeds import MAX_NOTE_BYTES, MAX_NOTE_KEYS, TRIAL_KEYS, Notes, Subscription
 from web.frames import NO_ACTIONS, Frame
-from web.session import MAX_LIVE_FRAMES, Timeline
+from web.timeline import MAX_LIVE_FRAMES, Timeline
 from web.viewer import Viewer
 
 
