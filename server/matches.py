@@ -356,6 +356,10 @@ class Match:
                 else:
                     await pacer.slice_over(clock())
                     await pacer.make_room(pacer.tick_room)
+                    # A seat may have joined while the match gave way: its answer to
+                    # the welcome's observation is awaited before the tick, not missed.
+                    if await self._await_inputs(clock()):
+                        pacer.since = clock()
                 now = clock()
                 rules.tick(trial, now)
                 self._apply()

@@ -152,13 +152,6 @@ def test_a_dropped_seat_resumes_its_numbering_and_frames(server: tuple[str, str]
         assert state["actions"]["striker"]["dx"] == pytest.approx(dx)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="server/matches.py _run_trial: in lockstep, a seat that joins during the "
-    "loop's rest between slices is not awaited for the tick in its welcome (needs_inputs "
-    "ran before the join): its answer to the snapshot's observation arrives after the step "
-    "and is counted input_missed",
-)
 def test_the_answer_to_the_welcomes_observation_is_applied(server: tuple[str, str]) -> None:
     p = drop_and_resume(server)
     resumed_at = p.snapshots[1][0]
