@@ -21,6 +21,7 @@ from arena_core.protocol import (
 from arena_core.rollout import iter_set
 from arena_core.trace import COLUMNS
 from arena_core.types import Role
+from server.match_config import trial_config_for
 from server.match_effects import (
     DEADLINE,
     SET_COMPLETE,
@@ -37,7 +38,6 @@ from server.match_effects import (
     grace_timer,
 )
 from server.match_rules import MatchRules
-from server.matches import trial_config_for
 from server.seat_rules import Refusal
 from server.seats import Seat
 from server.settings import ServerSettings

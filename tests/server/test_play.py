@@ -13,7 +13,7 @@ from agents.registry import make_agent
 from arena_core.protocol import MatchCreate
 from arena_core.rollout import agent_seed, iter_set
 from arena_core.types import Role, TrialConfig
-from server.matches import trial_config_for
+from server.match_config import trial_config_for
 from tests.server.conftest import LiveServer, recv_json, recv_until, send, ws_connect
 from tournament.sets import config_for
 
