@@ -289,9 +289,10 @@ class Match:
 
     async def _finish(self) -> None:
         rules = self.rules
-        reason = rules.finish(time.time())
-        if self._pending_records:
+        ended_at = time.time()
+        if self._pending_records:  # every trial played is stored before the match says ended
             await asyncio.gather(*self._pending_records, return_exceptions=True)
+        reason = rules.finish(ended_at)
         rules.set_end()
         self._apply()
         nxt = None

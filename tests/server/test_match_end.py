@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import sqlite3
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -155,3 +156,44 @@ def test_the_records_say_waiting_running_then_ended(tmp_path: Path) -> None:
         _wait(lambda: status(m["id"]) == "ended")
     finally:
         live.stop()
+
+
+def test_a_match_says_ended_only_once_its_last_trial_is_stored(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A client that reads ``/trials`` as soon as the match says ``ended`` finds every trial."""
+    from server.records import Records
+
+    reached, gate = threading.Event(), threading.Event()
+    original = Records.add_trial
+
+    def hold(c: sqlite3.Connection) -> None:  # in the writer thread, before the trial's row
+        reached.set()
+        gate.wait(30)
+
+    def held_add_trial(self: Records, row: Any) -> Any:
+        self.writer.submit(hold)
+        return original(self, row)
+
+    monkeypatch.setattr(Records, "add_trial", held_add_trial)
+    server = start_server(tmp_path / "arena.sqlite3")
+    try:
+        m = server.create(
+            trials=1,
+            clock="lockstep",
+            striker={"kind": "agent", "agent": "corner"},
+            keeper={"kind": "agent", "agent": "hag"},
+        )
+        assert reached.wait(60), "the trial was never handed to the writer"
+        # Played, not stored: for as long as the row waits, the match is not over.
+        for _ in range(20):
+            info = httpx.get(f"{server.http}/api/matches/{m['id']}", timeout=10).json()
+            assert info["status"] != "ended", "ended before its trial was stored"
+            time.sleep(0.05)
+        gate.set()
+        url = f"{server.http}/api/matches/{m['id']}"
+        assert _wait(lambda: httpx.get(url, timeout=10).json()["status"] == "ended")
+        assert len(httpx.get(url + "/trials", timeout=10).json()) == 1
+    finally:
+        gate.set()
+        server.stop()
