@@ -145,14 +145,18 @@ class SeatRules:
     def remove_spectator(self, peer: Peer) -> None:
         self.spectators.discard(peer)
 
-    def leave_seat(self, role: Role, peer: Peer, now: float) -> None:
-        """The connection dropped: neutral at once, the seat kept for the grace period."""
+    def _drop(self, role: Role, peer: Peer) -> Seat | None:
+        """``peer`` no longer plays ``role``: its seat if the match goes on, else None."""
         seat = self.seats[role]
         if seat.client is not peer:
-            return  # replaced already
+            return None  # replaced already
         seat.drop()
         self._wake()
-        if self.ended:
+        return None if self.ended else seat
+
+    def leave_seat(self, role: Role, peer: Peer, now: float) -> None:
+        """The connection dropped: neutral at once, the seat kept for the grace period."""
+        if (seat := self._drop(role, peer)) is None:
             return
         self._seat_event("seat_dropped", {"role": role.value, "client": seat.client_name})
         seat.in_grace = True
@@ -160,12 +164,7 @@ class SeatRules:
 
     def release_seat(self, role: Role, peer: Peer, reason: str) -> None:
         """The player left on purpose (``leave``, or a normal close): free the seat at once."""
-        seat = self.seats[role]
-        if seat.client is not peer:
-            return  # replaced already
-        seat.drop()
-        self._wake()
-        if self.ended:
+        if (seat := self._drop(role, peer)) is None:
             return
         seat.free()
         self._seat_event(
