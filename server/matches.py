@@ -302,8 +302,8 @@ class Match:
             except Exception:
                 log.exception("could not start the next match after %s", self.id)
         try:
-            ended_at = rules.ended_at or time.time()
-            await asyncio.wrap_future(self.records.end_match(self.id, ended_at, reason))
+            ended = self.records.end_match(self.id, rules.ended_at or time.time(), reason)
+            await asyncio.wrap_future(ended)
         except Exception:
             log.exception("could not record the end of %s", self.id)
         rules.match_end(nxt)
@@ -357,8 +357,7 @@ class Match:
                 else:
                     await pacer.slice_over(clock())
                     await pacer.make_room(pacer.tick_room)
-                    # A seat may have joined while the match gave way: its answer to
-                    # the welcome's observation is awaited before the tick, not missed.
+                    # A seat that joined meanwhile: await its answer to the welcome's tick.
                     if await self._await_inputs(clock()):
                         pacer.since = clock()
                 now = clock()
