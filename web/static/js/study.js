@@ -120,6 +120,12 @@ function blockFailed(reason) {
 async function results() {
   show("results");
   $("progress").textContent = `participant ${state.participant} · done`;
+  // The title and the failed blocks first: they need no request, and must show even if
+  // the stored demonstrations cannot be read.
+  const fails = state.failures.map((f) => `block ${f.block} did not finish (${endReasonText(f.reason)})`);
+  $("results-title").textContent = fails.length ? "Session over" : "Thank you!";
+  $("results-failures").textContent = fails.length ? `Note: ${fails.join("; ")}` : "";
+  $("results-failures").hidden = !fails.length;
   let demos = [];
   try {
     demos = await api.demonstrations(state.participant);
@@ -133,10 +139,6 @@ async function results() {
   if (mine("striker").length) parts.push(`as striker: ${mine("striker").filter((d) => d.outcome === "goal").length} goals in ${mine("striker").length} trials`);
   if (mine("keeper").length) parts.push(`as goalkeeper: ${mine("keeper").filter((d) => d.outcome !== "goal").length} stops in ${mine("keeper").length} trials`);
   $("results-summary").textContent = `Participant ${state.participant}: ${parts.join("; ") || "no trials were recorded"}.`;
-  const fails = state.failures.map((f) => `block ${f.block} did not finish (${endReasonText(f.reason)})`);
-  $("results-title").textContent = fails.length ? "Session over" : "Thank you!";
-  $("results-failures").textContent = fails.length ? `Note: ${fails.join("; ")}` : "";
-  $("results-failures").hidden = !fails.length;
   $("results-table").querySelector("tbody").replaceChildren(
     ...demos.map((d) => {
       const tr = document.createElement("tr");
