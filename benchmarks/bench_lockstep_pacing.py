@@ -1,6 +1,7 @@
 """How often lockstep agent matches stand in the way of realtime ticks (in one process).
 
     .venv/bin/python benchmarks/bench_lockstep_pacing.py [--lockstep 2] [--seconds 10]
+        [--loop asyncio|uvloop]
 
 8 realtime matches (feint vs HAG, 50 Hz) and ``--lockstep`` lockstep matches of
 in-process agents run on one ``MatchHub`` with the server's runtime tuning
@@ -12,8 +13,9 @@ callback outlasted the due time: the lateness the lockstep matches cause, apart 
 what the machine's own load causes (which the lateness figures include).
 Run it at two commits with ``PYTHONPATH`` to compare (server/lockstep_pacing.py).
 It runs on asyncio's own loop, whose callbacks it can time; the server runs on uvloop
-(timers in whole milliseconds), which only ``bench_server_abuse.py --attacks lockstep``
-measures.
+(timers in whole milliseconds): ``--loop uvloop`` runs on it, with the lateness and
+lockstep figures only. ``bench_server_abuse.py --attacks lockstep`` measures the same
+through a real server.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ import numpy as np
 from arena_core.protocol import Clock, MatchCreate, SeatKind, SeatSpec
 from server.app import tune_runtime
 from server.hub import MatchHub
+from server.match_rules import MatchRules
 from server.metronome import Metronome
 from server.records import Records
 from server.settings import ServerSettings
@@ -41,6 +44,7 @@ from server.settings import ServerSettings
 SPANS: list[tuple[float, float]] = []  # (start, end) of callbacks stepping a lockstep match
 DUES: list[float] = []
 LOCKSTEP_TASKS: set[str] = set()
+LOCKSTEP_TICKS = [0]  # ticks the lockstep matches played
 
 
 def instrument() -> None:
@@ -60,8 +64,16 @@ def instrument() -> None:
         DUES.append(due)
         return sleep_until(self, due)
 
+    tick = MatchRules.tick
+
+    def counted_tick(self: MatchRules, *args: Any) -> Any:
+        if self.lockstep:
+            LOCKSTEP_TICKS[0] += 1
+        return tick(self, *args)
+
     asyncio.events.Handle._run = timed_run  # type: ignore[method-assign]
     Metronome.sleep_until = logged_sleep  # type: ignore[method-assign]
+    MatchRules.tick = counted_tick  # type: ignore[method-assign]
 
 
 async def main(args: argparse.Namespace) -> None:
@@ -88,9 +100,11 @@ async def main(args: argparse.Namespace) -> None:
     hub.stats.clear()
     SPANS.clear()
     DUES.clear()
+    LOCKSTEP_TICKS[0] = 0
     load0 = os.getloadavg()[0]
     await asyncio.sleep(args.seconds)
     end = time.monotonic()
+    played = LOCKSTEP_TICKS[0]
     late = hub.stats.summary()
     spans = sorted(SPANS)
     starts = [a for a, _ in spans]
@@ -111,7 +125,8 @@ async def main(args: argparse.Namespace) -> None:
         f"({100 * len(hits) / max(1, len(dues)):.1f}%), outlasted by p50 "
         f"{np.percentile(by, 50):.2f} ms, p99 {np.percentile(by, 99):.2f} ms\n"
         f"  lockstep callbacks: {len(spans)}, p99 {np.percentile(held, 99):.2f} ms, "
-        f"max {held.max():.2f} ms"
+        f"max {held.max():.2f} ms\n"
+        f"  lockstep ticks played: {played} ({played / args.seconds:.0f} a second)"
     )
     await hub.shutdown()
     records.close()
@@ -121,6 +136,17 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--lockstep", type=int, default=2)
     ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument(
+        "--loop",
+        choices=("asyncio", "uvloop"),
+        default="asyncio",
+        help="uvloop: the server's loop (its callbacks cannot be timed: lateness figures only)",
+    )
     a = ap.parse_args()
     instrument()
-    asyncio.run(main(a))
+    if a.loop == "uvloop":
+        import uvloop
+
+        uvloop.run(main(a))
+    else:
+        asyncio.run(main(a))

@@ -11,7 +11,9 @@ short, it must keep away from the instants at which realtime ticks fall due.
 
 - ``make_room(need)``: before each tick (and before a trial's set-up, the
   biggest piece of work) wait until no realtime tick is due within ``need``,
-  twice the piece's last measured cost; the loop is then idle at the due time;
+  twice the piece's last measured cost; the loop is then idle at the due time.
+  A tick the metronome has already handed to the loop but whose task has not
+  run yet counts as due now (``Metronome.next_due``), so the work yields to it;
 - ``slice_over(now)``: after ``LOCKSTEP_SLICE_S`` of work in a row, give the
   loop back to the other connections;
 - ``give_way()``: while realtime trials run, rest ``LOCKSTEP_REST_S`` at each
@@ -20,14 +22,17 @@ short, it must keep away from the instants at which realtime ticks fall due.
 Measured on the shared 2-core VM. In one process (benchmarks/bench_lockstep_pacing.py,
 8 realtime and 2 lockstep matches of feint vs HAG): the realtime ticks due while a
 lockstep callback ran fell from 32-39% (slices and rests only) to 0.6-8%. Through a
-real server (bench_server_abuse.py --attacks lockstep --rounds 2, load 1-2.6): realtime
-p99 over quiet +4.9 and +5.7 ms before, +3.4 and +3.5 ms with this pacing (target +2 ms:
-not met), at a quarter fewer lockstep trials played (103-117 against 139-152 a phase).
+real server (bench_server_abuse.py --attacks lockstep, load 0.6-1.0): realtime p99
+over quiet +3.3 ms with the due times alone (p50 0.64 ms against 0.16 quiet: the
+heap was empty from the hand-over until the tick ran, so work started in exactly
+that gap), +1.1 to +1.4 ms with the hand-over counted (p50 0.13 ms), at 114-125
+lockstep trials a phase against 116 (docs/server.md, "Security and limits").
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 import time
 
 from server.metronome import Metronome
@@ -69,6 +74,11 @@ class LockstepPacer:
             return False
         give_up = now + self.longest_wait_s
         while (now := clock()) < give_up and (gap := next_due() - now) < need:
+            if gap == -math.inf:
+                # A wake-up handed to the loop whose tick has not run yet: it runs
+                # within an iteration or two, so yield rather than sleep.
+                await asyncio.sleep(0)
+                continue
             # Never less than the loop's timer granularity: uvloop counts whole
             # milliseconds and may fire early, so a shorter sleep spun the loop (and
             # kept the GIL from the metronome) through the very due time it waits out.

@@ -58,6 +58,9 @@ class Metronome:
         self._stopped = False
         self._thread: threading.Thread | None = None
         self._phase_use = [0] * PHASES  # running schedules per phase slot
+        # Wake-ups handed to their loop whose sleepers have not resumed yet: until
+        # they do, their tick is due now, though it has left the heap.
+        self._handed: set[asyncio.Future[None]] = set()
 
     def plan_start(self, period: float, now: float) -> tuple[float, int]:
         """A start time in ``[now, now + period)`` in the least used phase slot: (start, slot).
@@ -92,9 +95,13 @@ class Metronome:
     def next_due(self) -> float:
         """The earliest wake-up asked for (a realtime tick, ``time.monotonic()``), inf if none.
 
-        Read without the lock (one list item, atomic under the GIL): lockstep work
-        consults it to stay clear of the next realtime tick (server/matches.py).
+        -inf while a wake-up is handed to its loop and its sleeper has not resumed:
+        that tick is due now, though it has left the heap. Read without the lock
+        (atomic reads under the GIL): lockstep work consults it to stay clear of
+        the next realtime tick (server/lockstep_pacing.py).
         """
+        if self._handed:
+            return -math.inf
         try:
             return self._heap[0][0]
         except IndexError:
@@ -139,7 +146,11 @@ class Metronome:
                 if self._heap[0][3] is fut:  # a new earliest wake-up: re-time the thread's sleep
                     self._cond.notify()
         if queued:
-            await fut
+            try:
+                await fut
+            finally:
+                with self._cond:
+                    self._handed.discard(fut)
             return
         while (delay := due - time.monotonic()) > 0:
             await asyncio.sleep(max(delay, EARLY_RESLEEP_S))
@@ -173,10 +184,11 @@ class Metronome:
                 due: list[Wake] = []
                 while self._heap and self._heap[0][0] <= now:
                     due.append(heapq.heappop(self._heap))
+                # (a sleeper cancelled meanwhile has already left: under this lock)
+                self._handed.update(w[3] for w in due if not w[3].done())
                 self._hand_over(due)
 
-    @staticmethod
-    def _hand_over(wakes: list[Wake]) -> None:
+    def _hand_over(self, wakes: list[Wake]) -> None:
         by_loop: dict[asyncio.AbstractEventLoop, list[asyncio.Future[None]]] = {}
         for _, _, loop, fut in wakes:
             by_loop.setdefault(loop, []).append(fut)
@@ -184,6 +196,7 @@ class Metronome:
             try:
                 loop.call_soon_threadsafe(_wake, futures)
             except RuntimeError:  # a closed loop: nobody waits on it any more
-                pass
+                self._handed.difference_update(futures)
             except Exception:  # one bad loop must not keep the others' ticks waiting
                 log.exception("could not wake %d sleepers of %r", len(futures), loop)
+                self._handed.difference_update(futures)

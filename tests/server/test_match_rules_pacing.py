@@ -51,3 +51,33 @@ def test_a_slice_ends_after_its_budget_and_the_room_follows_the_measured_cost() 
     assert pacer.tick_room == MIN_ROOM_S
     pacer.measured_setup(0.004)
     assert pacer.setup_room == 0.008
+
+
+def test_work_waits_for_a_handed_over_realtime_tick_to_run() -> None:
+    """The metronome has popped the wake-up and queued it on the loop: the realtime
+    task runs before lockstep work does, though nothing is left in the heap."""
+
+    async def main() -> list[str]:
+        metronome = Metronome()
+        metronome.start()
+        order: list[str] = []
+        try:
+            due = time.monotonic() + 0.005
+
+            async def realtime() -> None:
+                await metronome.sleep_until(due)
+                order.append("realtime")
+
+            task = asyncio.create_task(realtime())
+            await asyncio.sleep(0)  # in the heap
+            give_up = time.monotonic() + 10.0
+            while metronome.next_due() == due and time.monotonic() < give_up:
+                time.sleep(0.0005)  # the loop busy, as in a long callback: the hand-over queues
+            await LockstepPacer(metronome, longest_wait_s=5.0).make_room(MIN_ROOM_S)
+            order.append("lockstep")
+            await task
+        finally:
+            metronome.stop()
+        return order
+
+    assert asyncio.run(main()) == ["realtime", "lockstep"]

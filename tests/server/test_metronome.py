@@ -8,7 +8,9 @@ must hold however loaded the machine is.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import heapq
+import math
 import time
 
 import pytest
@@ -180,8 +182,10 @@ def test_one_bad_loop_does_not_stop_the_others(
             metronome._cond.notify()
         await asyncio.wait_for(metronome.sleep_until(t0 + 0.02), 5.0)
         await asyncio.wait_for(metronome.sleep_until(t0 + 0.03), 5.0)
+        # the broken loop's wake-up is not left counted as handed over, due for ever
+        after = metronome.next_due()
         bad.cancel()
-        return metronome.running
+        return metronome.running and after == math.inf
 
     assert asyncio.run(go())
     assert "could not wake" in caplog.text
@@ -197,3 +201,32 @@ def test_realtime_busy_while_a_schedule_holds_a_phase_slot() -> None:
     assert m.realtime_busy  # the other schedule still runs
     m.release(b)
     assert not m.realtime_busy
+
+
+def _block_until_handed_over(metronome: Metronome, due: float) -> None:
+    """Hold the loop thread (as a long callback would) until ``due`` has left the heap."""
+    give_up = time.monotonic() + 10.0
+    while metronome.next_due() == due and time.monotonic() < give_up:
+        time.sleep(0.0005)  # releases the GIL: the metronome's thread hands the wake-up over
+    assert metronome.next_due() != due, "the metronome never handed the wake-up over"
+
+
+@pytest.mark.parametrize("cancel", [False, True])
+def test_a_wake_up_handed_over_is_due_until_its_sleeper_resumes(
+    metronome: Metronome, cancel: bool
+) -> None:
+    async def go() -> tuple[float, float]:
+        due = time.monotonic() + 0.005
+        sleeper = asyncio.ensure_future(metronome.sleep_until(due))
+        await asyncio.sleep(0)  # in the heap
+        _block_until_handed_over(metronome, due)
+        handed = metronome.next_due()  # out of the heap, its tick not yet run
+        if cancel:
+            sleeper.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await sleeper
+        return handed, metronome.next_due()
+
+    handed, after = asyncio.run(go())
+    assert handed == -math.inf
+    assert after == math.inf  # nothing left behind, cancelled or not
