@@ -29,8 +29,15 @@ def frame(opcode: int, payload: bytes) -> bytes:
     return head + mask + body
 
 
-def tcp(port: int, rcvbuf: int | None = None) -> socket.socket:
+class Refused(Exception):
+    """The server answered the websocket handshake with something other than 101."""
+
+
+def tcp(port: int, rcvbuf: int | None = None, source: str | None = None) -> socket.socket:
+    """A TCP connection to the server on 127.0.0.1; from ``source`` (say 127.0.0.2) if given."""
     s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    if source is not None:
+        s.bind((source, 0))
     if rcvbuf is not None:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf)
     s.settimeout(10)
@@ -38,9 +45,11 @@ def tcp(port: int, rcvbuf: int | None = None) -> socket.socket:
     return s
 
 
-def open_ws(port: int, path: str, rcvbuf: int | None = None) -> socket.socket:
+def open_ws(
+    port: int, path: str, rcvbuf: int | None = None, source: str | None = None
+) -> socket.socket:
     """A websocket after its handshake (the 101 read, nothing more)."""
-    s = tcp(port, rcvbuf)
+    s = tcp(port, rcvbuf, source)
     key = base64.b64encode(os.urandom(16)).decode()
     s.sendall(
         (
@@ -53,7 +62,9 @@ def open_ws(port: int, path: str, rcvbuf: int | None = None) -> socket.socket:
         chunk = s.recv(1)
         assert chunk, "closed during the handshake"
         head += chunk
-    assert head.startswith(b"HTTP/1.1 101"), head
+    if not head.startswith(b"HTTP/1.1 101"):
+        s.close()
+        raise Refused(head.split(b"\r\n", 1)[0].decode(errors="replace"))
     return s
 
 

@@ -28,6 +28,9 @@ from tests.server import rawclient
 
 SECONDS = 2.0
 ROUNDS = 3
+# The attacker's address: another machine of the LAN, as far as the server can tell
+# (127.0.0.1, the server's own machine, is exempt from the reconnect limits).
+ATTACKER = "127.0.0.2"
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +50,12 @@ def _stats(url: str, reset: bool = False) -> dict[str, Any]:
     return out
 
 
+FROM_ATTACKER: dict[str, Any] = {"max_queue": None, "local_addr": (ATTACKER, 0)}
+
+
 async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: float) -> int:
-    """Costly messages from a seat, malformed ones from a spectator, a ping flood."""
+    """Costly messages from a seat, malformed ones from a spectator, a ping flood, all
+    from ``ATTACKER`` (the reconnect limits refuse it for a while after each close)."""
     ws_base = url.replace("http://", "ws://") + "/ws/matches/"
     keys = ",".join(f'"k{i}":1' for i in range(5000))
     costly = '{"type":"input","seq":1,"tick":0,' + keys + "}"
@@ -60,11 +67,11 @@ async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: floa
         while time.monotonic() < end:
             try:
                 await session()
-            except (ConnectionClosed, OSError, InvalidStatus):
+            except (ConnectionClosed, OSError, InvalidStatus, rawclient.Refused):
                 await asyncio.sleep(0.05)
 
     async def seat() -> None:
-        async with connect(ws_base + seat_match["id"], max_queue=None) as ws:
+        async with connect(ws_base + seat_match["id"], **FROM_ATTACKER) as ws:
             await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
             while time.monotonic() < end:
                 await ws.send(costly)
@@ -72,7 +79,7 @@ async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: floa
                 await asyncio.sleep(1 / 150)
 
     async def malformed() -> None:
-        async with connect(ws_base + seat_match["id"], max_queue=None) as ws:
+        async with connect(ws_base + seat_match["id"], **FROM_ATTACKER) as ws:
             await ws.send(json.dumps({"type": "join", "role": "spectator"}))
             while time.monotonic() < end:
                 await ws.send('{"type": "input", "seq": ')
@@ -81,7 +88,8 @@ async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: floa
 
     async def pings() -> None:
         loop = asyncio.get_running_loop()
-        s = await asyncio.to_thread(rawclient.open_ws, port, f"/ws/matches/{seat_match['id']}")
+        path = f"/ws/matches/{seat_match['id']}"
+        s = await asyncio.to_thread(rawclient.open_ws, port, path, None, ATTACKER)
         s.setblocking(False)
         burst = rawclient.frame(rawclient.OP_PING, b"p" * 125) * 64
         try:
