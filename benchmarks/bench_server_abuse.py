@@ -19,7 +19,8 @@ The attacks, from this process:
 - malformed: a spectator sends 100 malformed frames a second (reconnecting);
 - pings: 4 connections send websocket pings as fast as they can, never reading
   the pongs (reconnecting when cut);
-- stalled: 32 spectators join and then never read (the phase lasts
+- stalled: 32 spectators join (the last 8 paced, within the reconnect limits'
+  bursts of 30) and then never read (the phase lasts
   ``--stalled-seconds``: the server's buffers take a while to fill at a
   spectator's 20 KB/s, then the write timeout runs);
 - lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out;
@@ -254,6 +255,8 @@ async def attack_stalled(srv: Target, stop: asyncio.Event, counts: Counts) -> No
         before = await connections(c)
         socks = []
         for i in range(32):
+            if i >= 24:  # within the reconnect limits (10 a second, bursts of 30)
+                await asyncio.sleep(0.15)
             s = await raw_ws(srv.port, f"/ws/matches/{srv.ids[i % len(srv.ids)]}", rcvbuf=2048)
             await loop.sock_sendall(s, join)
             socks.append(s)
