@@ -44,7 +44,14 @@ from typing import Any
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus, InvalidURI
 
-from arena_core.protocol import FINAL_CLOSES, SERVER_ADAPTER, CloseCode, ErrorMsg, Welcome
+from arena_core.protocol import (
+    FINAL_CLOSES,
+    RECONNECT_BACKOFF,
+    SERVER_ADAPTER,
+    CloseCode,
+    ErrorMsg,
+    Welcome,
+)
 from arena_core.types import Role
 
 StatusHook = Callable[[str, str], None]  # (state, detail): connecting, reconnecting, connected
@@ -70,12 +77,13 @@ class SessionLost(Exception):
 class Backoff:
     """Delays between attempts: ``first_s``, times ``factor`` up to ``max_s``, each drawn in
     ``[(1 - jitter) d, d]`` so that clients dropped together do not come back together
-    (RFC 6455 section 7.2.3)."""
+    (RFC 6455 section 7.2.3). The defaults are the protocol's ``RECONNECT_BACKOFF``, which
+    the browser uses too."""
 
-    first_s: float = 0.2
-    factor: float = 2.0
-    max_s: float = 2.0
-    jitter: float = 0.5
+    first_s: float = RECONNECT_BACKOFF["first_s"]
+    factor: float = RECONNECT_BACKOFF["factor"]
+    max_s: float = RECONNECT_BACKOFF["max_s"]
+    jitter: float = RECONNECT_BACKOFF["jitter"]
 
     def delays(self, rng: random.Random) -> Iterator[float]:
         d = self.first_s

@@ -101,6 +101,14 @@ FINAL_CLOSES: dict[int, str] = {
 # 32767 (0.24); the right stick's is 8689 (0.27). Not the BIS activity threshold psi (0.4).
 STICK_DEAD_ZONE = 0.24
 
+# How a client comes back after a drop (any close not in FINAL_CLOSES): the first attempt
+# after ``first_s``, each next one ``factor`` times later up to ``max_s``, each delay drawn
+# in ``[(1 - jitter) d, d]`` so that clients dropped together (a server restart) do not
+# come back together (RFC 6455 section 7.2.3). Short: a seat is kept only for the match's
+# grace period (10 s by default) after its connection drops. agents.session_client and the
+# browser (web/static/js/protocol.js, generated) read these.
+RECONNECT_BACKOFF: dict[str, float] = {"first_s": 0.2, "factor": 2.0, "max_s": 2.0, "jitter": 0.5}
+
 
 class Clock(StrEnum):
     REALTIME = "realtime"

@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 from playwright.sync_api import Page, expect
 
+from agents.session_client import Backoff
 from tests.web.live import CuttingProxy, LiveServer
 
 pytestmark = pytest.mark.browser
@@ -230,3 +231,32 @@ def test_study_session_stores_the_trials_as_demonstrations(live: LiveServer, pag
     ]
     match = live.get(f"/api/matches/{demos[0]['match_id']}")
     assert match["has_study"] is True
+
+
+class _Fixed:
+    """A ``random.Random`` stand-in that draws the given values in turn."""
+
+    def __init__(self, values: list[float]) -> None:
+        self.values = iter(values)
+
+    def random(self) -> float:
+        return next(self.values)
+
+
+def test_page_reconnects_with_the_python_clients_jittered_backoff(
+    live: LiveServer, page: Page
+) -> None:
+    page.goto(live.http + "/")
+    draws = [0.0, 1.0, 0.5, 0.0, 0.0, 0.0]
+    got = page.evaluate(
+        """async (draws) => {
+          const { reconnectDelayS } = await import('/js/connection.js');
+          return draws.map((r, n) => reconnectDelayS(n, () => r));
+        }""",
+        draws,
+    )
+    # 0.2 s, 0.4 (drawn at the bottom of [0.2, 0.4]), 0.8 at the middle of [0.4, 0.8]
+    # (0.6), 1.6, then the 2 s cap
+    assert got == pytest.approx([0.2, 0.2, 0.6, 1.6, 2.0, 2.0])
+    delays = Backoff().delays(_Fixed(draws))  # type: ignore[arg-type]
+    assert [next(delays) for _ in draws] == pytest.approx(got)

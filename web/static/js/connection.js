@@ -8,9 +8,15 @@
 // close codes after which retrying cannot help (and what to tell the player) and
 // the message names come from protocol.js, generated from arena_core/protocol.py.
 
-import { CLIENT_MSG, CLOSE, FINAL_CLOSES, SERVER_MSG } from "./protocol.js";
+import { CLIENT_MSG, CLOSE, FINAL_CLOSES, RECONNECT_BACKOFF, SERVER_MSG } from "./protocol.js";
 
-const BACKOFF_S = [0.5, 1, 2, 4, 8];
+// The n-th delay (from 0): RECONNECT_BACKOFF's first_s, times factor up to max_s, drawn in
+// [(1 - jitter) d, d] so that browsers dropped together (a server restart) spread out.
+export function reconnectDelayS(n, random = Math.random) {
+  const { first_s: first, factor, max_s: max, jitter } = RECONNECT_BACKOFF;
+  const d = Math.min(first * factor ** n, max);
+  return d * (1 - jitter * random());
+}
 const PING_EVERY_MS = 1000;
 
 export function wsUrl(matchId, loc = window.location) {
@@ -109,9 +115,9 @@ export class MatchConnection extends EventTarget {
   }
 
   scheduleRetry(why) {
-    const delay = BACKOFF_S[Math.min(this.attempt, BACKOFF_S.length - 1)];
+    const delay = reconnectDelayS(this.attempt);
     this.attempt += 1;
-    this.setState("reconnecting", `${why}; retrying in ${delay} s`, { retryInS: delay });
+    this.setState("reconnecting", `${why}; retrying in ${delay.toFixed(1)} s`, { retryInS: delay });
     clearTimeout(this.retryTimer);
     this.retryTimer = setTimeout(() => this.connect(), delay * 1000);
   }

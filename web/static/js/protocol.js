@@ -93,3 +93,11 @@ export const FINAL_CLOSES = Object.freeze({
 
 // A stick value with |v| <= it is noise.
 export const STICK_DEAD_ZONE = 0.24;
+
+// The delays between attempts to join again after a drop.
+export const RECONNECT_BACKOFF = Object.freeze({
+  "first_s": 0.2,
+  "factor": 2.0,
+  "max_s": 2.0,
+  "jitter": 0.5
+});
