@@ -18,11 +18,13 @@ from arena_env.vector import async_vector_env
 STRIKER_ID = "ShapingArena/Striker-v0"
 KEEPER_ID = "ShapingArena/Keeper-v0"
 
-for _id, _entry in (
-    (STRIKER_ID, "arena_env.single:StrikerEnv"),
-    (KEEPER_ID, "arena_env.single:KeeperEnv"),
+for _id, _entry, _vector_entry in (
+    (STRIKER_ID, "arena_env.single:StrikerEnv", "arena_env.vector:striker_vector_env"),
+    (KEEPER_ID, "arena_env.single:KeeperEnv", "arena_env.vector:keeper_vector_env"),
 ):
     if _id not in gymnasium.registry:
-        gymnasium.register(_id, entry_point=_entry)
+        # gym.make_vec(id, n) without a vectorization_mode, or with "vector_entry_point":
+        # async_vector_env (docs/envs.md, "Vector environments")
+        gymnasium.register(_id, entry_point=_entry, vector_entry_point=_vector_entry)
 
 __all__ = ["KEEPER_ID", "STRIKER_ID", "PenaltyParallelEnv", "async_vector_env", "parallel_env"]

@@ -5,17 +5,20 @@ an ``AsyncVectorEnv`` worker's pipe costs more than that (measured in
 docs/envs.md, "Vector environments"). So what decides the speed-up of more workers
 is the work around the pipes, and this sets up what is ours to set:
 
+- the step goes through shared memory and semaphores, not the pipes
+  (``arena_env.fast_step.FastStepAsyncVectorEnv``; everything else keeps
+  gymnasium's pipe protocol);
 - each worker process is pinned to its own core (``os.sched_setaffinity``, round
   robin over the cores this process may use), so the scheduler does not stack two
   workers woken by the same process on one core while the other idles;
-- each worker gets its action as four Python floats, not a pickled numpy row
-  (``PlainActionsAsyncVectorEnv``);
+- each env gets its action as four Python floats, not a numpy row;
 - ``copy=False``: the batch of observations is the shared-memory array itself, not
   a deep copy a step (read it before the next ``step``, or copy it yourself);
 - observations come back through shared memory (gymnasium's default).
 
-``pin_workers=False``, ``plain_actions=False`` and ``copy=True`` give gymnasium's own
-behaviour back.
+``fast_step=False`` gives gymnasium's pipes back (with ``PlainActionsAsyncVectorEnv``
+for the plain actions); ``fast_step=False, pin_workers=False, plain_actions=False,
+copy=True`` gives gymnasium's own behaviour.
 """
 
 from __future__ import annotations
@@ -26,6 +29,8 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+
+from arena_env.fast_step import FastStepAsyncVectorEnv
 
 
 def _pinned(
@@ -63,18 +68,23 @@ def async_vector_env(
     env_id: str,
     num_envs: int,
     *,
+    fast_step: bool = True,
     pin_workers: bool = True,
     plain_actions: bool = True,
     copy: bool = False,
     context: str | None = None,
+    autoreset_mode: str | gym.vector.AutoresetMode = gym.vector.AutoresetMode.NEXT_STEP,
     **kwargs: Any,
 ) -> gym.vector.AsyncVectorEnv:
     """``num_envs`` copies of ``gym.make(env_id, **kwargs)``, one per worker process.
 
-    ``pin_workers``: worker i runs on core i modulo the cores available (Linux; a
-    no-op where ``os.sched_setaffinity`` is missing). ``plain_actions``: a
-    ``PlainActionsAsyncVectorEnv``, else gymnasium's own class. ``copy``,
-    ``context``: as ``gymnasium.vector.AsyncVectorEnv``'s.
+    ``fast_step``: a ``FastStepAsyncVectorEnv`` (the step through shared memory
+    and semaphores), else gymnasium's pipes. ``pin_workers``: worker i runs on core
+    i modulo the cores available (Linux; a no-op where ``os.sched_setaffinity`` is
+    missing). ``plain_actions``: each env gets its action as a tuple of Python
+    floats (without ``fast_step``: a ``PlainActionsAsyncVectorEnv``, else gymnasium's
+    own class). ``copy``, ``context``, ``autoreset_mode``: as
+    ``gymnasium.vector.AsyncVectorEnv``'s.
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be at least 1, not {num_envs}")
@@ -82,5 +92,18 @@ def async_vector_env(
     if pin_workers and hasattr(os, "sched_setaffinity"):
         cpus = list(sorted(os.sched_getaffinity(0)))
     fns = [_pinned(env_id, cpus[i % len(cpus)], kwargs) for i in range(num_envs)]
+    common: dict[str, Any] = {"copy": copy, "context": context, "autoreset_mode": autoreset_mode}
+    if fast_step:
+        return FastStepAsyncVectorEnv(fns, plain_actions=plain_actions, **common)
     cls = PlainActionsAsyncVectorEnv if plain_actions else gym.vector.AsyncVectorEnv
-    return cls(fns, copy=copy, context=context)
+    return cls(fns, **common)
+
+
+def striker_vector_env(num_envs: int = 1, **kwargs: Any) -> gym.vector.AsyncVectorEnv:
+    """``gym.make_vec("ShapingArena/Striker-v0", n)``'s vector env: ``async_vector_env``'s."""
+    return async_vector_env("ShapingArena/Striker-v0", num_envs, **kwargs)
+
+
+def keeper_vector_env(num_envs: int = 1, **kwargs: Any) -> gym.vector.AsyncVectorEnv:
+    """``gym.make_vec("ShapingArena/Keeper-v0", n)``'s vector env: ``async_vector_env``'s."""
+    return async_vector_env("ShapingArena/Keeper-v0", num_envs, **kwargs)
