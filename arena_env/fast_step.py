@@ -4,31 +4,33 @@ Gymnasium's ``AsyncVectorEnv`` sends every step's action down a
 ``multiprocessing`` pipe and reads the answer back from it. On this machine one
 such round trip costs 50-55 us of wall time and about 30 us of the main process's
 CPU a worker, against a control tick of the trial of about 40 us: the pipes, not
-the trial, decide how much a second worker gives (docs/envs.md, "Vector
+the trial, decided how much a second worker gave (docs/envs.md, "Vector
 environments"). A round trip through two POSIX semaphores costs 13-18 us and
-8-10 us of the main process's CPU, for one worker or two.
+8-10 us of the main process's CPU.
 
 So here, once the first ``step`` comes, each worker leaves the pipe loop for a step
-loop: it waits on its own "go" semaphore, reads its action from shared memory,
-steps (autoreset as gymnasium's ``NEXT_STEP``, ``SAME_STEP`` or ``DISABLED``),
-writes the observation into gymnasium's shared observation memory, the reward,
-the flags and the pickled info into shared memory (an info too big for its slot
-goes down the pipe), and posts its "done" semaphore. Every other command (reset,
-call, get_attr, set_attr, render, close) first sends the workers back to the pipe
-loop and then goes through gymnasium's own protocol. The worker's side is
-``arena_env.step_worker``.
+loop (``arena_env.step_worker``): it waits on its own "go" semaphore, reads its
+action from shared memory, steps (autoreset as gymnasium's ``NEXT_STEP``,
+``SAME_STEP`` or ``DISABLED``), writes the observation into gymnasium's shared
+observation memory, the reward and the flags into shared arrays, the info as a row
+of numbers (``arena_env.info_table``; pickled into a slot, or down the pipe, when
+it is not plain numbers), and the last worker to end the step posts the one "done"
+semaphore of the main process. Every other command (reset, call, get_attr,
+set_attr, render, close) first sends the workers back to the pipe loop and then
+goes through gymnasium's own protocol.
 
 What stays as in gymnasium: the same observations, rewards, flags and infos (the
-infos merged as ``VectorEnv._add_info`` merges them, more cheaply when every env
-gives the same keys of plain numbers); ``step_wait(timeout)`` raises
+same keys, masks and dtypes as ``VectorEnv._add_info`` gives; the key order of
+gymnasium's ``AsyncVectorEnv``); ``step_wait(timeout)`` raises
 ``multiprocessing.TimeoutError``; an exception in a worker's step is raised here
 (``error_queue``). What is added: a worker that dies during a step raises
-``WorkerDiedError`` within ``LIVENESS_S`` instead of hanging; after a timed-out
-step, the next command first waits for that late step to end.
+``WorkerDiedError`` within ``LIVENESS_S`` instead of hanging (the env is then only
+good for ``close``); after a timed-out step, the next command first waits for that
+late step to end, so its answers never pass for the next step's.
 
-The fast step needs ``shared_memory=True`` and a ``Box`` action space of floats
-of at most ``ACTION_FLOATS`` numbers; the env then gets its action as float64 (as
-a tuple of Python floats with ``plain_actions``, which the arena's envs take
+The fast step needs ``shared_memory=True`` and a ``Box`` action space of floats of
+at most ``ACTION_FLOATS`` numbers; the env then gets its action as float64 (as a
+tuple of Python floats with ``plain_actions``, which the arena's envs take
 exactly). With another action space the step goes down the pipes.
 """
 
@@ -55,6 +57,7 @@ from arena_env.step_worker import (
     ERROR,
     LEAVE,
     ON_PIPE,
+    PENDING,
     PICKLED,
     ROW,
     ROW_SCHEMA,
@@ -99,13 +102,17 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
             layout,
             ctx.RawArray("B", layout.size),
             [ctx.Semaphore(0) for _ in env_fns],
-            [ctx.Semaphore(0) for _ in env_fns],
+            ctx.Semaphore(0),
+            ctx.Lock(),
         )
         self._looping = False  # the workers are in their step loops
-        self._late = [False] * len(env_fns)  # a step that timed out and has not ended yet
+        self._late: list[int] | None = None  # the workers of a timed-out step, until it ends
+        self._broken = False  # a worker ended during a step
         self._views = layout.views(self._shared.memory)
         self._plan_cache = Plans()
         self._plans: list[Plan | None] = [None] * len(env_fns)  # each worker's info schema
+        self._common_plan: Plan | None = None  # the plan of every worker, if they share one
+        self._all_rows = [ROW] * len(env_fns)
         super().__init__(env_fns, worker=partial(worker, self._shared, plain_actions), **kwargs)
         space = self.single_action_space
         self._fast = (
@@ -133,6 +140,8 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
                 f"`{self._state.value}` to complete.",
                 str(self._state.value),
             )
+        if self._broken:
+            raise WorkerDiedError("a worker ended during an earlier step: close this env")
         batch = np.asarray(actions, dtype=np.float64)
         if batch.shape != self._action_shape:
             raise ValueError(f"actions of shape {batch.shape}; this env takes {self._action_shape}")
@@ -141,7 +150,10 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
             for pipe in self.parent_pipes:
                 pipe.send(("_step_loop", None))
             self._looping = True
+        views = self._views
         self._actions[:] = batch.reshape(self.num_envs, -1)
+        views.status[:] = PENDING
+        views.remaining[0] = self.num_envs
         for go in self._shared.go:
             go.release()
         self._state = AsyncState.WAITING_STEP
@@ -156,39 +168,30 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
                 AsyncState.WAITING_STEP.value,
             )
         deadline = None if timeout is None else time.perf_counter() + timeout
-        answered: list[int] = []
-        late: list[int] = []
-        dead: list[int] = []
-        for i in range(self.num_envs):
-            if self._wait_done(i, deadline):
-                answered.append(i)
-            else:
-                (dead if self._has_died(i) else late).append(i)
-        if dead or late:
-            self._state = AsyncState.DEFAULT
-            for i in late:
-                self._late[i] = True
-            self._drop_answers(answered)
+        ended = self._wait_done(deadline)
+        self._state = AsyncState.DEFAULT
+        views = self._views
+        statuses = views.status.tolist()
+        if not ended:
+            pending = [i for i, s in enumerate(statuses) if s == PENDING]
+            dead = [i for i in pending if not self.processes[i].is_alive()]
+            self._late = pending  # their answers come later: "done" is posted then
+            self._drop_answers([i for i, s in enumerate(statuses) if s != PENDING])
             if dead:
                 self._raise_died(dead)
             raise mp.TimeoutError(
                 f"The call to `step_wait` has timed out after {timeout} second(s)."
             )
-        self._state = AsyncState.DEFAULT  # every worker waits for "go": nothing is pending
-        views = self._views
-        statuses = views.status.tolist()
-        plans = self._plans
-        for i, status in enumerate(statuses):
-            if status == ROW_SCHEMA:
-                plans[i] = self._plan_of(i)
-        first = plans[0]
-        if (
-            first is not None
-            and first.columnar
-            and all(p is first for p in plans)
-            and all(s in (ROW, ROW_SCHEMA) for s in statuses)
-        ):
-            infos = first.merge(views.values, views.values_int)
+        common = self._common_plan
+        if statuses != self._all_rows:  # a new schema, or an info not in its row
+            for i, status in enumerate(statuses):
+                if status == ROW_SCHEMA:
+                    self._read_schema(i)
+            common = self._common_plan
+            if not all(s in (ROW, ROW_SCHEMA) for s in statuses):
+                common = None
+        if common is not None:
+            infos = common.merge(views.values, views.values_int)
         else:
             successes, infos = [], {}
             for i, status in enumerate(statuses):
@@ -204,9 +207,13 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
             infos,
         )
 
-    def _plan_of(self, i: int) -> Plan:
-        """The plan of the schema worker ``i`` left in its slot."""
-        return self._plan_cache.get(self._info_memory[i][: int(self._views.info_length[i])])
+    def _read_schema(self, i: int) -> None:
+        """Take the schema worker ``i`` left in its slot as its rows' from now on."""
+        plans = self._plans
+        plans[i] = self._plan_cache.get(self._info_memory[i][: int(self._views.info_length[i])])
+        first = plans[0]
+        same = first is not None and first.columnar and all(p is first for p in plans)
+        self._common_plan = first if same else None
 
     def _info_of(self, i: int, status: int) -> dict[str, Any]:
         """Env ``i``'s info, from wherever its worker left it."""
@@ -236,29 +243,27 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
             status = int(self._views.status[i])
             successes[i] = status != ERROR
             if status == ROW_SCHEMA:
-                self._plans[i] = self._plan_of(i)
+                self._read_schema(i)
             elif status == ON_PIPE:
                 self._info_of(i, status)
         self._raise_if_errors(successes)
 
     # waiting on the workers
 
-    def _wait_done(self, i: int, deadline: float | None) -> bool:
-        """Take worker ``i``'s "done"; False at the deadline or once the worker has ended."""
-        done, process = self._shared.done[i], self.processes[i]
+    def _wait_done(self, deadline: float | None) -> bool:
+        """Take "done" (every worker has ended the step); False at the deadline, or once a
+        worker that had not ended it has exited."""
+        done, processes, status = self._shared.done, self.processes, self._views.status
         while True:
             left = LIVENESS_S
             if deadline is not None:
                 left = max(0.0, min(left, deadline - time.perf_counter()))
             if done.acquire(True, left):
                 return True
-            if not process.is_alive():
-                return bool(done.acquire(False))  # it may have posted just before it ended
+            if any(s == PENDING and not processes[i].is_alive() for i, s in enumerate(status)):
+                return bool(done.acquire(False))  # the last may have posted just before
             if deadline is not None and time.perf_counter() >= deadline:
                 return False
-
-    def _has_died(self, i: int) -> bool:
-        return not self.processes[i].is_alive()
 
     def _raise_died(self, dead: list[int]) -> None:
         codes = []
@@ -267,23 +272,20 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
             if pipe is not None:
                 pipe.close()
                 self.parent_pipes[i] = None  # type: ignore[call-overload]
+            self._broken = True
             process = self.processes[i]
             codes.append(f"{i} (pid {process.pid}, exit code {process.exitcode})")
         raise WorkerDiedError(f"worker {', '.join(codes)} ended during a step")
 
     def _finish_late_steps(self) -> None:
-        """Wait for the steps that timed out, so their answers do not pass for the next one's."""
-        if not any(self._late):
+        """Wait for a step that timed out, so that its answers do not pass for the next one's."""
+        late = self._late
+        if late is None or self._broken:
             return
-        answered: list[int] = []
-        dead: list[int] = []
-        for i, late in enumerate(self._late):
-            if late:
-                self._late[i] = False
-                (answered if self._wait_done(i, None) else dead).append(i)
-        if dead:
-            self._raise_died(dead)
-        self._drop_answers(answered)
+        if not self._wait_done(None):
+            self._raise_died([i for i in late if not self.processes[i].is_alive()])
+        self._late = None
+        self._drop_answers(late)
 
     def _leave_loop(self) -> None:
         """Send the workers back to the pipe loop, for a command of gymnasium's protocol."""
@@ -320,7 +322,7 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
                 if self._state == AsyncState.WAITING_STEP:
                     logger.warn("Calling `close` while waiting for a pending call to `step`.")
                     self.step_wait(0 if terminate else timeout)
-                if timeout is not None and any(self._late):
+                if timeout is not None and self._late is not None:
                     terminate = True  # a late step may never end: do not wait for it
                 else:
                     self._leave_loop()

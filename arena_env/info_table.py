@@ -108,29 +108,35 @@ class Plan:
     def __init__(self, schema: Schema) -> None:
         self.schema = schema
         self.columnar = schema.columnar
-        cols: dict[type, list[int]] = {float: [], int: [], bool: []}
-        self._where: list[tuple[str, type, int]] = []
-        for j, (key, kind) in enumerate(zip(schema.keys, schema.types, strict=True)):
-            self._where.append((key, kind, len(cols[kind])))
-            cols[kind].append(j)
-        self._cols = {k: np.array(v, dtype=np.intp) for k, v in cols.items() if v}
+        self._width = len(schema.keys)
+        self._kinds = set(schema.types)
+        self._masks = np.ones((self._width, 1), dtype=np.bool_)
+        pairs = enumerate(zip(schema.keys, schema.types, strict=True))
+        self._items = [(j, key, f"_{key}", kind) for j, (key, kind) in pairs]
 
     def merge(self, floats: np.ndarray, ints: np.ndarray) -> dict[str, Any]:
-        """``_add_info``'s vector info when every env's row has this schema."""
+        """``_add_info``'s vector info when every env's row has this schema.
+
+        A copy of the used columns a type (each key's array is a row of one of them),
+        the masks a row of one array of ``True``s: a handful of numpy calls a step
+        whatever the number of keys.
+        """
+        w, kinds = self._width, self._kinds
+        by_kind: dict[type, np.ndarray] = {}
+        if float in kinds:
+            by_kind[float] = floats.T[:w].copy()
+        if int in kinds:
+            by_kind[int] = ints.T[:w].copy()
+        if bool in kinds:
+            by_kind[bool] = ints.T[:w] != 0
         n = floats.shape[0]
-        groups: dict[type, np.ndarray] = {}
-        for kind, cols in self._cols.items():
-            if kind is float:
-                groups[kind] = floats.T[cols]
-            elif kind is int:
-                groups[kind] = ints.T[cols]
-            else:
-                groups[kind] = ints.T[cols] != 0
-        masks = np.ones((len(self._where), n), dtype=np.bool_)
+        if self._masks.shape[1] != n:
+            self._masks = np.ones((w, n), dtype=np.bool_)
+        masks = self._masks.copy()
         out: dict[str, Any] = {}
-        for j, (key, kind, row) in enumerate(self._where):
-            out[key] = groups[kind][row]
-            out[f"_{key}"] = masks[j]
+        for j, key, mask_key, kind in self._items:
+            out[key] = by_kind[kind][j]
+            out[mask_key] = masks[j]
         return out
 
 

@@ -4,7 +4,8 @@ The pipe commands are those of gymnasium 1.4's ``AsyncVectorEnv`` (``reset``,
 ``reset-noop``, ``step``, ``close``, ``_call``, ``_setattr``, ``_check_spaces``),
 with the same answers; ``_step_loop`` adds the loop of ``FastStepAsyncVectorEnv``:
 wait on "go", step with the action in shared memory, answer in shared memory, post
-"done", until the main process sets the worker's command to ``LEAVE``. The
+"done" (the last worker of a step to end posts the main process's one semaphore),
+until the main process sets the worker's command to ``LEAVE``. The
 worker's autoreset state lives across both, so a ``get_attr`` between two steps
 changes nothing.
 
@@ -37,7 +38,7 @@ from arena_env.info_table import INFO_VALUES, RowWriter, dump_schema
 ACTION_FLOATS = 64  # an env's slot for its action, in float64s
 # a step's status: its info in its row of numbers (and its schema in its slot, when that
 # changed), pickled in its slot, down the pipe; or its step raised
-ROW, ROW_SCHEMA, PICKLED, ON_PIPE, ERROR = 1, 2, 3, 4, 5
+PENDING, ROW, ROW_SCHEMA, PICKLED, ON_PIPE, ERROR = 0, 1, 2, 3, 4, 5
 STEP, LEAVE = 0, 1  # a worker's command when "go" wakes it
 
 
@@ -52,6 +53,7 @@ class Views(NamedTuple):
     status: np.ndarray  # int32 (n,)
     info_length: np.ndarray  # int32 (n,)
     command: np.ndarray  # int32 (n,)
+    remaining: np.ndarray  # int32 (1,): the workers of this step that have not ended it
     terminated: np.ndarray  # bool (n,)
     truncated: np.ndarray  # bool (n,)
     info: np.ndarray  # uint8 (n, info_bytes)
@@ -75,6 +77,7 @@ class Layout(NamedTuple):
             ("status", np.int32, (n,)),
             ("info_length", np.int32, (n,)),
             ("command", np.int32, (n,)),
+            ("remaining", np.int32, (1,)),
             ("terminated", np.bool_, (n,)),
             ("truncated", np.bool_, (n,)),
             ("info", np.uint8, (n, self.info_bytes)),
@@ -98,12 +101,26 @@ class Layout(NamedTuple):
 
 
 class Shared(NamedTuple):
-    """What the main process and the workers share: the memory and two semaphores a worker."""
+    """What the main process and the workers share.
+
+    The memory, a "go" semaphore a worker, and one "done" semaphore that the last
+    worker to end a step posts (``remaining``, under ``lock``): the main process then
+    sleeps and wakes once a step, however many workers there are.
+    """
 
     layout: Layout
     memory: Any  # multiprocessing RawArray of layout.size bytes
     go: list[Semaphore]
-    done: list[Semaphore]
+    done: Semaphore
+    lock: Any  # multiprocessing Lock
+
+    def end_step(self, views: Views) -> None:
+        """A worker's step is over (its answer written): post "done" if it was the last."""
+        with self.lock:
+            left = int(views.remaining[0]) - 1
+            views.remaining[0] = left
+        if left == 0:
+            self.done.release()
 
 
 Step = tuple[Any, Any, Any, Any, dict[str, Any]]
@@ -231,7 +248,7 @@ class _Worker:
     def step_loop(self) -> None:
         """Step at each "go" until the command is ``LEAVE``."""
         i, views, stepper, write = self.index, self.views, self.stepper, self.write_observation
-        go, done = self.shared.go[i], self.shared.done[i]
+        go, end_step = self.shared.go[i], partial(self.shared.end_step, views)
         shape = self.env.action_space.shape or ()
         row = views.actions[i, : int(np.prod(shape))]
         plain = self.plain_actions and len(shape) == 1
@@ -257,18 +274,18 @@ class _Worker:
                 blob, answer = pickle.dumps(info, protocol=pickle.HIGHEST_PROTOCOL), PICKLED
             elif row_writer.new_schema is None:
                 status[i] = ROW
-                done.release()
+                end_step()
                 continue
             else:
                 blob, answer = dump_schema(row_writer.new_schema), ROW_SCHEMA
             if len(blob) <= cap:
                 slot[: len(blob)] = blob
                 info_length[i], status[i] = len(blob), answer
-                done.release()
+                end_step()
             else:  # after "done": a big info may not fit the pipe's buffer before it is read
                 row_writer.forget()  # the main process did not get the schema
                 status[i] = ON_PIPE
-                done.release()
+                end_step()
                 self.pipe.send(info)
 
 
@@ -296,7 +313,7 @@ def worker(
         error_queue.put((index, error_type, error, traceback.format_exc()))
         if me.in_loop:  # the main process waits on "done", not on the pipe
             me.views.status[index] = ERROR
-            shared.done[index].release()
+            shared.end_step(me.views)
         else:
             pipe.send((None, False))
     finally:

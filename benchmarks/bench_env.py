@@ -7,13 +7,16 @@
 2. ``gymnasium.vector.AsyncVectorEnv`` of ``Keeper-v0`` against feint, 2 workers
    against 1, the same number of steps per worker (target: at least 1.7x on a
    2-core machine), with one control tick per step and with ``ticks_per_step=10``
-   (each step then carries ten ticks of work for the same cost of the pipes): with
-   gymnasium's defaults, with ``arena_env.async_vector_env`` unpinned and pinned,
-   beside two bare processes doing the same env steps without pipes (the ideal of
-   this machine at that moment), in interleaved rounds. Each setup's line: the best
-   rate of the rounds, the median of the rounds' ratios, the rate from the median
-   step time (what other people's runs on a shared machine barely move), then the
-   CPU per step of the main process and of each worker (Linux /proc).
+   (each step then carries ten ticks of work for the same cost around it): with
+   gymnasium's defaults; with ``arena_env.async_vector_env(fast_step=False)``
+   (gymnasium's pipes, workers pinned, plain actions, ``copy=False``); with
+   ``arena_env.async_vector_env`` (the step through shared memory and semaphores)
+   unpinned and pinned; beside two bare processes doing the same env steps without
+   pipes (the ideal of this machine at that moment), in interleaved rounds. Each
+   setup's line: the best rate of the rounds, the median of the rounds' ratios, the
+   rate from the median step time (what other people's runs on a shared machine
+   barely move), then the CPU per step of the main process and of each worker
+   (Linux /proc).
 Run: .venv/bin/python benchmarks/bench_env.py [--trials N] [--vector-steps S] [--rounds R]
 """
 
@@ -38,6 +41,7 @@ from arena_core.types import Role, TrialConfig
 
 SETUPS = {
     "default": "gymnasium's defaults",
+    "pipes": "arena_env.async_vector_env(fast_step=False)",
     "unpinned": "arena_env.async_vector_env(pin_workers=False)",
     "arena": "arena_env.async_vector_env",
 }
@@ -137,7 +141,8 @@ def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> Ru
         envs = arena_env.async_vector_env(
             arena_env.KEEPER_ID,
             workers,
-            pin_workers=setup == "arena",
+            fast_step=setup != "pipes",
+            pin_workers=setup != "unpinned",
             opponent="feint",
             ticks_per_step=ticks_per_step,
         )

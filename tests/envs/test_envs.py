@@ -21,6 +21,7 @@ from agents.policy import action_from_vector, action_vector, observation_vector
 from agents.registry import make_agent
 from arena_core.rollout import iter_set
 from arena_core.types import Action, Outcome, Role
+from arena_env.fast_step import FastStepAsyncVectorEnv
 from arena_env.parallel import PenaltyParallelEnv
 from tests.loopback import REPO
 from tournament.sets import config_for
@@ -155,10 +156,12 @@ def test_vector_envs_step(mode: str) -> None:
     envs.close()
 
 
-def test_async_vector_env_steps_as_the_sync_one_with_its_workers_pinned() -> None:
+@pytest.mark.parametrize("fast_step", [True, False])  # more in tests/envs/test_vector_fast.py
+def test_async_vector_env_steps_as_the_sync_one_with_its_workers_pinned(fast_step: bool) -> None:
     kwargs: dict[str, Any] = {"opponent": "feint", "time_limit_s": 1.0}
     cpus = os.sched_getaffinity(0)
-    fast = arena_env.async_vector_env(arena_env.KEEPER_ID, 3, **kwargs)
+    fast = arena_env.async_vector_env(arena_env.KEEPER_ID, 3, fast_step=fast_step, **kwargs)
+    assert isinstance(fast, FastStepAsyncVectorEnv) == fast_step
     sync = gym.make_vec(arena_env.KEEPER_ID, num_envs=3, vectorization_mode="sync", **kwargs)
     try:
         # the workers, each on a core of its own in turn; this process stays where it was
