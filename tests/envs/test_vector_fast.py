@@ -19,8 +19,16 @@ from arena_env.fast_step import FastStepAsyncVectorEnv, WorkerDiedError
 KEEPER: dict[str, Any] = {"opponent": "feint", "time_limit_s": 7.0}
 
 
+class Traced(gym.Wrapper[Any, Any, Any, Any]):
+    """An env whose trial's trace ``call("trace")`` reads (the trial itself does not pickle)."""
+
+    def trace(self) -> tuple[list[Any], list[Any]]:
+        trace = self.env.unwrapped.trial.trace  # type: ignore[attr-defined]
+        return list(trace.flat), list(trace.events)
+
+
 def keeper() -> gym.Env[Any, Any]:
-    return gym.make(arena_env.KEEPER_ID, **KEEPER)
+    return Traced(gym.make(arena_env.KEEPER_ID, **KEEPER))
 
 
 def assert_same(got: Any, want: Any, where: str = "", ordered: bool = True) -> None:
@@ -59,7 +67,8 @@ def run_side_by_side(
     Keys in the same order as ``envs[0]``'s but for a ``SyncVectorEnv``'s. A reset of
     env 0 alone at step 100 puts the envs out of step, so one env's info has
     an ``outcome`` when the other's has not; a seeded reset of all at step 450; calls,
-    get_attr and set_attr between steps. Returns what was seen (terminations, ...).
+    get_attr and set_attr between steps; the trials' traces compared now and then.
+    Returns what was seen (terminations, ...).
     """
     n = envs[0].num_envs
     seen = {"terminated": 0, "truncated": 0, "one_ended": 0, "final_info": 0, "nonzero_reward": 0}
@@ -98,13 +107,16 @@ def run_side_by_side(
             assert all(e.get_attr("label") == envs[0].get_attr("label") for e in envs)
             frames = [e.call("render") for e in envs]
             assert all(f == frames[0] for f in frames)
+        if k % 97 == 5 or k == steps - 1:  # the trials' traces, tick by tick
+            traces = [e.call("trace") for e in envs]
+            assert all(t == traces[0] for t in traces) and len(traces[0][0][0]) > 0
     return seen
 
 
 @pytest.mark.parametrize("mode", list(AutoresetMode))
 def test_fast_step_steps_as_gymnasium_in_every_autoreset_mode(mode: AutoresetMode) -> None:
-    fast = arena_env.async_vector_env(arena_env.KEEPER_ID, 2, autoreset_mode=mode, **KEEPER)
-    assert isinstance(fast, FastStepAsyncVectorEnv) and fast._fast
+    fast = FastStepAsyncVectorEnv([keeper] * 2, autoreset_mode=mode, copy=False)
+    assert fast._fast
     envs = [
         fast,
         AsyncVectorEnv([keeper] * 2, autoreset_mode=mode),  # gymnasium's, its defaults
