@@ -266,13 +266,13 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
                 return False
 
     def _raise_died(self, dead: list[int]) -> None:
+        self._broken = True  # "remaining" will not reach 0 again: no more steps
         codes = []
         for i in dead:
             pipe = self.parent_pipes[i]
             if pipe is not None:
                 pipe.close()
                 self.parent_pipes[i] = None  # type: ignore[call-overload]
-            self._broken = True
             process = self.processes[i]
             codes.append(f"{i} (pid {process.pid}, exit code {process.exitcode})")
         raise WorkerDiedError(f"worker {', '.join(codes)} ended during a step")
@@ -321,13 +321,13 @@ class FastStepAsyncVectorEnv(gym.vector.AsyncVectorEnv):
             try:
                 if self._state == AsyncState.WAITING_STEP:
                     logger.warn("Calling `close` while waiting for a pending call to `step`.")
-                    self.step_wait(0 if terminate else timeout)
+                    self.step_wait(timeout)
                 if timeout is not None and self._late is not None:
                     terminate = True  # a late step may never end: do not wait for it
                 else:
                     self._leave_loop()
-            except mp.TimeoutError:
-                terminate = True
+            except (mp.TimeoutError, WorkerDiedError):
+                terminate = True  # gymnasium's close terminates after a timeout too
         for i, process in enumerate(self.processes):
             pipe = self.parent_pipes[i]
             if pipe is not None and not process.is_alive():

@@ -229,6 +229,8 @@ def test_a_killed_worker_raises_and_close_returns() -> None:
     with pytest.raises(WorkerDiedError, match=r"worker 1 \(pid \d+, exit code -9\)"):
         envs.step(np.zeros((2, 4)))
     assert isinstance(WorkerDiedError("x"), EOFError)  # what gymnasium's pipe would raise
+    with pytest.raises(WorkerDiedError, match="close this env"):
+        envs.step(np.zeros((2, 4)))
     envs.close()
     assert all(p.exitcode is not None for p in envs.processes)
 
@@ -248,6 +250,27 @@ RELEASE = mp.get_context("fork").Event()
 
 def held_keeper() -> gym.Env[Any, Any]:
     return Held(keeper())
+
+
+def test_close_returns_when_a_worker_dies_in_a_pending_step() -> None:
+    RELEASE.clear()
+    envs = FastStepAsyncVectorEnv([held_keeper] * 2, context="fork")
+    try:
+        envs.reset(seed=0)
+        envs.set_attr("label", ["calm", "held"])
+        for _ in range(4):
+            envs.step(np.zeros((2, 4)))
+        envs.step_async(np.zeros((2, 4)))  # worker 1 holds its step (tick 5)
+        victim = envs.processes[1]
+        assert victim.pid is not None
+        os.kill(victim.pid, signal.SIGKILL)
+        victim.join()
+        with pytest.warns(UserWarning, match="pending call to `step`"):
+            envs.close()  # finds the worker dead instead of waiting for its step
+        assert all(p.exitcode is not None for p in envs.processes)
+    finally:
+        RELEASE.set()
+        envs.close(terminate=True)
 
 
 @pytest.mark.parametrize("then", ["step", "get_attr", "close"])
