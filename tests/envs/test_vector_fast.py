@@ -349,3 +349,19 @@ def test_make_vec_gives_it() -> None:
     plain = gym.make_vec(arena_env.KEEPER_ID, num_envs=2, vectorization_mode="async")
     assert type(plain) is AsyncVectorEnv  # gymnasium's own, when asked for by name
     plain.close()
+
+
+@pytest.mark.parametrize("context", ["spawn", "forkserver"])
+def test_other_start_methods(context: str) -> None:
+    # the shared memory, the semaphores and the lock reach a worker pickled, not forked
+    fast = arena_env.async_vector_env(arena_env.KEEPER_ID, 2, context=context, **KEEPER)
+    sync = SyncVectorEnv([keeper] * 2)
+    try:
+        assert_same(fast.reset(seed=4), sync.reset(seed=4))
+        for k in range(40):
+            actions = np.full((2, 4), 0.01 * k)
+            assert_same(fast.step(actions), sync.step(actions), f"step {k}", ordered=True)
+        assert fast.get_attr("opponent_name") == ("feint", "feint")
+    finally:
+        fast.close()
+        sync.close()
