@@ -146,6 +146,32 @@ def build_field(g: FieldGeometry) -> FieldBodies:
     return FieldBodies(space, ball, striker, keeper, keeper_shape)
 
 
+def release_field(bodies: FieldBodies) -> None:
+    """Break pymunk's reference cycles in a field that will never be stepped again.
+
+    Every pymunk Body, Shape and CollisionHandler holds a cffi handle to itself
+    (the C side's user data), and a space and its collision handlers hold each
+    other: a trial's field is a cycle that reference counting never frees. The
+    server makes full collections rare (``server.app.FULL_COLLECTION_EVERY``: they
+    stop every match), so fields piled up: 23 KB a trial, about 1 MB a second
+    for a lockstep match of agents, for 20 minutes and more between two full
+    collections. Dropping the self-handles and the handler table lets reference
+    counting free the field at once. pymunk 7.3 (pinned) names these attributes;
+    tests/core/test_field_release.py fails if a played trial leaves a cycle.
+
+    Only for a field nobody steps, queries or reads again: a collision callback
+    or a shape query after this would dereference a freed handle.
+    """
+    space = bodies.space
+    for body in (*space.bodies, space.static_body):
+        body._data_handle = None
+    for shape in space.shapes:
+        shape._h = None
+    for handler in space._handlers.values():
+        handler._userData = None
+    space._handlers.clear()
+
+
 def add_dive_leg(bodies: FieldBodies, g: FieldGeometry, side: int) -> None:
     """Put the diving keeper's leg on the ground, to its ``side`` (+1 its left, -1 its right).
 

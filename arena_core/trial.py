@@ -21,7 +21,14 @@ import numpy as np
 import pymunk
 
 from arena_core import chipmunk
-from arena_core.field import CT_BALL, CT_KEEPER, CT_POST, add_dive_leg, build_field
+from arena_core.field import (
+    CT_BALL,
+    CT_KEEPER,
+    CT_POST,
+    add_dive_leg,
+    build_field,
+    release_field,
+)
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry, wrap_angle
 from arena_core.metrics import d_star
 from arena_core.referee import Referee
@@ -80,6 +87,8 @@ class PenaltyTrial:
             Role.KEEPER: Sensor(self.config.keeper_sensing, dt, np.random.default_rng(keeper_ss)),
         }
         self.bodies = build_field(geometry)
+        # the field dies with the trial (its pymunk objects are cycles: field.py)
+        weakref.finalize(self, release_field, self.bodies).atexit = False
         self.bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=_weakly(self._on_keeper_touch))
         self.bodies.space.on_collision(CT_BALL, CT_POST, begin=_weakly(self._on_post))
         b = self.bodies

@@ -42,7 +42,8 @@ and <a href="/api/exhibition">the exhibition match</a>.</p>
 # 32 realtime matches some 150 000 objects are alive (the traces of the trials in
 # play hold tuple subclasses, which the collector never untracks), so each one took
 # 70-150 ms and came every few seconds. Finished trials are freed by reference
-# counting (arena_core/trial.py keeps no cycle), so full collections are made rare:
+# counting (arena_core/trial.py keeps no cycle, and breaks pymunk's in its field when
+# it dies: arena_core/field.py, release_field), so full collections are made rare:
 # one per 1000 collections of the middle generation (a few minutes of play) instead
 # of 10. The objects of the imported modules are frozen out of every collection.
 FULL_COLLECTION_EVERY = 1000
