@@ -9,7 +9,10 @@ The server runs in its own process (``arena serve``, default limits) with
 each. The attackers' websockets come from ``--attacker-address`` (127.0.0.2, a
 loopback address standing for another machine on the LAN; 127.0.0.1, the
 server's own machine, is exempt from the reconnect limits, so
-``--attacker-address 127.0.0.1`` measures the server without them). Each phase
+``--attacker-address 127.0.0.1`` measures the server without them); each kind
+of attack comes from an address of its own (cost from 127.0.0.2, malformed from
+127.0.0.3, ...), as from another machine, so that the back-off one earns does not
+refuse the next. Each phase
 resets the server's tick statistics, runs for ``--seconds`` and reads them
 back (``GET /api/stats``); a quiet phase comes first and last.
 The attacks, from this process:
@@ -62,7 +65,7 @@ from server_process import ServerProcess
 from arena_cli.commands.serve import loop_factory
 
 Counts = dict[str, int]
-ATTACKER = {"address": "127.0.0.2"}  # --attacker-address
+ATTACKER = {"address": "127.0.0.2", "base": "127.0.0.2"}  # --attacker-address
 
 
 class Target:
@@ -328,11 +331,22 @@ ATTACKS: dict[str, Callable[[Target, asyncio.Event, Counts], Coroutine[Any, Any,
 # --- phases -----------------------------------------------------------------------------
 
 
+def attacker_address(base: str, attack: str) -> str:
+    """Each attack from a loopback address of its own (127.0.0.2, .3, ...): the back-off
+    one attack earns its address (say the ping flood's 30 s) is not the next one's.
+    127.0.0.1 (exempt) and other addresses stay as given."""
+    head, _, last = base.rpartition(".")
+    if not base.startswith("127.") or base == "127.0.0.1" or not last.isdigit():
+        return base
+    return f"{head}.{int(last) + list(ATTACKS).index(attack)}"
+
+
 async def phase(srv: Target, seconds: float, attack: str | None) -> dict[str, Any]:
     stop = asyncio.Event()
     counts: Counts = {}
     task: asyncio.Task[None] | None = None
     if attack is not None:
+        ATTACKER["address"] = attacker_address(ATTACKER["base"], attack)
         task = asyncio.create_task(ATTACKS[attack](srv, stop, counts))
         await asyncio.sleep(0.5)  # the attack under way before the figures start
     async with httpx.AsyncClient() as c:
@@ -373,7 +387,8 @@ async def main(args: argparse.Namespace) -> None:
         print(
             f"server abuse: {args.matches} realtime matches (feint vs HAG, 50 Hz) and a "
             f"spectator each, {args.seconds:.0f} s a phase, {os.cpu_count()} cores; "
-            f"RSS {rss0:.0f} MB after warm-up; attackers from {ATTACKER['address']}"
+            f"RSS {rss0:.0f} MB after warm-up; attackers from {ATTACKER['base']}"
+            " (each attack from the next address up)"
         )
         print(
             f"  {'phase':12s} {'p50 ms':>7s} {'p99 ms':>7s} {'p99.9 ms':>8s} {'max ms':>7s} "
@@ -433,10 +448,11 @@ if __name__ == "__main__":
     ap.add_argument(
         "--attacker-address",
         default=ATTACKER["address"],
-        help="the attackers' source address (127.0.0.1 is exempt from the reconnect limits)",
+        help="the first attack's source address, the next attack's one up (127.0.0.1, "
+        "exempt from the reconnect limits, for all)",
     )
     ap.add_argument("serve", nargs="*", help="extra arena serve flags (after --)")
     a = ap.parse_args()
-    ATTACKER["address"] = a.attacker_address
+    ATTACKER["address"] = ATTACKER["base"] = a.attacker_address
     with asyncio.Runner(loop_factory=loop_factory("auto")) as runner:
         runner.run(main(a))
