@@ -12,7 +12,9 @@
    (gymnasium's pipes, workers pinned, plain actions, ``copy=False``); with
    ``arena_env.async_vector_env`` (the step through shared memory and semaphores)
    unpinned and pinned; beside two bare processes doing the same env steps without
-   pipes (the ideal of this machine at that moment), in interleaved rounds. Each
+   pipes (the ideal of this machine at that moment), and the same bare steps taken as
+   if each had waited for the slower process's (the ideal of a vector env, whose step
+   ends with its slowest env's), in interleaved rounds. Each
    setup's line: the best rate of the rounds, the median of the rounds' ratios, the
    rate from the median step time (what other people's runs on a shared machine
    barely move), then the CPU per step of the main process and of each worker
@@ -103,7 +105,7 @@ def _bare(steps: int, ticks_per_step: int, start: Any, done: Any) -> None:
         if terminated or truncated:
             env.reset()
         each[i] = clock() - t
-    done.put((clock() - t0, float(np.median(each))))
+    done.put((clock() - t0, float(np.median(each)), each))
 
 
 def bare_rate(procs: int, steps: int, ticks_per_step: int) -> Run:
@@ -122,7 +124,17 @@ def bare_rate(procs: int, steps: int, ticks_per_step: int) -> Run:
     got = [done.get() for _ in ps]
     for p in ps:
         p.join()
-    return Run(procs * steps / max(w for w, _ in got), sum(1.0 / m for _, m in got), 0.0, 0.0)
+    # A vector env's step ends when its slowest env's does: the step times of the
+    # processes, taken pairwise, as if each step had waited for the slower one
+    # (with a barrier that costs nothing)
+    slowest = np.max(np.stack([each for _, _, each in got]), axis=0)
+    return Run(
+        procs * steps / max(w for w, _, _ in got),
+        sum(1.0 / m for _, m, _ in got),
+        0.0,
+        0.0,
+        procs / float(np.mean(slowest)),
+    )
 
 
 class Run(NamedTuple):
@@ -130,6 +142,8 @@ class Run(NamedTuple):
     median_rate: float  # the same from the median step time (what others' runs did not slow)
     main_us: float  # the main process's CPU per vector step
     worker_us: float  # each worker's CPU per env step (mean over the workers)
+    # bare processes: the rate had each step waited for the slowest process's step
+    lockstep_rate: float = 0.0
 
 
 def vector_rate(workers: int, steps: int, ticks_per_step: int, setup: str) -> Run:
@@ -194,6 +208,16 @@ def scaling(ticks_per_step: int, steps: int, rounds: int) -> None:
         "interleaved rounds; ratio: best 2 against best 1"
     )
     print(f"  bare processes, no pipes (the ideal): {figures(bare[1], bare[2])}")
+    sync1 = max(r.lockstep_rate for r in bare[1])
+    sync2 = max(r.lockstep_rate for r in bare[2])
+    each_sync = statistics.median(
+        b.lockstep_rate / a.lockstep_rate for a, b in zip(bare[1], bare[2], strict=True)
+    )
+    print(
+        "  the same steps, each waiting for the slower process's (a synchronous vector "
+        f"env's ideal): 1: {sync1:6.0f}, 2: {sync2:6.0f}; ratio {sync2 / sync1:.2f} "
+        f"(median of the rounds' {each_sync:.2f})"
+    )
     for setup in SETUPS:
         one, two = vec[(setup, 1)], vec[(setup, 2)]
         print(f"  AsyncVectorEnv, {SETUPS[setup]}: {figures(one, two, 'target 1.7; ')}")

@@ -129,8 +129,10 @@ def test_46_the_benchmark_prints_its_figures() -> None:
     argv = [*readme_argv(46), "--trials", "2", "--repeat", "1", "--vector-steps", "100"]
     out = run([*argv, "--rounds", "1"])
     assert re.search(r"ratio env / full trial: \d+\.\d\d", out)
-    # per ticks_per_step (1 and 10): the bare processes' ideal, then the four vector setups
+    # per ticks_per_step (1 and 10): the bare processes' two ideals, then the four vector
+    # setups
     assert len(re.findall(r"no pipes \(the ideal\).*ratio \d+\.\d\d", out)) == 2
+    assert len(re.findall(r"synchronous vector env's ideal.*ratio \d+\.\d\d", out)) == 2
     assert len(re.findall(r"ratio \d+\.\d\d \(target 1\.7; ", out)) == 8
     assert len(re.findall(r"CPU per vector step: main \d+ us", out)) == 8
     assert len(re.findall(r"async_vector_env\(fast_step=False\): 1:", out)) == 2
