@@ -14,7 +14,7 @@ import statistics
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -103,33 +103,66 @@ async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: floa
     return sent[0]
 
 
-def test_realtime_ticks_keep_time_while_a_client_attacks(served: str) -> None:
-    port = int(served.rsplit(":", 1)[1])
-    hag = {"kind": "agent", "agent": "hag"}
+HAG = {"kind": "agent", "agent": "hag"}
+
+
+@pytest.fixture(scope="module")
+def realtime(served: str) -> str:
+    """The served server with 4 realtime agent matches under way (for the module)."""
     for i in range(4):
-        body = {"trials": 1000, "seed": i, "intermission_s": 0.0, "keeper": hag}
+        body = {"trials": 1000, "seed": i, "intermission_s": 0.0, "keeper": HAG}
         body["striker"] = {"kind": "agent", "agent": "feint"}
         assert httpx.post(f"{served}/api/matches", json=body).status_code == 201
-    human = {"trials": 1000, "striker": {"kind": "human"}, "keeper": hag}
-    seat = httpx.post(f"{served}/api/matches", json=human).json()
     time.sleep(1.0)  # the matches under way (their first trials set up)
-    # Quiet and attacked windows alternate, so a burst of load from the machine's
-    # other work falls on both alike; the medians are compared.
-    quiet, attacked, sent = [], [], 0
+    return served
+
+
+def _quiet_and_attacked(url: str, attack: Callable[[], int]) -> int:
+    """Quiet and attacked windows, alternated so that a burst of load from the machine's
+    other work falls on both alike; the realtime ticks' medians are compared. ``attack``
+    runs for ``SECONDS`` and says how much it did."""
+    quiet, attacked, done = [], [], 0
     for _ in range(ROUNDS):
-        _stats(served, reset=True)
+        _stats(url, reset=True)
         time.sleep(SECONDS)
-        quiet.append(_stats(served))
-        _stats(served, reset=True)
-        sent += asyncio.run(_attack(served, port, seat, SECONDS))
-        attacked.append(_stats(served))
-    assert sent > 100  # the attack ran
+        quiet.append(_stats(url))
+        _stats(url, reset=True)
+        done += attack()
+        attacked.append(_stats(url))
     q99 = statistics.median(s["p99_ms"] for s in quiet)
     a99 = statistics.median(s["p99_ms"] for s in attacked)
     # at 50 Hz, 4 matches play about 200 ticks a second; a stalled loop plays far fewer
     assert min(s["ticks"] for s in attacked) > 0.5 * min(s["ticks"] for s in quiet)
     assert a99 <= 5 * max(q99, 2.0), (quiet, attacked)
-    assert httpx.get(f"{served}/api/health", timeout=5).status_code == 200
+    assert httpx.get(f"{url}/api/health", timeout=5).status_code == 200
+    return done
+
+
+def test_realtime_ticks_keep_time_while_a_client_attacks(realtime: str) -> None:
+    port = int(realtime.rsplit(":", 1)[1])
+    human = {"trials": 1000, "striker": {"kind": "human"}, "keeper": HAG}
+    seat = httpx.post(f"{realtime}/api/matches", json=human).json()
+    sent = _quiet_and_attacked(
+        realtime, lambda: asyncio.run(_attack(realtime, port, seat, SECONDS))
+    )
+    assert sent > 100  # the attack ran
+
+
+def test_realtime_ticks_keep_time_beside_lockstep_agent_matches(realtime: str) -> None:
+    """Two lockstep matches of in-process agents, flat out, on the realtime matches' loop
+    (server/lockstep_pacing.py): before the pacing they took the realtime p99 from 0.5
+    to 34 ms."""
+    spec = {"clock": "lockstep", "trials": 1000, "keeper": HAG}
+    spec["striker"] = {"kind": "agent", "agent": "feint"}
+
+    def lockstep_matches() -> int:
+        ids = [httpx.post(f"{realtime}/api/matches", json=spec).json()["id"] for _ in range(2)]
+        time.sleep(SECONDS)
+        ended = [httpx.post(f"{realtime}/api/matches/{i}/end", timeout=30).json() for i in ids]
+        return sum(len(m["results"]) for m in ended)
+
+    played = _quiet_and_attacked(realtime, lockstep_matches)
+    assert played > 2 * ROUNDS  # the lockstep matches played, beside the realtime ones
 
 
 def test_serve_lan_as_the_operator_starts_it(tmp_path: Path) -> None:
