@@ -365,3 +365,22 @@ def test_study_shows_one_card_and_a_block_that_fails_says_why(server: LiveServer
     assert visible_cards(page) == ["results"]
     assert page.inner_text("#results-title") == "Session over"
     assert "block 1 did not finish" in page.inner_text("#results-failures")
+
+
+@pytest.mark.parametrize("striker", ["bis", "bis:no-update", "feint"])
+def test_a_keeper_against_bis_is_told_it_waits_for_a_move(
+    server: LiveServer, tab: Tab, striker: str
+) -> None:
+    """BIS shoots only at a keeper off the goal's centre (docs/bis.md): a person who stands
+    still would see nothing happen for the trial's whole time limit, unwarned."""
+    seats = {"striker": {"kind": "agent", "agent": striker}, "keeper": {"kind": "human"}}
+    m = server.create(clock="realtime", trials=1, time_limit_s=30, **seats)
+    open_play(tab.page, server, m["id"], m["seats"]["keeper"]["token"], role="keeper")
+    tab.page.wait_for_function("() => window.arena.game.match !== null")
+    hint = tab.page.locator("[data-hud=hint]")
+    if striker.startswith("bis"):
+        assert hint.is_visible()
+        assert "shoots once you have left the centre of the goal" in hint.inner_text()
+    else:
+        assert hint.is_hidden()
+    server.end(m["id"])

@@ -7,7 +7,7 @@
 import { MatchConnection } from "./connection.js";
 import { FieldView, FrameBuffer } from "./field.js";
 import { InputController, KEY_HELP } from "./input.js";
-import { goodFor, outcomeText, scoreText, trialNumber } from "./words.js";
+import { goodFor, opponentHint, outcomeText, scoreText, trialNumber } from "./words.js";
 
 export function el(tag, attrs = {}, text = "") {
   const e = document.createElement(tag);
@@ -144,6 +144,11 @@ export class Game extends EventTarget {
         return s.kind === "agent" ? s.agent : s.kind;
       };
       info.textContent = `${m.match.id}: ${seat("striker")} (striker) v ${seat("keeper")} (keeper), ${m.match.clock}`;
+    }
+    const hint = this.q("[data-hud=hint]");
+    if (hint) {
+      hint.textContent = opponentHint(this.role, m.match);
+      hint.hidden = !hint.textContent;
     }
     this.drawHud();
   }

@@ -66,3 +66,16 @@ export function scoreText(results, role) {
   if (role === "keeper") return `${count(results.length - goals, "stop")} in ${n}`;
   return `${count(goals, "goal")} in ${n}`;
 }
+
+/**
+ * A word on the opponent for a player of ``role`` in ``match`` (MatchInfo), or "".
+ * The BIS striker only shoots at a keeper who has moved off the goal's centre
+ * (its target regions, docs/bis.md "BIS against a keeper who stands still"): a
+ * person who stands still sees nothing happen for the whole time limit.
+ */
+export function opponentHint(role, match) {
+  const striker = match && match.seats && match.seats.striker;
+  if (role !== "keeper" || !striker || striker.kind !== "agent") return "";
+  if (String(striker.agent || "").split(":")[0] !== "bis") return "";
+  return "The BIS striker feints to draw you aside and shoots once you have left the centre of the goal: if you stand still, it may wait out the trial's time.";
+}
