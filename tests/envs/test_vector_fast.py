@@ -5,6 +5,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import signal
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -241,11 +242,32 @@ class Held(gym.Wrapper[Any, Any, Any, Any]):
     def step(self, action: Any) -> Any:
         out = self.env.step(action)
         if out[4]["tick"] == 5 and self.get_wrapper_attr("label") == "held":
+            HOLDING.set()
             RELEASE.wait()
         return out
 
 
-RELEASE = mp.get_context("fork").Event()
+class Gate:
+    """A flag in shared memory that a forked worker polls: unlike ``mp.Event`` (a
+    Condition), it still works after a process waiting on it is killed (a killed waiter
+    left the Condition's count behind, and the next ``set`` waited for it for ever)."""
+
+    def __init__(self) -> None:
+        self.flag = mp.get_context("fork").RawValue("b", 0)
+
+    def clear(self) -> None:
+        self.flag.value = 0
+
+    def set(self) -> None:
+        self.flag.value = 1
+
+    def wait(self) -> None:
+        while not self.flag.value:
+            time.sleep(0.001)
+
+
+RELEASE = Gate()
+HOLDING = Gate()  # set by the held step once it waits for RELEASE
 
 
 def held_keeper() -> gym.Env[Any, Any]:
@@ -254,6 +276,7 @@ def held_keeper() -> gym.Env[Any, Any]:
 
 def test_close_returns_when_a_worker_dies_in_a_pending_step() -> None:
     RELEASE.clear()
+    HOLDING.clear()
     envs = FastStepAsyncVectorEnv([held_keeper] * 2, context="fork")
     try:
         envs.reset(seed=0)
@@ -261,6 +284,7 @@ def test_close_returns_when_a_worker_dies_in_a_pending_step() -> None:
         for _ in range(4):
             envs.step(np.zeros((2, 4)))
         envs.step_async(np.zeros((2, 4)))  # worker 1 holds its step (tick 5)
+        HOLDING.wait()  # killed while it waits, not before
         victim = envs.processes[1]
         assert victim.pid is not None
         os.kill(victim.pid, signal.SIGKILL)
