@@ -37,11 +37,12 @@ screenshots: $(STAMP)
 schema: $(STAMP)
 	$(BIN)/python -m arena_core.protocol_schema
 
+# pytest lists its 25 slowest tests: CI (.ci/run runs this) must stay well under 20 min
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/pytest
+	$(BIN)/pytest --durations=25
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix .
