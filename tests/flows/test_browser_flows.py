@@ -81,7 +81,18 @@ def test_play_goalkeeper_against_bis_to_an_outcome(arena_serve: ServeFactory, pa
     mid = click_lobby_button(page, served, button)
     info = served.get(f"/api/matches/{mid}")
     assert info["seats"]["striker"]["agent"] == "bis" and info["seats"]["keeper"]["kind"] == "human"
-    # The keeper stands still; the BIS striker plays its trial out against it.
+    # The page tells the keeper what BIS waits for (docs/bis.md: it shoots only at a
+    # keeper off the goal's centre; one who stands still waits out the 60 s limit).
+    hint = page.locator("[data-hud=hint]")
+    hint.wait_for(state="visible", timeout=15000)
+    assert "left the centre of the goal" in hint.inner_text()
+    # The keeper does as it says: a second's walk to its left once the trial is on (in
+    # process, seeds 0-5, that drew a shot within 3.6-8.0 s every time); whatever BIS
+    # then does, the trial ends with an outcome.
+    page.wait_for_function("() => window.arena.game.inTrial", timeout=30000)
+    page.keyboard.down("KeyA")
+    time.sleep(1.0)
+    page.keyboard.up("KeyA")
     (trial, *_) = served.wait_trials(mid, 1, timeout_s=90)
     page_shows_outcome(page, trial["outcome"])
     after = served.get(f"/api/matches/{mid}")
