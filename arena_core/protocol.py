@@ -48,6 +48,7 @@ class ErrorCode(StrEnum):
     TOO_MANY_CONNECTIONS = "too_many_connections"
     TOO_MANY_ERRORS = "too_many_errors"
     REPLACED = "replaced"
+    NOT_NOW = "not_now"  # a concede with no trial in play, or after the kick
 
 
 ADMIN_TOKEN_ENV = "ARENA_ADMIN_TOKEN"  # the admin token, for servers and their clients
@@ -127,6 +128,10 @@ class MatchStatus(StrEnum):
     ENDED = "ended"
 
 
+# The referee's outcomes (arena_core/types.py Outcome); "conceded": a player gave the trial up.
+OutcomeName = Literal["goal", "saved", "missed", "timeout", "conceded"]
+
+
 class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
@@ -190,7 +195,7 @@ class WorldStateMsg(Loose):
 class TrialResultMsg(Loose):
     index: int
     seed: int
-    outcome: Literal["goal", "saved", "missed", "timeout"]
+    outcome: OutcomeName
     duration_s: float
     kick_time_s: float | None
     final_d_star_m: float | None
@@ -296,6 +301,7 @@ class MatchInfo(Loose):
     has_study: bool = False
     ws_path: str = ""
     spectators: int = 0  # connections watching the match now (the viewer is one)
+    paused: bool = False  # an operator paused it (no tick, no trial starts until resumed)
 
 
 class SeatToken(Loose):
@@ -311,7 +317,7 @@ class TrialRecord(Loose):
     match_id: str
     index: int
     seed: int
-    outcome: Literal["goal", "saved", "missed", "timeout"]
+    outcome: OutcomeName
     duration_s: float
     kick_time_s: float | None
     final_d_star_m: float | None
@@ -321,6 +327,9 @@ class TrialRecord(Loose):
     recorded_at: float
     # The shaping templates of the match's in-process BIS seats, by role.
     templates: dict[Literal["striker", "keeper"], TemplatesRef] = Field(default_factory=dict)
+    # 1: every human seat was held by its player for the whole trial; 0: not (a drop, a
+    # freed seat); None: recorded before the server kept it. Only held trials are data.
+    seat_held: bool | None = None
 
 
 class AnnotationPatch(Body):
@@ -336,7 +345,7 @@ class Demonstration(Loose):
     match_id: str
     trial: int
     role: Literal["striker", "keeper"]
-    outcome: Literal["goal", "saved", "missed", "timeout"]
+    outcome: OutcomeName
     successful: bool
     source: Literal["outcome", "manual"]
     participant: str | None
@@ -395,8 +404,14 @@ class Leave(Strict):
     type: Literal["leave"]
 
 
+class Concede(Strict):
+    """A player gives the current trial up (before the kick): outcome ``conceded``."""
+
+    type: Literal["concede"]
+
+
 ClientMessage = Annotated[
-    Join | Input | ClientAnnotation | Ping | Leave, Field(discriminator="type")
+    Join | Input | ClientAnnotation | Ping | Leave | Concede, Field(discriminator="type")
 ]
 
 
@@ -476,6 +491,9 @@ EventKind = Literal[
     "seat_resumed",
     "seat_freed",
     "input_missed",
+    "concede",
+    "match_paused",
+    "match_resumed",
 ]
 
 
@@ -516,9 +534,8 @@ ServerMessage = Annotated[
     Field(discriminator="type"),
 ]
 
-CLIENT_ADAPTER: TypeAdapter[Join | Input | ClientAnnotation | Ping | Leave] = TypeAdapter(
-    ClientMessage
-)
+ClientMsg = Join | Input | ClientAnnotation | Ping | Leave | Concede  # a parsed client message
+CLIENT_ADAPTER: TypeAdapter[ClientMsg] = TypeAdapter(ClientMessage)
 SERVER_ADAPTER: TypeAdapter[
     Welcome | ObservationFrame | StateFrame | EventMsg | AnnotationFrame | Pong | ErrorMsg
 ] = TypeAdapter(ServerMessage)
@@ -533,7 +550,7 @@ _RANGE_ERRORS = frozenset(
 
 def parse_client_message(
     data: str | bytes,
-) -> Join | Input | ClientAnnotation | Ping | Leave | ErrorMsg:
+) -> ClientMsg | ErrorMsg:
     """A valid client message, or the ``error`` to answer it with; never raises."""
     size = len(data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data)
     if size > MAX_MESSAGE_BYTES:

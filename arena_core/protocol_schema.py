@@ -33,6 +33,7 @@ CLIENT_MESSAGES: tuple[type[BaseModel], ...] = (
     p.ClientAnnotation,
     p.Ping,
     p.Leave,
+    p.Concede,
 )
 SERVER_MESSAGES: tuple[type[BaseModel], ...] = (
     p.Welcome,
@@ -58,6 +59,7 @@ SUMMARIES = {
     "ClientAnnotation": "An agent's annotation (beliefs, tactic) for a tick.",
     "Ping": "Round-trip probe; answered by pong.",
     "Leave": "Give the seat up now (freed at once); the server then closes with 1000.",
+    "Concede": "Give the trial in play up (before the kick): outcome 'conceded'.",
     "Welcome": "Answer to join: protocol version, match, geometry, seeds, snapshot.",
     "ObservationFrame": "A player's own observation at a tick (latest-wins).",
     "StateFrame": "The true state at a tick, for spectators (latest-wins).",

@@ -8,7 +8,9 @@ Rules (after the SPL penalty shootout and section 4.2 of the paper):
     wide of the posts, out of the field, or at rest before the line; also a ball
     pushed out of play or into the goal without a kick (a dribbled goal does
     not count: the striker has a single straight kick);
-  - ``timeout``: no kick within the time limit.
+  - ``timeout``: no kick within the time limit;
+  - ``conceded``: a player gave the trial up before the kick (``concede``; the match
+    server's ``concede`` message: the striker did not score).
 Exactly one outcome per trial; once given it never changes.
 """
 
@@ -56,6 +58,13 @@ class Referee:
         if self.keeper_touched:
             return self._decide(Outcome.SAVED, reason)
         return self._decide(Outcome.MISSED, reason)
+
+    def concede(self, role: str) -> Outcome | None:
+        """``role`` gives the trial up: ``conceded``, unless an outcome is given or the kick
+        was commanded (a ball in play is judged where it goes). None if refused."""
+        if self.outcome is not None or self.kick_command_t is not None:
+            return None
+        return self._decide(Outcome.CONCEDED, f"the {role} conceded")
 
     def judge(self, t: float, bx: float, by: float, speed: float) -> Outcome | None:
         """Call once per control tick after the physics; returns the outcome once decided."""

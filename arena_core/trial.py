@@ -369,6 +369,20 @@ class PenaltyTrial:
             return sa, ka, events
         return sa, ka, []
 
+    def concede(self, role: Role) -> list[Event]:
+        """``role`` gives the trial up now (before the kick): the ``outcome`` event, or []
+        if refused (an outcome given already, or the kick commanded). No physics step."""
+        if self.referee.concede(role.value) is None:
+            return []
+        detail: dict[str, object] = {
+            "outcome": Outcome.CONCEDED.value,
+            "reason": self.referee.reason,
+            "role": role.value,
+        }
+        event = Event(self.tick, self.t, "outcome", detail)
+        self.trace.events.append(event)
+        return [event]
+
     def result(self) -> TrialResult:
         if self.referee.outcome is None:
             raise RuntimeError("the trial has no outcome yet")

@@ -29,6 +29,7 @@ class Outcome(enum.StrEnum):
     SAVED = "saved"
     MISSED = "missed"
     TIMEOUT = "timeout"
+    CONCEDED = "conceded"  # a player gave the trial up before the kick (server only)
 
 
 class Pose(NamedTuple):

@@ -41,6 +41,7 @@ OUTCOME_REWARD = {  # the striker's; the keeper gets the negation
     Outcome.SAVED: -1.0,
     Outcome.MISSED: -1.0,
     Outcome.TIMEOUT: 0.0,
+    Outcome.CONCEDED: -1.0,  # never in an environment (a server's players concede)
 }
 
 

@@ -28,12 +28,9 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from arena_core.protocol import (
     MAX_MESSAGE_BYTES,
     ClientAnnotation,
+    ClientMsg,
     ErrorCode,
     ErrorMsg,
-    Input,
-    Join,
-    Leave,
-    Ping,
     parse_client_message,
 )
 
@@ -66,9 +63,7 @@ def _size(data: str | bytes) -> int:
     return len(data.encode("utf-8", "surrogatepass")) if isinstance(data, str) else len(data)
 
 
-def parse(
-    data: str | bytes, size: int | None = None
-) -> Join | Input | ClientAnnotation | Ping | Leave | ErrorMsg:
+def parse(data: str | bytes, size: int | None = None) -> ClientMsg | ErrorMsg:
     """``protocol.parse_client_message`` behind the cheap checks; never raises."""
     size = _size(data) if size is None else size
     if size > MAX_MESSAGE_BYTES:
@@ -106,7 +101,7 @@ def parse(
     return parse_client_message(data)
 
 
-def _parse_small(data: str | bytes) -> Join | Input | ClientAnnotation | Ping | Leave | ErrorMsg:
+def _parse_small(data: str | bytes) -> ClientMsg | ErrorMsg:
     try:
         _decode.decode(data)
     except msgspec.DecodeError:

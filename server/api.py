@@ -385,6 +385,7 @@ def trial_records(hub: MatchHub, match_id: str) -> list[TrialRecord]:
                 successful=demos.get(r["idx"], {}),  # type: ignore[arg-type]
                 recorded_at=r["recorded_at"],
                 templates=templates_of(r),  # type: ignore[arg-type]
+                seat_held=None if r["seat_held"] is None else bool(r["seat_held"]),
             )
         )
     return out

@@ -18,6 +18,7 @@ from starlette.websockets import WebSocket
 from arena_core.protocol import (
     ClientAnnotation,
     CloseCode,
+    Concede,
     ErrorCode,
     ErrorMsg,
     Input,
@@ -244,7 +245,7 @@ class Connection:
             return self._leave_now(match)
         role = self.role
         if role is None or not match.holds_seat(role, self.out):
-            kind = "input" if isinstance(msg, Input) else "annotation"
+            kind = msg.type if isinstance(msg, Input | ClientAnnotation | Concede) else "input"
             return self.error(
                 ErrorMsg(code=ErrorCode.WRONG_ROLE, message="spectators only watch", ref=kind)
             )
@@ -254,6 +255,8 @@ class Connection:
             err = match.take_input(role, msg, now)
         elif isinstance(msg, ClientAnnotation):
             err = match.take_annotation(role, msg, now)
+        elif isinstance(msg, Concede):
+            err = match.concede(role, now)
         if err is not None:
             self.error(err)
         return None

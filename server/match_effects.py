@@ -23,11 +23,21 @@ SET_COMPLETE = "set complete"
 SERVER_STOPPED = "server stopped"
 ERROR_PREFIX = "error: "  # end_reason of a match that crashed: "error: TypeError: ..."
 DEADLINE = "deadline"  # the lockstep deadline's timer key
+ABANDONED = "abandoned"  # end_reason prefix: "abandoned: striker seat empty past the 10 s grace"
 
 
 def grace_timer(role: Role) -> str:
     """The timer key of a dropped seat's grace period."""
     return f"grace:{role.value}"
+
+
+def empty_timer(role: Role) -> str:
+    """The timer key of a human seat left empty in a running match (abandoned when it fires)."""
+    return f"empty:{role.value}"
+
+
+def abandoned_reason(role: Role, grace_s: float) -> str:
+    return f"{ABANDONED}: {role.value} seat empty past the {grace_s:g} s grace"
 
 
 class Peer(Protocol):
@@ -105,6 +115,11 @@ class RecordEvent:
 
 
 @dataclass(slots=True)
+class StopMatch:
+    """The rules ended the match themselves (a seat abandoned): the runner stops its loop."""
+
+
+@dataclass(slots=True)
 class RecordTrial:
     """Store a finished trial; once committed, call ``MatchRules.trial_recorded``."""
 
@@ -123,6 +138,7 @@ Effect = (
     | RecordStart
     | RecordEvent
     | RecordTrial
+    | StopMatch
 )
 
 

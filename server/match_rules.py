@@ -14,6 +14,13 @@ seats (``waiting_for_seats``), resets the agents off the loop, then for each
 ``next_trial`` sleeps the intermission, calls ``start_trial`` and, tick by tick,
 ``needs_inputs`` (lockstep: wait for ``TickDue``) and ``tick``; at the end,
 ``finish``, ``set_end`` and ``match_end``.
+
+A human seat left empty in the running match for the grace period ends it
+("abandoned: <role> seat empty past the <grace> s grace", ``seat_rules``): the
+trial in play is not recorded. A trial is marked ``seat_held`` only if every
+human seat had its player for all of it. A player may ``concede`` the trial in
+play before the kick (outcome ``conceded``). An operator may ``pause`` the
+running match (no tick is played and no trial starts) and ``resume`` it.
 """
 
 from __future__ import annotations
@@ -25,6 +32,8 @@ from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.protocol import (
     Clock,
     CloseCode,
+    ErrorCode,
+    ErrorMsg,
     MatchCreate,
     MatchStatus,
     SeatKind,
@@ -46,7 +55,9 @@ from server.match_effects import (
     RecordStart,
     RecordTrial,
     SetTimer,
+    StopMatch,
     TickDue,
+    empty_timer,
     grace_timer,
 )
 from server.records import TrialRow
@@ -94,6 +105,9 @@ class MatchRules(SeatRules):
         self._waiting_inputs = False  # lockstep: a DEADLINE timer runs, TickDue to come
         self._limits = (settings.max_inputs_per_tick, config.control_dt)
         self._out: list[Effect] = []
+        self._empty: set[Role] = set()
+        self.seat_lost = False
+        self.paused = False
 
     def effects(self) -> list[Effect]:
         """The effects queued since the last call, oldest first; the runner does them in order."""
@@ -141,6 +155,9 @@ class MatchRules(SeatRules):
         seed = trial_seed(self.spec.seed, index)
         trial = PenaltyTrial(self.config, seed, index, self.geometry)
         self.trial = trial
+        self.seat_lost = any(
+            s.kind is SeatKind.HUMAN and not s.connected for s in self.seats.values()
+        )
         for seat in self.seats.values():
             seat.new_trial()
             if seat.agent is not None:
@@ -160,7 +177,9 @@ class MatchRules(SeatRules):
         return match_views.welcome_text(self, role, resumed, with_state)
 
     def timer_fired(self, key: str, now: float) -> None:
-        if key != DEADLINE:
+        if key.startswith("empty:"):
+            self._empty_over(key)
+        elif key != DEADLINE:
             self._grace_over(key)
         elif self._waiting_inputs:
             self._waiting_inputs = False
@@ -185,7 +204,7 @@ class MatchRules(SeatRules):
         if not self._waiting_inputs:
             return
         trial = self.trial
-        if trial is None or self.stopping or not self._awaited(trial.tick):
+        if trial is None or self.stopping or trial.done or not self._awaited(trial.tick):
             self._waiting_inputs = False
             self._out.append(CancelTimer(DEADLINE))
             self._out.append(TickDue())
@@ -241,8 +260,44 @@ class MatchRules(SeatRules):
                 seat.agent.end_trial(outcome)
         misses = {r.value: self.seats[r].misses for r in ROLES}
         humans = tuple(r.value for r in ROLES if self.seats[r].kind is SeatKind.HUMAN)
-        row = TrialRow(self.id, result, trial.trace, misses, humans, self.keep_traces)
+        held = not self.seat_lost
+        row = TrialRow(self.id, result, trial.trace, misses, humans, self.keep_traces, held)
         self._out.append(RecordTrial(row, result, misses))
+
+    # --- the players' and the operator's commands ------------------------------------------
+
+    def concede(self, role: Role, now: float) -> ErrorMsg | None:
+        """``role`` gives the trial in play up: outcome ``conceded`` (a match_events row
+        ``concede``); refused with no trial in play, while paused, or after the kick."""
+        trial = self.trial
+        if trial is None or trial.done or self.stopping:
+            return _not_now("no trial is in play")
+        if self.paused:
+            return _not_now("the match is paused")
+        if trial.referee.kick_command_t is not None:
+            return _not_now("the ball is in play: the trial ends by itself")
+        self._seat_event("concede", {"role": role.value})
+        for e in trial.concede(role):
+            self._broadcast(encoding.core_event(self.trial_index, e))
+        self._wake()
+        return None
+
+    def pause(self, now: float, note: str = "") -> str | None:
+        """Pause the running match (no tick, no trial start): None, or why not."""
+        if self.status is not MatchStatus.RUNNING or self.stopping:
+            return "only a running match can be paused"
+        if self.paused:
+            return "the match is paused already"
+        self.paused = True
+        self._seat_event("match_paused", {"by": "operator", "note": note})
+        return None
+
+    def resume(self, now: float) -> str | None:
+        if not self.paused:
+            return "the match is not paused"
+        self.paused = False
+        self._seat_event("match_resumed", {"by": "operator"})
+        return None
 
     def trial_recorded(self, result: TrialResult, misses: dict[str, int]) -> None:
         """The record writer committed the trial: say so to every client."""
@@ -256,6 +311,11 @@ class MatchRules(SeatRules):
         if self.end_reason is None:
             self.end_reason = reason
         self.stopping = True
+        self.paused = False
+        for role in self._empty:
+            self._out.append(CancelTimer(empty_timer(role)))
+        self._empty.clear()
+        self._out.append(StopMatch())
         self._wake()
 
     def finish(self, ended_at: float) -> str:
@@ -318,3 +378,7 @@ class MatchRules(SeatRules):
         return encoding.state_frame(
             self.trial_index, trial.state(), left, (s.applied, k.applied), (s.ack_seq, k.ack_seq)
         )
+
+
+def _not_now(message: str) -> ErrorMsg:
+    return ErrorMsg(code=ErrorCode.NOT_NOW, message=message, ref="concede")

@@ -76,6 +76,7 @@ def info(m: MatchRules, with_tokens: bool = False) -> MatchInfo:
         has_study=m.spec.study is not None,
         ws_path=f"/ws/matches/{m.id}",
         spectators=len(m.spectators),
+        paused=m.paused,
     )
 
 

@@ -49,6 +49,7 @@ from server.match_effects import (
     RecordTrial,
     Send,
     SetTimer,
+    StopMatch,
     TickDue,
     error_reason,
 )
@@ -86,6 +87,8 @@ class Match:
         self.next_match: Callable[[], str | None] | None = None
         self.overruns = 0
         self._end = asyncio.Event()
+        self._unpaused = asyncio.Event()  # clear while an operator holds the match paused
+        self._unpaused.set()
         self._seats_changed = asyncio.Event()
         self._ready: asyncio.Future[None] | None = None
         self._timers: dict[str, asyncio.TimerHandle] = {}
@@ -152,6 +155,9 @@ class Match:
                     self._pending_records.append(self._acknowledge(fut, result, misses))
                 case RecordStart():
                     self.records.start_match(self.id)
+                case StopMatch():  # the rules ended the match (a seat abandoned)
+                    self._end.set()
+                    self._unpaused.set()
 
     def _set_timer(self, key: str, at: float) -> None:
         old = self._timers.pop(key, None)
@@ -220,7 +226,7 @@ class Match:
 
     def release_seat(self, role: Role, peer: Peer, reason: str) -> None:
         """The player left on purpose (``leave``, or a normal close): free the seat at once."""
-        self.rules.release_seat(role, peer, reason)
+        self.rules.release_seat(role, peer, reason, time.monotonic())
         self._apply()
 
     def take_input(self, role: Role, msg: Input, now: float) -> ErrorMsg | None:
@@ -230,6 +236,40 @@ class Match:
 
     def take_annotation(self, role: Role, msg: ClientAnnotation, now: float) -> ErrorMsg | None:
         return self.rules.take_annotation(role, msg, now)
+
+    def concede(self, role: Role, now: float) -> ErrorMsg | None:
+        """``role`` gives the trial in play up; the loop ends it at its next tick."""
+        err = self.rules.concede(role, now)
+        self._apply()
+        return err
+
+    # --- what the operator calls (server/operator_api.py) ---------------------------------
+
+    @property
+    def paused(self) -> bool:
+        return self.rules.paused
+
+    def pause(self, note: str = "") -> str | None:
+        """Hold the match: no tick is played and no trial starts until ``resume``."""
+        why = self.rules.pause(time.monotonic(), note)
+        if why is None:
+            self._unpaused.clear()
+        self._apply()
+        return why
+
+    def resume(self) -> str | None:
+        why = self.rules.resume(time.monotonic())
+        if why is None:
+            self._unpaused.set()
+        self._apply()
+        return why
+
+    async def _while_paused(self) -> bool:
+        """Wait out an operator's pause; whether it waited (the schedule starts again)."""
+        if self._unpaused.is_set():
+            return False
+        await self._unpaused.wait()
+        return True
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -276,6 +316,7 @@ class Match:
         while (i := rules.next_trial()) is not None:
             if rules.intermission_s > 0 and await self._sleep_or_end(rules.intermission_s):
                 return
+            await self._while_paused()
             if self._end.is_set():
                 return
             await self._play_trial(i)
@@ -352,6 +393,8 @@ class Match:
             # A match of in-process agents never waits for inputs: it works in the gaps
             # between realtime ticks, a slice at a time (server/lockstep_pacing.py).
             while not trial.done and not ended():
+                if await self._while_paused():
+                    continue
                 if await self._await_inputs(clock()):
                     pacer.since = clock()
                 else:
@@ -369,6 +412,9 @@ class Match:
             sleep_until = self.metronome.sleep_until
             k = 0
             while not trial.done and not ended():
+                if await self._while_paused():
+                    start = clock() - k * dt  # the trial's clock stood still meanwhile
+                    continue
                 k += 1
                 due = start + k * dt
                 await sleep_until(due)

@@ -102,7 +102,11 @@ def connect(path: Path | str) -> sqlite3.Connection:
 
 # Columns added after a table was first created: (table, column, type). CREATE
 # TABLE IF NOT EXISTS leaves an older file's table as it was, so they are added.
-ADDED_COLUMNS = (("matches", "templates_json", "TEXT"),)
+ADDED_COLUMNS = (
+    ("matches", "templates_json", "TEXT"),
+    # 1: every human seat held by its player for the whole trial (server/seat_rules.py)
+    ("trials", "seat_held", "INTEGER"),
+)
 
 
 def add_missing_columns(conn: sqlite3.Connection) -> None:
@@ -113,8 +117,9 @@ def add_missing_columns(conn: sqlite3.Connection) -> None:
 
 
 def successful_by_default(role: str, outcome: str) -> bool:
-    """A striker's demonstration succeeds with a goal, a keeper's with anything else."""
-    return outcome == "goal" if role == "striker" else outcome != "goal"
+    """A striker's demonstration succeeds with a goal, a keeper's with anything else but a
+    conceded trial (given up by either player: nobody's success)."""
+    return outcome == "goal" if role == "striker" else outcome not in ("goal", "conceded")
 
 
 @dataclass(frozen=True, slots=True)
@@ -125,6 +130,7 @@ class TrialRow:
     misses: dict[str, int]
     human_roles: tuple[str, ...]
     keep_trace: bool
+    seat_held: bool = True  # every human seat held for the whole trial; else no demonstration
 
 
 class RecordWriter:
@@ -252,7 +258,9 @@ class Records:
                 blob = pack_trace(row.trace)
             now = time.time()
             c.execute(
-                "INSERT INTO trials VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO trials (match_id, idx, seed, outcome, duration_s, kick_time_s,"
+                " final_d_star_m, striker_misses, keeper_misses, ticks, annotations, trace_gz,"
+                " recorded_at, seat_held) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 (
                     row.match_id,
                     r.index,
@@ -267,9 +275,11 @@ class Records:
                     len(row.trace.annotations),
                     blob,
                     now,
+                    int(row.seat_held),
                 ),
             )
-            for role in row.human_roles:
+            # A trial whose seat was not held all along is not its participant's: no demonstration.
+            for role in row.human_roles if row.seat_held else ():
                 ok = successful_by_default(role, r.outcome.value)
                 c.execute(
                     "INSERT INTO demonstrations VALUES (?, ?, ?, ?, 'outcome', ?)",

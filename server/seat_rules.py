@@ -29,6 +29,8 @@ from server.match_effects import (
     RecordEvent,
     Send,
     SetTimer,
+    abandoned_reason,
+    empty_timer,
     grace_timer,
 )
 from server.seats import Seat
@@ -55,10 +57,17 @@ class SeatRules:
     trial: PenaltyTrial | None
     trial_index: int
     lockstep: bool
+    stopping: bool
     _limits: tuple[int, float]
     _out: list[Effect]
+    # human seats left empty in the running match, whose empty_timer runs (abandoned when it fires)
+    _empty: set[Role]
+    seat_lost: bool  # a human seat was empty at some moment of the current trial
 
     def _wake(self) -> None:
+        raise NotImplementedError
+
+    def end(self, reason: str) -> None:
         raise NotImplementedError
 
     def _welcome_text(self, role: Role | None, resumed: bool, with_state: bool) -> str:
@@ -107,6 +116,9 @@ class SeatRules:
         if seat.in_grace:
             out.append(CancelTimer(grace_timer(role)))
             seat.in_grace = False
+        if role in self._empty:
+            self._empty.discard(role)
+            out.append(CancelTimer(empty_timer(role)))
         seat.client_name = name
         seat.with_state = with_state
         seat.ever_joined = True
@@ -151,8 +163,25 @@ class SeatRules:
         if seat.client is not peer:
             return None  # replaced already
         seat.drop()
+        if seat.kind is SeatKind.HUMAN and self._live_tick() is not None:
+            self.seat_lost = True  # this trial is not the participant's: not data
         self._wake()
         return None if self.ended else seat
+
+    def _emptied(self, role: Role, now: float | None) -> None:
+        """A human seat of the running match has no client: the match is abandoned if it
+        stays empty for the grace period (a rejoin, or a new claim's join, cancels it)."""
+        seat = self.seats[role]
+        if (
+            now is None
+            or seat.kind is not SeatKind.HUMAN
+            or self.status is not MatchStatus.RUNNING
+            or self.stopping
+            or role in self._empty
+        ):
+            return
+        self._empty.add(role)
+        self._out.append(SetTimer(empty_timer(role), now + self.settings.grace_s))
 
     def leave_seat(self, role: Role, peer: Peer, now: float) -> None:
         """The connection dropped: neutral at once, the seat kept for the grace period."""
@@ -161,15 +190,28 @@ class SeatRules:
         self._seat_event("seat_dropped", {"role": role.value, "client": seat.client_name})
         seat.in_grace = True
         self._out.append(SetTimer(grace_timer(role), now + self.settings.grace_s))
+        self._emptied(role, now)
 
-    def release_seat(self, role: Role, peer: Peer, reason: str) -> None:
-        """The player left on purpose (``leave``, or a normal close): free the seat at once."""
+    def release_seat(self, role: Role, peer: Peer, reason: str, now: float | None = None) -> None:
+        """The player left on purpose (``leave``, or a normal close): free the seat at once.
+        A human seat of a running match must be taken again within the grace period
+        (``now`` given), or the match ends as abandoned."""
         if (seat := self._drop(role, peer)) is None:
             return
         seat.free()
         self._seat_event(
             "seat_freed", {"role": role.value, "client": seat.client_name, "reason": reason}
         )
+        self._emptied(role, now)
+
+    def _empty_over(self, key: str) -> None:
+        """The empty timer ``key`` fired: end the match as abandoned unless its seat was
+        taken again."""
+        for role, seat in self.seats.items():
+            if key == empty_timer(role) and role in self._empty:
+                self._empty.discard(role)
+                if seat.client is None and not self.ended and not self.stopping:
+                    self.end(abandoned_reason(role, self.settings.grace_s))
 
     def _grace_over(self, key: str) -> None:
         """The grace timer ``key`` fired: free its seat unless its player came back."""

@@ -35,6 +35,7 @@ REST_MATCH_LIMIT = 1000  # the most GET /api/matches answers with
 NOT_THE_MATCH = "not the match asked for"
 NOT_THE_SEAT_KIND = "striker seat of another kind"
 NOT_THE_PARTICIPANT = "another participant or none"
+NOT_HELD = "the participant did not hold the seat for the whole trial (a drop): not data"
 UNSUCCESSFUL = "unsuccessful (annotated so, or no goal; --all keeps them)"
 NO_TRACE = "no trace stored (a results-only match, e.g. the exhibition)"
 UNREADABLE = "trace unreadable"
@@ -51,6 +52,7 @@ class StoredTrial:
     participant: str | None
     annotated: bool | None  # the striker annotation, None when there is none
     load_trace: Callable[[], dict[str, Any] | None]  # the trace document, None if not kept
+    seat_held: bool | None = None  # False: a human seat was left for a moment; None: unknown
 
     @property
     def successful(self) -> bool:
@@ -71,6 +73,8 @@ class TrialFilter:
             return NOT_THE_SEAT_KIND
         if self.participant is not None and t.participant != self.participant:
             return NOT_THE_PARTICIPANT
+        if t.seat_held is False:
+            return NOT_HELD
         if not self.include_unsuccessful and not t.successful:
             return UNSUCCESSFUL
         return None
@@ -125,7 +129,7 @@ def select(trials: Iterator[StoredTrial], flt: TrialFilter, source: str) -> Sele
 # --- the server's SQLite file -------------------------------------------------------------
 
 _TRIALS_SQL = """
-SELECT t.match_id, t.idx, t.outcome, m.striker_kind, m.participant, d.successful
+SELECT t.match_id, t.idx, t.outcome, m.striker_kind, m.participant, d.successful, {held}
 FROM trials t
 JOIN matches m ON m.id = t.match_id
 LEFT JOIN demonstrations d ON d.match_id = t.match_id AND d.trial = t.idx AND d.role = 'striker'
@@ -159,11 +163,20 @@ def sqlite_trials(path: Path) -> Iterator[StoredTrial]:
             return load
 
         try:
-            rows = con.execute(_TRIALS_SQL).fetchall()
-            for match_id, idx, outcome, kind, participant, ok in rows:
+            columns = {r[1] for r in con.execute("PRAGMA table_info(trials)")}
+            held_sql = "t.seat_held" if "seat_held" in columns else "NULL"  # older files
+            rows = con.execute(_TRIALS_SQL.format(held=held_sql)).fetchall()
+            for match_id, idx, outcome, kind, participant, ok, held in rows:
                 annotated = None if ok is None else bool(ok)
                 yield StoredTrial(
-                    match_id, idx, outcome, kind, participant, annotated, loader(match_id, idx)
+                    match_id,
+                    idx,
+                    outcome,
+                    kind,
+                    participant,
+                    annotated,
+                    loader(match_id, idx),
+                    None if held is None else bool(held),
                 )
         except sqlite3.DatabaseError as e:
             raise DemonstrationError(f"{path}: not a readable SQLite database: {e}") from None
@@ -230,4 +243,5 @@ def rest_trials(base: str, timeout_s: float = 30.0) -> Iterator[StoredTrial]:
                     participants.get(mid),
                     annotated.get((mid, idx)),
                     load,
+                    rec.get("seat_held"),
                 )

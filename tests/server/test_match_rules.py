@@ -34,7 +34,9 @@ from server.match_effects import (
     RecordTrial,
     Send,
     SetTimer,
+    StopMatch,
     TickDue,
+    empty_timer,
     grace_timer,
 )
 from server.match_rules import MatchRules
@@ -256,7 +258,7 @@ def test_a_drop_or_an_end_releases_a_lockstep_wait() -> None:
     effects = m.effects()
     assert TickDue() not in effects  # the striker is still awaited
     m.end("ended by admin")
-    assert m.effects() == [CancelTimer(DEADLINE), TickDue()]
+    assert m.effects() == [CancelTimer(empty_timer(K)), StopMatch(), CancelTimer(DEADLINE), TickDue()]
     assert m.next_trial() is None and m.end_reason == "ended by admin"
 
 

@@ -9,7 +9,8 @@ export const CLIENT_MSG = Object.freeze({
   "INPUT": "input",
   "ANNOTATION": "annotation",
   "PING": "ping",
-  "LEAVE": "leave"
+  "LEAVE": "leave",
+  "CONCEDE": "concede"
 });
 
 // What the server sends.
@@ -40,7 +41,10 @@ export const EVENT = Object.freeze({
   "SEAT_DROPPED": "seat_dropped",
   "SEAT_RESUMED": "seat_resumed",
   "SEAT_FREED": "seat_freed",
-  "INPUT_MISSED": "input_missed"
+  "INPUT_MISSED": "input_missed",
+  "CONCEDE": "concede",
+  "MATCH_PAUSED": "match_paused",
+  "MATCH_RESUMED": "match_resumed"
 });
 
 // The `code` of an error message.
@@ -61,7 +65,8 @@ export const ERROR = Object.freeze({
   "BAD_ORIGIN": "bad_origin",
   "TOO_MANY_CONNECTIONS": "too_many_connections",
   "TOO_MANY_ERRORS": "too_many_errors",
-  "REPLACED": "replaced"
+  "REPLACED": "replaced",
+  "NOT_NOW": "not_now"
 });
 
 // Websocket close codes.
