@@ -110,6 +110,7 @@ def _load_optional() -> None:
     for module in (
         "agents.bis.striker",
         "agents.human_model",
+        "agents.human_model_keeper",
         "agents.goalkeeper_strategic",
         "agents.goalkeeper_variants",
     ):

@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "arena_cli.commands.view",
     "arena_cli.commands.teleop",
     "arena_cli.commands.export",
+    "arena_cli.commands.study",
 )
 
 
