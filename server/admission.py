@@ -1,6 +1,11 @@
 """What a client's input may cost: cheap refusals before validation, and budgets over time.
 
-- ``parse``: a websocket message is first decoded by msgspec (microseconds, in C);
+- ``parse``: a websocket message nested deeper than ``MAX_JSON_DEPTH`` is refused
+  (``invalid``) before any decoder sees it: msgspec and pydantic decode by recursion,
+  and a 50 KB frame of ``{"a":{"a":...}}`` raised ``RecursionError`` in msgspec. The
+  check counts brackets (a few microseconds); only a message with more than
+  ``MAX_JSON_DEPTH`` of them is scanned for its depth outside strings (numpy, about
+  0.3 ms for 50 KB). Then the message is decoded by msgspec (microseconds, in C);
   only a message of the expected shape goes on to pydantic's full validation.
   Validation errors are what cost (about 15 ms to refuse 48 KiB of unknown keys),
   so every message but an annotation is held to ``SMALL_MESSAGE_BYTES`` (a large
@@ -23,6 +28,7 @@ import math
 from dataclasses import dataclass
 
 import msgspec
+import numpy as np
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from arena_core.protocol import (
@@ -39,6 +45,9 @@ SMALL_MESSAGE_BYTES = 2048  # join, input, ping, leave: a few hundred bytes at m
 # bound); validating 5000 keys took pydantic about 3 ms, a BIS annotation has about 60
 MAX_ANNOTATION_ITEMS = 1024
 MAX_BODY_BYTES = 256 * 1024  # REST bodies (a study schedule included)
+# arrays and objects inside one another in a message: join, input and ping have 3 at most,
+# a BIS annotation 4; Python's decoders recurse, and their limit is about 1000
+MAX_JSON_DEPTH = 32
 
 _decode = msgspec.json.Decoder()
 
@@ -59,6 +68,42 @@ _head = msgspec.json.Decoder(_Head)
 _annotation_head = msgspec.json.Decoder(_AnnotationHead)
 
 
+_STRUCTURE = b'[]{}"'
+_NOT_STRUCTURE = bytes(b for b in range(256) if b not in _STRUCTURE)
+_DELTA = np.zeros(256, np.int8)
+_DELTA[list(b"[{")] = 1
+_DELTA[list(b"]}")] = -1
+
+
+def json_depth(data: str | bytes) -> int:
+    """How deep arrays and objects nest in JSON text, brackets in strings not counted.
+
+    A scan of the bytes, never a decode: text that is not JSON gets a depth too (an
+    unclosed bracket counts), so this bounds what a decoder would recurse into.
+    """
+    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
+    if b"\\" in raw:  # escaped backslashes and quotes are inside strings: drop them
+        raw = raw.replace(b"\\\\", b"").replace(b'\\"', b"")
+    kept = raw.translate(None, _NOT_STRUCTURE)
+    if not kept:
+        return 0
+    a = np.frombuffer(kept, np.uint8)
+    delta = _DELTA.take(a)
+    if b'"' in kept:  # after an odd number of quotes: inside a string
+        inside = np.cumsum(a == 34, dtype=np.uint8) & 1
+        delta[inside.view(bool)] = 0
+    return max(0, int(np.cumsum(delta, dtype=np.int32).max()))
+
+
+def too_deep(data: str | bytes) -> bool:
+    """Nested more than ``MAX_JSON_DEPTH``; a bracket count first, the scan only past it."""
+    if isinstance(data, str):
+        opens = data.count("[") + data.count("{")
+    else:
+        opens = data.count(b"[") + data.count(b"{")
+    return opens > MAX_JSON_DEPTH and json_depth(data) > MAX_JSON_DEPTH
+
+
 def _size(data: str | bytes) -> int:
     return len(data.encode("utf-8", "surrogatepass")) if isinstance(data, str) else len(data)
 
@@ -69,6 +114,10 @@ def parse(data: str | bytes, size: int | None = None) -> ClientMsg | ErrorMsg:
     if size > MAX_MESSAGE_BYTES:
         return ErrorMsg(
             code=ErrorCode.TOO_LARGE, message=f"message of {size} bytes > {MAX_MESSAGE_BYTES}"
+        )
+    if too_deep(data):
+        return ErrorMsg(
+            code=ErrorCode.INVALID, message=f"JSON nested more than {MAX_JSON_DEPTH} deep"
         )
     if size <= SMALL_MESSAGE_BYTES:
         return _parse_small(data)

@@ -81,7 +81,7 @@ async def health(hub: Hub) -> Health:
 
 
 @router.get("/stats")
-async def stats(hub: Hub) -> dict[str, float]:
+async def stats(hub: Hub, request: Request) -> dict[str, float]:
     """Realtime tick lateness (ms after schedule) since start or the last reset."""
     out = hub.stats.summary()
     out["connections"] = hub.stats.connections
@@ -91,19 +91,21 @@ async def stats(hub: Hub) -> dict[str, float]:
 
 
 @router.post("/stats/reset", dependencies=[Admin])
-def reset_stats(hub: Hub) -> dict[str, str]:
+def reset_stats(hub: Hub, request: Request) -> dict[str, str]:
     hub.stats.clear()
     return {"status": "ok"}
 
 
 @router.get("/agents")
 def agents() -> list[str]:
+    out.update(request.app.state.faults.summary())  # fault_<reason>: server/tick_stats.py
     return registry.names()
 
 
 @router.post("/matches", status_code=201, dependencies=[Admin])
 async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
     try:
+    request.app.state.faults.clear()
         match = hub.create(spec)
     except TooManyWaiting as e:
         raise HTTPException(429, str(e)) from None

@@ -27,6 +27,7 @@ from server.connections import Connection, Watchers
 from server.hub import MatchHub
 from server.records import Records
 from server.settings import ServerSettings
+from server.tick_stats import ClientFaults
 
 log = logging.getLogger("arena.server")
 
@@ -84,7 +85,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         hub = MatchHub(settings, records)
         hub.start()
         app.state.hub = hub
-        app.state.watchers = Watchers()
+        app.state.watchers = Watchers(app.state.faults)
         registry.names()  # import the optional agents now, not in the first match's tick
         tune_runtime()
         if settings.exhibition:
@@ -107,6 +108,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     )
     app.state.settings = settings  # read by server/access.py and server/transport.py
     app.state.login_guard = access.LoginGuard()
+    app.state.faults = ClientFaults()  # counted by server/transport.py and connections.py
     # outermost first: Host (DNS rebinding), then Origin, then the body's size
     app.add_middleware(BodyLimit)
     app.add_middleware(access.OriginCheck, allowed=settings.allowed_origins)

@@ -37,6 +37,7 @@ from server.matches import Match
 from server.outbox import ConnState, Outbox
 from server.seat_rules import Refusal
 from server.settings import ServerSettings
+from server.tick_stats import ClientFaults
 
 log = logging.getLogger("arena.ws")
 
@@ -51,7 +52,8 @@ class Watchers:
 
     MAX_BUDGETS = 4096  # addresses remembered; past that, all start afresh
 
-    def __init__(self) -> None:
+    def __init__(self, faults: ClientFaults | None = None) -> None:
+        self.faults = faults if faults is not None else ClientFaults()
         self.by_address: Counter[str] = Counter()
         self.total = 0
         self.budgets: dict[str, tuple[Bucket, Bucket]] = {}
@@ -111,9 +113,12 @@ class Connection:
     def error(self, err: ErrorMsg, close: int | None = None) -> None:
         self.out.event(encode(err))
         errors = self.errors.add(time.monotonic())
+        faults = self.watchers.faults
+        faults.report(self.address, err.code.value, err.message[:100], logging.INFO)
         if close is not None:
             self.out.close(close, err.code.value)
         elif errors >= self.settings.max_errors:
+            faults.report(self.address, "too_many_errors", "closed 4008")
             self.out.event(
                 encode(ErrorMsg(code=ErrorCode.TOO_MANY_ERRORS, message="too many errors"))
             )

@@ -29,7 +29,13 @@ frame. So, per connection:
   autotuned to megabytes, so a stalled reader backs the writes up within
   seconds (at a spectator's 20 KB/s) and the write timeout can start;
 - a failed websocket sends its close frame (1009, 1007), reads and discards
-  what the peer still sends, and closes once the peer does (or after 5 s).
+  what the peer still sends, and closes once the peer does (or after 5 s): the
+  app's return no longer closes it at once, which with the peer's data still
+  unread was a reset that lost the close frame (a fragmented message over the
+  limit got 1006 now and then instead of 1009);
+- text that is not UTF-8 is answered 1007 here, with a line in the log at most
+  once a minute per client (``tick_stats.ClientFaults``), where uvicorn logged a
+  full traceback for every such frame.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import math
 import socket
 from collections import Counter
@@ -48,12 +55,15 @@ from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIO
 from arena_core.protocol import CloseCode
 from server.admission import Bucket, ReconnectGuard
 from server.settings import ServerSettings
+from server.tick_stats import ClientFaults
 
 FAILED_CLOSE_WAIT_S = 5.0
 PARSE_PIECE_BYTES = 8192
 # closes the app sends that count as abuse for the reconnect back-off
 ABUSE_CLOSES = frozenset({int(CloseCode.TOO_MANY_ERRORS)})
 _SLOW_BODY = b'{"detail":"the request body came too slowly"}'
+# the reason counted (``/api/stats`` ``fault_<reason>``) when a websocket fails with a close code
+FAULT_OF_CLOSE = {1002: "protocol_error", 1007: "invalid_utf8", 1009: "message_too_big"}
 REQUEST_TIMEOUT = (
     b"HTTP/1.1 408 Request Timeout\r\ncontent-type: application/json\r\n"
     b"content-length: %d\r\nconnection: close\r\n\r\n%s" % (len(_SLOW_BODY), _SLOW_BODY)
@@ -115,8 +125,15 @@ def _too_many(wait_s: float) -> bytes:
     )
 
 
-def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[asyncio.Protocol]]:
-    """The HTTP and websocket protocol classes to give ``uvicorn.Config(http=, ws=)``."""
+def protocols(
+    settings: ServerSettings, faults: ClientFaults | None = None
+) -> tuple[type[asyncio.Protocol], type[asyncio.Protocol]]:
+    """The HTTP and websocket protocol classes to give ``uvicorn.Config(http=, ws=)``.
+
+    ``faults``: where the clients' faults are counted and logged (the app's
+    ``state.faults``, read by ``/api/stats``); a fresh one if not given.
+    """
+    counted: ClientFaults = faults if faults is not None else ClientFaults()
     book = AddressBook(settings.max_tcp_per_address)
     guard = ReconnectGuard(
         settings.websockets_per_s,
@@ -153,16 +170,17 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             super().resume_writing()
             self._watch.resumed()
 
-        def _abort_for_abuse(self) -> None:
+        def _abort_for_abuse(self, reason: str) -> None:
             if not self.transport.is_closing():
                 guard.offended(self._host, self.loop.time())
+                counted.report(self._host, reason, "connection cut")
             self.transport.abort()
 
         def _control_frame(self) -> bool:
             """Within the control-frame budget; else the connection is aborted."""
             if self._control.take(1.0, self.loop.time()):
                 return True
-            self._abort_for_abuse()
+            self._abort_for_abuse("control_frame_flood")
             return False
 
         def handle_ping(self) -> None:
@@ -171,7 +189,7 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
                 return
             if self.transport.get_write_buffer_size() > settings.max_write_buffer_bytes:
                 self.conn.data_to_send()  # the pong is not kept either
-                self._abort_for_abuse()
+                self._abort_for_abuse("pongs_unread")
                 return
             super().handle_ping()
 
@@ -182,6 +200,24 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
         def handle_events(self) -> None:
             if not self.transport.is_closing():  # frames parsed after an abort: dropped
                 super().handle_events()
+
+        def send_receive_event_to_app(self) -> None:
+            """uvicorn's, but text that is not UTF-8 is a fault of the client's, not a traceback."""
+            if self.curr_msg_data_type != "text" or self.close_sent:
+                super().send_receive_event_to_app()
+                return
+            data = self.frames[0] if len(self.frames) == 1 else b"".join(self.frames)
+            self.frames = []
+            try:
+                text = data.decode()
+            except UnicodeDecodeError as e:
+                self.conn.send_close(1007, f"invalid UTF-8 at byte {e.start}")
+                self.handle_parser_exception()
+                return
+            self.queue.put_nowait({"type": "websocket.receive", "text": text})
+            if not self.read_paused:
+                self.read_paused = True
+                self.transport.pause_reading()
 
         async def send(self, message: Any) -> None:
             if message["type"] == "websocket.close" and message.get("code") in ABUSE_CLOSES:
@@ -213,6 +249,7 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             close = self.conn.close_sent
             code = close.code if close is not None else 1002
             reason = close.reason if close is not None else ""
+            counted.report(self._host, FAULT_OF_CLOSE.get(code, f"close_{code}"), reason[:100])
             self.queue.put_nowait({"type": "websocket.disconnect", "code": code, "reason": reason})
             self.transport.write(b"".join(self.conn.data_to_send()))
             self.close_sent = True
@@ -221,7 +258,10 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
                 self.transport.resume_reading()
             if self.transport.can_write_eof():
                 self.transport.write_eof()
-            self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
+            # uvicorn closes the transport when the app returns, unless a close timer runs
+            if self.close_timer is not None:
+                self.close_timer.cancel()
+            self.close_timer = self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
 
     class GuardedHTTP(H11Protocol):
         def __init__(self, *args: Any, **kwargs: Any) -> None:
@@ -314,6 +354,7 @@ def protocols(settings: ServerSettings) -> tuple[type[asyncio.Protocol], type[as
             self._disarm()
             wait = guard.admit(self._host or "?", self.loop.time())
             if wait > 0:  # answered here: the websocket protocol and the app never run
+                counted.report(self._host or "?", "websocket_refused", "429", logging.INFO)
                 # one write: each is a send(2), most of what a refusal costs on loopback
                 self.transport.write(_too_many(wait))
                 self.transport.close()

@@ -113,7 +113,7 @@ def uvicorn_config(app: object, log_level: str = "warning") -> uvicorn.Config:
 
     state = getattr(app, "state", None)
     settings = getattr(state, "settings", None) or ServerSettings()
-    http, ws = protocols(settings)
+    http, ws = protocols(settings, getattr(state, "faults", None))
     return uvicorn.Config(
         app,  # type: ignore[arg-type]
         log_level=log_level,
