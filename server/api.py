@@ -21,6 +21,7 @@ from agents import registry
 from arena_core.protocol import (
     PROTOCOL_VERSION,
     AnnotationPatch,
+    ApiError,
     Demonstration,
     Health,
     MatchCreate,
@@ -46,6 +47,16 @@ MAX_TRIAL_INDEX = 1_000_000  # above any set's trials (at most 1000); SQLite's i
 TrialIndex = Annotated[int, Path(ge=0, le=MAX_TRIAL_INDEX)]
 MatchId = Annotated[str, Path(max_length=64)]
 router = APIRouter(prefix="/api")
+
+
+# Each route's own refusals in the OpenAPI document (the layers' ones, and 422's two
+# forms: server/api_document.py)
+NO_MATCH: dict[int | str, dict[str, object]] = {
+    404: {"model": ApiError, "description": "no such match"}
+}
+NO_TRIAL: dict[int | str, dict[str, object]] = {
+    404: {"model": ApiError, "description": "no such match or recorded trial"}
+}
 
 
 def hub_of(request: Request) -> MatchHub:
@@ -87,25 +98,32 @@ async def stats(hub: Hub, request: Request) -> dict[str, float]:
     out["connections"] = hub.stats.connections
     out["running"] = hub.running
     out["overruns"] = sum(m.overruns for m in list(hub.matches.values()))
+    out.update(request.app.state.faults.summary())  # fault_<reason>: server/tick_stats.py
     return out
 
 
 @router.post("/stats/reset", dependencies=[Admin])
 def reset_stats(hub: Hub, request: Request) -> dict[str, str]:
     hub.stats.clear()
+    request.app.state.faults.clear()
     return {"status": "ok"}
 
 
 @router.get("/agents")
 def agents() -> list[str]:
-    out.update(request.app.state.faults.summary())  # fault_<reason>: server/tick_stats.py
     return registry.names()
 
 
-@router.post("/matches", status_code=201, dependencies=[Admin])
+@router.post(
+    "/matches",
+    status_code=201,
+    dependencies=[Admin],
+    responses={
+        429: {"model": ApiError, "description": "64 matches wait for their players already"}
+    },
+)
 async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
     try:
-    request.app.state.faults.clear()
         match = hub.create(spec)
     except TooManyWaiting as e:
         raise HTTPException(429, str(e)) from None
@@ -133,7 +151,7 @@ def _match_or_404(hub: MatchHub, match_id: str) -> MatchInfo:
     return info_from_row(hub, row)
 
 
-@router.get("/matches/{match_id}")
+@router.get("/matches/{match_id}", responses=NO_MATCH)
 async def get_match(match_id: str, hub: Hub) -> MatchInfo:
     m = hub.get(match_id)
     if m is not None:
@@ -141,7 +159,7 @@ async def get_match(match_id: str, hub: Hub) -> MatchInfo:
     return await run_in_threadpool(_match_or_404, hub, match_id)  # from SQLite
 
 
-@router.post("/matches/{match_id}/end", dependencies=[Admin])
+@router.post("/matches/{match_id}/end", dependencies=[Admin], responses=NO_MATCH)
 async def end_match(match_id: str, hub: Hub) -> MatchInfo:
     m = hub.get(match_id)
     if m is None:
@@ -152,7 +170,15 @@ async def end_match(match_id: str, hub: Hub) -> MatchInfo:
     return m.info()
 
 
-@router.post("/matches/{match_id}/seats/{role}", dependencies=[Admin])
+@router.post(
+    "/matches/{match_id}/seats/{role}",
+    dependencies=[Admin],
+    responses={
+        400: {"model": ApiError, "description": "the seat is played by the server"},
+        **NO_MATCH,
+        409: {"model": ApiError, "description": "the seat is claimed already"},
+    },
+)
 async def claim_seat(match_id: MatchId, role: RoleName, request: Request, hub: Hub) -> SeatToken:
     """A new token for a free seat (the creator's token, if any, stops working)."""
     try:
@@ -164,7 +190,7 @@ async def claim_seat(match_id: MatchId, role: RoleName, request: Request, hub: H
     return SeatToken(match_id=match_id, role=role, token=token, ws_url=url)
 
 
-@router.get("/matches/{match_id}/trials")
+@router.get("/matches/{match_id}/trials", responses=NO_MATCH)
 def list_trials(match_id: str, hub: Hub) -> list[TrialRecord]:
     _match_or_404(hub, match_id)
     return trial_records(hub, match_id)
@@ -181,7 +207,7 @@ def _trial_row(hub: MatchHub, match_id: str, index: int) -> sqlite3.Row | None:
 @router.get(
     "/matches/{match_id}/trials/{index}/trace",
     response_class=StreamingResponse,
-    responses={200: {"content": {"application/json": {}}}},
+    responses={200: {"content": {"application/json": {}}}, **NO_TRIAL},
 )
 def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> StreamingResponse:
     """``{"match_id", "index", "result", "trace"}``, the trace sent in bounded pieces."""
@@ -201,7 +227,12 @@ def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> StreamingRespon
     return StreamingResponse(body(), media_type="application/json")
 
 
-@router.get("/matches/{match_id}/export", dependencies=[Admin])
+@router.get(
+    "/matches/{match_id}/export",
+    dependencies=[Admin],
+    response_class=StreamingResponse,
+    responses={200: {"content": {"application/x-ndjson": {}}}, **NO_MATCH},
+)
 def export_match(match_id: MatchId, hub: Hub) -> StreamingResponse:
     info = _match_or_404(hub, match_id)
     row = hub.records.match_row(match_id)
@@ -235,7 +266,12 @@ def export_match(match_id: MatchId, hub: Hub) -> StreamingResponse:
     return StreamingResponse(lines(), media_type="application/x-ndjson", headers=headers)
 
 
-@router.get("/matches/{match_id}/export.mcap", dependencies=[Admin])
+@router.get(
+    "/matches/{match_id}/export.mcap",
+    dependencies=[Admin],
+    response_class=StreamingResponse,
+    responses={200: {"content": {"application/octet-stream": {}}}, **NO_MATCH},
+)
 def export_mcap(match_id: MatchId, hub: Hub) -> StreamingResponse:
     """The recorded match as one MCAP file for Foxglove (topics: docs/mcap.md)."""
     _match_or_404(hub, match_id)
@@ -258,7 +294,18 @@ def export_mcap(match_id: MatchId, hub: Hub) -> StreamingResponse:
     return StreamingResponse(chunks(), media_type="application/octet-stream", headers=headers)
 
 
-@router.patch("/matches/{match_id}/trials/{index}/annotation")
+@router.patch(
+    "/matches/{match_id}/trials/{index}/annotation",
+    responses={
+        401: {
+            "model": ApiError,
+            "description": "neither the admin nor a seat token",
+            "headers": {"WWW-Authenticate": {"schema": {"type": "string"}}},
+        },
+        403: {"model": ApiError, "description": "a seat token that is not this role's"},
+        **NO_TRIAL,
+    },
+)
 def patch_annotation(
     match_id: MatchId, index: TrialIndex, body: AnnotationPatch, request: Request, hub: Hub
 ) -> TrialRecord:
@@ -319,7 +366,9 @@ def templates(hub: Hub) -> list[TemplateSet]:
     return hub.templates.listing()
 
 
-@router.get("/exhibition")
+@router.get(
+    "/exhibition", responses={404: {"model": ApiError, "description": "no exhibition is running"}}
+)
 def exhibition(hub: Hub) -> dict[str, str]:
     mid = hub.exhibition_id
     if mid is None or (m := hub.get(mid)) is None or m.ended:
@@ -411,7 +460,8 @@ def info_from_row(hub: MatchHub, row: sqlite3.Row) -> MatchInfo:
     return MatchInfo(
         id=row["id"],
         label=row["label"],
-        status=MatchStatus(row["status"]),
+        # 'interrupted' (records.py: running when the server stopped) is over for a client
+        status=MatchStatus.ENDED if row["status"] == "interrupted" else MatchStatus(row["status"]),
         clock=spec.clock,
         trials=spec.trials,
         seed=spec.seed,

@@ -21,7 +21,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from agents import registry
 from arena_core.protocol import PROTOCOL_VERSION, CloseCode
-from server import access, api, study_export_api
+from server import access, api, api_document, study_export_api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
 from server.hub import MatchHub
@@ -109,7 +109,10 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.state.settings = settings  # read by server/access.py and server/transport.py
     app.state.login_guard = access.LoginGuard()
     app.state.faults = ClientFaults()  # counted by server/transport.py and connections.py
-    # outermost first: Host (DNS rebinding), then Origin, then the body's size
+    # outermost first: Host (DNS rebinding), then Origin, then the body's size, then the
+    # 405s with the document's Allow (server/api_document.py, which also adds these
+    # layers' answers to the OpenAPI document)
+    api_document.install(app)
     app.add_middleware(BodyLimit)
     app.add_middleware(access.OriginCheck, allowed=settings.allowed_origins)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(settings.allowed_hosts))
