@@ -9,6 +9,7 @@ the report reads the SQLite file the server wrote.
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -138,8 +139,9 @@ def _table1_lines(rep: StudyReport) -> list[str]:
     ]
     for r in rep.table1:
         iv = r.interval
+        sd = f"±{_pct(iv.sd)}" if iv and len(r.rates) > 1 else "-"
         ours = (
-            f"{_pct(iv.mean)} | ±{_pct(iv.sd)} | {_pct(iv.low)}-{_pct(iv.high)} | {iv.method}"
+            f"{_pct(iv.mean)} | {sd} | {_pct(iv.low)}-{_pct(iv.high)} | {iv.method}"
             if iv
             else "- | - | - | -"
         )
@@ -251,7 +253,7 @@ def write_study_report(
         "",
     ]
     for cond, series in rep.figure8.items():
-        name = f"figure8_{cond}.png"
+        name = "figure8_" + re.sub(r"[^A-Za-z0-9_.-]", "_", cond) + ".png"
         if plot_figure8(cond, series, out_dir / name):
             lines += [f"![figure 8, {cond}]({name})", ""]
         else:

@@ -129,7 +129,7 @@ class Table1Row:
             "goals": self.goals,
             "trials": self.trials,
             "mean_pct": pct(iv.mean if iv else None),
-            "sd_pct": pct(iv.sd if iv else None),
+            "sd_pct": pct(iv.sd if iv and len(self.rates) > 1 else None),
             "ci95_pct": None if iv is None else [pct(iv.low), pct(iv.high)],
             "ci_method": None if iv is None else iv.method,
             "rates": [round(r, 6) for r in self.rates],
