@@ -98,6 +98,9 @@ async def stats(hub: Hub, request: Request) -> dict[str, float]:
     out["connections"] = hub.stats.connections
     out["running"] = hub.running
     out["overruns"] = sum(m.overruns for m in list(hub.matches.values()))
+    out["stale_inputs"] = sum(  # late inputs of a burst, dropped: server/seats.py
+        s.stale_inputs for m in list(hub.matches.values()) for s in m.seats.values()
+    )
     out.update(request.app.state.faults.summary())  # fault_<reason>: server/tick_stats.py
     return out
 

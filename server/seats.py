@@ -10,6 +10,14 @@ loop calls ``action_for_tick`` once per tick, which applies the clock's rule:
 - lockstep: the input sent for this very tick, or else the last applied input
   (a miss, counted).
 
+Inputs past ``max_inputs_per_tick`` between two ticks are ``rate_limited``, except
+stale ones (answering another tick than the trial's current one, an earlier trial's
+included, or sent between trials; in lockstep a later tick is ``bad_tick``): a client whose
+connection stalled sends the inputs it queued in one burst when it comes back, and
+those are dropped, never counted as errors, up to ``STALE_BURST`` at once and one a
+tick on average; past that they are ``rate_limited`` again, so a flood of old ticks
+is still a flood (and its errors close it, 4008).
+
 In both clocks ``dx``/``dy``/``dtheta`` come from the newest input, while a
 kick or dive press seen in any input since the previous tick is kept, so a tap
 shorter than a tick is not lost.
@@ -38,6 +46,8 @@ from arena_core.types import NEUTRAL, Action, Role
 from server.admission import Bucket, DecayingCount
 from server.match_effects import Peer
 from server.settings import ServerSettings
+
+STALE_BURST = 100  # stale inputs dropped at once: 2 s of a 50 Hz client's queued inputs
 
 
 def new_token() -> str:
@@ -90,6 +100,8 @@ class Seat:
     # the holder's byte budget and error count, kept across its connections, so
     # that one closed for its errors (4008) does not come back with a clean slate
     _budget: tuple[Bucket, DecayingCount] | None = None
+    stale_inputs: int = 0  # late inputs of a burst, dropped (never errors)
+    _stale: Bucket | None = None  # how many may be dropped so: one a tick, 100 at once
 
     def __post_init__(self) -> None:
         if self.token is not None:
@@ -161,6 +173,8 @@ class Seat:
             return _error(ErrorCode.BAD_SEQ, f"seq {msg.seq} <= last seq {self.last_seq}", "input")
         self._rate_window(now, period)
         if self._inputs >= max_per_tick:
+            if self._stale_input(msg, now, trial_tick, lockstep, period):
+                return None
             return _error(
                 ErrorCode.RATE_LIMITED, f"more than {max_per_tick} inputs a tick", "input"
             )
@@ -177,6 +191,22 @@ class Seat:
         self._kick = self._kick or a.kick
         self._dive = a.dive or self._dive
         return None
+
+    def _stale_input(
+        self, msg: Input, now: float, trial_tick: int | None, lockstep: bool, period: float
+    ) -> bool:
+        """Drops ``msg``, past the cap of a tick, if it is stale (within the stale budget)."""
+        if trial_tick is not None and (
+            msg.tick == trial_tick or (lockstep and msg.tick > trial_tick)
+        ):
+            return False  # it answers the current tick: too many inputs, not late ones
+        if self._stale is None:
+            self._stale = Bucket(1.0 / period, STALE_BURST, now)
+        if not self._stale.take(1.0, now):
+            return False
+        self.last_seq = msg.seq
+        self.stale_inputs += 1
+        return True
 
     def take_annotation(
         self, msg: ClientAnnotation, now: float, trial_tick: int | None, limits: tuple[int, float]

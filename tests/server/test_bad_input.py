@@ -240,11 +240,13 @@ def test_seq_tick_and_rate_limits(live: LiveServer, background: str) -> None:
         await send(ws, type="input", seq=5, tick=tick, action={})
         assert (await _error(ws))["code"] == "bad_seq"
         await ws.close()
-        # realtime, still waiting for its keeper: no ticks, so only the clock resets the count
+        # realtime, still waiting for its keeper: no ticks, so only the clock resets the count;
+        # between trials every input is stale, and past the cap 100 of them are dropped at
+        # once (a stalled client's queue, server/seats.py), then they are rate_limited
         rm = live.create(striker={"kind": "human"}, keeper={"kind": "human"})
         ws = await _join_player(live, rm)
         await asyncio.gather(
-            *(send(ws, type="input", seq=i, tick=0, action={}) for i in range(1, 31))
+            *(send(ws, type="input", seq=i, tick=0, action={}) for i in range(1, 141))
         )
         assert (await _error(ws))["code"] == "rate_limited"
         await asyncio.gather(*(send(ws, type="ping", id=i) for i in range(40)))
