@@ -12,6 +12,8 @@ import json
 import logging
 import secrets
 import time
+from pathlib import Path
+from typing import Any
 
 from agents import registry
 from arena_core.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
@@ -23,6 +25,7 @@ from server.metronome import Metronome
 from server.records import Records
 from server.seats import Seat, new_token
 from server.settings import ServerSettings
+from server.study_sessions import StudySessions, load_study
 from server.templates_library import TemplateLibrary, ref_of
 from server.tick_stats import TickStats
 
@@ -63,6 +66,10 @@ class MatchHub:
         self.exhibition_failures = 0  # crashed exhibition sets in a row (the back-off)
         self._exhibition_retry: asyncio.TimerHandle | None = None
         self._stopping = False
+        # the protocol study served (arena serve --study; None: no study)
+        self.studies: StudySessions | None = None
+        if settings.study_file is not None:
+            self.studies = StudySessions(self, load_study(Path(settings.study_file)))
 
     # --- creating -----------------------------------------------------------------------
 
@@ -89,8 +96,17 @@ class MatchHub:
             max_note_bytes_per_trial=self.settings.annotation_bytes_per_trial,
         )
 
-    def create(self, spec: MatchCreate, keep_traces: bool = True) -> Match:
-        """Start a match; ValueError with a one-line reason for an unknown agent or bad config."""
+    def create(
+        self,
+        spec: MatchCreate,
+        keep_traces: bool = True,
+        study_block: dict[str, Any] | None = None,
+    ) -> Match:
+        """Start a match; ValueError with a one-line reason for an unknown agent or bad config.
+
+        ``study_block``: the ``study_*`` columns of a protocol study's block match
+        (server/study_sessions.py), stored with the match row.
+        """
         if any(getattr(spec, r.value).kind is not SeatKind.AGENT for r in ROLES):
             self._check_waiting()
         seats = {role: self._seat(role, getattr(spec, role.value)) for role in ROLES}
@@ -119,6 +135,7 @@ class MatchHub:
                 "keep_traces": int(keep_traces),
                 "status": "waiting",
                 "templates_json": templates_json(seats),
+                **(study_block or {}),
             }
         )
         self.matches[match_id] = match

@@ -28,6 +28,7 @@ from arena_core.trace import Trace
 from arena_core.types import TrialResult
 
 SCHEMA_VERSION = 1
+SERVER_STOPPED = "server stopped"  # as server/match_effects.py says it (it imports this module)
 T = TypeVar("T")
 
 SCHEMA = """
@@ -88,6 +89,20 @@ CREATE TABLE IF NOT EXISTS match_events (
     detail_json TEXT NOT NULL,
     at REAL NOT NULL
 );
+CREATE TABLE IF NOT EXISTS study_sessions (
+    id TEXT PRIMARY KEY,
+    participant TEXT NOT NULL,
+    protocol_digest TEXT NOT NULL,
+    created_at REAL NOT NULL,
+    state TEXT NOT NULL,
+    position_block INTEGER NOT NULL,
+    position_trial INTEGER NOT NULL,
+    updated_at REAL NOT NULL,
+    blocks INTEGER NOT NULL,
+    plan_json TEXT NOT NULL,
+    consented_at REAL
+);
+CREATE INDEX IF NOT EXISTS study_sessions_by_participant ON study_sessions (participant);
 CREATE INDEX IF NOT EXISTS demonstrations_by_role ON demonstrations (role, successful);
 CREATE INDEX IF NOT EXISTS match_events_by_match ON match_events (match_id, id);
 """
@@ -104,8 +119,22 @@ def connect(path: Path | str) -> sqlite3.Connection:
 # TABLE IF NOT EXISTS leaves an older file's table as it was, so they are added.
 ADDED_COLUMNS = (
     ("matches", "templates_json", "TEXT"),
+    # a protocol study's block (server/study_sessions.py, docs/study.md)
+    ("matches", "study_session", "TEXT"),
+    ("matches", "study_condition", "TEXT"),
+    ("matches", "study_block", "INTEGER"),
+    ("matches", "study_block_name", "TEXT"),
+    ("matches", "study_first_trial", "INTEGER"),
+    ("matches", "study_block_trials", "INTEGER"),
+    ("matches", "study_practice", "INTEGER"),
+    ("matches", "protocol_digest", "TEXT"),
     # 1: every human seat held by its player for the whole trial (server/seat_rules.py)
     ("trials", "seat_held", "INTEGER"),
+)
+
+
+INDEXES_OF_ADDED = (
+    "CREATE INDEX IF NOT EXISTS matches_by_study_session ON matches (study_session, study_block)",
 )
 
 
@@ -114,6 +143,25 @@ def add_missing_columns(conn: sqlite3.Connection) -> None:
         have = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
         if column not in have:
             conn.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+    for sql in INDEXES_OF_ADDED:
+        conn.execute(sql)
+
+
+# A match the previous run left running was interrupted (a stop, a kill, a crash of
+# the machine): its status says so, and its reason names the trial it had reached;
+# a match that never started only ended. A study block goes on in a new match at the
+# next trial (server/study_sessions.py).
+_REACHED = "(SELECT COUNT(*) FROM trials t WHERE t.match_id = matches.id)"
+MARK_INTERRUPTED = (
+    "UPDATE matches SET status = 'interrupted', ended_at = ?, end_reason = CASE"
+    f" WHEN {_REACHED} >= trials THEN 'interrupted: the server stopped after the last trial'"
+    f" ELSE 'interrupted: the server stopped during trial ' || ({_REACHED} + 1) END"
+    " WHERE status = 'running'"
+)
+MARK_NEVER_STARTED = (
+    "UPDATE matches SET status = 'ended', ended_at = ?, end_reason = 'server stopped'"
+    " WHERE status NOT IN ('ended', 'interrupted')"
+)
 
 
 def successful_by_default(role: str, outcome: str) -> bool:
@@ -131,6 +179,35 @@ class TrialRow:
     human_roles: tuple[str, ...]
     keep_trace: bool
     seat_held: bool = True  # every human seat held for the whole trial; else no demonstration
+
+
+def _advance_session(
+    c: sqlite3.Connection, study: sqlite3.Row, match_id: str, index: int, now: float
+) -> None:
+    """A study block's trial was recorded: its participant's position moves past it, in the
+    trial's own transaction (so a restart finds neither a trial without its step nor a
+    step without its trial). A trial whose seat was not held all along (trials.seat_held
+    = 0) is not data: the position stays, and the block trial is played again."""
+    trial = c.execute(
+        "SELECT * FROM trials WHERE match_id = ? AND idx = ?", (match_id, index)
+    ).fetchone()
+    if "seat_held" in trial.keys() and trial["seat_held"] == 0:  # noqa: SIM118 (a Row)
+        return
+    block = study["study_block"]
+    reached = (study["study_first_trial"] or 0) + index + 1
+    if reached >= study["study_block_trials"]:
+        c.execute(
+            "UPDATE study_sessions SET position_block = position_block + 1, position_trial = 0,"
+            " state = CASE WHEN position_block + 1 >= blocks THEN 'done' ELSE state END,"
+            " updated_at = ? WHERE id = ? AND position_block = ?",
+            (now, study["study_session"], block),
+        )
+    else:
+        c.execute(
+            "UPDATE study_sessions SET position_trial = MAX(position_trial, ?), updated_at = ?"
+            " WHERE id = ? AND position_block = ?",
+            (reached, now, study["study_session"], block),
+        )
 
 
 class RecordWriter:
@@ -169,11 +246,9 @@ class RecordWriter:
             conn.execute(
                 "INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),)
             )
-            conn.execute(
-                "UPDATE matches SET status = 'ended', ended_at = ?, end_reason = 'server stopped'"
-                " WHERE status != 'ended'",
-                (time.time(),),
-            )
+            now = time.time()
+            conn.execute(MARK_INTERRUPTED, (now,))
+            conn.execute(MARK_NEVER_STARTED, (now,))
         except Exception as e:  # the server cannot start without its records
             self._ready.set_exception(e)
             return
@@ -241,11 +316,20 @@ class Records:
         return self.writer.submit(op)
 
     def end_match(self, match_id: str, ended_at: float, reason: str) -> Future[None]:
+        """The match is over; a study block's match stopped with the server is ``interrupted``
+        (its participant goes on at the next trial after a restart)."""
+
         def op(c: sqlite3.Connection) -> None:
             c.execute(
                 "UPDATE matches SET status = 'ended', ended_at = ?, end_reason = ? WHERE id = ?",
                 (ended_at, reason, match_id),
             )
+            if reason == SERVER_STOPPED:
+                c.execute(
+                    MARK_INTERRUPTED.replace("status = 'running'", "id = ?")
+                    + " AND study_session IS NOT NULL",
+                    (ended_at, match_id),
+                )
 
         return self.writer.submit(op)
 
@@ -278,6 +362,15 @@ class Records:
                     int(row.seat_held),
                 ),
             )
+            study = c.execute(
+                "SELECT study_session, study_block, study_first_trial, study_block_trials,"
+                " study_practice FROM matches WHERE id = ?",
+                (row.match_id,),
+            ).fetchone()
+            if study is not None and study["study_session"] is not None:
+                _advance_session(c, study, row.match_id, r.index, now)
+                if study["study_practice"]:
+                    return  # a practice trial is stored, never a demonstration
             # A trial whose seat was not held all along is not its participant's: no demonstration.
             for role in row.human_roles if row.seat_held else ():
                 ok = successful_by_default(role, r.outcome.value)
@@ -363,4 +456,62 @@ class Records:
         with self.reading() as c:
             return c.execute(
                 "SELECT * FROM match_events WHERE match_id = ? ORDER BY id", (match_id,)
+            ).fetchall()
+
+    # --- study sessions (server/study_sessions.py) ----------------------------------------
+
+    def add_session(self, row: dict[str, Any]) -> Future[None]:
+        cols = ", ".join(row)
+        marks = ", ".join("?" for _ in row)
+        values = tuple(row.values())
+
+        def op(c: sqlite3.Connection) -> None:
+            c.execute(f"INSERT INTO study_sessions ({cols}) VALUES ({marks})", values)
+
+        return self.writer.submit(op)
+
+    def update_session(self, session_id: str, **fields: Any) -> Future[int]:
+        """Set ``fields`` (state, consented_at, position_block, position_trial) of a session."""
+        sets = ", ".join(f"{k} = ?" for k in fields)
+        values = (*fields.values(), time.time(), session_id)
+
+        def op(c: sqlite3.Connection) -> int:
+            sql = f"UPDATE study_sessions SET {sets}, updated_at = ? WHERE id = ?"
+            return c.execute(sql, values).rowcount
+
+        return self.writer.submit(op)
+
+    def session_row(self, session_id: str) -> sqlite3.Row | None:
+        with self.reading() as c:
+            row: sqlite3.Row | None = c.execute(
+                "SELECT * FROM study_sessions WHERE id = ?", (session_id,)
+            ).fetchone()
+            return row
+
+    def session_rows(self, participant: str | None = None) -> list[sqlite3.Row]:
+        sql = "SELECT * FROM study_sessions"
+        args: tuple[Any, ...] = ()
+        if participant is not None:
+            sql += " WHERE participant = ?"
+            args = (participant,)
+        with self.reading() as c:
+            return c.execute(sql + " ORDER BY created_at", args).fetchall()
+
+    def session_trial_rows(self, session_id: str) -> list[sqlite3.Row]:
+        """A session's recorded trials, with their match's block, in the order played."""
+        with self.reading() as c:
+            return c.execute(
+                "SELECT t.match_id, t.idx, t.outcome, t.recorded_at, m.study_block,"
+                " m.study_block_name, m.study_condition, m.study_first_trial, m.study_practice,"
+                " m.study_first_trial + t.idx AS block_trial, t.* FROM trials t"
+                " JOIN matches m ON m.id = t.match_id WHERE m.study_session = ?"
+                " ORDER BY m.study_block, t.recorded_at",
+                (session_id,),
+            ).fetchall()
+
+    def session_match_rows(self, session_id: str) -> list[sqlite3.Row]:
+        with self.reading() as c:
+            return c.execute(
+                "SELECT * FROM matches WHERE study_session = ? ORDER BY created_at",
+                (session_id,),
             ).fetchall()

@@ -16,6 +16,7 @@ if TYPE_CHECKING:
 CHECKOUT = Path(__file__).resolve().parents[1]
 DEFAULT_DB = CHECKOUT / "data" / "arena.sqlite3"
 DEFAULT_STATIC = CHECKOUT / "web" / "static"
+DEFAULT_STUDY = CHECKOUT / "studies" / "paper2013.toml"  # the paper's protocol (docs/study.md)
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]")  # as a Host header writes them
 
 
@@ -79,3 +80,6 @@ class ServerSettings:
     # arena serve --templates: BIS seats play from the first; a seat spec may name another
     template_files: tuple[TemplateFile, ...] = ()
     viewer_url: str | None = None  # the 3D viewer's address, for the lobby's link to it
+    # arena serve --study FILE: the protocol the study page and arena teleop --study follow
+    # (None: no study is served; a checkout without the default file serves none)
+    study_file: Path | None = DEFAULT_STUDY if DEFAULT_STUDY.is_file() else None

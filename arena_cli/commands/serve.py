@@ -17,7 +17,7 @@ from arena_cli.commands import lan
 from arena_cli.commands.common import add_loop_option, loop_factory
 from arena_cli.commands.limit_option import add_limit_option, apply_limits
 from arena_cli.errors import UsageError
-from server.settings import DEFAULT_DB, DEFAULT_STATIC, ServerSettings
+from server.settings import DEFAULT_DB, DEFAULT_STATIC, DEFAULT_STUDY, ServerSettings
 
 if TYPE_CHECKING:
     import uvicorn
@@ -56,6 +56,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         metavar="URL",
         help="the 3D viewer's address (arena view), linked from the lobby",
     )
+    p.add_argument(
+        "--study",
+        type=Path,
+        metavar="FILE",
+        default=DEFAULT_STUDY,
+        help="the study protocol (TOML, docs/study.md) the study page and arena teleop --study "
+        "follow (default: the paper's, studies/paper2013.toml)",
+    )
     p.add_argument("--log-level", default="warning", choices=["debug", "info", "warning", "error"])
     add_loop_option(p)
     from arena_cli.commands.templates_option import add_templates_option
@@ -89,7 +97,17 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         parts = urlsplit(viewer_url)
         if parts.scheme not in ("http", "https") or not parts.netloc:
             raise UsageError(f"--viewer-url must be http://host:port, got {viewer_url!r}")
+    study = getattr(args, "study", None)
+    if study is not None:
+        from arena_core.study_protocol import ProtocolError
+        from server.study_sessions import load_study
+
+        try:
+            load_study(study)
+        except ProtocolError as e:
+            raise UsageError(f"--study: {e}") from None
     settings = ServerSettings(
+        study_file=study,
         db_path=args.db,
         admin_token=args.admin_token,
         static_dir=args.static,

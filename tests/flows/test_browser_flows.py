@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import re
 import time
+from pathlib import Path
 
 import pytest
 from playwright.sync_api import Page
 
 from tests.flows.conftest import Served, ServeFactory
 from tests.flows.readme import readme_emphasis, readme_text
+from tests.web.study_protocols import protocol, write_protocol
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -113,27 +115,34 @@ def test_watch_bis_against_hag_to_an_outcome(arena_serve: ServeFactory, page: Pa
 
 
 def test_study_with_a_striker_and_a_keeper_block_against_bis(
-    arena_serve: ServeFactory, page: Page
+    arena_serve: ServeFactory, page: Page, tmp_path: Path
 ) -> None:
-    served = arena_serve()
-    assert "study.html" in readme_text(15)
+    """Example 15 with a protocol of one striker trial against HAG, then one keeper trial
+    against BIS (`arena serve --study FILE`): the page follows it to the results."""
+    blocks = (("striker", "hag", 1, 8.0), ("keeper", "bis", 1, 8.0))
+    study = write_protocol(tmp_path, protocol(*blocks))
+    served = arena_serve("--study", str(study))
+    assert "study.html" in readme_text(15) and "--study FILE" in readme_text(15)
     page.goto(served.url + "/study.html")
     page.fill("input[name=participant]", "P42")
-    page.select_option("select[name=schedule]", "both")  # striker v HAG, then keeper v BIS
-    page.fill("input[name=trials]", "1")
-    page.fill("input[name=time_limit_s]", "8")
     page.click("#setup-form button[type=submit]")
+    page.click("#consent-agree")
     for role in ("striker", "keeper"):
-        page.wait_for_selector("#begin", state="visible", timeout=30000)
-        assert role in page.inner_text("#instr-title")
+        page.wait_for_function(
+            "(r) => !document.querySelector('#instructions').hidden"
+            " && document.querySelector('#instr-title').innerText.includes(r)",
+            arg=role,
+            timeout=30000,
+        )
         page.click("#begin")
-        page.wait_for_function("() => window.arena && window.arena.game", timeout=15000)
-        mid = page.evaluate("() => window.arena.game.opts ? window.arena.game.opts.matchId : null")
-        mid = mid or served.get("/api/matches")[0]["id"]
+        page.wait_for_function(
+            "(r) => window.arena.game && window.arena.game.role === r", arg=role, timeout=15000
+        )
+        mid = page.evaluate("() => window.arena.game.matchId")
         if role == "striker":
             hold_forward_and_kick(page, served, mid, 60)
         served.wait_trials(mid, 1, timeout_s=60)
-    page.wait_for_selector("#results-table tbody tr", timeout=30000)
+    page.wait_for_selector("#results:visible", timeout=30000)
     demos = served.get("/api/demonstrations", params={"participant": "P42"})
     assert sorted(d["role"] for d in demos) == ["keeper", "striker"]
     rows = page.locator("#results-table tbody tr")
@@ -141,8 +150,8 @@ def test_study_with_a_striker_and_a_keeper_block_against_bis(
     summary = page.inner_text("#results-summary")
     goals = sum(d["outcome"] == "goal" for d in demos if d["role"] == "striker")
     stops = sum(d["outcome"] != "goal" for d in demos if d["role"] == "keeper")
-    assert f"{goals} goals in 1 trials" in summary or f"{goals} goal" in summary
-    assert f"{stops} stop" in summary
+    assert f"block-0: {goals} goals in 1 trials" in summary
+    assert f"block-1: {stops} stops in 1 trials" in summary
     for d in demos:
         match = served.get(f"/api/matches/{d['match_id']}")
         assert match["has_study"] is True and match["end_reason"] == "set complete"

@@ -17,6 +17,7 @@ from playwright.sync_api import Page
 
 from server.settings import LOOPBACK_HOSTS
 from tests.web.live import LiveServer, start_server
+from tests.web.study_protocols import protocol, write_protocol
 
 pytestmark = pytest.mark.browser
 TOKEN = "operator-token-1"
@@ -24,8 +25,11 @@ TOKEN = "operator-token-1"
 
 @pytest.fixture(scope="module")
 def locked(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    db = tmp_path_factory.mktemp("lan") / "arena.sqlite3"
-    s = start_server(db, admin_token=TOKEN, allowed_hosts=LOOPBACK_HOSTS)
+    d = tmp_path_factory.mktemp("lan")
+    study = write_protocol(d, protocol(("striker", "hag", 1, 5.0)))
+    s = start_server(
+        d / "arena.sqlite3", admin_token=TOKEN, allowed_hosts=LOOPBACK_HOSTS, study_file=study
+    )
     yield s
     s.stop()
 
@@ -72,19 +76,18 @@ def test_study_page_after_the_login(locked: LiveServer, page: Page) -> None:
     page.wait_for_selector("#operator-state[data-operator=true]")
     page.goto(locked.http + "/study.html")
     page.fill("input[name=participant]", "P42")
-    page.select_option("select[name=schedule]", "striker-hag")
-    page.fill("input[name=trials]", "1")
-    page.fill("input[name=time_limit_s]", "5")
-    page.click("#setup-form button[type=submit]")
+    page.click("#setup-form button[type=submit]")  # the session, read and written with the cookie
+    page.click("#consent-agree")
     page.click("#begin")
     page.wait_for_function("() => window.arena && window.arena.game.inputsSent > 3", timeout=15000)
     page.keyboard.down("KeyW")
     time.sleep(0.5)  # a key held for half a second, as a person would
     page.keyboard.up("KeyW")
-    page.wait_for_selector("#results-table tbody tr", timeout=20000)  # read with the cookie
+    page.wait_for_selector("#results-table tbody tr", timeout=20000)
     assert "P42" in page.inner_text("#results-summary")
     open_read = httpx.get(f"{locked.http}/api/demonstrations?participant=P42")
     assert open_read.status_code == 401  # without the operator's cookie: nothing
+    assert httpx.get(f"{locked.http}/api/study/sessions").status_code == 401
     demos = httpx.get(
         f"{locked.http}/api/demonstrations?participant=P42",
         headers={"Authorization": f"Bearer {TOKEN}"},

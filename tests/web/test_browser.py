@@ -206,33 +206,6 @@ def test_page_helpers_dead_zone_and_interpolation(live: LiveServer, page: Page) 
     assert got["away"] is None
 
 
-def test_study_session_stores_the_trials_as_demonstrations(live: LiveServer, page: Page) -> None:
-    page.goto(live.http + "/study.html")
-    page.fill("input[name=participant]", "P07")
-    page.select_option("select[name=schedule]", "striker-hag")
-    page.fill("input[name=trials]", "1")
-    page.fill("input[name=time_limit_s]", "5")
-    page.click("#setup-form button[type=submit]")
-    assert "striker against the HAG goalkeeper" in page.inner_text("#instr-title")
-    page.click("#begin")
-    page.wait_for_function("() => window.arena && window.arena.game.inputsSent > 3", timeout=15000)
-    x0 = page.evaluate("() => window.arena.game.buffer.latest().state.striker.x")
-    hold_until(page, "KeyW", f"s.striker.x > {x0 + 0.05}")
-    page.keyboard.up("KeyW")
-    page.wait_for_selector("#results-table tbody tr", timeout=20000)
-    assert "P07" in page.inner_text("#results-summary")
-    assert page.inner_text("#results-title") == "Thank you!"  # the block finished
-    cells = page.locator("#results-table tbody tr").first.locator("td").all_inner_texts()
-    # match, trial (from 1), role, outcome, annotation, who set it
-    assert cells[1:] == ["1", "striker", "Time up", "not successful", "the outcome"]
-    demos = live.get("/api/demonstrations?participant=P07")
-    assert [(d["role"], d["outcome"], d["successful"]) for d in demos] == [
-        ("striker", "timeout", False)
-    ]
-    match = live.get(f"/api/matches/{demos[0]['match_id']}")
-    assert match["has_study"] is True
-
-
 class _Fixed:
     """A ``random.Random`` stand-in that draws the given values in turn."""
 

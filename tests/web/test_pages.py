@@ -22,6 +22,7 @@ from playwright.sync_api import Browser, Page, Response
 from tests.flows.readme import readme_argv
 from tests.loopback import REPO
 from tests.web.live import LiveServer, screenshot, start_server
+from tests.web.study_protocols import protocol, write_protocol
 
 pytestmark = pytest.mark.browser
 
@@ -33,7 +34,9 @@ README_SIZES = {(1280, 800): "{}.png", (390, 844): "{}-phone.png"}
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     """A server told where its viewer is (`arena serve --viewer-url`)."""
-    s = start_server(tmp_path_factory.mktemp("pages") / "arena.sqlite3", viewer_url=VIEWER_URL)
+    d = tmp_path_factory.mktemp("pages")
+    study = write_protocol(d, protocol(("striker", "hag", 2, 30.0), ("keeper", "bis", 2, 30.0)))
+    s = start_server(d / "arena.sqlite3", viewer_url=VIEWER_URL, study_file=study)
     yield s
     s.stop()
 
@@ -324,16 +327,18 @@ def test_study_shows_one_card_and_a_block_that_fails_says_why(server: LiveServer
     page = tab.page
     w = page.viewport_size["width"]  # type: ignore[index]
     page.goto(server.http + "/study.html")
-    page.wait_for_selector("#setup-form")
+    page.wait_for_selector("#study-protocol:has-text('protocol test')")
     assert visible_cards(page) == ["setup"]
     assert page.locator("#game").is_hidden() and page.locator("canvas.field").is_hidden()
     screenshot(page, f"study-setup-{w}.png")
     page.fill("input[name=participant]", f"P{w}")
-    page.select_option("select[name=schedule]", "both")
-    page.fill("input[name=trials]", "2")
-    page.fill("input[name=time_limit_s]", "30")
     page.click("#setup-form button[type=submit]")
+    page.wait_for_selector("#consent:visible")
+    assert visible_cards(page) == ["consent"]
+    page.click("#consent-agree")
+    page.wait_for_selector("#instructions:visible")
     assert visible_cards(page) == ["instructions"]
+    assert "Block 1 of 2: you play the striker" in page.inner_text("#instr-title")
     assert page.locator("#game").is_hidden()
     page.click("#begin")
     page.wait_for_function("() => window.arena && window.arena.game.inputsSent > 3", timeout=20000)
@@ -343,28 +348,31 @@ def test_study_shows_one_card_and_a_block_that_fails_says_why(server: LiveServer
     if w >= 1280:
         assert got["docH"] <= got["winH"]
     screenshot(page, f"study-block-{w}.png")
-    # The block is ended from outside (as a crash or a stop would): not a silent "Thank you!".
-    server.end(page.evaluate("() => window.arena.game.matchId"))
+    # The block's match is ended from outside (as a crash would): not a silent "Thank you!".
+    first = page.evaluate("() => window.arena.game.matchId")
+    server.end(first)
     page.wait_for_selector("#failed:visible", timeout=20000)
     assert visible_cards(page) == ["failed"]
     assert page.inner_text("#failed-reason") == "An operator ended the match."
     assert "Block 1 did not finish" in page.inner_text("#failed-title")
-    assert page.inner_text("#failed-next") == "Go on with the next block"
+    # Going on plays the block's trials that are left (all of them: none was recorded, so
+    # its instructions come first again) in a new match.
     page.click("#failed-next")
-    assert visible_cards(page) == ["instructions"]
-    assert "goalkeeper" in page.inner_text("#instr-title")
+    page.wait_for_selector("#instructions:visible")
     page.click("#begin")
     page.wait_for_function(
-        "() => window.arena.game.role === 'keeper' && window.arena.game.conn.state === 'connected'"
+        "(m) => window.arena.game && window.arena.game.matchId !== m"
+        " && window.arena.game.conn.state === 'connected'",
+        arg=first,
     )
+    assert page.evaluate("() => window.arena.game.role") == "striker"
     server.end(page.evaluate("() => window.arena.game.matchId"))
     page.wait_for_selector("#failed:visible", timeout=20000)
-    assert page.inner_text("#failed-next") == "Go on to the results"
-    page.click("#failed-next")
+    page.click("#failed-end")
     page.wait_for_selector("#results:visible")
     assert visible_cards(page) == ["results"]
-    assert page.inner_text("#results-title") == "Session over"
-    assert "block 1 did not finish" in page.inner_text("#results-failures")
+    assert page.inner_text("#results-title") == "Results so far"
+    assert "no counted trials" in page.inner_text("#results-summary")
 
 
 @pytest.mark.parametrize("striker", ["bis", "bis:no-update", "feint"])

@@ -1,174 +1,351 @@
-// Study mode, the paper's human experiments: participant code, a schedule of
-// blocks (one match each), an instruction screen per block, then the
-// participant's stored demonstrations.
+// Study mode: the protocol the server serves (arena serve --study FILE, docs/study.md).
+//
+// The page follows the participant's session on the server (/api/study/sessions): consent,
+// instructions, each block of their plan as one match (practice blocks too, never counted),
+// breaks, then the results. The server keeps the position (block, trial) and moves it as
+// each trial is stored, so the page holds nothing it could lose: after a reload, a dropped
+// connection or a restart of the server it asks the session where it is and goes on from
+// there, at the next trial, in a new match if the old one is gone.
 
-import { api, loadToken, startMatch } from "./api.js";
+import { loadToken, saveToken } from "./api.js";
 import { Game, keyHelpTable } from "./game.js";
-import { endReasonText, outcomeText, trialNumber } from "./words.js";
+import { endReasonText, failed, outcomeText, trialNumber } from "./words.js";
 
-const BLOCKS = {
-  striker: { role: "striker", striker: { kind: "human" }, keeper: { kind: "agent", agent: "hag" }, against: "the HAG goalkeeper" },
-  keeper: { role: "keeper", striker: { kind: "agent", agent: "bis" }, keeper: { kind: "human" }, against: "the BIS striker" },
-};
-const SCHEDULES = { "striker-hag": ["striker"], "keeper-bis": ["keeper"], both: ["striker", "keeper"] };
-
-const INSTRUCTIONS = {
-  striker: [
-    "You control the blue striker robot, seen from above. The ball is just in front of you.",
-    "Score past the red goalkeeper. You have one kick per trial: walk so the ball is at your feet, face where you want it to go, and kick.",
-    "You may walk and turn as much as you like before kicking, within the time limit. Try to make the keeper move the wrong way.",
-    "Each trial ends with a goal, a save, a miss or when the time runs out. Then the next one starts by itself.",
-  ],
-  keeper: [
-    "You control the red goalkeeper, seen from behind your goal (your goal is at the bottom of the screen).",
-    "Stop the striker's kick. You can walk along your line and dive once per trial, to your left or right.",
-    "A dive cannot be undone: once down you stay down. Dive too early and the striker can shoot the other way.",
-    "Each trial ends with a goal, a save, a miss or when the time runs out. Then the next one starts by itself.",
-  ],
-};
-
-const state = { participant: "", blocks: [], index: 0, trials: 5, timeLimit: 60, matches: [], schedule: "", failures: [] };
-const CARDS = ["setup", "instructions", "failed", "results"];
+const CARDS = ["setup", "consent", "instructions", "break", "paused", "waiting", "failed", "results"];
 const HOLD_MS = 1500; // the last outcome stays on the field this long before the next card
+const RETRY_MS = 1000; // the server cannot be reached: ask again this often
+const SESSION_KEY = "arena:study:session";
+// Ends after which the page goes on by itself (the session says where to): the set was
+// played, the server stopped or came back without the match, or the operator acted.
+const ROUTINE_ENDS = [
+  "set complete",
+  "server stopped",
+  "paused by the operator",
+  "block skipped by the operator",
+  "session ended by the operator",
+  "replaced: the block went on in a new match",
+];
+
+const state = { protocol: null, session: null, game: null, live: null, breakTimer: null, poll: null };
+window.arena = { study: state, game: null };
 
 const $ = (id) => document.getElementById(id);
+
 /** Only the card of the current step is shown (or the game, during a block). */
 function show(id) {
   for (const s of CARDS) $(s).hidden = s !== id;
   $("setup-main").hidden = id === "game";
   $("game").hidden = id !== "game";
   document.body.classList.toggle("in-game", id === "game");
+  document.body.dataset.step = id;
 }
 
-function progress() {
-  $("progress").textContent = `participant ${state.participant} · block ${state.index + 1} of ${state.blocks.length}`;
+class Unreachable extends Error {}
+
+async function call(method, path, body) {
+  const opts = { method, headers: {}, credentials: "same-origin" };
+  if (body !== undefined) {
+    opts.headers["Content-Type"] = "application/json";
+    opts.body = JSON.stringify(body);
+  }
+  let r;
+  try {
+    r = await fetch(path, opts);
+  } catch (e) {
+    throw new Unreachable(`cannot reach the server (${e.message})`);
+  }
+  if (r.status >= 502 && r.status <= 504) throw new Unreachable(`the server answers ${r.status}`);
+  const text = await r.text();
+  let data = null;
+  try {
+    data = text ? JSON.parse(text) : null;
+  } catch {
+    data = null;
+  }
+  if (!r.ok) {
+    let detail = data && data.detail !== undefined ? data.detail : text || r.statusText;
+    if (Array.isArray(detail)) detail = detail.map((d) => `${(d.loc || []).join(".")}: ${d.msg}`).join("; ");
+    if (r.status === 401) detail = `${detail} (the operator logs in at /operator.html?next=/study.html)`;
+    const err = new Error(`${r.status}: ${detail}`);
+    err.status = r.status;
+    throw err;
+  }
+  return data;
+}
+
+const sessionPath = (id, what = "") => `/api/study/sessions/${encodeURIComponent(id)}${what}`;
+
+/** ``fn`` until the server answers (a restart takes a few seconds), with the waiting card. */
+async function untilReachable(fn) {
+  for (;;) {
+    try {
+      return await fn();
+    } catch (e) {
+      if (!(e instanceof Unreachable)) throw e;
+      show("waiting");
+      await new Promise((ok) => setTimeout(ok, RETRY_MS));
+    }
+  }
+}
+
+function paragraphs(text) {
+  return String(text || "")
+    .split(/\n\s*\n|\n/)
+    .map((t) => t.trim())
+    .filter(Boolean)
+    .map((t) => {
+      const p = document.createElement("p");
+      p.textContent = t;
+      return p;
+    });
+}
+
+function plan() {
+  return state.session ? state.session.blocks : [];
+}
+
+function progress(extra = "") {
+  const s = state.session;
+  if (!s) return;
+  const n = plan().length;
+  const pos = Math.min(s.position.block, n - 1);
+  const b = plan()[pos];
+  const where = s.state === "done" ? "done" : `block ${pos + 1} of ${n}${b && b.practice ? " (practice)" : ""}`;
+  $("progress").textContent = `participant ${s.participant} · ${where}${extra ? ` · ${extra}` : ""}`;
+}
+
+// --- following the session ---------------------------------------------------------------
+
+async function refresh() {
+  state.session = await untilReachable(() => call("GET", sessionPath(state.session.id)));
+  return state.session;
+}
+
+/** Show what the session's state and position call for. */
+async function route() {
+  clearInterval(state.poll);
+  clearInterval(state.breakTimer);
+  const s = await refresh();
+  progress();
+  if (s.state === "done" || s.state === "ended") return results();
+  if (s.state === "paused") {
+    show("paused");
+    state.poll = setInterval(async () => {
+      const again = await refresh();
+      if (again.state !== "paused") route();
+    }, RETRY_MS);
+    return;
+  }
+  if (!s.consented_at) return consent();
+  // Mid-block (a reload, or the server back after a restart): straight back in.
+  if ((s.match && s.match.running) || s.position.trial > 0) return play();
+  const left = s.break_until ? s.break_until - s.now : 0;
+  if (left > 0) return pause(left);
+  return instructions();
+}
+
+function consent() {
+  $("consent-text").replaceChildren(...paragraphs(state.protocol.consent || "There is nothing to agree to."));
+  show("consent");
+}
+
+function pause(seconds) {
+  const until = performance.now() + seconds * 1000;
+  const tick = () => {
+    const left = Math.ceil((until - performance.now()) / 1000);
+    $("break-left").textContent = `${Math.max(0, left)} s`;
+    if (left <= 0) {
+      clearInterval(state.breakTimer);
+      instructions();
+    }
+  };
+  show("break");
+  tick();
+  state.breakTimer = setInterval(tick, 250);
 }
 
 function instructions() {
-  const b = BLOCKS[state.blocks[state.index]];
+  clearInterval(state.breakTimer);
+  const s = state.session;
+  const b = plan()[s.position.block];
   const who = b.role === "keeper" ? "goalkeeper" : "striker";
-  $("instr-title").textContent = `Block ${state.index + 1}: you play the ${who} against ${b.against} (${state.trials} trials)`;
-  $("instr-text").replaceChildren(
-    ...INSTRUCTIONS[b.role].map((t) => {
-      const li = document.createElement("li");
-      li.textContent = t;
-      return li;
-    }),
-  );
+  const what = b.practice ? "practice" : `block ${s.position.block + 1} of ${plan().length}`;
+  $("instr-title").textContent = `${what[0].toUpperCase()}${what.slice(1)}: you play the ${who} (${b.trials} trials)`;
+  $("instr-study").replaceChildren(...(s.position.block === 0 ? paragraphs(state.protocol.instructions) : []));
+  $("instr-text").replaceChildren(...paragraphs(b.instructions));
+  $("instr-practice").hidden = !b.practice;
   $("instr-keys").replaceChildren(keyHelpTable(b.role));
+  $("begin-error").hidden = true;
+  $("begin").disabled = false;
   progress();
   show("instructions");
+  $("begin").focus();
 }
 
-async function runBlock() {
-  const b = BLOCKS[state.blocks[state.index]];
-  const spec = {
-    trials: state.trials,
-    time_limit_s: state.timeLimit,
-    clock: "realtime",
-    striker: b.striker,
-    keeper: b.keeper,
-    label: `study ${state.participant} block ${state.index + 1}`,
-    study: {
-      participant: state.participant,
-      schedule: state.blocks.map((k) => ({ role: BLOCKS[k].role, against: BLOCKS[k].striker.agent || BLOCKS[k].keeper.agent, trials: state.trials })),
-      condition: state.schedule,
-      notes: `block ${state.index + 1} of ${state.blocks.length}`,
-    },
-  };
-  let match;
+/** Take the seat of the current block (the live match's, or a new match's) and play. */
+async function play() {
+  let seat;
   try {
-    [match] = await startMatch(spec, b.role);
+    seat = await untilReachable(() => call("POST", sessionPath(state.session.id, "/next")));
   } catch (e) {
-    $("instr-title").textContent = `Cannot start the block: ${e.message}`;
-    return;
+    if (e.status === 409) return route(); // paused, ended or done meanwhile
+    show("instructions");
+    $("begin-error").textContent = `Cannot start the block: ${e.message}`;
+    $("begin-error").hidden = false;
+    return undefined;
   }
-  state.matches.push(match.id);
+  saveToken(seat.match_id, seat.role, seat.token);
+  state.live = seat;
   const root = $("game");
-  root.querySelector("[data-hud=role]").textContent = b.role;
-  root.querySelector("[data-hud=keys]").replaceChildren(keyHelpTable(b.role));
+  root.querySelector("[data-hud=role]").textContent = seat.role;
+  root.querySelector("[data-hud=keys]").replaceChildren(keyHelpTable(seat.role));
+  root.querySelector("[data-hud=results]").replaceChildren();
   show("game");
-  const game = new Game(root, { matchId: match.id, role: b.role, token: loadToken(match.id, b.role) });
-  window.arena = { game, study: state };
+  const game = new Game(root, { matchId: seat.match_id, role: seat.role, token: loadToken(seat.match_id, seat.role) });
+  state.game = game;
+  window.arena.game = game;
+  // The block's own trial numbers (a resumed block's match starts past its first trial).
+  game.conn.addEventListener("message", (e) => {
+    const m = e.detail;
+    if (m.type === "event" && m.kind === "trial_start") progress(`trial ${seat.first_trial + m.trial + 1} of ${seat.trials}`);
+  });
+  // A seat token refused (the seat was freed after a long drop) or taken by another tab.
+  game.conn.addEventListener("status", (e) => {
+    const st = e.detail;
+    if (st.state !== "failed" || game.ended) return;
+    if (st.code === 4001) leave(game, () => route()); // the session hands out a new seat
+    if (st.code === 4010) leave(game, () => blockFailed("this session was opened in another tab or window"));
+  });
   game.addEventListener("end", (e) => {
     const { reason } = e.detail;
-    setTimeout(() => {
-      game.stop();
-      if (reason !== "set complete") return blockFailed(reason);
-      nextBlock();
-    }, HOLD_MS);
+    // The last outcome stays on the field a moment (none to show after a lost connection).
+    const since = game.lastOutcome ? performance.now() - game.lastOutcome.at : Infinity;
+    leave(game, () => blockEnded(reason), Math.max(0, HOLD_MS - since));
   });
   game.start();
+  progress(`trial ${seat.first_trial + 1} of ${seat.trials}`);
+  return undefined;
 }
 
-function nextBlock() {
-  state.index += 1;
-  if (state.index < state.blocks.length) instructions();
-  else results();
+function leave(game, then, ms = 0) {
+  if (game.left) return;
+  game.left = true;
+  setTimeout(() => {
+    game.stop();
+    if (state.game === game) state.game = null;
+    then();
+  }, ms);
 }
 
-/** A block that ended early (the server failed or stopped, an operator ended it): say why. */
+function blockEnded(reason) {
+  const r = String(reason || "");
+  // A connection that found no match (the server restarted, or ended it while away) or a
+  // routine end: the session says what comes next. Anything else is said first.
+  const routine = ROUTINE_ENDS.includes(r) || r.startsWith("interrupted") || r.startsWith("no such match");
+  if (routine || r.startsWith("abandoned")) return route();
+  return blockFailed(r);
+}
+
+/** A block that ended early (a crash, an operator ended its match): say why. */
 function blockFailed(reason) {
-  state.failures.push({ block: state.index + 1, reason });
-  $("failed-title").textContent = `Block ${state.index + 1} did not finish`;
+  const s = state.session;
+  $("failed-title").textContent = `Block ${s.position.block + 1} did not finish`;
   $("failed-reason").textContent = endReasonText(reason);
-  $("failed-next").textContent = state.index + 1 < state.blocks.length ? "Go on with the next block" : "Go on to the results";
-  progress();
+  $("failed-reason").className = failed(reason) ? "error" : "muted";
   show("failed");
 }
 
 async function results() {
+  clearInterval(state.poll);
   show("results");
-  $("progress").textContent = `participant ${state.participant} · done`;
-  // The title and the failed blocks first: they need no request, and must show even if
-  // the stored demonstrations cannot be read.
-  const fails = state.failures.map((f) => `block ${f.block} did not finish (${endReasonText(f.reason)})`);
-  $("results-title").textContent = fails.length ? "Session over" : "Thank you!";
-  $("results-failures").textContent = fails.length ? `Note: ${fails.join("; ")}` : "";
-  $("results-failures").hidden = !fails.length;
-  let demos = [];
-  try {
-    demos = await api.demonstrations(state.participant);
-  } catch (e) {
-    $("results-summary").textContent = `Cannot read the stored demonstrations: ${e.message}`;
-    return;
-  }
-  demos = demos.filter((d) => state.matches.includes(d.match_id));
-  const mine = (role) => demos.filter((d) => d.role === role);
+  const s = state.session;
+  progress();
+  $("results-title").textContent = s.state === "ended" ? "Session over" : s.state === "done" ? "Thank you!" : "Results so far";
+  const rows = [];
   const parts = [];
-  if (mine("striker").length) parts.push(`as striker: ${mine("striker").filter((d) => d.outcome === "goal").length} goals in ${mine("striker").length} trials`);
-  if (mine("keeper").length) parts.push(`as goalkeeper: ${mine("keeper").filter((d) => d.outcome !== "goal").length} stops in ${mine("keeper").length} trials`);
-  $("results-summary").textContent = `Participant ${state.participant}: ${parts.join("; ") || "no trials were recorded"}.`;
-  $("results-table").querySelector("tbody").replaceChildren(
-    ...demos.map((d) => {
+  for (const b of s.blocks) {
+    const counted = b.outcomes.filter((o) => o.seat_held !== false);
+    if (!b.practice && counted.length) {
+      const goals = counted.filter((o) => o.outcome === "goal").length;
+      parts.push(b.role === "keeper" ? `${b.name}: ${counted.length - goals} stops in ${counted.length} trials` : `${b.name}: ${goals} goals in ${counted.length} trials`);
+    }
+    for (const o of b.outcomes) {
       const tr = document.createElement("tr");
-      tr.dataset.outcome = d.outcome;
-      const setBy = d.source === "manual" ? "the experimenter" : "the outcome";
-      const row = [d.match_id, trialNumber(d.trial), d.role, outcomeText(d.outcome), d.successful ? "successful" : "not successful", setBy];
-      for (const v of row) {
+      tr.dataset.outcome = o.outcome;
+      tr.dataset.block = b.name;
+      const count = b.practice ? "practice" : o.seat_held === false ? "no (seat left)" : "yes";
+      for (const v of [b.name, trialNumber(o.block_trial), b.role, outcomeText(o.outcome), count]) {
         const c = document.createElement("td");
         c.textContent = String(v);
         tr.append(c);
       }
-      return tr;
-    }),
-  );
+      rows.push(tr);
+    }
+  }
+  $("results-summary").textContent = `Participant ${s.participant}: ${parts.join("; ") || "no counted trials"}.`;
+  $("results-table").querySelector("tbody").replaceChildren(...rows);
 }
 
-$("setup-form").addEventListener("submit", (e) => {
+// --- start --------------------------------------------------------------------------------
+
+async function openSession(participant) {
+  const s = await untilReachable(() => call("POST", "/api/study/sessions", { participant }));
+  sessionStorage.setItem(SESSION_KEY, s.id);
+  state.session = s;
+  return route();
+}
+
+async function start() {
+  try {
+    state.protocol = await untilReachable(() => call("GET", "/api/study/protocol"));
+  } catch (e) {
+    show("setup");
+    $("setup-error").textContent = `No study is served: ${e.message}`;
+    $("setup-error").hidden = false;
+    return;
+  }
+  $("study-title").textContent = state.protocol.title || "User study";
+  $("study-protocol").textContent = `protocol ${state.protocol.name} (${state.protocol.digest.slice(0, 19)}…)`;
+  const id = sessionStorage.getItem(SESSION_KEY);
+  if (id) {
+    try {
+      state.session = await untilReachable(() => call("GET", sessionPath(id)));
+      if (state.session.protocol_digest === state.protocol.digest) return void (await route());
+    } catch {
+      // gone (another database) or not ours: start from the form
+    }
+    sessionStorage.removeItem(SESSION_KEY);
+    state.session = null;
+  }
+  show("setup");
+}
+
+$("setup-form").addEventListener("submit", async (e) => {
   e.preventDefault();
-  const f = new FormData(e.target);
-  state.participant = String(f.get("participant")).trim();
-  state.schedule = String(f.get("schedule"));
-  state.blocks = SCHEDULES[state.schedule];
-  state.trials = Number(f.get("trials"));
-  state.timeLimit = Number(f.get("time_limit_s"));
-  state.index = 0;
-  state.matches = [];
-  state.failures = [];
-  instructions();
+  const participant = String(new FormData(e.target).get("participant")).trim();
+  $("setup-error").hidden = true;
+  try {
+    await openSession(participant);
+  } catch (err) {
+    show("setup");
+    $("setup-error").textContent = err.message;
+    $("setup-error").hidden = false;
+  }
 });
-$("begin").addEventListener("click", () => runBlock());
-$("failed-retry").addEventListener("click", () => instructions());
-$("failed-next").addEventListener("click", () => nextBlock());
-$("failed-end").addEventListener("click", () => results());
+$("consent-agree").addEventListener("click", async () => {
+  state.session = await untilReachable(() => call("POST", sessionPath(state.session.id, "/consent")));
+  route();
+});
+$("begin").addEventListener("click", () => {
+  $("begin").disabled = true;
+  play();
+});
+$("break-skip").addEventListener("click", () => instructions());
+$("failed-next").addEventListener("click", () => route());
+$("failed-end").addEventListener("click", async () => {
+  await refresh();
+  results();
+});
+$("next-participant").addEventListener("click", () => sessionStorage.removeItem(SESSION_KEY));
+
+start();

@@ -1,0 +1,168 @@
+"""The study page follows the served protocol, and a participant who reloads the page or
+loses the connection goes on where they were: nothing lost, nothing played twice.
+
+Real parts: a match server on loopback with a small protocol file, the page in Debian's
+headless Chromium, the records in SQLite. Trials are short (2 s, nobody moves: each ends
+as a timeout), so the test's time is the protocol's.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from playwright.sync_api import Page
+
+from tests.web.live import CuttingProxy, LiveServer, start_server
+
+pytestmark = [pytest.mark.browser]
+
+PROTOCOL = """
+[study]
+name = "resume-test"
+title = "Resume test"
+consent = "You agree to a test."
+instructions = "Trials end by themselves."
+intermission_s = 0.3
+
+[[condition]]
+name = "s-hag"
+role = "striker"
+opponent = "hag"
+time_limit_s = 2
+
+[[condition.block]]
+name = "warm-up"
+practice = true
+trials = 1
+
+[[condition.block]]
+name = "main"
+trials = 3
+"""
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[LiveServer, Path]]:
+    d = tmp_path_factory.mktemp("study")
+    (d / "resume.toml").write_text(PROTOCOL)
+    db = d / "arena.sqlite3"
+    s = start_server(db, study_file=d / "resume.toml")
+    yield s, db
+    s.stop()
+
+
+def session_of(base: str, participant: str) -> dict[str, Any]:
+    sessions = httpx.get(f"{base}/api/study/sessions", timeout=10).json()
+    (mine,) = [s for s in sessions if s["participant"] == participant]
+    out: dict[str, Any] = mine
+    return out
+
+
+def wait_session(base: str, participant: str, pred: Any, timeout_s: float = 40.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout_s
+    while True:
+        s = session_of(base, participant)
+        if pred(s):
+            return s
+        assert time.monotonic() < deadline, f"session not there in {timeout_s} s: {s['position']}"
+        time.sleep(0.1)
+
+
+def begin(page: Page, base: str, participant: str) -> None:
+    page.goto(base + "/study.html")
+    page.fill("input[name=participant]", participant)
+    page.click("#setup-form button[type=submit]")
+    page.wait_for_selector("#consent:visible")
+    assert "You agree to a test." in page.inner_text("#consent-text")
+    page.click("#consent-agree")
+    page.wait_for_selector("#instructions:visible")
+    assert "practice" in page.inner_text("#instr-title").lower()
+    page.click("#begin")
+
+
+def main_block_instructions(page: Page) -> None:
+    page.wait_for_function(
+        "() => !document.querySelector('#instructions').hidden"
+        " && document.querySelector('#instr-title').innerText.startsWith('Block 2 of 2')",
+        timeout=20000,
+    )
+
+
+def block_trials(db: Path, participant: str) -> list[tuple[str, int, int]]:
+    """(block, block trial, practice) of every stored trial of the participant, in order."""
+    conn = sqlite3.connect(db)
+    try:
+        rows = conn.execute(
+            "SELECT m.study_block_name, m.study_first_trial + t.idx, m.study_practice"
+            " FROM trials t JOIN matches m ON m.id = t.match_id"
+            " WHERE m.participant = ? ORDER BY t.recorded_at",
+            (participant,),
+        ).fetchall()
+    finally:
+        conn.close()
+    return [(b, int(k), int(p)) for b, k, p in rows]
+
+
+def test_a_reload_mid_block_resumes_the_same_match(
+    study: tuple[LiveServer, Path], page: Page
+) -> None:
+    live, db = study
+    begin(page, live.http, "P11")
+    # The practice trial, then the instructions of the main block.
+    main_block_instructions(page)
+    page.click("#begin")
+    s = wait_session(live.http, "P11", lambda s: s["position"] == {"block": 1, "trial": 1})
+    before = s["match"]["id"]
+    page.reload()
+    # Straight back into the block (no form, no consent), in the same match's seat.
+    page.wait_for_function(
+        "() => window.arena.game && window.arena.game.conn.state === 'connected'", timeout=15000
+    )
+    assert page.evaluate("() => window.arena.game.matchId") == before
+    page.wait_for_selector("#results:visible", timeout=30000)
+    assert page.inner_text("#results-title") == "Thank you!"
+    cells = page.locator("#results-table tbody tr").all_inner_texts()
+    assert len(cells) == 4  # 1 practice + 3
+    assert block_trials(db, "P11") == [
+        ("warm-up", 0, 1),
+        ("main", 0, 0),
+        ("main", 1, 0),
+        ("main", 2, 0),
+    ]
+    # The practice trial is stored but never a demonstration.
+    demos = live.get("/api/demonstrations?participant=P11")
+    assert len(demos) == 3
+    assert session_of(live.http, "P11")["state"] == "done"
+
+
+def test_a_dropped_connection_resumes_the_seat(study: tuple[LiveServer, Path], page: Page) -> None:
+    live, db = study
+    proxy = CuttingProxy(live.port)
+    try:
+        begin(page, proxy.http, "P12")
+        main_block_instructions(page)
+        page.click("#begin")
+        s = wait_session(live.http, "P12", lambda s: s["position"] == {"block": 1, "trial": 1})
+        proxy.cut()
+        page.wait_for_function(
+            "() => window.arena.game && window.arena.game.conn.joinedOnce"
+            " && window.arena.game.conn.state === 'reconnecting'",
+            timeout=10000,
+        )
+        page.wait_for_function("() => window.arena.game.conn.state === 'connected'", timeout=15000)
+        assert page.evaluate("() => window.arena.game.matchId") == s["match"]["id"]
+        page.wait_for_selector("#results:visible", timeout=30000)
+    finally:
+        proxy.close()
+    assert block_trials(db, "P12") == [
+        ("warm-up", 0, 1),
+        ("main", 0, 0),
+        ("main", 1, 0),
+        ("main", 2, 0),
+    ]
