@@ -21,7 +21,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from agents import registry
 from arena_core.protocol import PROTOCOL_VERSION, CloseCode
-from server import access, api, api_document, study_api, study_export_api
+from server import access, api, api_document, operator_api, study_api, study_export_api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
 from server.hub import MatchHub
@@ -121,6 +121,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.include_router(api.router)
     app.include_router(study_export_api.router)
     app.include_router(study_api.router)
+    app.include_router(operator_api.router)
 
     @app.websocket("/ws/matches/{match_id}")
     async def match_socket(ws: WebSocket, match_id: str) -> None:

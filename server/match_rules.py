@@ -214,7 +214,7 @@ class MatchRules(SeatRules):
         self._tick(trial, now)
 
     def _tick(self, trial: PenaltyTrial, now: float) -> None:
-        if trial.done:
+        if trial.done or self.paused:  # a tick that fell due as the operator paused: not played
             return
         tick = trial.tick
         s, k = self.seats[Role.STRIKER], self.seats[Role.KEEPER]

@@ -56,6 +56,7 @@ DEFAULT_KEYBOARD: Mapping[str, str] = MappingProxyType(
         "space": "a",  # kick (striker); dive towards the A/D side (keeper)
         "y": "y",  # mark the last trial successful
         "n": "x",  # mark the last trial not successful
+        "g": "b",  # give the trial in play up (before the kick)
     }
 )
 
@@ -70,6 +71,7 @@ class TeleopConfig:
     dive: str = "a"  # keeper only: with the side the dy stick is pushed to
     mark_successful: str = "y"
     mark_unsuccessful: str = "x"
+    concede: str = "b"  # give the trial in play up (the protocol's concede, before the kick)
     keyboard: Mapping[str, str] = field(default_factory=lambda: DEFAULT_KEYBOARD)
 
 
@@ -77,7 +79,7 @@ DEFAULT_CONFIG = TeleopConfig()
 
 _SECTIONS = {"dead_zone", "axes", "buttons", "keyboard"}
 _AXIS_KEYS = ("dx", "dy", "dtheta")
-_BUTTON_KEYS = ("kick", "dive", "mark_successful", "mark_unsuccessful")
+_BUTTON_KEYS = ("kick", "dive", "mark_successful", "mark_unsuccessful", "concede")
 
 
 def _binding(text: object, key: str) -> AxisBinding:
@@ -145,6 +147,8 @@ def _check_consistent(cfg: TeleopConfig) -> None:
     for action in ("kick", "dive"):
         if getattr(cfg, action) in marks:
             raise ValueError(f"buttons.{action} must not also be a mark button")
+    if cfg.concede in marks | {cfg.kick, cfg.dive}:
+        raise ValueError("buttons.concede must differ from kick, dive and the mark buttons")
 
 
 def load_config(path: str | Path) -> TeleopConfig:

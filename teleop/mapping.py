@@ -9,6 +9,7 @@ The default table (``teleop.config.DEFAULT_CONFIG``, documented in docs/teleop.m
   A + left stick to a side  dive to that side (keeper only; the keeper's own
                             left or right, as ``Action.dive``)
   Y / X                     mark the last finished trial successful / not
+  B                         give the trial in play up (before the kick): "conceded"
 
 Every axis passes a scaled dead zone first: values within it are the device's
 noise and read as 0, and the rest of the range is stretched back to (0, 1] so
@@ -48,6 +49,7 @@ class Command:
     mark: bool | None = None
     connected: bool = True
     quit: bool = False
+    concede: bool = False  # the concede button was pressed at this poll
 
 
 class PadMapper:
@@ -84,4 +86,6 @@ class PadMapper:
             mark = True
         elif cfg.mark_unsuccessful in pressed:
             mark = False
-        return Command(Action(dx, dy, dtheta, kick, dive), mark=mark, quit=state.quit)
+        concede = cfg.concede in pressed
+        action = Action(dx, dy, dtheta, kick, dive)
+        return Command(action, mark=mark, quit=state.quit, concede=concede)

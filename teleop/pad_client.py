@@ -31,6 +31,7 @@ from arena_core.protocol import (
     ActionMsg,
     AnnotationPatch,
     Clock,
+    Concede,
     ErrorMsg,
     EventMsg,
     Input,
@@ -308,10 +309,14 @@ class TeleopClient:
     async def _answer(self, ws: ClientConnection, tick: int) -> None:
         assert self.session is not None
         self.latest_tick = tick
-        action = self._poll().action
+        cmd = self._poll()
+        action = cmd.action
         seq = self.session.next_seq()
         msg = Input(type="input", seq=seq, tick=tick, action=ActionMsg(**action._asdict()))
         await ws.send(msg.model_dump_json())
+        if cmd.concede and self._in_trial:  # the server refuses it after the kick, and says so
+            await ws.send(Concede(type="concede").model_dump_json())
+            self.status.say("you gave this trial up")
 
     def _handle(self, msg: Any) -> bool:
         """Non-frame messages; True when the match is over."""

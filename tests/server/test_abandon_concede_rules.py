@@ -17,7 +17,7 @@ from server.match_effects import (
 )
 from server.match_rules import MatchRules
 from server.settings import ServerSettings
-from tests.server.test_match_rules import K, S, Client, deliver, inp, rules
+from tests.server.test_match_rules import Client, K, S, deliver, inp, rules
 
 HAG = SeatSpec(kind=SeatKind.AGENT, agent="hag")
 BOT = SeatSpec(kind=SeatKind.REMOTE_AGENT, agent="bot")
@@ -170,6 +170,10 @@ def test_pause_and_resume_are_events_and_refuse_what_does_not_apply() -> None:
     assert m.resume(1.0) == "the match is not paused"
     assert m.pause(1.0, "participant asked") is None
     assert m.pause(1.1) == "the match is paused already"
+    trial = m.trial
+    assert trial is not None
+    m.tick(trial, 1.15)  # a tick that fell due as the pause came: not played
+    assert trial.tick == 0
     err = m.concede(S, 1.2)
     assert err is not None and err.message == "the match is paused"
     assert m.resume(2.0) is None

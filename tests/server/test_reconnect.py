@@ -37,13 +37,13 @@ def events_once_ended(
         time.sleep(0.02)
 
 
-def _match(live: LiveServer, clock: str = "lockstep") -> dict[str, Any]:
+def _match(live: LiveServer, clock: str = "lockstep", striker: str = "human") -> dict[str, Any]:
     return live.create(
         clock=clock,
         trials=1,
         time_limit_s=30.0,
         lockstep_deadline_s=0.05,
-        striker={"kind": "human"},
+        striker={"kind": striker},
         keeper={"kind": "agent", "agent": "hag"},
     )
 
@@ -86,7 +86,9 @@ def test_reconnect_within_grace_resumes_with_snapshot(live: LiveServer) -> None:
 
 
 def test_after_grace_the_seat_is_freed_once(live: LiveServer) -> None:
-    m = _match(live, "realtime")  # lockstep would finish the trial at once without its striker
+    """A program's open seat (a human one ends the match: test_abandoned.py)."""
+    # lockstep would finish the trial at once without its striker
+    m = _match(live, "realtime", striker="remote_agent")
     token = m["seats"]["striker"]["token"]
 
     async def go() -> None:

@@ -113,7 +113,8 @@ def _leave_case(live: LiveServer, how: str) -> None:
     started after the leave, so a timer the leave might have started fires before it ends,
     and a second freeing of the striker's (still empty) seat would show before the keeper's.
     """
-    m = _match(live, keeper={"kind": "human"})
+    # Programs' open seats: a human seat left empty would end the match (test_abandoned.py).
+    m = _match(live, striker={"kind": "remote_agent"}, keeper={"kind": "remote_agent"})
     tokens = {r: m["seats"][r]["token"] for r in ("striker", "keeper")}
 
     async def go() -> list[SeatEvent]:

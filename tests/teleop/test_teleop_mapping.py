@@ -183,3 +183,15 @@ def test_state_rejects_unknown_controls() -> None:
     with pytest.raises(ValueError, match="unknown pad control"):
         state(buttons=("z",))
     assert set(AXES) >= {"leftx", "lefty", "rightx", "righty"}
+
+
+def test_the_concede_button_fires_once_a_press_and_must_be_a_button_of_its_own() -> None:
+    from teleop.config import parse_config
+
+    m = PadMapper(Role.KEEPER)
+    assert m.map(state(buttons=("b",))).concede is True
+    assert m.map(state(buttons=("b",))).concede is False  # held: once a press
+    assert m.map(state()).concede is False
+    assert m.map(state(buttons=("b",))).concede is True
+    with pytest.raises(ValueError, match="concede must differ"):
+        parse_config({"buttons": {"concede": "y"}})

@@ -310,7 +310,8 @@ def test_the_pages_words_for_outcomes_and_end_reasons(live: LiveServer, tab: Tab
     ]
     assert got["failed"] == [True, False]
     assert got["counts"] == ["1 goal", "2 goals", "0 trials"]
-    assert got["scores"] == ["1 goal in 2 trials", "1 stop in 2 trials"]
+    # the keeper's stops are its saves: a miss, a timeout or a trial given up is none
+    assert got["scores"] == ["1 goal in 2 trials", "1 save, 1 goal against in 2 trials"]
     assert got["first"] == 1
 
 

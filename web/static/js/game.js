@@ -7,7 +7,13 @@
 import { MatchConnection } from "./connection.js";
 import { FieldView, FrameBuffer } from "./field.js";
 import { InputController, KEY_HELP } from "./input.js";
-import { goodFor, opponentHint, outcomeText, scoreText, trialNumber } from "./words.js";
+import { CLIENT_MSG } from "./protocol.js";
+import { opponentHint, outcomeText, scoreText, trialNumber, verdict } from "./words.js";
+
+// The key that gives the trial in play up (the "concede" message; before the kick only).
+export const CONCEDE_KEY = "KeyG";
+const CONCEDE_HELP = ["G", "give this trial up (before the kick): it is stored as given up, not as time up"];
+const VERDICT_KIND = { good: "ok", bad: "bad", neutral: "neutral" };
 
 export function el(tag, attrs = {}, text = "") {
   const e = document.createElement(tag);
@@ -17,7 +23,7 @@ export function el(tag, attrs = {}, text = "") {
 }
 
 export function keyHelpTable(role) {
-  const rows = [...(KEY_HELP[role] || []), ...KEY_HELP.gamepad];
+  const rows = [...(KEY_HELP[role] || []), CONCEDE_HELP, ...KEY_HELP.gamepad];
   const table = el("table", { class: "keys" });
   for (const [key, what] of rows) {
     const tr = el("tr");
@@ -63,6 +69,43 @@ export class Game extends EventTarget {
     this.conn.addEventListener("message", (e) => this.onMessage(e.detail));
     this.hudTimer = null;
     this.onResize = () => this.view && this.view.resize();
+    this.kicked = false; // the kick of the trial in play was commanded: no concede any more
+    this.paused = false;
+    this.conceded = null; // the trial this page gave up
+    this.concedeButton = this.player ? this.makeConcedeButton() : null;
+    this.onConcedeKey = (e) => {
+      if (e.code !== CONCEDE_KEY || e.repeat || e.ctrlKey || e.metaKey || e.altKey) return;
+      if (e.target && ["INPUT", "SELECT", "TEXTAREA"].includes(e.target.tagName)) return;
+      e.preventDefault();
+      this.concede();
+    };
+  }
+
+  /** The page's "Give up this trial" button (play.html has one; made here on pages without). */
+  makeConcedeButton() {
+    let b = this.q("[data-hud=concede]");
+    if (!b) {
+      b = el("button", { type: "button", "data-hud": "concede", class: "secondary concede" }, "Give up this trial (G)");
+      const hud = this.q("aside.hud") || this.root;
+      hud.insertBefore(b, hud.querySelector(".keys-box"));
+    }
+    b.disabled = true;
+    b.addEventListener("click", () => this.concede());
+    return b;
+  }
+
+  canConcede() {
+    return this.player && this.inTrial && !this.ended && !this.kicked && !this.paused && this.conceded !== this.trial;
+  }
+
+  /** Give the trial in play up (the server refuses it after the kick; its error is shown). */
+  concede() {
+    if (!this.canConcede()) return false;
+    if (!this.conn.send({ type: CLIENT_MSG.CONCEDE })) return false;
+    this.conceded = this.trial;
+    this.banner("You gave this trial up", "info", 1500);
+    this.drawHud();
+    return true;
   }
 
   start() {
@@ -74,6 +117,7 @@ export class Game extends EventTarget {
     this.raf = requestAnimationFrame(frame);
     this.hudTimer = setInterval(() => this.drawHud(), 100);
     window.addEventListener("resize", this.onResize);
+    if (this.player) window.addEventListener("keydown", this.onConcedeKey);
     return this;
   }
 
@@ -81,6 +125,7 @@ export class Game extends EventTarget {
     cancelAnimationFrame(this.raf);
     clearInterval(this.hudTimer);
     window.removeEventListener("resize", this.onResize);
+    window.removeEventListener("keydown", this.onConcedeKey);
     this.conn.close();
     if (this.input) this.input.destroy();
   }
@@ -119,6 +164,9 @@ export class Game extends EventTarget {
         return;
       case "event":
         return this.onEvent(m);
+      case "error":
+        if (m.ref === "concede") this.banner(`Cannot give up: ${m.message}`, "warn", 2500);
+        return;
       default:
     }
   }
@@ -130,6 +178,8 @@ export class Game extends EventTarget {
     this.results = snap.results || [];
     this.trial = snap.trial || 0;
     this.inTrial = Boolean(snap.in_trial);
+    this.paused = Boolean(m.match.paused);
+    if (this.paused) this.banner("Paused by the operator: wait for them to resume", "warn", 0);
     if (!this.view) {
       const orientation = this.role === "striker" ? "up" : this.role === "keeper" ? "down" : "right";
       this.view = new FieldView(this.q("canvas.field"), this.geometry, orientation);
@@ -186,7 +236,16 @@ export class Game extends EventTarget {
       this.inTrial = true;
       this.countdownUntil = null;
       this.lastOutcome = null;
+      this.kicked = false;
       this.timeLeft = d.time_limit_s ?? this.timeLeft;
+    } else if (m.kind === "kick") {
+      this.kicked = true;
+    } else if (m.kind === "match_paused") {
+      this.paused = true;
+      this.banner("Paused by the operator: wait for them to resume", "warn", 0);
+    } else if (m.kind === "match_resumed") {
+      this.paused = false;
+      this.banner("Resumed", "ok", 1500);
     } else if (m.kind === "outcome") {
       this.inTrial = false;
       this.lastOutcome = { outcome: d.outcome, reason: d.reason || "", trial: m.trial, at: performance.now() };
@@ -238,10 +297,15 @@ export class Game extends EventTarget {
     return { goals, played: this.results.length, others: this.results.length - goals };
   }
 
+  /** The words for an outcome on this page: a keeper reads a goal as "Goal against". */
+  outcomeWords(outcome, reason) {
+    return this.role === "keeper" && outcome === "goal" ? "Goal against" : outcomeText(outcome, reason);
+  }
+
   /** One line of the results list: "trial 2: Missed: wide, d* 0.41 m". */
   resultText(r) {
     const d = r.final_d_star_m != null ? `, d* ${r.final_d_star_m.toFixed(2)} m` : "";
-    return `trial ${trialNumber(r.index)}: ${outcomeText(r.outcome, this.reasons[r.index])}${d}`;
+    return `trial ${trialNumber(r.index)}: ${this.outcomeWords(r.outcome, this.reasons[r.index])}${d}`;
   }
 
   drawHud() {
@@ -257,15 +321,15 @@ export class Game extends EventTarget {
     set("timer", this.timeLeft == null ? "–" : `${Math.max(0, this.timeLeft).toFixed(1)} s`);
     set("score", this.match ? scoreText(this.results, this.role) : "–");
     const last = this.lastOutcome || (this.results.length ? this.results[this.results.length - 1] : null);
-    const lastText = last ? outcomeText(last.outcome, last.reason ?? this.reasons[last.index ?? last.trial]) : "–";
+    const lastText = last ? this.outcomeWords(last.outcome, last.reason ?? this.reasons[last.index ?? last.trial]) : "–";
     set("outcome", lastText);
     // The outcome stays on the field until the next trial starts (the last one: until the end screen).
     const big = this.q("[data-hud=outcome-big]");
     if (big) {
       big.hidden = !this.lastOutcome;
       if (this.lastOutcome) {
-        set("outcome-big", outcomeText(this.lastOutcome.outcome, this.lastOutcome.reason));
-        big.dataset.kind = goodFor(this.role, this.lastOutcome.outcome) ? "ok" : "bad";
+        set("outcome-big", this.outcomeWords(this.lastOutcome.outcome, this.lastOutcome.reason));
+        big.dataset.kind = VERDICT_KIND[verdict(this.role, this.lastOutcome.outcome, this.lastOutcome.reason)];
       }
     }
     const cd = this.q("[data-hud=countdown]");
@@ -293,9 +357,16 @@ export class Game extends EventTarget {
         }
       }
     }
+    if (this.concedeButton) this.concedeButton.disabled = !this.canConcede();
     const list = this.q("[data-hud=results]");
     if (list && list.childElementCount !== this.results.length) {
-      list.replaceChildren(...this.results.map((r) => el("li", { "data-outcome": r.outcome }, this.resultText(r))));
+      list.replaceChildren(...this.results.map((r) => this.resultItem(r)));
     }
+  }
+
+  /** A results list item, marked with its outcome and what it means for this page's player. */
+  resultItem(r) {
+    const v = verdict(this.role === "spectator" ? "striker" : this.role, r.outcome, this.reasons[r.index]);
+    return el("li", { "data-outcome": r.outcome, "data-verdict": v }, this.resultText(r));
   }
 }

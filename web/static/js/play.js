@@ -5,7 +5,7 @@
 // and "Play again" (the same match, next seed) / "Back to the lobby".
 
 import { loadToken, playUrl, saveToken, startMatch } from "./api.js";
-import { Game, el, keyHelpTable } from "./game.js";
+import { Game, keyHelpTable } from "./game.js";
 import { DEFAULT_DEAD_ZONE } from "./input.js";
 import { endReasonText, failed, scoreText } from "./words.js";
 
@@ -52,7 +52,7 @@ function endScreen(game, { reason, results, nextMatch, match }) {
   q("reason").textContent = endReasonText(reason);
   q("reason").className = failed(reason) ? "error" : "muted";
   q("summary").textContent = results.length ? (role === "spectator" ? scoreText(results, "striker") : `You: ${scoreText(results, role)}`) : "No trial was played.";
-  q("results").replaceChildren(...results.map((r) => el("li", { "data-outcome": r.outcome }, game.resultText(r))));
+  q("results").replaceChildren(...results.map((r) => game.resultItem(r)));
   const again = q("again");
   again.hidden = role === "spectator" || !match;
   again.onclick = async () => {

@@ -26,6 +26,10 @@ export function outcomeText(outcome, reason = "") {
   if (outcome === "goal") return "Goal!";
   if (outcome === "saved") return "Saved";
   if (outcome === "timeout") return "Time up";
+  if (outcome === "conceded") {
+    const who = /^the (striker|keeper) conceded$/.exec(reason);
+    return who ? `Given up by the ${who[1]}` : "Given up";
+  }
   if (outcome === "missed") {
     const why = MISSED[reason];
     return why ? `Missed: ${why}` : "Missed";
@@ -33,9 +37,24 @@ export function outcomeText(outcome, reason = "") {
   return String(outcome || "?");
 }
 
-/** Whether the outcome is good for the person playing ``role`` (spectators side with the striker). */
-export function goodFor(role, outcome) {
-  return role === "keeper" ? outcome !== "goal" : outcome === "goal";
+/**
+ * What an outcome means for the person playing ``role``: "good", "bad" or "neutral"
+ * (spectators side with the striker). The striker wants a goal; anything else is bad.
+ * The keeper: a goal against is bad, a save (the keeper touched the kicked ball) good; a
+ * miss, a timeout or a trial the striker gave up is no goal but no stop either (neutral);
+ * a trial the keeper gave up is bad. ``reason`` is the referee's (arena_core/referee.py).
+ */
+export function verdict(role, outcome, reason = "") {
+  if (role !== "keeper") return outcome === "goal" ? "good" : "bad";
+  if (outcome === "goal") return "bad";
+  if (outcome === "saved") return "good";
+  if (outcome === "conceded" && reason === "the keeper conceded") return "bad";
+  return "neutral";
+}
+
+/** Whether the outcome is good for the person playing ``role`` (see ``verdict``). */
+export function goodFor(role, outcome, reason = "") {
+  return verdict(role, outcome, reason) === "good";
 }
 
 /** A match's end_reason (MatchInfo.end_reason, match_end's detail.reason) in a sentence. */
@@ -46,6 +65,10 @@ export function endReasonText(reason) {
   if (r === "server stopped") return "The server was stopped.";
   if (r === "ended by admin") return "An operator ended the match.";
   if (r === "the match is over") return "The match is over.";
+  const abandoned = /^abandoned: (striker|keeper) seat empty past the (.+) grace$/.exec(r);
+  if (abandoned) {
+    return `Abandoned: the ${abandoned[1]}'s seat was empty for longer than the ${abandoned[2]} grace period (no trial in play was kept).`;
+  }
   if (r.startsWith("error:") || r === "server error") {
     const what = r.startsWith("error:") ? r.slice(6).trim() : "an error on the server";
     return `The match failed: ${what}.`;
@@ -59,11 +82,18 @@ export function failed(reason) {
   return r.startsWith("error:") || r === "server error";
 }
 
-/** "3 goals in 5 trials" for a striker, "4 stops in 5 trials" for a keeper. */
+/**
+ * "3 goals in 5 trials" for a striker; "2 saves, 1 goal against in 5 trials" for a keeper:
+ * only a save (the keeper touched the kicked ball) counts as a stop, not a miss, a
+ * timeout or a trial given up.
+ */
 export function scoreText(results, role) {
   const goals = results.filter((r) => r.outcome === "goal").length;
   const n = count(results.length, "trial");
-  if (role === "keeper") return `${count(results.length - goals, "stop")} in ${n}`;
+  if (role === "keeper") {
+    const saves = results.filter((r) => r.outcome === "saved").length;
+    return `${count(saves, "save")}, ${count(goals, "goal")} against in ${n}`;
+  }
   return `${count(goals, "goal")} in ${n}`;
 }
 

@@ -1,0 +1,64 @@
+"""The play page scores from its player's side, in Debian's headless Chromium.
+
+A person in the keeper's seat against the ``corner`` striker (seed 5: its first shot goes
+wide, its second in, against a keeper who stands still): the miss is no goal but no stop
+(plain), the goal against is bad (red), and the score reads "0 saves, 1 goal against";
+then the keeper gives the third trial up with the page's button. A save would be good
+(green): the same function says so in the page.
+"""
+
+from __future__ import annotations
+
+import pytest
+from playwright.sync_api import Page
+
+from tests.web.live import LiveServer, screenshot
+
+pytestmark = pytest.mark.browser
+
+
+def test_the_keepers_page_scores_from_the_keepers_side(live: LiveServer, page: Page) -> None:
+    m = live.create(
+        clock="realtime",
+        trials=3,
+        seed=5,
+        time_limit_s=12.0,
+        intermission_s=0.0,
+        striker={"kind": "agent", "agent": "corner"},
+        keeper={"kind": "human"},
+    )
+    token = m["seats"]["keeper"]["token"]
+    page.goto(f"{live.http}/play.html?match={m['id']}&role=keeper#token={token}")
+    page.wait_for_selector("[data-hud=results] li:nth-child(2)", timeout=30_000)
+    verdicts = page.eval_on_selector_all(
+        "[data-hud=results] li", "(els) => els.map((e) => [e.dataset.outcome, e.dataset.verdict])"
+    )
+    assert verdicts == [["missed", "neutral"], ["goal", "bad"]]
+    colours = page.eval_on_selector_all(
+        "[data-hud=results] li", "(els) => els.map((e) => getComputedStyle(e).color)"
+    )
+    assert colours[1] == "rgb(229, 72, 77)" and colours[0] != colours[1]  # --bad: #e5484d
+    assert page.locator("[data-hud=score]").inner_text() == "0 saves, 1 goal against in 2 trials"
+    assert "trial 2: Goal against" in page.locator("[data-hud=results]").inner_text()
+    # the goal against stays on the field until the next trial starts: bad, not good
+    page.wait_for_function("() => window.arena.game.inTrial && window.arena.game.trial === 2")
+    page.locator("[data-hud=concede]").click()
+    page.wait_for_selector("[data-hud=outcome-big][data-kind=bad]")
+    assert page.locator("[data-hud=outcome-big]").inner_text() == "Given up by the keeper"
+    page.wait_for_selector("[data-hud=end]:not([hidden])", timeout=10_000)
+    summary = page.locator("[data-end=summary]").inner_text()
+    assert summary == "You: 0 saves, 1 goal against in 3 trials"
+    screenshot(page, "keeper-end-screen.png")
+    words = page.evaluate(
+        """async () => {
+          const w = await import('/js/words.js');
+          return [w.verdict('keeper', 'saved'), w.verdict('keeper', 'timeout'),
+                  w.verdict('keeper', 'conceded', 'the striker conceded'),
+                  w.verdict('striker', 'goal'), w.verdict('striker', 'conceded')];
+        }"""
+    )
+    assert words == ["good", "neutral", "neutral", "good", "bad"]
+    trials = live.wait_trials(m["id"], 3)
+    assert [t["outcome"] for t in trials] == ["missed", "goal", "conceded"]
+    # a keeper's conceded trial is no successful demonstration of the keeper
+    assert trials[2]["successful"] == {"keeper": False}
