@@ -95,7 +95,7 @@ function cell(text, attrs = {}) {
 function button(label, act, run) {
   const b = document.createElement("button");
   b.type = "button";
-  b.className = "small";
+  b.className = act === "end" || act === "skip" ? "small secondary" : "small";
   b.textContent = label;
   b.dataset.act = act;
   b.addEventListener("click", async () => {
@@ -202,15 +202,30 @@ function matchRow(m) {
   return tr;
 }
 
+/**
+ * Put ``rows`` into ``tbody``, keeping each old row that reads the same (its buttons stay
+ * the same elements, so a click is never lost to the next poll's redraw).
+ */
+function patch(tbody, rows) {
+  const old = [...tbody.children];
+  rows.forEach((row, i) => {
+    const was = old[i];
+    if (was && was.outerHTML === row.outerHTML) return;
+    if (was) was.replaceWith(row);
+    else tbody.append(row);
+  });
+  for (const extra of old.slice(rows.length)) extra.remove();
+}
+
 function render(live) {
   const sessions = live.sessions || [];
-  document.querySelector("#sessions tbody").replaceChildren(...sessions.map(sessionRow));
+  patch(document.querySelector("#sessions tbody"), sessions.map(sessionRow));
   document.getElementById("sessions").hidden = !sessions.length;
   const none = document.getElementById("no-sessions");
   none.hidden = sessions.length > 0;
   none.textContent = live.protocol ? "No participant has started a session of the served study." : "This server serves no study protocol (arena serve --study FILE): only its matches are shown.";
   const matches = live.matches || [];
-  document.querySelector("#live-matches tbody").replaceChildren(...matches.map(matchRow));
+  patch(document.querySelector("#live-matches tbody"), matches.map(matchRow));
   document.getElementById("live-matches").hidden = !matches.length;
   document.getElementById("no-matches").hidden = matches.length > 0;
 }

@@ -1,0 +1,143 @@
+"""The operator's console (operator.html, server/operator_api.py) in Debian's headless Chromium,
+behind the operator login of a server with an admin token (as ``arena serve --lan`` runs).
+
+A participant's session of a two-block protocol is played from a second page; the console
+shows it live (block, trial, seat connected, outcomes), pauses and resumes its match (the
+participant's page says so), puts a note on the trial the participant gave up, skips the
+block and ends the session.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+from playwright.sync_api import Browser, Page
+
+from server.settings import LOOPBACK_HOSTS
+from tests.web.live import LiveServer, screenshot, start_server
+from tests.web.study_protocols import protocol, write_protocol
+
+pytestmark = pytest.mark.browser
+TOKEN = "console-token-1"
+AUTH = {"Authorization": f"Bearer {TOKEN}"}
+
+
+@pytest.fixture(scope="module")
+def lan(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    d = tmp_path_factory.mktemp("console")
+    study = write_protocol(
+        d, protocol(("striker", "hag", 3, 20.0), ("keeper", "bis", 2, 20.0), pause=0.3)
+    )
+    s = start_server(
+        d / "arena.sqlite3", admin_token=TOKEN, allowed_hosts=LOOPBACK_HOSTS, study_file=study
+    )
+    yield s
+    s.stop()
+
+
+def _post(s: LiveServer, path: str, body: Any = None) -> Any:
+    r = httpx.post(s.http + path, json=body, headers=AUTH, timeout=10)
+    assert r.status_code == 200, f"POST {path}: {r.status_code} {r.text}"
+    return r.json()
+
+
+def _get(s: LiveServer, path: str) -> Any:
+    r = httpx.get(s.http + path, headers=AUTH, timeout=10)
+    assert r.status_code == 200, f"GET {path}: {r.status_code} {r.text}"
+    return r.json()
+
+
+def _cell(page: Page, session_id: str, col: str) -> str:
+    return page.locator(f"tr[data-session={session_id}] [data-col={col}]").inner_text()
+
+
+def _wait_cell(page: Page, session_id: str, col: str, pattern: str) -> None:
+    page.wait_for_function(
+        """([sid, col, pattern]) => {
+          const c = document.querySelector(`tr[data-session=${sid}] [data-col=${col}]`);
+          return c && new RegExp(pattern).test(c.textContent);
+        }""",
+        arg=[session_id, col, pattern],
+        timeout=10_000,
+    )
+
+
+def test_the_console_shows_participants_live_and_acts_on_them(
+    lan: LiveServer, browser: Browser
+) -> None:
+    assert httpx.get(lan.http + "/api/operator/live", timeout=5).status_code == 401
+    ctx = browser.new_context(viewport={"width": 1280, "height": 900})
+    console, player = ctx.new_page(), ctx.new_page()
+    errors: list[str] = []
+    for p in (console, player):
+        p.on("pageerror", lambda e: errors.append(str(e)))
+    console.goto(lan.http + "/operator.html")
+    console.wait_for_selector("#operator-state[data-operator=false]")
+    assert console.locator("#console").is_hidden()
+    console.fill("#login input[name=token]", TOKEN)
+    console.click("#login button[type=submit]")
+    console.wait_for_selector("#console:not([hidden])")
+
+    session = _post(lan, "/api/study/sessions", {"participant": "P01"})
+    sid = session["id"]
+    _post(lan, f"/api/study/sessions/{sid}/consent")
+    seat = _post(lan, f"/api/study/sessions/{sid}/next")
+    mid = seat["match_id"]
+    player.goto(f"{lan.http}/play.html?match={mid}&role=striker#token={seat['token']}")
+    player.wait_for_function("() => window.arena && window.arena.game.inTrial")
+
+    _wait_cell(console, sid, "seat", "^connected$")
+    assert _cell(console, sid, "participant") == "P01"
+    assert _cell(console, sid, "block") == "1 of 2: block-0"
+    assert _cell(console, sid, "trial") == "1 of 3"
+    console.wait_for_selector(f"tr[data-match={mid}]")  # and among the running matches
+
+    row = console.locator(f"tr[data-session={sid}]")
+    row.locator("button[data-act=pause]").click()
+    player.wait_for_selector("[data-hud=banner]:has-text('Paused by the operator')")
+    assert _get(lan, f"/api/matches/{mid}")["paused"] is True
+    _wait_cell(console, sid, "state", "paused")
+    t0 = player.evaluate("() => window.arena.game.timeLeft")
+    time.sleep(0.4)
+    assert player.evaluate("() => window.arena.game.timeLeft") == t0  # the trial clock stands
+    assert player.locator("[data-hud=concede]").is_disabled()
+    screenshot(console, "operator-console.png")
+    row.locator("button[data-act=resume]").click()
+    player.wait_for_selector("[data-hud=banner]:has-text('Resumed')")
+    assert _get(lan, f"/api/matches/{mid}")["paused"] is False
+
+    player.keyboard.press("KeyG")  # the participant gives the trial up: an outcome to note
+    console.wait_for_selector(f"tr[data-session={sid}] .outcome[data-outcome=conceded]")
+    _wait_cell(console, sid, "trial", "^2 of 3$")
+    chip = console.locator(f"tr[data-session={sid}] .outcome").first
+    assert chip.inner_text() == "1.1 gave up"
+    chip.click()
+    assert console.input_value("#note input[name=match]") == mid
+    assert console.input_value("#note input[name=trial]") == "1"
+    console.fill("#note input[name=text]", "gave up at once")
+    console.select_option("#note select[name=successful]", "false")
+    console.click("#note button[type=submit]")
+    console.wait_for_selector("#note-result[data-state=ok]")
+    notes = _get(lan, f"/api/operator/matches/{mid}/notes")
+    assert [(n["trial"], n["text"], n["successful"]) for n in notes] == [
+        (0, "gave up at once", False)
+    ]
+
+    row.locator("button[data-act=skip]").click()
+    _wait_cell(console, sid, "block", "^2 of 2: block-1$")
+    player.wait_for_selector("[data-hud=end]:not([hidden])", timeout=10_000)
+    assert re.search("skipped", player.locator("[data-end=reason]").inner_text(), re.I)
+    console.on("dialog", lambda d: d.accept())
+    row.locator("button[data-act=end]").click()
+    _wait_cell(console, sid, "state", "^ended$")
+    assert _get(lan, f"/api/study/sessions/{sid}")["state"] == "ended"
+    assert row.locator("button").count() == 0  # nothing more to do with an ended session
+    trials = _get(lan, f"/api/matches/{mid}/trials")
+    assert [(t["outcome"], t["seat_held"]) for t in trials] == [("conceded", True)]
+    assert not errors, errors
+    ctx.close()
