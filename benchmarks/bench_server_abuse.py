@@ -1,7 +1,8 @@
 """Realtime tick lateness and server memory while one client after another attacks.
 
     .venv/bin/python benchmarks/bench_server_abuse.py [--matches 8] [--seconds 8]
-        [--attacks cost,malformed,pings,stalled,lockstep,annotations] [--stalled-seconds 40]
+        [--attacks cost,malformed,pings,stalled,lockstep,annotations,nested,utf8,rest]
+        [--stalled-seconds 40] [--recorded 400]
         [--rounds 1] [--attacker-address 127.0.0.2] [-- arena serve flags]
 
 The server runs in its own process (``arena serve``, default limits) with
@@ -27,7 +28,13 @@ The attacks, from this process:
   ``--stalled-seconds``: the server's buffers take a while to fill at a
   spectator's 20 KB/s, then the write timeout runs);
 - lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out;
-- annotations: a seat's holder sends 8 annotations of 60 KB every tick.
+- annotations: a seat's holder sends 8 annotations of 60 KB every tick;
+- nested: a seat's holder sends 50 KB frames of objects nested 10 000 deep, 100 a
+  second (each refused ``invalid`` before decoding; was a RecursionError);
+- utf8: 4 raw sockets send text frames that are not UTF-8 as fast as they can
+  (1007 each time, reconnecting);
+- rest: one client reads ``GET /api/matches?limit=1000`` flat out, over
+  ``--recorded`` (400) ended matches made before the first phase.
 
 Printed per phase: tick lateness p50/p99/p99.9/max, the server process's CPU
 (a share of one core: what the attack costs it, whatever the machine's load),
@@ -35,8 +42,8 @@ the server's RSS at the phase's end and its growth since the start, and what the
 the median p99 of each kind of phase. ``--rounds N`` repeats the attacks, each
 after a quiet phase of its own, so that the shared machine's bursts of load
 fall on quiet and attacked phases alike.
-Targets: attacked p99 at most 2 ms above the quiet p99; RSS growth over all
-phases under 64 MB.
+Targets: attacked p99 at most 1 ms above the quiet p99 (issue 23; it was 2 ms);
+RSS growth over all phases under 64 MB.
 """
 
 from __future__ import annotations
@@ -318,6 +325,76 @@ async def attack_annotations(srv: Target, stop: asyncio.Event, counts: Counts) -
     await reconnecting(stop, counts, session)
 
 
+async def attack_nested(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    """A seat's holder sends 50 KB frames of objects nested 10 000 deep, 100 a second."""
+    m = srv.create(trials=1000, striker={"kind": "human"}, keeper={"kind": "agent", "agent": "hag"})
+    token = m["seats"]["striker"]["token"]  # type: ignore[index]
+    nested = '{"a":' * 10_000 + "1" + "}" * 10_000
+
+    async def session() -> None:
+        async with attacker_connect(srv.ws(str(m["id"]))) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "striker", "token": token}))
+            drain = asyncio.create_task(_drain(ws, counts, stop))
+
+            async def one() -> None:
+                await ws.send(nested)
+                counts["sent"] = counts.get("sent", 0) + 1
+
+            try:
+                await _paced(stop, 100.0, one)
+            finally:
+                drain.cancel()
+
+    await reconnecting(stop, counts, session)
+
+
+async def attack_utf8(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    """4 raw sockets, each sending a text frame that is not UTF-8 right after its join, then
+    reading to the server's close (1007) and connecting again: a line in the log each, before."""
+    loop = asyncio.get_running_loop()
+    join = ws_frame(0x1, b'{"type": "join", "role": "spectator"}')
+    bad = ws_frame(0x1, b'{"type": "ping", "id": 1, "x": "\xff\xfe"}')
+
+    async def session() -> None:
+        s = await raw_ws(srv.port, f"/ws/matches/{srv.ids[0]}")
+        try:
+            await loop.sock_sendall(s, join + bad)
+            counts["bad frames sent"] = counts.get("bad frames sent", 0) + 1
+            got = b""
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(5.0):
+                    while chunk := await loop.sock_recv(s, 65536):
+                        got += chunk
+            if b"\x88" in got and b"\x03\xef" in got:  # a close frame with 1007
+                counts["closed 1007"] = counts.get("closed 1007", 0) + 1
+        finally:
+            s.close()
+
+    await asyncio.gather(*(reconnecting(stop, counts, session) for _ in range(4)))
+
+
+async def attack_rest(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    """GET /api/matches?limit=1000 flat out (one request after the other), as a lobby that
+    polls hard would, over the ``--recorded`` matches of the records."""
+    transport = httpx.AsyncHTTPTransport(local_address=ATTACKER["address"])
+    async with httpx.AsyncClient(transport=transport, timeout=30) as c:
+        while not stop.is_set():
+            r = await c.get(f"{srv.http}/api/matches", params={"limit": 1000})
+            key = f"HTTP {r.status_code}"
+            counts[key] = counts.get(key, 0) + 1
+            if r.status_code == 200:
+                counts["matches listed"] = len(r.json())
+
+
+def record_matches(srv: Target, n: int) -> None:
+    """``n`` recorded (ended) matches, for the listing that ``rest`` reads."""
+    with httpx.Client(timeout=30) as c:
+        have = len(c.get(f"{srv.http}/api/matches", params={"limit": 1000}).json())
+        for i in range(max(0, n - have)):
+            m = srv.create(trials=1, striker={"kind": "human"}, label=f"recorded {i}")
+            c.post(f"{srv.http}/api/matches/{m['id']}/end")
+
+
 ATTACKS: dict[str, Callable[[Target, asyncio.Event, Counts], Coroutine[Any, Any, None]]] = {
     "cost": attack_cost,
     "malformed": attack_malformed,
@@ -325,6 +402,9 @@ ATTACKS: dict[str, Callable[[Target, asyncio.Event, Counts], Coroutine[Any, Any,
     "stalled": attack_stalled,
     "lockstep": attack_lockstep,
     "annotations": attack_annotations,
+    "nested": attack_nested,
+    "utf8": attack_utf8,
+    "rest": attack_rest,
 }
 
 
@@ -381,6 +461,8 @@ async def main(args: argparse.Namespace) -> None:
                 keeper={"kind": "agent", "agent": "hag"},
             )
             srv.ids.append(str(m["id"]))
+        if "rest" in args.attacks.split(","):
+            record_matches(srv, args.recorded)
         watchers = [asyncio.create_task(spectate(srv.ws(i), stop)) for i in srv.ids]
         await asyncio.sleep(3.0)  # warm up
         rss0 = rss_mb(srv.proc.pid)
@@ -427,7 +509,7 @@ async def main(args: argparse.Namespace) -> None:
             print(f"; {name} {median_p99(name):.2f} ({median_p99(name) - quiet:+.2f})", end="")
         growth = max(s["rss_mb"] for _, s in results) - rss0
         print(
-            f" ms (target <= +2 ms); RSS growth {growth:.1f} MB (target < 64 MB); "
+            f" ms (target <= +1 ms); RSS growth {growth:.1f} MB (target < 64 MB); "
             f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after"
         )
         stop.set()
@@ -442,6 +524,9 @@ if __name__ == "__main__":
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--attacks", default=",".join(ATTACKS))
     ap.add_argument("--stalled-seconds", type=float, default=40.0)
+    ap.add_argument(
+        "--recorded", type=int, default=400, help="recorded matches the rest attack lists"
+    )
     ap.add_argument(
         "--rounds", type=int, default=1, help="attacks repeated, each after a quiet phase"
     )

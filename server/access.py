@@ -16,8 +16,11 @@ and state-changing requests with a foreign ``Origin`` are refused as well.
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import hmac
+import logging
+import math
 import time
 from typing import Annotated
 
@@ -28,8 +31,9 @@ from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Receive, Scope, Send
 
 from arena_core.protocol import Body
-from server.admission import Bucket
+from server.admission import Bucket, ReconnectGuard
 from server.settings import ServerSettings
+from server.tick_stats import ClientFaults
 
 OPERATOR_COOKIE = "arena_operator"
 OPERATOR_COOKIE_AGE_S = 7 * 24 * 3600
@@ -198,3 +202,46 @@ class OriginCheck:
                 await JSONResponse({"detail": detail}, status_code=403)(scope, receive, send)
                 return
         await self.app(scope, receive, send)
+
+
+# --- HTTP requests per address ------------------------------------------------------------
+
+MAX_REFUSAL_DELAY_S = 1.0
+
+
+class RequestRate:
+    """HTTP requests per client address: ``rest_requests_per_s`` a second, bursts of
+    ``rest_burst``; the addresses of ``reconnect_exempt`` (this machine) are never limited.
+
+    A request past the budget is answered 429 with ``Retry-After``, and only after the
+    wait (at most ``MAX_REFUSAL_DELAY_S``): a client that polls flat out, one request
+    after the other, is paced to the budget instead of spinning on refusals, each of
+    which costs the loop the matches tick on.
+    """
+
+    def __init__(self, app: ASGIApp, settings: ServerSettings, faults: ClientFaults) -> None:
+        self.app = app
+        self.faults = faults
+        self.guard = ReconnectGuard(
+            settings.rest_requests_per_s, settings.rest_burst, 0.0, 0.0, settings.reconnect_exempt
+        )
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        client = scope.get("client")
+        host = str(client[0]) if client else "?"
+        wait = self.guard.admit(host, time.monotonic())
+        if wait <= 0:
+            await self.app(scope, receive, send)
+            return
+        self.faults.report(host, "http_rate_limited", "429", logging.INFO)
+        delay = min(wait, MAX_REFUSAL_DELAY_S)
+        await asyncio.sleep(delay)
+        retry = max(1, math.ceil(wait))
+        detail = f"more than {self.guard.rate:g} requests a second from this address"
+        response = JSONResponse(
+            {"detail": detail}, status_code=429, headers={"Retry-After": str(retry)}
+        )
+        await response(scope, receive, send)

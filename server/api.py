@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
-from fastapi.responses import StreamingResponse
+from fastapi.responses import Response, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from agents import registry
@@ -40,6 +40,7 @@ from arena_core.types import Role
 from server import mcap_export
 from server.access import holds_token, is_admin, require_admin, unauthorized
 from server.hub import MatchHub, SeatError, TooManyWaiting
+from server.match_listing import listing_of
 from server.trace_stream import trace_json
 
 RoleName = Literal["striker", "keeper"]
@@ -135,13 +136,14 @@ async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
     return match.info(with_tokens=True)
 
 
-@router.get("/matches")
-def list_matches(hub: Hub, limit: Annotated[int, Query(ge=1, le=1000)] = 200) -> list[MatchInfo]:
-    live: dict[str, MatchInfo | None] = {m.id: m.info() for m in list(hub.matches.values())}
-    rows = hub.records.match_rows(limit)
-    out = [live.pop(r["id"], None) or info_from_row(hub, r) for r in rows]
-    out = [m for m in live.values() if m is not None] + out
-    return sorted(out, key=lambda m: m.created_at, reverse=True)[:limit]
+@router.get("/matches", response_model=list[MatchInfo])
+def list_matches(
+    request: Request, hub: Hub, limit: Annotated[int, Query(ge=1, le=1000)] = 200
+) -> Response:
+    """Newest first. Built in a worker thread as JSON, ended matches from a cache
+    (server/match_listing.py): nothing of it runs on the loop that ticks the matches."""
+    body = listing_of(request.app.state, info_from_row).json(hub, limit)
+    return Response(body, media_type="application/json")
 
 
 def _match_or_404(hub: MatchHub, match_id: str) -> MatchInfo:

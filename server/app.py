@@ -21,7 +21,7 @@ from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from agents import registry
 from arena_core.protocol import PROTOCOL_VERSION, CloseCode
-from server import access, api, api_document, operator_api, study_api, study_export_api
+from server import access, api, api_document, lobby_feed, operator_api, study_api, study_export_api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
 from server.hub import MatchHub
@@ -93,6 +93,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            if (feed := getattr(app.state, "lobby_feed", None)) is not None:
+                await feed.stop()
             await hub.shutdown()
             for m in list(hub.matches.values()):
                 for c in m.clients():
@@ -116,9 +118,12 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.add_middleware(BodyLimit)
     app.add_middleware(access.OriginCheck, allowed=settings.allowed_origins)
     app.add_middleware(TrustedHostMiddleware, allowed_hosts=list(settings.allowed_hosts))
+    # outermost of all: requests per address (server/access.py), before any other work
+    app.add_middleware(access.RequestRate, settings=settings, faults=app.state.faults)
     app.add_exception_handler(RequestValidationError, invalid_request)
     app.include_router(access.router)
     app.include_router(api.router)
+    app.include_router(lobby_feed.router)  # /ws/lobby
     app.include_router(study_export_api.router)
     app.include_router(study_api.router)
     app.include_router(operator_api.router)

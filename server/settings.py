@@ -67,6 +67,10 @@ class ServerSettings:
     abuse_backoff_s: float = 1.0
     abuse_backoff_max_s: float = 30.0
     reconnect_exempt: tuple[str, ...] = ("127.0.0.1", "::1")
+    # HTTP requests per address (a second, burst; 0: no limit), the exempt addresses above
+    # excepted; past it 429 with Retry-After, answered after the wait (at most 1 s)
+    rest_requests_per_s: float = 20.0
+    rest_burst: float = 60.0
     # the kernel's send buffer of each connection (0: its autotuning, up to megabytes):
     # bounded, so that a peer that stops reading backs writes up within seconds
     socket_send_buffer_bytes: int = 64 * 1024

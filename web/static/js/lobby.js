@@ -89,26 +89,46 @@ function matchRow(m) {
   return tr;
 }
 
+let protocolVersion = "?";
+
+function render(ms, running) {
+  const rows = ms.slice(0, 40).map(matchRow);
+  if (!rows.length) {
+    const tr = document.createElement("tr");
+    tr.append(td("No matches yet: start one above.", "muted"));
+    tr.firstChild.colSpan = 7;
+    rows.push(tr);
+  }
+  document.querySelector("#matches tbody").replaceChildren(...rows);
+  document.getElementById("health").textContent = `server ok · ${running} running · protocol v${protocolVersion}`;
+}
+
+/** Once at start, and while the push below is down: the matches and the server's health. */
 async function refresh() {
-  const body = document.querySelector("#matches tbody");
   try {
     const ms = await api.matches();
-    const rows = ms.slice(0, 40).map(matchRow);
-    if (!rows.length) {
-      const tr = document.createElement("tr");
-      tr.append(td("No matches yet: start one above.", "muted"));
-      tr.firstChild.colSpan = 7;
-      rows.push(tr);
-    }
-    body.replaceChildren(...rows);
     const h = await api.health();
-    document.getElementById("health").textContent = `server ok · ${h.running} running · protocol v${h.protocol_version}`;
+    protocolVersion = h.protocol_version;
+    render(ms, h.running);
     const link = document.getElementById("viewer-link");
     if (h.viewer_url) link.href = h.viewer_url;
     link.hidden = !h.viewer_url;
   } catch (e) {
     document.getElementById("health").textContent = `server unreachable: ${e.message}`;
   }
+}
+
+/** The server pushes the matches when they change (/ws/lobby, docs/server.md); no polling. */
+function listen() {
+  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws/lobby`);
+  ws.onmessage = (e) => {
+    const m = JSON.parse(e.data);
+    if (m.type === "lobby") render(m.matches, m.running);
+  };
+  ws.onclose = () => {
+    // down (a restart, a network drop): poll once, then connect again in a few seconds
+    setTimeout(() => refresh().then(listen), 3000);
+  };
 }
 
 async function quick(kind) {
@@ -216,5 +236,4 @@ api
   })
   .catch((e) => showError("custom-error", `cannot list agents: ${e.message}`));
 fillTemplates().catch((e) => showError("custom-error", `cannot list templates: ${e.message}`));
-refresh();
-setInterval(refresh, 2000);
+refresh().then(listen);
