@@ -60,8 +60,10 @@ CHROMIUM_ARGS = [  # as tests/chromium.py starts it
 ]
 KEEPER_SHARE = 6  # one participant in six keeps goal (5 of the paper's 30: its 10 runs)
 STEP_POLL_S = 0.2
-PAD_DELTA = 0.08  # stick moves smaller than this (tremor) are not sent to the page
+PAD_DELTA = 0.1  # stick moves smaller than this (tremor) are not sent to the page
+REST = 0.1  # |action| under this is a thumb at rest (the models' lowest push level is 0.25)
 DIVE_PRESS_S = 0.1
+ACTION_TIMEOUT_MS = 5000
 
 # The Gamepad API stub: one standard pad whose axes and A button the driver sets
 # through ``window.__rehearsalPad.set({axes, a})``. Documented in docs/study.md.
@@ -90,8 +92,11 @@ class RehearsalError(Exception):
 
 
 def stick(v: float, psi: float = STICK_DEAD_ZONE) -> float:
-    """The stick position that input.js's dead zone turns into ``v`` (the inverse of it)."""
-    if abs(v) < 1e-6:
+    """The stick position that input.js's dead zone turns into ``v`` (the inverse of it).
+
+    A model's action under ``REST`` is its tremor around a thumb at rest, which a pad's
+    dead zone swallows: the stick stays at 0."""
+    if abs(v) < REST:
         return 0.0
     return math.copysign(min(1.0, psi + abs(v) * (1.0 - psi)) + 1e-4, v)
 
@@ -245,10 +250,34 @@ class PageDriver:
                 return
 
 
+async def _click_through(page: Any, step: str, who: Participant, failures: list[str]) -> bool:
+    """Do what a participant does on the card ``step``; True once the results show."""
+    t = ACTION_TIMEOUT_MS
+    if step == "setup":
+        await page.fill("input[name=participant]", who.code, timeout=t)
+        await page.click("#setup-form button", timeout=t)
+    elif step == "consent":
+        await page.click("#consent-agree", timeout=t)
+    elif step == "instructions" and await page.is_enabled("#begin", timeout=t):
+        await page.click("#begin", timeout=t)
+    elif step == "break":
+        await page.click("#break-skip", timeout=t)
+    elif step == "failed":
+        failures.append(await page.text_content("#failed-reason", timeout=t) or "")
+        await page.click("#failed-next", timeout=t)
+    return step == "results"
+
+
 async def play_participant(
-    browser: Any, url: str, who: Participant, log: Callable[[str], None]
+    browser: Any, url: str, who: Participant, deadline_s: float, log: Callable[[str], None]
 ) -> dict[str, Any]:
-    """One participant through the study page, from the code to the results card."""
+    """One participant through the study page, from the code to the results card.
+
+    A card that changes under a click (the page moved on meanwhile) is read again;
+    a participant not done within ``deadline_s`` is given up and reported so.
+    """
+    from playwright.async_api import Error as PlaywrightError
+
     ctx = await browser.new_context(viewport={"width": 1000, "height": 760})
     page = await ctx.new_page()
     await page.add_init_script(PAD_SCRIPT)
@@ -257,26 +286,22 @@ async def play_participant(
     updater = asyncio.get_running_loop().create_task(d.pad_updates())
     started = time.monotonic()
     failures: list[str] = []
+    summary = ""
     try:
         await page.goto(f"{url}/study.html")
         while True:
-            step = await page.evaluate("document.body.dataset.step || ''")
-            if step == "setup":
-                await page.fill("input[name=participant]", who.code)
-                await page.click("#setup-form button[type=submit], #setup-form button")
-            elif step == "consent":
-                await page.click("#consent-agree")
-            elif step == "instructions" and await page.is_enabled("#begin"):
-                await page.click("#begin")
-            elif step == "break":
-                await page.click("#break-skip")
-            elif step == "failed":
-                failures.append(await page.text_content("#failed-reason") or "")
-                await page.click("#failed-next")
-            elif step == "results":
+            if time.monotonic() - started > deadline_s:
+                failures.append(f"not done after {deadline_s:.0f} s")
                 break
+            step = "?"
+            try:
+                step = await page.evaluate("document.body.dataset.step || ''")
+                if await _click_through(page, step, who, failures):
+                    summary = await page.text_content("#results-summary") or ""
+                    break
+            except PlaywrightError as e:  # a timeout: the card changed under the click
+                log(f"{who.code} on {step!r}: {str(e).splitlines()[0]} (reading the page again)")
             await asyncio.sleep(STEP_POLL_S)
-        summary = await page.text_content("#results-summary") or ""
     finally:
         updater.cancel()
         await ctx.close()
@@ -334,7 +359,11 @@ def stop_server(proc: subprocess.Popen[bytes]) -> None:
 
 
 async def play_all(
-    url: str, people: list[Participant], browsers: int, log: Callable[[str], None]
+    url: str,
+    people: list[Participant],
+    browsers: int,
+    log: Callable[[str], None],
+    deadlines: dict[str, float],
 ) -> list[dict[str, Any]]:
     try:
         from playwright.async_api import async_playwright
@@ -348,7 +377,11 @@ async def play_all(
 
     async def one(browser: Any, who: Participant) -> dict[str, Any]:
         async with gate:
-            return await play_participant(browser, url, who, log)
+            try:
+                return await play_participant(browser, url, who, deadlines[who.code], log)
+            except Exception as e:  # one participant's page must not end the others'
+                log(f"{who.code}: failed: {type(e).__name__}: {str(e).splitlines()[0]}")
+                return {"code": who.code, "failures": [f"{type(e).__name__}: {e}"], "trials": 0}
 
     async with async_playwright() as pw:
         browser = await pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -401,8 +434,9 @@ def rehearse(
     port: int | None = None,
     seed: int = 0,
     log: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
-) -> str:
-    """Run the rehearsal; returns its summary (also in ``out``/rehearsal.json)."""
+) -> tuple[str, bool]:
+    """Run the rehearsal; returns its summary line (the numbers are in ``out``/rehearsal.json)
+    and whether it went as the protocol asks: every page done, the records exact."""
     try:
         proto = load_protocol(protocol)
     except ProtocolError as e:
@@ -418,7 +452,11 @@ def rehearse(
     started = time.monotonic()
     try:
         httpx.post(f"{url}/api/stats/reset", timeout=10)
-        played = asyncio.run(play_all(url, people, browsers, log))
+        deadlines = {
+            p.code: 120.0 + sum(b.trials * (b.time_limit_s + 15.0) for b in proto.plan_for(p.code))
+            for p in people
+        }
+        played = asyncio.run(play_all(url, people, browsers, log, deadlines))
         stats = httpx.get(f"{url}/api/stats", timeout=10).json()
     finally:
         stop_server(proc)
@@ -446,10 +484,13 @@ def rehearse(
     }
     (out / "rehearsal.json").write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
     late = stats.get("p99_ms")
-    return (
-        f"{len(people)} participants on {browsers} pages in {wall:.0f} s: "
+    failed = [p["code"] for p in played if p["failures"]]
+    line = (
+        f"{len(people)} participants on {browsers} pages in {wall:.0f} s"
+        f"{f' ({len(failed)} with failures: ' + ', '.join(failed) + ')' if failed else ''}: "
         f"{check.stored}/{check.expected} data trials stored"
         f" ({len(check.missing)} missing, {len(check.twice)} twice); "
         f"realtime tick lateness p99 {'-' if late is None else f'{late:.2f} ms'} over "
         f"{int(stats.get('ticks', 0))} ticks; report: {out / 'report.md'}"
     )
+    return line, check.exact and not failed

@@ -129,7 +129,7 @@ def run_rehearse(args: argparse.Namespace) -> int:
     if not args.protocol.is_file():
         raise UsageError(f"no protocol file at {args.protocol}")
     try:
-        summary = rehearse(
+        summary, ok = rehearse(
             protocol=args.protocol,
             db=args.db,
             participants=args.participants,
@@ -141,4 +141,4 @@ def run_rehearse(args: argparse.Namespace) -> int:
     except RehearsalError as err:
         raise UsageError(str(err)) from None
     print(summary)
-    return 0
+    return 0 if ok else 1

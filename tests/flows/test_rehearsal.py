@@ -11,25 +11,22 @@ from __future__ import annotations
 import json
 import sqlite3
 import subprocess
-import sys
 from pathlib import Path
 
 from arena_core.study_protocol import load_protocol
 from server.study_data import trial_rows
+from tests.flows.readme import readme_argv
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOL = REPO / "tests" / "flows" / "rehearsal_tiny.toml"
 
 
 def test_two_participant_rehearsal(tmp_path: Path) -> None:
-    db, out = tmp_path / "records.sqlite3", tmp_path / "report"
-    done = subprocess.run(
-        [
-            sys.executable, "-m", "arena_cli.main", "study", "rehearse", "--participants", "2",
-            "--browsers", "2", "--protocol", str(PROTOCOL), "--db", str(db), "--out", str(out),
-        ],
-        capture_output=True, text=True, timeout=240, cwd=REPO,
-    )  # fmt: skip
+    """README example 76 as written (its database in a temporary directory)."""
+    db, out = tmp_path / "rehearsal.sqlite3", tmp_path / "report"  # --out's default: beside --db
+    argv = readme_argv(76, subs={"data/rehearsal.sqlite3": str(db)})
+    assert argv[argv.index("--protocol") + 1] == str(PROTOCOL.relative_to(REPO))
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=240, cwd=REPO)
     assert done.returncode == 0, done.stderr + done.stdout
     assert "4/4 data trials stored (0 missing, 0 twice)" in done.stdout
     summary = json.loads((out / "rehearsal.json").read_text())

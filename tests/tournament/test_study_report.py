@@ -19,6 +19,8 @@ import io
 import json
 import math
 import sqlite3
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -34,13 +36,18 @@ from server.study_data import (
     participant_rows,
     trial_rows,
 )
+from tests.flows.readme import readme_argv
 from tests.loopback import start_serve_process
-from tests.tournament.conftest import arena
 from tests.tournament.study_db import build_study_db
 from tournament.study_report import study_report
 from tournament.study_stats import mean_interval
 
 TOKEN = "study-token"
+REPO = Path(__file__).resolve().parents[2]
+
+
+def run(argv: list[str], cwd: Path = REPO) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(argv, capture_output=True, text=True, timeout=120, cwd=cwd)
 
 
 @pytest.fixture(scope="module")
@@ -157,8 +164,11 @@ def test_intervals_by_the_sample() -> None:
 
 
 def test_cli_report_and_export(db: Path, tmp_path: Path) -> None:
-    out, js = tmp_path / "report", tmp_path / "report.json"
-    done = arena("study", "report", "--db", str(db), "--out", str(out), "--json", str(js))
+    """README examples 75 (report) and 73 (export), as written, on the hand-made records."""
+    out = tmp_path / "study-report"
+    js = out / "report.json"
+    subs = {"data/study.sqlite3": str(db), "data/study-report": str(out)}
+    done = run(readme_argv(75, subs=subs))
     assert done.returncode == 0, done.stderr
     assert "hcs-vs-hag: 7/15, 46.67% ±30.55 over 3 participants" in done.stdout
     data = json.loads(js.read_text())
@@ -169,11 +179,18 @@ def test_cli_report_and_export(db: Path, tmp_path: Path) -> None:
         "| hcs-vs-hag | striker | hag | participant | 3 | 7/15 | 46.67%"
         in (out / "report.md").read_text()
     )
-    done = arena("study", "export", "--db", str(db), "--out", str(tmp_path / "csv"))
+    export = tmp_path / "study-export"
+    subs = {"data/study.sqlite3": str(db), "data/study-export": str(export)}
+    done = run(readme_argv(73, subs=subs))
     assert done.returncode == 0, done.stderr
-    trials = list(csv.DictReader(io.StringIO((tmp_path / "csv" / "trials.csv").read_text())))
+    assert "38 trials (35 data trials) of 4 participants" in done.stdout
+    trials = list(csv.DictReader(io.StringIO((export / "trials.csv").read_text())))
     assert len(trials) == 38 and list(trials[0]) == list(TRIAL_COLUMNS)
-    missing = arena("study", "report", "--db", str(tmp_path / "none.sqlite3"), "--out", str(out))
+    assert len((export / "participants.csv").read_text().splitlines()) == 5
+    none = str(tmp_path / "none.sqlite3")
+    missing = run(
+        [sys.executable, "-m", "arena_cli.main", "study", "report", "--db", none, "--out", str(out)]
+    )
     assert missing.returncode == 2 and "no records at" in missing.stderr
 
 
@@ -187,17 +204,21 @@ def test_report_equals_a_recount_from_the_rest_api(db: Path, tmp_path: Path) -> 
     proc, url = start_serve_process(
         db, tmp_path / "serve.log", args=("--no-exhibition", "--admin-token", TOKEN)
     )
+    subs = {"http://127.0.0.1:8000": url, "Bearer T": f"Bearer {TOKEN}"}
     try:
-        assert httpx.get(f"{url}/api/study/trials.csv").status_code == 401
+        refused = httpx.get(f"{url}/api/study/trials.csv")
         got = httpx.get(f"{url}/api/study/trials.csv", headers={"Authorization": f"Bearer {TOKEN}"})
-        people = httpx.get(
-            f"{url}/api/study/participants.csv", headers={"Authorization": f"Bearer {TOKEN}"}
-        )
+        for i in (0, 1):  # README example 74, as written
+            done = run(readme_argv(74, i, subs=subs), cwd=tmp_path)
+            assert done.returncode == 0, done.stderr
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+    assert refused.status_code == 401
     assert got.status_code == 200 and got.headers["content-type"].startswith("text/csv")
-    assert people.status_code == 200 and len(list(csv.DictReader(io.StringIO(people.text)))) == 4
+    assert (tmp_path / "trials.csv").read_text() == got.text
+    people = (tmp_path / "participants.csv").read_text()
+    assert len(list(csv.DictReader(io.StringIO(people)))) == 4
     rows = [r for r in csv.DictReader(io.StringIO(got.text)) if r["data"] == "1"]
     per_person: dict[str, list[int]] = {}
     per_run: dict[tuple[str, str, str], list[int]] = {}
