@@ -15,6 +15,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
 from fastapi.responses import Response, StreamingResponse
+from pydantic import TypeAdapter
 from starlette.concurrency import run_in_threadpool
 
 from agents import registry
@@ -95,7 +96,7 @@ async def health(hub: Hub) -> Health:
 @router.get("/stats")
 async def stats(hub: Hub, request: Request) -> dict[str, float]:
     """Realtime tick lateness (ms after schedule) since start or the last reset."""
-    out = hub.stats.summary()
+    out = await run_in_threadpool(hub.stats.summary)  # percentiles off the loop
     out["connections"] = hub.stats.connections
     out["running"] = hub.running
     out["overruns"] = sum(m.overruns for m in list(hub.matches.values()))
@@ -195,10 +196,14 @@ async def claim_seat(match_id: MatchId, role: RoleName, request: Request, hub: H
     return SeatToken(match_id=match_id, role=role, token=token, ws_url=url)
 
 
-@router.get("/matches/{match_id}/trials", responses=NO_MATCH)
-def list_trials(match_id: str, hub: Hub) -> list[TrialRecord]:
+@router.get("/matches/{match_id}/trials", responses=NO_MATCH, response_model=list[TrialRecord])
+def list_trials(match_id: str, hub: Hub) -> Response:
+    """As JSON made here, in the worker thread (up to 1000 trials: not on the tick loop)."""
     _match_or_404(hub, match_id)
-    return trial_records(hub, match_id)
+    return Response(_TRIALS.dump_json(trial_records(hub, match_id)), media_type="application/json")
+
+
+_TRIALS = TypeAdapter(list[TrialRecord])
 
 
 def _trial_row(hub: MatchHub, match_id: str, index: int) -> sqlite3.Row | None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import Counter, deque
+from collections import Counter
 
 import numpy as np
 
@@ -12,22 +12,30 @@ log = logging.getLogger("arena.clients")
 
 
 class TickStats:
-    """Lateness of realtime ticks (seconds after their scheduled time), the newest 200 000."""
+    """Lateness of realtime ticks (seconds after their scheduled time), the newest 200 000.
+
+    Kept in a numpy ring, so that ``summary`` can run in a worker thread (``/api/stats``
+    is anyone's to read): it copies the ring (a memcpy) and sorts the copy off the loop,
+    where building an array from 200 000 floats and its percentiles took the loop 10-20 ms.
+    """
 
     def __init__(self, keep: int = 200_000) -> None:
-        self._late: deque[float] = deque(maxlen=keep)
+        self._late = np.zeros(keep, dtype=float)
+        self._n = 0  # samples written since the last clear (the ring holds the newest)
         self.connections = 0
 
     def lateness(self, seconds: float) -> None:
-        self._late.append(seconds)
+        self._late[self._n % self._late.size] = seconds
+        self._n += 1
 
     def clear(self) -> None:
-        self._late.clear()
+        self._n = 0
 
     def summary(self) -> dict[str, float]:
-        if not self._late:
+        n = min(self._n, self._late.size)
+        if n == 0:
             return {"ticks": 0}
-        a = np.fromiter(self._late, dtype=float)
+        a = self._late[:n].copy()  # a tick written meanwhile may be in or out: either is fine
         p50, p99, p999 = np.percentile(a, [50, 99, 99.9])
         return {
             "ticks": float(a.size),
