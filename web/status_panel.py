@@ -32,6 +32,9 @@ def outcome_words(detail: dict[str, Any]) -> str:
         return "saved"
     if outcome == "timeout":
         return "time up"
+    if outcome == "conceded":  # the referee's "the striker conceded"
+        who = reason.removeprefix("the ").removesuffix(" conceded")
+        return f"given up by the {who}" if who in ("striker", "keeper") else "given up"
     if outcome == "missed":
         why = {
             "ball out of play": "wide",

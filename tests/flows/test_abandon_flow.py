@@ -18,6 +18,7 @@ import pytest
 from playwright.sync_api import Browser
 
 from tests.flows.conftest import ServeFactory
+from tests.flows.readme import readme_emphasis
 from tests.web.study_protocols import protocol, write_protocol
 
 pytestmark = pytest.mark.browser
@@ -46,7 +47,8 @@ def test_a_tab_closed_mid_block_gives_an_abandoned_match_and_no_timeouts(
     page.wait_for_function("() => window.arena && window.arena.game.inTrial")
     keys = page.locator("[data-hud=keys]").text_content() or ""
     assert "give this trial up" in keys  # the Controls box says so
-    assert page.locator("[data-hud=concede]").is_enabled()
+    button = page.locator("[data-hud=concede]")
+    assert button.is_enabled() and [button.inner_text()] == readme_emphasis(72)
     page.keyboard.press("KeyG")
     page.wait_for_selector("[data-hud=results] li[data-outcome=conceded]")
     assert "Given up by the striker" in page.locator("[data-hud=results]").inner_text()

@@ -5,11 +5,13 @@ from __future__ import annotations
 import asyncio
 import json
 import sqlite3
+import subprocess
 import time
 from typing import Any
 
 import httpx
 
+from tests.flows.readme import readme_argv
 from tests.server.conftest import LiveServer, drop, recv_json, recv_until, send, ws_connect
 
 
@@ -146,3 +148,32 @@ def test_a_paused_match_plays_no_tick_until_resumed(live: LiveServer) -> None:
         ("match_paused", {"by": "operator", "note": "a break"}),
         ("match_resumed", {"by": "operator"}),
     ]
+
+
+def _curl(argv: list[str]) -> Any:
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=30)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_readme_examples_70_and_71_read_the_console_and_pause_a_match(live: LiveServer) -> None:
+    m = _match(live, trials=1)
+    token = m["seats"]["striker"]["token"]
+    subs = {"127.0.0.1:8000": f"127.0.0.1:{live.port}", "m_XXXX": m["id"]}
+
+    async def go() -> None:
+        async with ws_connect(live.ws(m["id"])) as ws:
+            await send(ws, type="join", role="striker", token=token)
+            await recv_until(ws, lambda x: x["type"] == "observation")
+            paused = await asyncio.to_thread(_curl, readme_argv(71, 0, subs=subs))
+            assert paused["id"] == m["id"] and paused["paused"] is True
+            view = await asyncio.to_thread(_curl, readme_argv(70, subs=subs))
+            ours = [x for x in view["matches"] if x["id"] == m["id"]]
+            assert ours and ours[0]["paused"] and ours[0]["seats"]["striker"]["connected"]
+            assert isinstance(view["sessions"], list)  # the served study's participants
+            resumed = await asyncio.to_thread(_curl, readme_argv(71, 1, subs=subs))
+            assert resumed["paused"] is False
+            await send(ws, type="concede")
+            await recv_until(ws, lambda x: x.get("kind") == "match_end")
+
+    asyncio.run(asyncio.wait_for(go(), 30))

@@ -19,6 +19,7 @@ import pytest
 from playwright.sync_api import Browser, Page
 
 from server.settings import LOOPBACK_HOSTS
+from tests.flows.readme import readme_emphasis
 from tests.web.live import LiveServer, screenshot, start_server
 from tests.web.study_protocols import protocol, write_protocol
 
@@ -107,6 +108,8 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     assert player.evaluate("() => window.arena.game.timeLeft") == t0  # the trial clock stands
     assert player.locator("[data-hud=concede]").is_disabled()
     screenshot(console, "operator-console.png")
+    buttons = set(console.locator("#sessions button").all_inner_texts())
+    assert set(readme_emphasis(70)) == buttons | {"Pause"}  # the README's buttons
     row.locator("button[data-act=resume]").click()
     player.wait_for_selector("[data-hud=banner]:has-text('Resumed')")
     assert _get(lan, f"/api/matches/{mid}")["paused"] is False
