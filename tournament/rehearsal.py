@@ -269,7 +269,12 @@ async def _click_through(page: Any, step: str, who: Participant, failures: list[
 
 
 async def play_participant(
-    browser: Any, url: str, who: Participant, deadline_s: float, log: Callable[[str], None]
+    browser: Any,
+    url: str,
+    who: Participant,
+    deadline_s: float,
+    stop: asyncio.Event,
+    log: Callable[[str], None],
 ) -> dict[str, Any]:
     """One participant through the study page, from the code to the results card.
 
@@ -292,6 +297,9 @@ async def play_participant(
         while True:
             if time.monotonic() - started > deadline_s:
                 failures.append(f"not done after {deadline_s:.0f} s")
+                break
+            if stop.is_set():
+                failures.append("stopped")
                 break
             step = "?"
             try:
@@ -330,7 +338,9 @@ def start_server(
         "--port", str(port or 0), "--no-exhibition", "--log-level", "warning",
     ]  # fmt: skip
     with log.open("wb") as out:
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT)
+        # A session of its own: a Ctrl-C at the terminal reaches the rehearsal, which closes
+        # the pages first and then stops the server itself.
+        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
     deadline = time.monotonic() + 60
     while True:
         if proc.poll() is not None:
@@ -374,11 +384,19 @@ async def play_all(
             f"the rehearsal drives Chromium at {CHROMIUM}: apt-get install chromium"
         )
     gate = asyncio.Semaphore(browsers)
+    # Ctrl-C (or SIGTERM) ends the rehearsal at the pages' next look: each closes its page,
+    # then the server stops and the records so far are checked and reported.
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
 
     async def one(browser: Any, who: Participant) -> dict[str, Any]:
         async with gate:
+            if stop.is_set():
+                return {"code": who.code, "failures": ["not started: stopped"], "trials": 0}
             try:
-                return await play_participant(browser, url, who, deadlines[who.code], log)
+                return await play_participant(browser, url, who, deadlines[who.code], stop, log)
             except Exception as e:  # one participant's page must not end the others'
                 log(f"{who.code}: failed: {type(e).__name__}: {str(e).splitlines()[0]}")
                 return {"code": who.code, "failures": [f"{type(e).__name__}: {e}"], "trials": 0}
@@ -389,6 +407,8 @@ async def play_all(
             return list(await asyncio.gather(*(one(browser, p) for p in people)))
         finally:
             await browser.close()
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
 
 
 @dataclass(frozen=True, slots=True)
@@ -457,7 +477,10 @@ def rehearse(
             for p in people
         }
         played = asyncio.run(play_all(url, people, browsers, log, deadlines))
-        stats = httpx.get(f"{url}/api/stats", timeout=10).json()
+        try:
+            stats = httpx.get(f"{url}/api/stats", timeout=10).json()
+        except httpx.HTTPError:
+            stats = {}
     finally:
         stop_server(proc)
     wall = time.monotonic() - started
