@@ -12,6 +12,8 @@ layers act on:
 - 401: routes behind ``access.require_admin`` (with ``WWW-Authenticate``);
 - 403 and 413: ``POST``/``PATCH``/``PUT``/``DELETE`` from a browser ``Origin`` that is
   not allowed (``access.OriginCheck``), and a body above 256 KiB (``admission.BodyLimit``);
+- 404: a route whose path names a match or a study session (``{match_id}``,
+  ``{session_id}``) that does not exist: the convention of every router here;
 - 408: a body that arrives too slowly (``server/transport.py``);
 - 422: besides FastAPI's list of bad fields, ``{"detail": "<what is wrong>"}`` of a
   route that checks more than the schema says (an agent seat without an agent name).
@@ -66,6 +68,8 @@ ADMIN_ONLY = {
 FOREIGN_ORIGIN = {"description": "a browser Origin that is not the server's", "content": _JSON}
 SLOW_BODY = {"description": "the body came too slowly", "content": _JSON}
 BIG_BODY = {"description": "a body above 256 KiB", "content": _JSON}
+NAMED = {"description": "no such match or study session", "content": _JSON}
+NAMING_PARAMETERS = ("{match_id}", "{session_id}")
 # server/access.py's own routes: a malformed Authorization header (with an admin token
 # set), a wrong token, too many wrong tokens from one address
 MALFORMED = {
@@ -142,6 +146,8 @@ def declare_layer_answers(app: FastAPI, document: dict[str, Any]) -> None:
             for status, answer in own.items():
                 _add(responses, status, answer)
             _add(responses, 400, BAD_HOST)
+            if any(p in (route.path_format or "") for p in NAMING_PARAMETERS):
+                _add(responses, 404, NAMED)
             if "422" in responses:
                 _either_422(responses["422"])
             if _admin_only(route):

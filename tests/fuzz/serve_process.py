@@ -29,9 +29,11 @@ WIDE_LIMITS = (
     "max_errors=1000000000",
     "max_pings_per_s=1000000",
     "max_inputs_per_tick=1000000",
+    "control_frames_per_s=1000000",  # the fuzzers put a ping between some fragments
 )
 # What a client's bytes must never produce in the server's log.
 FAILURE_LINES = re.compile(r"Traceback \(most recent call last\)|connection to \S+ failed")
+_CHAINED = ("Traceback", "During handling", "The above exception", "+", "|")
 
 
 def wide_args(extra: Sequence[str] = ()) -> tuple[str, ...]:
@@ -58,15 +60,24 @@ class ServeProcess:
         return self.log.stat().st_size
 
     def failures_since(self, offset: int) -> list[str]:
-        """Log lines from byte ``offset`` on that a client must never cause (with context)."""
+        """Log entries from byte ``offset`` on that a client must never cause: each traceback
+        whole (up to its exception's line), or the line that says a connection failed."""
         with self.log.open("rb") as f:
             f.seek(offset)
-            text = f.read().decode(errors="replace")
-        lines = text.splitlines()
+            lines = f.read().decode(errors="replace").splitlines()
         out = []
-        for i, line in enumerate(lines):
-            if FAILURE_LINES.search(line):
-                out.append("\n".join(lines[max(0, i - 2) : i + 25]))
+        i = 0
+        while i < len(lines):
+            if not FAILURE_LINES.search(lines[i]):
+                i += 1
+                continue
+            end = i + 1
+            while end < len(lines) and (
+                not lines[end].strip() or lines[end][0].isspace() or lines[end].startswith(_CHAINED)
+            ):
+                end += 1
+            out.append("\n".join(lines[max(0, i - 2) : end + 1]))
+            i = end + 1
         return out
 
     def rss_kib(self) -> int:

@@ -13,37 +13,33 @@ import os
 import re
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
-import pytest
 
-from tests.fuzz import serve_process
 from tests.fuzz.serve_process import ServeProcess
 from tests.loopback import REPO
 
 HERE = Path(__file__).resolve().parent
 CONFIG = HERE / "schemathesis.toml"
 SEED = 20261223  # (Schemathesis's deterministic mode draws the same cases without it)
-EXAMPLES = 12  # per operation and phase: about 15 s of CI for ~30 operations
+EXAMPLES = 10  # per operation and phase: about 15 s of CI for ~40 operations
 
 # Failures found and not mended yet, each with its defect: the test fails if one of them
 # goes away (remove it here then), as it does for any other failure.
 KNOWN: dict[tuple[str, str], str] = {
     ("POST /api/matches", "ST201"): "MatchCreate's numbers take JSON booleans (false as 0.0): "
     "arena_core/protocol.py's Body models validate in pydantic's lax mode",
+    **{
+        ("POST /api/operator/sessions/{session_id}/resume", code): "a 500 for a session that "
+        "does not exist: server/operator_api.py resume_session lets StudyError(404) out"
+        for code in ("ST101", "ST202", "ST103")
+    },
 }
+# The server-log lines of those known failures (the rest of the log must hold no traceback).
+KNOWN_LOG = ("server.study_sessions.StudyError: no study session",)
 _HEADING = re.compile(r"^_{3,} ((?:GET|POST|PATCH|PUT|DELETE|OPTIONS|HEAD) \S+) _{3,}$")
 _FAILURE = re.compile(r"^- (ST\d+) ")
-
-
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServeProcess]:
-    tmp = tmp_path_factory.mktemp("rest_fuzz")
-    s = serve_process.start(tmp / "arena.sqlite3", tmp / "serve.log")
-    yield s
-    s.stop()
 
 
 def schemathesis(
@@ -102,6 +98,7 @@ def test_every_operation_answers_as_its_document_says(server: ServeProcess, tmp_
     operations = sum(
         1 for ops in document["paths"].values() for m in ops if m in {"get", "post", "patch"}
     )
+    log_start = server.log_size()
     run = schemathesis(server.url, EXAMPLES, SEED, tmp_path / "junit.xml")
     out = run.stdout + run.stderr
     found = failures(out)
@@ -113,19 +110,22 @@ def test_every_operation_answers_as_its_document_says(server: ServeProcess, tmp_
     tested = re.search(r"Tested:\s+(\d+)", out)
     assert tested is not None and int(tested.group(1)) == operations, out[-3000:]
     assert httpx.get(f"{server.url}/api/health", timeout=10).status_code == 200
-    assert server.failures_since(0) == []
+    unknown = [f for f in server.failures_since(log_start) if not any(k in f for k in KNOWN_LOG)]
+    assert unknown == []
 
 
 def test_options_and_unknown_methods_name_the_documented_methods(server: ServeProcess) -> None:
     """``Allow`` lists exactly the methods the document has for the path (a 405, never a 2xx)."""
     document = httpx.get(f"{server.url}/openapi.json", timeout=10).json()
+    client = httpx.Client(base_url=server.url, timeout=10)
     for path, ops in document["paths"].items():
         declared = {m.upper() for m in ops if m in {"get", "post", "patch", "put", "delete"}}
         concrete = re.sub(r"\{[^}]+\}", "x1", path)
         for method in ("OPTIONS", "PUT", "DELETE"):
             if method in declared:
                 continue
-            r = httpx.request(method, f"{server.url}{concrete}", timeout=10)
+            r = client.request(method, concrete)
             assert r.status_code == 405, (method, path, r.status_code)
             allow = {m.strip() for m in r.headers["allow"].split(",")}
             assert allow == declared, (method, path, allow, declared)
+    client.close()

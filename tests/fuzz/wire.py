@@ -64,6 +64,8 @@ class WireClient:
 
     def __init__(self, port: int, path: str, timeout: float = 10.0) -> None:
         self.sock = open_ws(port, path)
+        # a probe and the ping after it go at once (Nagle would hold the ping for an ACK)
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock.settimeout(timeout)
         self.buf = b""
         self.closed: int | None = None

@@ -1,0 +1,150 @@
+"""What docs/protocol.md says the server answers to a client's bytes, decided without the server.
+
+``verdict(payload)`` reads the bytes with Python's ``json`` and the published JSON
+Schema (``docs/schema/client_message.json``), not with the server's parser: a
+``valid`` message must be taken (or refused only for what it means: a spectator's
+input is ``wrong_role``, a second join ``already_joined``), an ``invalid`` one must
+get a parse-level error (``bad_json``, ``unknown_type``, ``invalid``, ``out_of_range``
+or ``too_large``), and text that is not UTF-8 the close code 1007. The documented
+error codes and close codes are read from docs/protocol.md itself.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from jsonschema import Draft202012Validator
+
+from tests.fuzz.messages import client_schema
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+MAX_MESSAGE_BYTES = 64 * 1024  # docs/protocol.md section 3
+SMALL_MESSAGE_BYTES = 2 * 1024  # "any message but an annotation above 2 KiB"
+# admission.MAX_JSON_DEPTH is 32; nesting within a few levels of it may go either way
+# (how the top level counts), far past it must be refused
+DEPTH_REFUSED = 36
+DEPTH_TAKEN = 30
+MAX_ANNOTATION_ITEMS = 1024  # docs/server.md, "Security and limits"
+
+PARSE_ERRORS = frozenset({"bad_json", "unknown_type", "invalid", "out_of_range", "too_large"})
+VALID, INVALID, TOO_LARGE, NOT_UTF8, EITHER = "valid", "invalid", "too_large", "not_utf8", "either"
+
+
+@cache
+def documented_errors() -> frozenset[str]:
+    """The ``code`` column of docs/protocol.md's table of errors (section 3.4)."""
+    text = (DOCS / "protocol.md").read_text()
+    section = text[text.index("### 3.4") : text.index("### 3.5")]
+    return frozenset(re.findall(r"^\| `([a-z_]+)` \|", section, re.M))
+
+
+@cache
+def documented_closes() -> frozenset[int]:
+    """Every close code docs/protocol.md's section 3.4 names."""
+    text = (DOCS / "protocol.md").read_text()
+    section = text[text.index("### 3.4") : text.index("### 3.5")]
+    return frozenset(int(c) for c in re.findall(r"\b(1\d{3}|4\d{3})\b", section))
+
+
+@cache
+def _validator() -> Draft202012Validator:
+    return Draft202012Validator(client_schema())
+
+
+def depth(text: str) -> int:
+    """How deep arrays and objects nest (brackets in strings not counted)."""
+    deepest = level = 0
+    in_string = escaped = False
+    for ch in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif ch == "\\":
+                escaped = True
+            elif ch == '"':
+                in_string = False
+        elif ch == '"':
+            in_string = True
+        elif ch in "[{":
+            level += 1
+            deepest = max(deepest, level)
+        elif ch in "]}":
+            level -= 1
+    return deepest
+
+
+def _refuse(name: str) -> Any:
+    raise ValueError(f"{name} is not JSON")
+
+
+def _unicode_and_finite(value: Any) -> bool:
+    """No lone surrogate in any string (not UTF-8) and no infinite number (1e400)."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, str):
+            if any(0xD800 <= ord(c) <= 0xDFFF for c in v):
+                return False
+        elif isinstance(v, float):
+            if not math.isfinite(v):
+                return False
+        elif isinstance(v, dict):
+            stack.extend(v.keys())
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+    return True
+
+
+def verdict(payload: bytes) -> str:
+    """``valid``, ``invalid``, ``too_large``, ``not_utf8`` or ``either`` (the server's choice)."""
+    if len(payload) > MAX_MESSAGE_BYTES:
+        return TOO_LARGE
+    try:
+        text = payload.decode("utf-8")
+    except UnicodeDecodeError:
+        return NOT_UTF8
+    d = depth(text)
+    if d > DEPTH_REFUSED:
+        return INVALID
+    try:
+        obj = json.loads(text, parse_constant=_refuse)
+    except (ValueError, RecursionError):
+        return INVALID
+    if not _unicode_and_finite(obj) or not _validator().is_valid(obj):
+        return INVALID
+    if d > DEPTH_TAKEN:
+        return EITHER
+    if obj["type"] != "annotation":
+        return TOO_LARGE if len(payload) > SMALL_MESSAGE_BYTES else VALID
+    if (
+        len(payload) > SMALL_MESSAGE_BYTES
+        and text.count(",") + text.count(":") > MAX_ANNOTATION_ITEMS
+    ):
+        return TOO_LARGE
+    return VALID
+
+
+def parse_level(code: str | None) -> bool:
+    return code in PARSE_ERRORS
+
+
+def answer_fits(kind: str, code: str | None) -> bool:
+    """Whether an ``error`` with ``code`` (None: none) answers a message of ``kind`` as documented.
+
+    ``rate_limited`` (a budget ran out: the message is dropped unread) may answer anything.
+    """
+    if code == "rate_limited":
+        return True
+    if kind == VALID:
+        return not parse_level(code)
+    if kind == TOO_LARGE:
+        return code == "too_large"
+    if kind in (INVALID, NOT_UTF8):  # NOT_UTF8 here: in a binary frame, where it is bad_json
+        return parse_level(code)
+    return code is None or code in documented_errors()
