@@ -297,6 +297,8 @@ class MatchRules(SeatRules):
             return "the match is not paused"
         self.paused = False
         self._seat_event("match_resumed", {"by": "operator"})
+        for role in self._empty:  # a seat left empty meanwhile: its grace starts now
+            self._out.append(SetTimer(empty_timer(role), now + self.settings.grace_s))
         return None
 
     def trial_recorded(self, result: TrialResult, misses: dict[str, int]) -> None:

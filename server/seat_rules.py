@@ -63,6 +63,7 @@ class SeatRules:
     # human seats left empty in the running match, whose empty_timer runs (abandoned when it fires)
     _empty: set[Role]
     seat_lost: bool  # a human seat was empty at some moment of the current trial
+    paused: bool  # an operator holds the match (MatchRules.pause)
 
     def _wake(self) -> None:
         raise NotImplementedError
@@ -209,6 +210,8 @@ class SeatRules:
         taken again."""
         for role, seat in self.seats.items():
             if key == empty_timer(role) and role in self._empty:
+                if self.paused:
+                    return  # held by the operator: the grace starts again on resume
                 self._empty.discard(role)
                 if seat.client is None and not self.ended and not self.stopping:
                     self.end(abandoned_reason(role, self.settings.grace_s))

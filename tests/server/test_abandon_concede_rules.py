@@ -182,3 +182,16 @@ def test_pause_and_resume_are_events_and_refuse_what_does_not_apply() -> None:
     assert kinds == ["match_paused", "match_resumed"]
     assert [g["kind"] for g in a.got if g.get("kind", "").startswith("match_")] == kinds
     assert rules().pause(1.0) == "only a running match can be paused"
+
+
+def test_a_seat_left_during_a_pause_gets_its_grace_again_on_resume() -> None:
+    m, a = running()
+    assert m.pause(10.0) is None
+    m.leave_seat(S, a, now=11.0)
+    m.effects()
+    m.timer_fired(empty_timer(S), now=14.0)  # the operator holds the match: not abandoned
+    assert not m.stopping
+    assert m.resume(30.0) is None
+    assert SetTimer(empty_timer(S), 33.0) in deliver(m.effects())
+    m.timer_fired(empty_timer(S), now=33.0)
+    assert m.end_reason == "abandoned: striker seat empty past the 3 s grace"

@@ -43,7 +43,7 @@ async function takeSeat(m, role) {
 
 /** The status, and for an ended match why it ended (MatchInfo.end_reason) in plain words. */
 function statusCell(m) {
-  const cell = td(m.status, `status-${m.status}`);
+  const cell = td(m.paused ? "paused" : m.status, `status-${m.status}`); // an operator's pause
   if (m.status === "ended") {
     const why = document.createElement("div");
     why.className = `reason${failed(m.end_reason) ? " failed" : ""}`;
