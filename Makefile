@@ -6,7 +6,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint format typecheck bench demos templates schema report screenshots clean
+.PHONY: run test lint format typecheck bench demos templates schema report screenshots fuzz clean
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -53,6 +53,12 @@ typecheck: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/arena bench
+
+# The long fuzzing run, not in CI: FUZZ_MESSAGES fuzzed websocket messages against
+# arena serve, then Schemathesis over every REST operation (docs/server.md, "Fuzzing").
+FUZZ_MESSAGES ?= 100000
+fuzz: $(STAMP)
+	nice -n 10 $(BIN)/python benchmarks/fuzz_server.py --messages $(FUZZ_MESSAGES)
 
 clean:
 	rm -rf $(VENV) .mypy_cache .ruff_cache .pytest_cache

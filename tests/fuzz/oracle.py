@@ -103,12 +103,12 @@ def _unicode_and_finite(value: Any) -> bool:
 
 def verdict(payload: bytes) -> str:
     """``valid``, ``invalid``, ``too_large``, ``not_utf8`` or ``either`` (the server's choice)."""
-    if len(payload) > MAX_MESSAGE_BYTES:
-        return TOO_LARGE
-    try:
+    try:  # first: the transport checks a text frame's UTF-8 before the app sees its size
         text = payload.decode("utf-8")
     except UnicodeDecodeError:
         return NOT_UTF8
+    if len(payload) > MAX_MESSAGE_BYTES:
+        return TOO_LARGE
     d = depth(text)
     if d > DEPTH_REFUSED:
         return INVALID

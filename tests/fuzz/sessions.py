@@ -207,7 +207,30 @@ class Player:
     def _open(self) -> WireClient:
         if self.client is not None and self.client.closed is None:
             return self.client
-        self._end_match()
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        token = self._claim()  # the seat again after a leave (a new token), else a new match
+        if token is None:
+            self._end_match()
+            token = self._new_match()
+        c = WireClient(self.port, f"/ws/matches/{self.match_id}", timeout=10)
+        c.send_json({"type": "join", "role": "striker", "token": token})
+        welcome = c.recv()
+        assert isinstance(welcome, dict) and welcome["type"] == "welcome", welcome
+        self.client = c
+        return c
+
+    def _claim(self) -> str | None:
+        if self.match_id is None:
+            return None
+        r = httpx.post(f"{self.url}/api/matches/{self.match_id}/seats/striker", timeout=10)
+        if r.status_code != 200:
+            return None
+        token: str = r.json()["token"]
+        return token
+
+    def _new_match(self) -> str:
         m = httpx.post(
             f"{self.url}/api/matches",
             json={
@@ -223,12 +246,8 @@ class Player:
         info = m.json()
         self.match_id = info["id"]
         self.matches += 1
-        c = WireClient(self.port, f"/ws/matches/{self.match_id}", timeout=10)
-        c.send_json({"type": "join", "role": "striker", "token": info["seats"]["striker"]["token"]})
-        welcome = c.recv()
-        assert isinstance(welcome, dict) and welcome["type"] == "welcome", welcome
-        self.client = c
-        return c
+        token: str = info["seats"]["striker"]["token"]
+        return token
 
     def _end_match(self) -> None:
         if self.client is not None:

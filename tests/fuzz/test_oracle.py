@@ -1,0 +1,70 @@
+"""The fuzzers' judge can fail: answers the docs do not allow are caught (no server needed)."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.fuzz import oracle
+from tests.fuzz.messages import Probe
+from tests.fuzz.sessions import Misfit, Seen, check, kind_of
+
+
+def _probe(payload: bytes, binary: bool = False) -> Probe:
+    return Probe(payload, binary=binary, pieces=1)
+
+
+PING = _probe(b'{"type":"ping","id":1}')
+NAN = _probe(b'{"type":"ping","id":1,"client_time":NaN}')
+
+
+def _error(code: str) -> Seen:
+    return Seen(messages=[{"type": "error", "code": code, "message": "", "ref": None}])
+
+
+@pytest.mark.parametrize(
+    ("payload", "kind"),
+    [
+        (b'{"type":"ping","id":1}', oracle.VALID),
+        (b'{"type":"ping","id":1,"client_time":NaN}', oracle.INVALID),  # NaN is not JSON
+        (b'{"type":"ping","id":1e400}', oracle.INVALID),
+        (b'{"type":"ping","id":1,"x":2}', oracle.INVALID),  # an extra key
+        (b'{"type":"join","role":"\\ud800"}', oracle.INVALID),  # a lone surrogate
+        (b'{"type":"annotation","tick":0,"data":' + b"[" * 40 + b"]" * 40 + b"}", oracle.INVALID),
+        (b'{"type":"annotation","tick":0,"data":{"a":[[1]]}}', oracle.VALID),
+        (b" " * 3000 + b'{"type":"leave"}', oracle.TOO_LARGE),
+        (b'{"type":"ping","id":1,"x":"\xff"}', oracle.NOT_UTF8),
+        (b"x" * (65 * 1024), oracle.TOO_LARGE),
+    ],
+)
+def test_verdicts(payload: bytes, kind: str) -> None:
+    assert oracle.verdict(payload) == kind
+
+
+def test_documented_answers_pass() -> None:
+    check(PING, kind_of(PING), Seen(messages=[{"type": "pong"}]), "t")
+    check(PING, kind_of(PING), _error("wrong_role"), "t")
+    check(NAN, kind_of(NAN), _error("out_of_range"), "t")
+    check(NAN, kind_of(NAN), _error("rate_limited"), "t")
+    bad = _probe(b"\xff", binary=False)
+    check(bad, kind_of(bad), Seen(close=1007), "t")
+    check(_probe(b"\xff", binary=True), oracle.INVALID, _error("bad_json"), "t")
+
+
+@pytest.mark.parametrize(
+    ("probe", "seen"),
+    [
+        (PING, _error("bad_json")),  # a valid message refused as unparsable
+        (NAN, Seen()),  # an invalid one taken silently
+        (NAN, _error("wrong_role")),  # ... or answered as if valid
+        (PING, _error("no_such_code")),  # an undocumented code
+        (PING, Seen(close=1011)),  # a server error
+        (PING, Seen(close=1006)),  # a cut
+        (PING, Seen(close=4999)),  # an undocumented close
+        (_probe(b"\xff"), Seen(close=4000)),  # not UTF-8 in a text frame: 1007 only
+        (PING, Seen(close=1007)),
+        (PING, Seen(messages=_error("wrong_role").messages + _error("bad_seq").messages)),
+    ],
+)
+def test_undocumented_answers_are_caught(probe: Probe, seen: Seen) -> None:
+    with pytest.raises(Misfit):
+        check(probe, kind_of(probe), seen, "t")
