@@ -195,18 +195,20 @@ def _advance_session(
         return
     block = study["study_block"]
     reached = (study["study_first_trial"] or 0) + index + 1
+    # Only the block's next trial moves it (a match whose numbering went past the position,
+    # after a trial that was not held, moves nothing: its block goes on in a new match).
     if reached >= study["study_block_trials"]:
         c.execute(
             "UPDATE study_sessions SET position_block = position_block + 1, position_trial = 0,"
             " state = CASE WHEN position_block + 1 >= blocks THEN 'done' ELSE state END,"
-            " updated_at = ? WHERE id = ? AND position_block = ?",
-            (now, study["study_session"], block),
+            " updated_at = ? WHERE id = ? AND position_block = ? AND position_trial = ?",
+            (now, study["study_session"], block, reached - 1),
         )
     else:
         c.execute(
-            "UPDATE study_sessions SET position_trial = MAX(position_trial, ?), updated_at = ?"
-            " WHERE id = ? AND position_block = ?",
-            (reached, now, study["study_session"], block),
+            "UPDATE study_sessions SET position_trial = ?, updated_at = ?"
+            " WHERE id = ? AND position_block = ? AND position_trial = ?",
+            (reached, now, study["study_session"], block, reached - 1),
         )
 
 
@@ -277,6 +279,8 @@ class Records:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
         self.writer = RecordWriter(path)
+        # called in the writer's thread once a trial's row is committed (server/study_sessions.py)
+        self.trial_listeners: list[Callable[[TrialRow], None]] = []
 
     def open(self) -> None:
         self.writer.start()
@@ -379,7 +383,17 @@ class Records:
                     (row.match_id, r.index, role, int(ok), now),
                 )
 
-        return self.writer.submit(op)
+        fut = self.writer.submit(op)
+        if self.trial_listeners:
+            listeners = tuple(self.trial_listeners)
+
+            def told(f: Future[None]) -> None:
+                if f.exception() is None:
+                    for hear in listeners:
+                        hear(row)
+
+            fut.add_done_callback(told)
+        return fut
 
     def add_event(
         self, match_id: str, trial: int, tick: int, kind: str, detail: dict[str, Any]

@@ -35,12 +35,14 @@ if TYPE_CHECKING:
 
     from server.hub import MatchHub
     from server.matches import Match
+    from server.records import TrialRow
 
 ACTIVE, PAUSED, ENDED, DONE = "active", "paused", "ended", "done"
 PAUSED_REASON = "paused by the operator"
 SKIPPED_REASON = "block skipped by the operator"
 ENDED_REASON = "session ended by the operator"
 REPLACED_REASON = "replaced: the block went on in a new match"
+NOT_HELD_REASON = "replaced: the seat was empty during a trial, which is played again"
 
 
 class StudyError(Exception):
@@ -90,6 +92,22 @@ class StudySessions:
         self.protocol = protocol
         self.live: dict[str, LiveBlock] = {}
         self._locks: dict[str, asyncio.Lock] = {}
+        self._loop: asyncio.AbstractEventLoop | None = None
+        hub.records.trial_listeners.append(self._trial_stored)
+
+    def _trial_stored(self, row: TrialRow) -> None:
+        """(The writer's thread) A trial whose seat was not held all through is not data:
+        its block trial is played again, in a new match so that the block's numbering
+        stays one row per block trial (records.py moves the position only past data)."""
+        if not row.seat_held and self._loop is not None:
+            self._loop.call_soon_threadsafe(self._replay, row.match_id)
+
+    def _replay(self, match_id: str) -> None:
+        if not any(live.match_id == match_id for live in self.live.values()):
+            return
+        m = self.hub.get(match_id)
+        if m is not None and not m.ended:
+            m.end(NOT_HELD_REASON)
 
     def _lock(self, session_id: str) -> asyncio.Lock:
         return self._locks.setdefault(session_id, asyncio.Lock())
@@ -291,6 +309,7 @@ class StudySessions:
             "study_practice": int(b.practice),
             "protocol_digest": self.protocol.digest,
         }
+        self._loop = asyncio.get_running_loop()
         try:
             match = self.hub.create(spec, study_block=columns)
         except ValueError as e:

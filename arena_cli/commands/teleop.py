@@ -16,9 +16,11 @@ from arena_cli.errors import UsageError
 from arena_core.types import Role
 
 if TYPE_CHECKING:  # the client pulls in pygame, httpx and websockets: imported when run
+    from teleop.config import TeleopConfig
     from teleop.pad import Pad
     from teleop.pad_client import ClientOptions
     from teleop.status import StatusLine
+    from teleop.study_client import StudyOptions
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -30,7 +32,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "Trials played this way are stored as demonstrations; Y/X (keys Y/N) mark the last "
         "one successful or not.",
     )
-    p.add_argument("--role", required=True, choices=[r.value for r in Role], help="seat to play")
+    p.add_argument(
+        "--role", choices=[r.value for r in Role], help="seat to play (not with --study)"
+    )
+    p.add_argument(
+        "--study",
+        action="store_true",
+        help="play the participant's session of the study the server serves (docs/study.md): "
+        "its blocks in order, the role each block says; --url is the server",
+    )
+    p.add_argument("--participant", metavar="CODE", help="the participant code (with --study)")
     p.add_argument(
         "--url",
         default="http://127.0.0.1:8000",
@@ -69,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
         parse_match_url(args.url)
     except ValueError as e:
         raise UsageError(str(e)) from None
+    if args.study:
+        return _run_study(args, config)
+    if args.role is None:
+        raise UsageError("the following arguments are required: --role (or --study --participant)")
     options = ClientOptions(
         role=Role(args.role),
         url=args.url,
@@ -98,3 +113,35 @@ async def _play(options: ClientOptions, pad: Pad, status: StatusLine) -> int:
     loop.add_signal_handler(signal.SIGINT, stop.set)
     loop.add_signal_handler(signal.SIGTERM, stop.set)
     return await TeleopClient(options, pad, status, stop).run()
+
+
+def _run_study(args: argparse.Namespace, config: TeleopConfig) -> int:
+    from teleop.pad import PadError, open_pad
+    from teleop.status import StatusLine
+    from teleop.study_client import StudyOptions
+
+    code = args.participant
+    if not code or not all(c.isalnum() or c in "_-" for c in code) or len(code) > 64:
+        raise UsageError("--study needs --participant CODE (letters, digits, '-', '_')")
+    if args.token or args.role:
+        raise UsageError("--study plays the seats its session hands out: no --role or --token")
+    options = StudyOptions(url=args.url, participant=code, config=config)
+    try:
+        pad = open_pad(args.pad, config.keyboard)
+    except PadError as e:
+        print(f"arena teleop: {e}", file=sys.stderr)
+        return 1
+    try:
+        return asyncio.run(_study(options, pad, StatusLine()))
+    finally:
+        pad.close()
+
+
+async def _study(options: StudyOptions, pad: Pad, status: StatusLine) -> int:
+    from teleop.study_client import StudyClient
+
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    loop.add_signal_handler(signal.SIGINT, stop.set)
+    loop.add_signal_handler(signal.SIGTERM, stop.set)
+    return await StudyClient(options, pad, status, stop).run()

@@ -136,7 +136,9 @@ def test_study_with_a_striker_and_a_keeper_block_against_bis(
         )
         page.click("#begin")
         page.wait_for_function(
-            "(r) => window.arena.game && window.arena.game.role === r", arg=role, timeout=15000
+            "(r) => window.arena && window.arena.game && window.arena.game.role === r",
+            arg=role,
+            timeout=15000,
         )
         mid = page.evaluate("() => window.arena.game.matchId")
         if role == "striker":

@@ -206,3 +206,37 @@ def test_a_code_that_the_study_does_not_take_is_refused() -> None:
     assert len(p.plan_for("P01")) == 1
     with pytest.raises(ValueError, match="does not match"):
         p.plan_for("P1")
+
+
+def test_arena_serve_refuses_a_bad_protocol_naming_its_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from arena_cli.main import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(MINIMAL.replace("trials = 5", "trials = 0"))
+    with pytest.raises(SystemExit) as e:
+        main(["serve", "--study", str(bad), "--port", "0", "--db", str(tmp_path / "x.db")])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    why = "block 'b': trials must be in [1, 1000], got 0"
+    assert err == f"arena: error: --study: {bad}, line 11: {why}\n"
+    assert not (tmp_path / "x.db").exists()  # refused before anything started
+
+
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["teleop", "--study"], "--study needs --participant CODE"),
+        (["teleop", "--study", "--participant", "P 7"], "--study needs --participant CODE"),
+        (["teleop", "--study", "--participant", "P7", "--role", "striker"], "no --role or --token"),
+    ],
+)
+def test_arena_teleop_study_arguments(
+    argv: list[str], words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from arena_cli.main import main
+
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2 and words in capsys.readouterr().err

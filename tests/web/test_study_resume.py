@@ -94,75 +94,88 @@ def main_block_instructions(page: Page) -> None:
     )
 
 
-def block_trials(db: Path, participant: str) -> list[tuple[str, int, int]]:
-    """(block, block trial, practice) of every stored trial of the participant, in order."""
+def block_trials(db: Path, participant: str) -> list[tuple[str, int, int, int]]:
+    """(block, block trial, practice, seat held) of the participant's stored trials, in order."""
     conn = sqlite3.connect(db)
     try:
         rows = conn.execute(
-            "SELECT m.study_block_name, m.study_first_trial + t.idx, m.study_practice"
-            " FROM trials t JOIN matches m ON m.id = t.match_id"
+            "SELECT m.study_block_name, m.study_first_trial + t.idx, m.study_practice,"
+            " t.seat_held FROM trials t JOIN matches m ON m.id = t.match_id"
             " WHERE m.participant = ? ORDER BY t.recorded_at",
             (participant,),
         ).fetchall()
     finally:
         conn.close()
-    return [(b, int(k), int(p)) for b, k, p in rows]
+    return [(b, int(k), int(p), int(h)) for b, k, p, h in rows]
 
 
-def test_a_reload_mid_block_resumes_the_same_match(
-    study: tuple[LiveServer, Path], page: Page
-) -> None:
+DATA = [("warm-up", 0), ("main", 0), ("main", 1), ("main", 2)]
+
+
+def data_and_replayed(db: Path, participant: str) -> tuple[list[tuple[str, int]], list[int]]:
+    """The trials that count, and the block trials played again: a trial whose seat was
+    empty for a moment (the page reloading, a cut connection) does not count, and the
+    block plays it again in a new match."""
+    rows = block_trials(db, participant)
+    data = [(b, k) for b, k, _, held in rows if held]
+    return data, [k for _, k, _, held in rows if not held]
+
+
+def in_trial(page: Page, index: int) -> None:
+    page.wait_for_function(
+        "(i) => window.arena && window.arena.game && window.arena.game.inTrial && window.arena.game.trial === i",
+        arg=index,
+        timeout=20000,
+    )
+
+
+def test_a_reload_mid_block_resumes_the_block(study: tuple[LiveServer, Path], page: Page) -> None:
     live, db = study
     begin(page, live.http, "P11")
     # The practice trial, then the instructions of the main block.
     main_block_instructions(page)
     page.click("#begin")
-    s = wait_session(live.http, "P11", lambda s: s["position"] == {"block": 1, "trial": 1})
-    before = s["match"]["id"]
+    in_trial(page, 1)  # the block's second trial in play
+    before = page.evaluate("() => window.arena.game.matchId")
     page.reload()
     # Straight back into the block (no form, no consent), in the same match's seat.
     page.wait_for_function(
-        "() => window.arena.game && window.arena.game.conn.state === 'connected'", timeout=15000
+        "() => window.arena && window.arena.game && window.arena.game.conn.state === 'connected'", timeout=15000
     )
     assert page.evaluate("() => window.arena.game.matchId") == before
     page.wait_for_selector("#results:visible", timeout=30000)
     assert page.inner_text("#results-title") == "Thank you!"
-    cells = page.locator("#results-table tbody tr").all_inner_texts()
-    assert len(cells) == 4  # 1 practice + 3
-    assert block_trials(db, "P11") == [
-        ("warm-up", 0, 1),
-        ("main", 0, 0),
-        ("main", 1, 0),
-        ("main", 2, 0),
-    ]
-    # The practice trial is stored but never a demonstration.
+    data, replayed = data_and_replayed(db, "P11")
+    assert data == DATA and replayed == [1]  # none lost, none twice
+    counted = page.locator("#results-table tbody tr td:nth-child(5)").all_inner_texts()
+    assert counted == ["practice", "yes", "no (seat left)", "yes", "yes"]
+    # The practice trial is stored but is no demonstration, nor is the trial not held.
     demos = live.get("/api/demonstrations?participant=P11")
     assert len(demos) == 3
     assert session_of(live.http, "P11")["state"] == "done"
 
 
-def test_a_dropped_connection_resumes_the_seat(study: tuple[LiveServer, Path], page: Page) -> None:
+def test_a_dropped_connection_resumes_the_block(study: tuple[LiveServer, Path], page: Page) -> None:
     live, db = study
     proxy = CuttingProxy(live.port)
     try:
         begin(page, proxy.http, "P12")
         main_block_instructions(page)
         page.click("#begin")
-        s = wait_session(live.http, "P12", lambda s: s["position"] == {"block": 1, "trial": 1})
+        in_trial(page, 1)
+        first = page.evaluate("() => window.arena.game.matchId")
         proxy.cut()
         page.wait_for_function(
-            "() => window.arena.game && window.arena.game.conn.joinedOnce"
-            " && window.arena.game.conn.state === 'reconnecting'",
-            timeout=10000,
+            "() => window.arena.game.conn.state === 'reconnecting'", timeout=10000
         )
+        # The seat resumes in the same match (within its grace), and the trial the cut fell
+        # in is played again in the next one.
         page.wait_for_function("() => window.arena.game.conn.state === 'connected'", timeout=15000)
-        assert page.evaluate("() => window.arena.game.matchId") == s["match"]["id"]
+        page.wait_for_function(
+            "(m) => window.arena && window.arena.game && window.arena.game.matchId !== m", arg=first, timeout=20000
+        )
         page.wait_for_selector("#results:visible", timeout=30000)
     finally:
         proxy.close()
-    assert block_trials(db, "P12") == [
-        ("warm-up", 0, 1),
-        ("main", 0, 0),
-        ("main", 1, 0),
-        ("main", 2, 0),
-    ]
+    data, replayed = data_and_replayed(db, "P12")
+    assert data == DATA and replayed == [1]

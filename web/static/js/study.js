@@ -23,11 +23,9 @@ const ROUTINE_ENDS = [
   "paused by the operator",
   "block skipped by the operator",
   "session ended by the operator",
-  "replaced: the block went on in a new match",
 ];
 
 const state = { protocol: null, session: null, game: null, live: null, breakTimer: null, poll: null };
-window.arena = { study: state, game: null };
 
 const $ = (id) => document.getElementById(id);
 
@@ -203,7 +201,7 @@ async function play() {
   show("game");
   const game = new Game(root, { matchId: seat.match_id, role: seat.role, token: loadToken(seat.match_id, seat.role) });
   state.game = game;
-  window.arena.game = game;
+  window.arena = { game, study: state }; // for the browser tests and for curious people
   // The block's own trial numbers (a resumed block's match starts past its first trial).
   game.conn.addEventListener("message", (e) => {
     const m = e.detail;
@@ -241,7 +239,7 @@ function blockEnded(reason) {
   const r = String(reason || "");
   // A connection that found no match (the server restarted, or ended it while away) or a
   // routine end: the session says what comes next. Anything else is said first.
-  const routine = ROUTINE_ENDS.includes(r) || r.startsWith("interrupted") || r.startsWith("no such match");
+  const routine = ROUTINE_ENDS.includes(r) || ["interrupted", "replaced", "no such match"].some((w) => r.startsWith(w));
   if (routine || r.startsWith("abandoned")) return route();
   return blockFailed(r);
 }
