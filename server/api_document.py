@@ -16,7 +16,9 @@ layers act on:
   ``{session_id}``) that does not exist: the convention of every router here;
 - 408: a body that arrives too slowly (``server/transport.py``);
 - 422: besides FastAPI's list of bad fields, ``{"detail": "<what is wrong>"}`` of a
-  route that checks more than the schema says (an agent seat without an agent name).
+  route that checks more than the schema says (an agent seat without an agent name);
+- 429: more requests a second from one address than ``rest_requests_per_s``
+  (``access.RequestRate``, with ``Retry-After``; this machine is exempt).
 
 ``MethodsOfPath``: a method that a path of the API does not have, ``OPTIONS``
 included, is answered 405 with an ``Allow`` naming exactly the path's methods.
@@ -69,6 +71,11 @@ FOREIGN_ORIGIN = {"description": "a browser Origin that is not the server's", "c
 SLOW_BODY = {"description": "the body came too slowly", "content": _JSON}
 BIG_BODY = {"description": "a body above 256 KiB", "content": _JSON}
 NAMED = {"description": "no such match or study session", "content": _JSON}
+RATE = {
+    "description": "too many requests a second from this address",
+    "content": _JSON,
+    "headers": {"Retry-After": {"description": "seconds", "schema": {"type": "integer"}}},
+}
 NAMING_PARAMETERS = ("{match_id}", "{session_id}")
 # server/access.py's own routes: a malformed Authorization header (with an admin token
 # set), a wrong token, too many wrong tokens from one address
@@ -146,6 +153,7 @@ def declare_layer_answers(app: FastAPI, document: dict[str, Any]) -> None:
             for status, answer in own.items():
                 _add(responses, status, answer)
             _add(responses, 400, BAD_HOST)
+            _add(responses, 429, RATE)
             if any(p in (route.path_format or "") for p in NAMING_PARAMETERS):
                 _add(responses, 404, NAMED)
             if "422" in responses:

@@ -33,10 +33,7 @@ from tests.fuzz.wire import OP_BINARY, OP_PING, OP_TEXT, WireClient, fragments, 
 SERVER_SCHEMA = SCHEMA.with_name("server_message.json")
 # Codes the server sends that docs/protocol.md does not have yet, each with its defect: a
 # test fails once the docs have it (remove it here then) as for any other undocumented code.
-UNDOCUMENTED: dict[str, str] = {
-    "not_now": "a 'concede' with no trial in play: concede and not_now are in "
-    "arena_core/protocol.py and docs/schema, not in docs/protocol.md",
-}
+UNDOCUMENTED: dict[str, str] = {}  # not_now was one, until 87f620b documented it
 SYNC_ID_BASE = 2**53 - 1_000_000  # the players' sync pings (a fuzzed ping rarely draws one)
 
 
