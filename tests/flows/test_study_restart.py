@@ -64,7 +64,8 @@ def test_a_block_goes_on_at_its_next_trial_after_the_server_was_killed(
     page.click("#begin")
     # Trial 2 of the block under way (trial 1 stored): kill the server in it.
     page.wait_for_function(
-        "() => window.arena && window.arena.game && window.arena.game.inTrial && window.arena.game.trial === 1",
+        "() => window.arena && window.arena.game && window.arena.game.inTrial"
+        " && window.arena.game.trial === 1",
         timeout=30000,
     )
     old_match = page.evaluate("() => window.arena.game.matchId")

@@ -123,7 +123,8 @@ def data_and_replayed(db: Path, participant: str) -> tuple[list[tuple[str, int]]
 
 def in_trial(page: Page, index: int) -> None:
     page.wait_for_function(
-        "(i) => window.arena && window.arena.game && window.arena.game.inTrial && window.arena.game.trial === i",
+        "(i) => window.arena && window.arena.game && window.arena.game.inTrial"
+        " && window.arena.game.trial === i",
         arg=index,
         timeout=20000,
     )
@@ -140,7 +141,8 @@ def test_a_reload_mid_block_resumes_the_block(study: tuple[LiveServer, Path], pa
     page.reload()
     # Straight back into the block (no form, no consent), in the same match's seat.
     page.wait_for_function(
-        "() => window.arena && window.arena.game && window.arena.game.conn.state === 'connected'", timeout=15000
+        "() => window.arena && window.arena.game && window.arena.game.conn.state === 'connected'",
+        timeout=15000,
     )
     assert page.evaluate("() => window.arena.game.matchId") == before
     page.wait_for_selector("#results:visible", timeout=30000)
@@ -172,7 +174,9 @@ def test_a_dropped_connection_resumes_the_block(study: tuple[LiveServer, Path], 
         # in is played again in the next one.
         page.wait_for_function("() => window.arena.game.conn.state === 'connected'", timeout=15000)
         page.wait_for_function(
-            "(m) => window.arena && window.arena.game && window.arena.game.matchId !== m", arg=first, timeout=20000
+            "(m) => window.arena && window.arena.game && window.arena.game.matchId !== m",
+            arg=first,
+            timeout=20000,
         )
         page.wait_for_selector("#results:visible", timeout=30000)
     finally:
