@@ -64,6 +64,7 @@ PAD_DELTA = 0.1  # stick moves smaller than this (tremor) are not sent to the pa
 REST = 0.1  # |action| under this is a thumb at rest (the models' lowest push level is 0.25)
 DIVE_PRESS_S = 0.1
 ACTION_TIMEOUT_MS = 5000
+LEAVE_TIMEOUT_MS = 30000  # a card clicked and not left by then is clicked again
 
 # The Gamepad API stub: one standard pad whose axes and A button the driver sets
 # through ``window.__rehearsalPad.set({axes, a})``. Documented in docs/study.md.
@@ -250,22 +251,38 @@ class PageDriver:
                 return
 
 
+CLICKS = {
+    "consent": "#consent-agree",
+    "instructions": "#begin",
+    "break": "#break-skip",
+    "failed": "#failed-next",
+}
+
+
 async def _click_through(page: Any, step: str, who: Participant, failures: list[str]) -> bool:
-    """Do what a participant does on the card ``step``; True once the results show."""
+    """Do what a participant does on the card ``step``; True once the results show.
+
+    After a click it waits for the page to leave the card (its request to the server
+    answered), as a person waits, instead of clicking again on a slow server.
+    """
     t = ACTION_TIMEOUT_MS
+    if step == "results":
+        return True
     if step == "setup":
         await page.fill("input[name=participant]", who.code, timeout=t)
         await page.click("#setup-form button", timeout=t)
-    elif step == "consent":
-        await page.click("#consent-agree", timeout=t)
-    elif step == "instructions" and await page.is_enabled("#begin", timeout=t):
-        await page.click("#begin", timeout=t)
-    elif step == "break":
-        await page.click("#break-skip", timeout=t)
-    elif step == "failed":
-        failures.append(await page.text_content("#failed-reason", timeout=t) or "")
-        await page.click("#failed-next", timeout=t)
-    return step == "results"
+    elif step in CLICKS:
+        if step == "instructions" and not await page.is_enabled("#begin", timeout=t):
+            return False
+        if step == "failed":
+            failures.append(await page.text_content("#failed-reason", timeout=t) or "")
+        await page.click(CLICKS[step], timeout=t)
+    else:
+        return False  # the game, a break's countdown, a pause: nothing to click
+    await page.wait_for_function(
+        "s => document.body.dataset.step !== s", arg=step, timeout=LEAVE_TIMEOUT_MS
+    )
+    return False
 
 
 async def play_participant(
