@@ -6,7 +6,7 @@ without its expertise) watches the striker turn and walks across the goal to whe
 seems to aim, then dives when they see the ball come. What makes it a person and not
 HAG (agents/goalkeeper_heuristic.py, whose reading of the heading it shares):
 
-  - perception lags: every decision uses what was seen ``reaction_s`` ago (0.18-0.35 s,
+  - perception lags: every decision uses what was seen ``reaction_s`` ago (0.15-0.3 s,
     a person's choice reaction time at a pad), and the stick is re-decided only every
     ``decide_s``, so inputs are piecewise constant;
   - the aim is read roughly: the shot line is followed only ``follow`` of the way from
