@@ -393,6 +393,9 @@ def record_matches(srv: Target, n: int) -> None:
         for i in range(max(0, n - have)):
             m = srv.create(trials=1, striker={"kind": "human"}, label=f"recorded {i}")
             c.post(f"{srv.http}/api/matches/{m['id']}/end")
+        # the server makes an ended match's JSON once (428 ms for 400, in a worker thread):
+        # made here, so that the phases measure the polling, not the first listing
+        c.get(f"{srv.http}/api/matches", params={"limit": 1000})
 
 
 ATTACKS: dict[str, Callable[[Target, asyncio.Event, Counts], Coroutine[Any, Any, None]]] = {

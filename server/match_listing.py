@@ -9,7 +9,13 @@ lateness p99 from 0.94 to 36 ms). Now the handler returns the bytes made here:
 - an ended match does not change, so its JSON is made once and kept (the newest
   ``MAX_CACHED`` of them): a listing reads only the ids of the recorded matches,
   and builds the rows it has not seen;
-- the live matches (a few dozen at most) are encoded afresh each time;
+- a live match's JSON is made again only when what it shows changed (its
+  status, trial, results, seats, spectators: ``_live_key``);
+- a whole listing is kept for its ``limit`` while nothing changed: the live
+  matches' keys and the records' count and newest creation time
+  (one ``SELECT``), so a client polling it flat out costs a few attribute reads
+  and one query a request, where Python work in the worker thread took the GIL
+  from the tick loop at every one of its system calls;
 - everything runs in the caller's thread (a worker), nothing on the loop but the
   write of the bytes.
 """
@@ -23,6 +29,7 @@ from collections.abc import Callable
 
 from arena_core.protocol import MatchInfo
 from server.hub import MatchHub
+from server.matches import Match
 
 MAX_CACHED = 4096  # ended matches' JSON kept (about 1-2 KB each)
 LIVE_STATUSES = ("waiting", "running")  # a row in these may still change
@@ -33,14 +40,24 @@ def _encode(info: MatchInfo) -> bytes:
     return data
 
 
+def _live_key(m: Match) -> tuple[object, ...]:
+    """What a live match's ``MatchInfo`` shows that changes while it runs."""
+    r = m.rules
+    seats = tuple((s.claimed, s.client is not None, s.total_misses) for s in r.seats.values())
+    return (r.status, r.trial_index, len(r.results), r.ended_at, r.paused, len(r.spectators), seats)
+
+
 class MatchListing:
     """The listing's JSON; ``info_of_row`` builds a recorded match's ``MatchInfo``."""
 
     def __init__(self, info_of_row: Callable[[MatchHub, sqlite3.Row], MatchInfo]) -> None:
         self.info_of_row = info_of_row
         self._ended: OrderedDict[str, bytes] = OrderedDict()
+        self._live: dict[str, tuple[tuple[object, ...], float, bytes]] = {}  # key, created, JSON
+        self._bodies: dict[int, tuple[object, bytes]] = {}  # limit -> (what it showed, body)
         self._lock = threading.Lock()
         self.built = 0  # rows built from the records (the rest came from the cache)
+        self.bodies_built = 0  # whole listings made (the rest were kept ones)
 
     def _recorded(self, hub: MatchHub, match_id: str) -> bytes | None:
         with self._lock:
@@ -60,14 +77,28 @@ class MatchListing:
                     self._ended.popitem(last=False)
         return data
 
+    def _live_entries(self, matches: list[Match]) -> dict[str, tuple[float, bytes]]:
+        out = {}
+        with self._lock:
+            for m in matches:
+                key = _live_key(m)
+                got = self._live.get(m.id)
+                if got is None or got[0] != key:
+                    info = m.info()
+                    got = self._live[m.id] = (key, info.created_at, _encode(info))
+                out[m.id] = (got[1], got[2])
+            for gone in self._live.keys() - out.keys():
+                del self._live[gone]
+        return out
+
     def entries(self, hub: MatchHub, limit: int) -> list[tuple[float, bytes]]:
         """(created_at, JSON) of the newest ``limit`` matches, live or recorded, newest first."""
-        live = {m.id: m.info() for m in list(hub.matches.values())}
+        live = self._live_entries(list(hub.matches.values()))
         with hub.records.reading() as c:
             ids = c.execute(
                 "SELECT id, created_at FROM matches ORDER BY created_at DESC LIMIT ?", (limit,)
             ).fetchall()
-        out = [(i.created_at, _encode(i)) for i in live.values()]
+        out = list(live.values())
         for match_id, created_at in ids:
             if match_id in live:
                 continue
@@ -79,7 +110,20 @@ class MatchListing:
 
     def json(self, hub: MatchHub, limit: int) -> bytes:
         """The body of ``GET /api/matches?limit=``: a JSON array of ``MatchInfo``."""
-        return b"[" + b",".join(data for _, data in self.entries(hub, limit)) + b"]"
+        matches = list(hub.matches.values())
+        with hub.records.reading() as c:
+            recorded = tuple(c.execute("SELECT count(*), max(created_at) FROM matches").fetchone())
+        shown = (recorded, tuple((m.id, _live_key(m)) for m in matches))
+        kept = self._bodies.get(limit)
+        if kept is not None and kept[0] == shown:
+            return kept[1]
+        body = b"[" + b",".join(data for _, data in self.entries(hub, limit)) + b"]"
+        self.bodies_built += 1
+        with self._lock:
+            if len(self._bodies) >= 16:  # limits asked for: 1..1000, a few in practice
+                self._bodies.clear()
+            self._bodies[limit] = (shown, body)
+        return body
 
 
 def listing_of(

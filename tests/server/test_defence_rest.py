@@ -45,12 +45,19 @@ def test_the_listing_builds_an_ended_match_once(live: LiveServer) -> None:
     listed = [m["id"] for m in first.json()]
     assert [i for i in listed if i in ids] == ids[::-1]  # newest first
     listing = live.app.state.listing
-    built = listing.built
+    built, bodies = listing.built, listing.bodies_built
     again = httpx.get(f"{live.http}/api/matches?limit=1000", timeout=10)
     assert again.json() == first.json()
-    assert listing.built == built  # every ended match came from the cache
+    assert listing.built == built and listing.bodies_built == bodies  # nothing changed: kept
+    newer = live.create(trials=1, striker={"kind": "human"}, label="newer")
+    now = httpx.get(f"{live.http}/api/matches?limit=1000", timeout=10).json()
+    assert now[0]["id"] == newer["id"] and now[0]["status"] == "waiting"  # never stale
+    assert listing.built == built  # the ended ones still from the cache
+    httpx.post(f"{live.http}/api/matches/{newer['id']}/end", timeout=10)
+    ended = httpx.get(f"{live.http}/api/matches?limit=1000", timeout=10).json()
+    assert ended[0]["id"] == newer["id"] and ended[0]["status"] == "ended"
     two = httpx.get(f"{live.http}/api/matches?limit=2", timeout=10).json()
-    assert [m["id"] for m in two] == listed[:2]
+    assert [m["id"] for m in two] == [m["id"] for m in ended[:2]]
     assert httpx.get(f"{live.http}/api/matches?limit=0", timeout=10).status_code == 422
 
 
