@@ -24,7 +24,7 @@ from tests.flows.readme import readme_text
 from tests.web.study_protocols import protocol, write_protocol
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
-TRIALS = 4
+TRIALS = 3
 
 
 def free_port() -> int:
@@ -52,7 +52,7 @@ def test_a_block_goes_on_at_its_next_trial_after_the_server_was_killed(
 ) -> None:
     said = readme_text(69)  # the README's restart, done as it says
     assert "kill -9" in said and "same `--db`" in said and "`interrupted`" in said
-    study = write_protocol(tmp_path, protocol(("striker", "hag", TRIALS, 2.0), pause=0.3))
+    study = write_protocol(tmp_path, protocol(("striker", "hag", TRIALS, 1.5), pause=0.3))
     db = tmp_path / "study.sqlite3"
     port = free_port()
     args = ("--port", str(port), "--study", str(study))
@@ -97,4 +97,4 @@ def test_a_block_goes_on_at_its_next_trial_after_the_server_was_killed(
     assert new["status"] == "ended" and new["end_reason"] == "set complete"
     assert new["trials"] == TRIALS - 1
     cells = page.locator("#results-table tbody tr").all_inner_texts()
-    assert [c.split("\t")[1] for c in cells] == ["1", "2", "3", "4"]
+    assert [c.split("\t")[1] for c in cells] == ["1", "2", "3"]

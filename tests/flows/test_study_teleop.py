@@ -50,7 +50,7 @@ def pad() -> Iterator[Any]:
 def test_example_68_teleop_plays_the_session_the_page_began(
     arena_serve: ServeFactory, pad: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    study = write_protocol(tmp_path, protocol(("striker", "hag", 1, 2.0), practice=1, pause=0.3))
+    study = write_protocol(tmp_path, protocol(("striker", "hag", 1, 1.5), practice=1, pause=0.3))
     served = arena_serve("--study", str(study))
     # The page began it: the code typed in and the consent given.
     s = httpx.post(f"{served.url}/api/study/sessions", json={"participant": "K01"}, timeout=10)

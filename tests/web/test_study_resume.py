@@ -2,8 +2,8 @@
 loses the connection goes on where they were: nothing lost, nothing played twice.
 
 Real parts: a match server on loopback with a small protocol file, the page in Debian's
-headless Chromium, the records in SQLite. Trials are short (2 s, nobody moves: each ends
-as a timeout), so the test's time is the protocol's.
+headless Chromium, the records in SQLite. Trials are short (1.5 s, nobody moves: each
+ends as a timeout), so the test's time is the protocol's.
 """
 
 from __future__ import annotations
@@ -34,16 +34,17 @@ intermission_s = 0.3
 name = "s-hag"
 role = "striker"
 opponent = "hag"
-time_limit_s = 2
+time_limit_s = 1.5
 
 [[condition.block]]
 name = "warm-up"
 practice = true
 trials = 1
+break_s = 30
 
 [[condition.block]]
 name = "main"
-trials = 3
+trials = 2
 """
 
 
@@ -87,6 +88,10 @@ def begin(page: Page, base: str, participant: str) -> None:
 
 
 def main_block_instructions(page: Page) -> None:
+    """After the practice block: its break (skipped), then the main block's instructions."""
+    page.wait_for_selector("#break:visible", timeout=20000)
+    assert "The next block starts in" in page.inner_text("#break")
+    page.click("#break-skip")
     page.wait_for_function(
         "() => !document.querySelector('#instructions').hidden"
         " && document.querySelector('#instr-title').innerText.startsWith('Block 2 of 2')",
@@ -109,7 +114,7 @@ def block_trials(db: Path, participant: str) -> list[tuple[str, int, int, int]]:
     return [(b, int(k), int(p), int(h)) for b, k, p, h in rows]
 
 
-DATA = [("warm-up", 0), ("main", 0), ("main", 1), ("main", 2)]
+DATA = [("warm-up", 0), ("main", 0), ("main", 1)]
 
 
 def data_and_replayed(db: Path, participant: str) -> tuple[list[tuple[str, int]], list[int]]:
@@ -150,10 +155,10 @@ def test_a_reload_mid_block_resumes_the_block(study: tuple[LiveServer, Path], pa
     data, replayed = data_and_replayed(db, "P11")
     assert data == DATA and replayed == [1]  # none lost, none twice
     counted = page.locator("#results-table tbody tr td:nth-child(5)").all_inner_texts()
-    assert counted == ["practice", "yes", "no (seat left)", "yes", "yes"]
+    assert counted == ["practice", "yes", "no (seat left)", "yes"]
     # The practice trial is stored but is no demonstration, nor is the trial not held.
     demos = live.get("/api/demonstrations?participant=P11")
-    assert len(demos) == 3
+    assert len(demos) == 2
     assert session_of(live.http, "P11")["state"] == "done"
 
 
