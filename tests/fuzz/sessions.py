@@ -198,25 +198,37 @@ class Player:
         self.url, self.port = url, port
         self.client: WireClient | None = None
         self.match_id: str | None = None
+        self.token: str | None = None
         self.sync = SYNC_ID_BASE
         self.matches = 0
 
     def _open(self) -> WireClient:
+        """The seat's connection: resumed with its token after a drop (1007), taken back
+        with a new token after a leave, or a new match's."""
         if self.client is not None and self.client.closed is None:
             return self.client
         if self.client is not None:
             self.client.close()
             self.client = None
-        token = self._claim()  # the seat again after a leave (a new token), else a new match
-        if token is None:
+        c = self._join(self.token) if self.token is not None else None
+        if c is None and (token := self._claim()) is not None:
+            c = self._join(token)
+        if c is None:
             self._end_match()
-            token = self._new_match()
+            c = self._join(self._new_match())
+        assert c is not None, "a new match's seat refused its token"
+        self.client = c
+        return c
+
+    def _join(self, token: str) -> WireClient | None:
         c = WireClient(self.port, f"/ws/matches/{self.match_id}", timeout=10)
         c.send_json({"type": "join", "role": "striker", "token": token})
         welcome = c.recv()
-        assert isinstance(welcome, dict) and welcome["type"] == "welcome", welcome
-        self.client = c
-        return c
+        if isinstance(welcome, dict) and welcome["type"] == "welcome":
+            self.token = token
+            return c
+        c.close()
+        return None
 
     def _claim(self) -> str | None:
         if self.match_id is None:
@@ -252,7 +264,7 @@ class Player:
             self.client = None
         if self.match_id is not None:
             httpx.post(f"{self.url}/api/matches/{self.match_id}/end", timeout=10)
-            self.match_id = None
+            self.match_id = self.token = None
 
     def send(self, p: Probe) -> None:
         c = self._open()
