@@ -13,7 +13,7 @@ import logging
 import secrets
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents import registry
 from arena_core.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
@@ -25,9 +25,11 @@ from server.metronome import Metronome
 from server.records import Records
 from server.seats import Seat, new_token
 from server.settings import ServerSettings
-from server.study_sessions import StudySessions, load_study
 from server.templates_library import TemplateLibrary, ref_of
 from server.tick_stats import TickStats
+
+if TYPE_CHECKING:
+    from server.study_sessions import StudySessions
 
 log = logging.getLogger("arena.hub")
 EXHIBITION_BACKOFF_MAX_S = 60.0
@@ -69,6 +71,8 @@ class MatchHub:
         # the protocol study served (arena serve --study; None: no study)
         self.studies: StudySessions | None = None
         if settings.study_file is not None:
+            from server.study_sessions import StudySessions, load_study  # it uses this module
+
             self.studies = StudySessions(self, load_study(Path(settings.study_file)))
 
     # --- creating -----------------------------------------------------------------------

@@ -29,6 +29,7 @@ from agents import registry
 from arena_core.protocol import Clock, MatchCreate, SeatKind, SeatSpec, StudySpec
 from arena_core.study_protocol import BlockPlan, ProtocolError, StudyProtocol, load_protocol
 from arena_core.types import Role
+from server.hub import SeatError, TooManyWaiting
 
 if TYPE_CHECKING:
     import sqlite3
@@ -258,7 +259,10 @@ class StudySessions:
                 if live.block == row["position_block"] and row["state"] == ACTIVE:
                     seat = old.seats[Role(self.plan_of(row)[live.block].role)]
                     if seat.token != live.token:  # freed (a normal close): claim it again
-                        live.token = self.hub.claim(live.match_id, seat.role.value)
+                        try:
+                            live.token = self.hub.claim(live.match_id, seat.role.value)
+                        except SeatError as e:
+                            raise StudyError(e.status, str(e)) from None
                     return self._seat_answer(row, live)
                 old.end(REPLACED_REASON)
             if old is not None:
@@ -312,6 +316,8 @@ class StudySessions:
         self._loop = asyncio.get_running_loop()
         try:
             match = self.hub.create(spec, study_block=columns)
+        except TooManyWaiting as e:
+            raise StudyError(429, str(e)) from None
         except ValueError as e:
             raise StudyError(422, f"cannot start block {b.name!r}: {e}") from None
         token = match.seats[Role(b.role)].token
