@@ -26,7 +26,7 @@ from teleop.pad import DISCONNECTED, PadState, ScriptedPad, state
 from teleop.pad_client import ClientOptions, TeleopClient
 from teleop.status import StatusLine
 
-from .live_server import LiveServer, live_server
+from .live_server import GRACE_S, LiveServer, live_server
 from .scripts import striker_approach_and_kick
 
 __all__ = ["live_server"]  # the fixture
@@ -278,15 +278,14 @@ def test_ctrl_c_leaves_and_the_seat_is_released(
     assert "pad: keyboard" in err
     seat = get(live_server, f"/api/matches/{mid}")["seats"]["striker"]
     assert not seat["connected"]
-    # The server frees a seat whose player left after its grace period; then anyone
-    # may claim it again.
+    # The player left on purpose: the seat was freed at once (its token no longer
+    # works), and a person's seat nobody took again within the grace period ends
+    # the match as abandoned (server/seat_rules.py).
     deadline = time.monotonic() + 10
-    while True:
-        r = httpx.post(f"{live_server.url}/api/matches/{mid}/seats/striker", timeout=10)
-        if r.status_code == 200 or time.monotonic() > deadline:
-            break
+    while (m := get(live_server, f"/api/matches/{mid}"))["status"] != "ended":
+        assert time.monotonic() < deadline, m
         time.sleep(0.1)
-    assert r.status_code == 200, r.text
+    assert m["end_reason"] == f"abandoned: striker seat empty past the {GRACE_S:g} s grace"
 
 
 def test_marks_on_a_server_with_an_admin_token_use_the_seat_token(tmp_path: Path) -> None:

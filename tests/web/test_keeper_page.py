@@ -1,8 +1,9 @@
 """The play page scores from its player's side, in Debian's headless Chromium.
 
-A person in the keeper's seat against the ``corner`` striker (seed 5: its first shot goes
-wide, its second in, against a keeper who stands still): the miss is no goal but no stop
-(plain), the goal against is bad (red), and the score reads "0 saves, 1 goal against";
+A person in the keeper's seat against the ``corner`` striker (seed 10, a 4 s limit: its
+first trial runs out of time, its second shot goes in, against a keeper who stands still):
+the timeout is no goal but no stop (plain), the goal against is bad (red, "Goal against"),
+and the score reads "0 saves, 1 goal against";
 then the keeper gives the third trial up with the page's button. A save would be good
 (green): the same function says so in the page.
 """
@@ -21,8 +22,8 @@ def test_the_keepers_page_scores_from_the_keepers_side(live: LiveServer, page: P
     m = live.create(
         clock="realtime",
         trials=3,
-        seed=5,
-        time_limit_s=12.0,
+        seed=10,
+        time_limit_s=4.0,
         intermission_s=0.0,
         striker={"kind": "agent", "agent": "corner"},
         keeper={"kind": "human"},
@@ -33,7 +34,7 @@ def test_the_keepers_page_scores_from_the_keepers_side(live: LiveServer, page: P
     verdicts = page.eval_on_selector_all(
         "[data-hud=results] li", "(els) => els.map((e) => [e.dataset.outcome, e.dataset.verdict])"
     )
-    assert verdicts == [["missed", "neutral"], ["goal", "bad"]]
+    assert verdicts == [["timeout", "neutral"], ["goal", "bad"]]
     colours = page.eval_on_selector_all(
         "[data-hud=results] li", "(els) => els.map((e) => getComputedStyle(e).color)"
     )
@@ -59,6 +60,6 @@ def test_the_keepers_page_scores_from_the_keepers_side(live: LiveServer, page: P
     )
     assert words == ["good", "neutral", "neutral", "good", "bad"]
     trials = live.wait_trials(m["id"], 3)
-    assert [t["outcome"] for t in trials] == ["missed", "goal", "conceded"]
+    assert [t["outcome"] for t in trials] == ["timeout", "goal", "conceded"]
     # a keeper's conceded trial is no successful demonstration of the keeper
     assert trials[2]["successful"] == {"keeper": False}
