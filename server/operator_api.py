@@ -23,6 +23,7 @@ server/access.py). What the console reads and does:
 
 from __future__ import annotations
 
+import asyncio
 import json
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -99,16 +100,19 @@ def _match_view(m: Match) -> dict[str, Any]:
 
 
 @router.get("/live")
-def live(hub: Hub) -> dict[str, Any]:
-    """Every participant's session (when a protocol is served) and every running match."""
+async def live(hub: Hub) -> dict[str, Any]:
+    """Every participant's session (when a protocol is served) and every running match.
+
+    The sessions are read from SQLite in a worker thread; the matches on the event loop,
+    which is the only thread that changes them (so no route here is a plain ``def``)."""
     studies = _studies(hub)
     sessions: list[dict[str, Any]] = []
     if studies is not None:
-        for s in studies.list_sync():
+        sessions = await asyncio.to_thread(studies.list_sync)
+        for s in sessions:
             m = studies.live_match(s["id"])
             s["live_match"] = None if m is None else _match_view(m)
-            sessions.append(s)
-    matches = [_match_view(m) for m in hub.matches.values() if not m.ended]
+    matches = [_match_view(m) for m in list(hub.matches.values()) if not m.ended]
     return {"protocol": studies is not None, "sessions": sessions, "matches": matches}
 
 
@@ -134,12 +138,12 @@ def _resume(m: Match) -> dict[str, Any]:
 
 
 @router.post("/matches/{match_id}/pause")
-def pause_match(match_id: Id, hub: Hub, body: PauseBody | None = None) -> dict[str, Any]:
+async def pause_match(match_id: Id, hub: Hub, body: PauseBody | None = None) -> dict[str, Any]:
     return _pause(_running(hub, match_id), body.note if body else "")
 
 
 @router.post("/matches/{match_id}/resume")
-def resume_match(match_id: Id, hub: Hub) -> dict[str, Any]:
+async def resume_match(match_id: Id, hub: Hub) -> dict[str, Any]:
     return _resume(_running(hub, match_id))
 
 
@@ -180,7 +184,12 @@ async def resume_session(session_id: Id, hub: Hub) -> dict[str, Any]:
     m = studies.live_match(session_id)
     if m is not None and m.paused:
         return {"match": _resume(m), "session": None}
-    view = await studies.view(session_id)
+    from server.study_sessions import StudyError
+
+    try:
+        view = await studies.view(session_id)
+    except StudyError as e:  # no such session: 404, not a 500 (found by tests/fuzz)
+        raise HTTPException(e.status, str(e)) from None
     if view["state"] != "paused":
         raise HTTPException(409, "neither the session nor its match is paused")
     return {"match": None, "session": await _session_call(studies, session_id, "active")}
@@ -203,7 +212,8 @@ async def end_session(session_id: Id, hub: Hub) -> dict[str, Any]:
 
 @router.post("/matches/{match_id}/trials/{index}/note")
 def note_trial(match_id: Id, index: TrialIndex, body: NoteBody, hub: Hub) -> dict[str, Any]:
-    """An operator's note on a recorded trial (and, with ``successful``, its annotation)."""
+    """An operator's note on a recorded trial (and, with ``successful``, its annotation).
+    In a worker thread: it only reads and writes SQLite."""
     rows = [r for r in hub.records.trial_rows(match_id) if r["idx"] == index]
     if not rows:
         raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")

@@ -30,14 +30,9 @@ EXAMPLES = 10  # per operation and phase: about 15 s of CI for ~40 operations
 KNOWN: dict[tuple[str, str], str] = {
     ("POST /api/matches", "ST201"): "MatchCreate's numbers take JSON booleans (false as 0.0): "
     "arena_core/protocol.py's Body models validate in pydantic's lax mode",
-    **{
-        ("POST /api/operator/sessions/{session_id}/resume", code): "a 500 for a session that "
-        "does not exist: server/operator_api.py resume_session lets StudyError(404) out"
-        for code in ("ST101", "ST202", "ST103")
-    },
 }
 # The server-log lines of those known failures (the rest of the log must hold no traceback).
-KNOWN_LOG = ("server.study_sessions.StudyError: no study session",)
+KNOWN_LOG: tuple[str, ...] = ()
 _HEADING = re.compile(r"^_{3,} ((?:GET|POST|PATCH|PUT|DELETE|OPTIONS|HEAD) \S+) _{3,}$")
 _FAILURE = re.compile(r"^- (ST\d+) ")
 
