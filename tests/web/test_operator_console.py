@@ -1,15 +1,15 @@
 """The operator's console (operator.html, server/operator_api.py) in Debian's headless Chromium,
 behind the operator login of a server with an admin token (as ``arena serve --lan`` runs).
 
-A participant's session of a two-block protocol is played from a second page; the console
-shows it live (block, trial, seat connected, outcomes), pauses and resumes its match (the
-participant's page says so), puts a note on the trial the participant gave up, skips the
-block and ends the session.
+A participant plays a two-block protocol on the study page (a second tab of the same
+browser); the console shows them live (block, trial, seat connected, outcomes), pauses and
+resumes their match (the study page says so and its trial clock stands), puts a note on
+the trial the participant gave up with the G key, skips the block (the study page goes on
+to the next block's instructions) and ends the session.
 """
 
 from __future__ import annotations
 
-import re
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -84,13 +84,14 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     console.click("#login button[type=submit]")
     console.wait_for_selector("#console:not([hidden])")
 
-    session = _post(lan, "/api/study/sessions", {"participant": "P01"})
-    sid = session["id"]
-    _post(lan, f"/api/study/sessions/{sid}/consent")
-    seat = _post(lan, f"/api/study/sessions/{sid}/next")
-    mid = seat["match_id"]
-    player.goto(f"{lan.http}/play.html?match={mid}&role=striker#token={seat['token']}")
-    player.wait_for_function("() => window.arena && window.arena.game.inTrial")
+    player.goto(lan.http + "/study.html")  # the operator's cookie lets the page start
+    player.fill("input[name=participant]", "P01")
+    player.click("#setup-form button[type=submit]")
+    player.click("#consent-agree")
+    player.click("#begin")
+    player.wait_for_function("() => window.arena && window.arena.game && window.arena.game.inTrial")
+    [session] = [s for s in _get(lan, "/api/study/sessions") if s["participant"] == "P01"]
+    sid, mid = session["id"], player.evaluate("() => window.arena.game.matchId")
 
     _wait_cell(console, sid, "seat", "^connected$")
     assert _cell(console, sid, "participant") == "P01"
@@ -106,7 +107,7 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     t0 = player.evaluate("() => window.arena.game.timeLeft")
     time.sleep(0.4)
     assert player.evaluate("() => window.arena.game.timeLeft") == t0  # the trial clock stands
-    assert player.locator("[data-hud=concede]").is_disabled()
+    assert player.locator("[data-hud=concede]").is_disabled()  # the study page has it too
     screenshot(console, "operator-console.png")
     buttons = set(console.locator("#sessions button").all_inner_texts())
     assert set(readme_emphasis(70)) == buttons | {"Pause"}  # the README's buttons
@@ -133,8 +134,8 @@ def test_the_console_shows_participants_live_and_acts_on_them(
 
     row.locator("button[data-act=skip]").click()
     _wait_cell(console, sid, "block", "^2 of 2: block-1$")
-    player.wait_for_selector("[data-hud=end]:not([hidden])", timeout=10_000)
-    assert re.search("skipped", player.locator("[data-end=reason]").inner_text(), re.I)
+    player.wait_for_selector("#instructions:visible", timeout=10_000)  # the next block's
+    assert "Block 2 of 2" in player.inner_text("#instr-title")
     console.on("dialog", lambda d: d.accept())
     row.locator("button[data-act=end]").click()
     _wait_cell(console, sid, "state", "^ended$")
