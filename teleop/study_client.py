@@ -40,6 +40,11 @@ class StudyOptions:
     unreachable_for_s: float = 300.0  # give up when the server is gone this long
 
 
+def counted(n: int, one: str) -> str:
+    """``1 trial``, ``2 trials``."""
+    return f"{n} {one}" + ("" if n == 1 else "s")
+
+
 class StudyClient:
     def __init__(
         self,
@@ -146,7 +151,7 @@ class StudyClient:
                     await self._sleep(left)
                 intro = protocol.get("instructions", "") if pos["block"] == 0 else ""
                 what = "practice" if block["practice"] else f"block {pos['block'] + 1}"
-                head = f"{what}: you play the {block['role']}, {block['trials']} trials"
+                head = f"{what}: you play the {block['role']}, {counted(block['trials'], 'trial')}"
                 await self._confirm("\n".join((intro, head, block["instructions"])))
             seat = await self._call(http, "POST", f"/api/study/sessions/{sid}/next")
             if seat is None or self.stop.is_set():
@@ -174,8 +179,9 @@ class StudyClient:
         for b in s["blocks"]:
             if b["practice"] or not b["played"]:
                 continue
+            played = counted(b["played"], "trial")
             if b["role"] == "striker":
-                self.status.say(f"  {b['name']}: {b['goals']} goals in {b['played']} trials")
+                self.status.say(f"  {b['name']}: {counted(b['goals'], 'goal')} in {played}")
             else:
-                stops = b["played"] - b["goals"]
-                self.status.say(f"  {b['name']}: {stops} stops in {b['played']} trials")
+                against = counted(b["goals"], "goal")
+                self.status.say(f"  {b['name']}: {against} against in {played}")

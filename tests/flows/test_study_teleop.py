@@ -76,7 +76,8 @@ def test_example_68_teleop_plays_the_session_the_page_began(
         presser.join(5)
     err = capsys.readouterr().err
     assert "You agree to a test." not in err  # consent was given on the page already
-    assert "practice: you play the striker, 1 trials" in err and "session done" in err
+    assert "practice: you play the striker, 1 trial" in err and "session done" in err
+    assert "block-0: 0 goals in 1 trial" in err or "block-0: 1 goal in 1 trial" in err
     view = httpx.get(f"{served.url}/api/study/sessions/{sid}", timeout=10).json()
     assert view["state"] == "done" and [b["played"] for b in view["blocks"]] == [1, 1]
     conn = sqlite3.connect(served.db)

@@ -9,7 +9,7 @@
 
 import { loadToken, saveToken } from "./api.js";
 import { Game, keyHelpTable } from "./game.js";
-import { endReasonText, failed, outcomeText, trialNumber } from "./words.js";
+import { count, endReasonText, failed, outcomeText, scoreText, trialNumber } from "./words.js";
 
 const CARDS = ["setup", "consent", "instructions", "break", "paused", "waiting", "failed", "results"];
 const HOLD_MS = 1500; // the last outcome stays on the field this long before the next card
@@ -168,7 +168,7 @@ function instructions() {
   const b = plan()[s.position.block];
   const who = b.role === "keeper" ? "goalkeeper" : "striker";
   const what = b.practice ? "practice" : `block ${s.position.block + 1} of ${plan().length}`;
-  $("instr-title").textContent = `${what[0].toUpperCase()}${what.slice(1)}: you play the ${who} (${b.trials} trials)`;
+  $("instr-title").textContent = `${what[0].toUpperCase()}${what.slice(1)}: you play the ${who} (${count(b.trials, "trial")})`;
   $("instr-study").replaceChildren(...(s.position.block === 0 ? paragraphs(state.protocol.instructions) : []));
   $("instr-text").replaceChildren(...paragraphs(b.instructions));
   $("instr-practice").hidden = !b.practice;
@@ -263,10 +263,7 @@ async function results() {
   const parts = [];
   for (const b of s.blocks) {
     const counted = b.outcomes.filter((o) => o.seat_held !== false);
-    if (!b.practice && counted.length) {
-      const goals = counted.filter((o) => o.outcome === "goal").length;
-      parts.push(b.role === "keeper" ? `${b.name}: ${counted.length - goals} stops in ${counted.length} trials` : `${b.name}: ${goals} goals in ${counted.length} trials`);
-    }
+    if (!b.practice && counted.length) parts.push(`${b.name}: ${scoreText(counted, b.role)}`);
     for (const o of b.outcomes) {
       const tr = document.createElement("tr");
       tr.dataset.outcome = o.outcome;
