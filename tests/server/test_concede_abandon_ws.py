@@ -177,3 +177,37 @@ def test_readme_examples_70_and_71_read_the_console_and_pause_a_match(live: Live
             await recv_until(ws, lambda x: x.get("kind") == "match_end")
 
     asyncio.run(asyncio.wait_for(go(), 30))
+
+
+def test_a_trial_with_a_drop_is_not_held_and_no_demonstration(live: LiveServer) -> None:
+    from agents.bis.server_trials import NOT_HELD, TrialFilter, select, sqlite_trials
+
+    m = _match(live, trials=2)
+    token = m["seats"]["striker"]["token"]
+
+    async def go() -> None:
+        ws = await ws_connect(live.ws(m["id"]))
+        await send(ws, type="join", role="striker", token=token)
+        await recv_until(ws, lambda x: x["type"] == "observation")
+        await drop(ws)  # a moment away in trial 1, back within the grace period
+        async with ws_connect(live.ws(m["id"])) as again:
+            await send(again, type="join", role="striker", token=token)
+            assert (await recv_json(again))["resumed"] is True
+            await send(again, type="concede")
+            await recv_until(again, lambda x: x.get("kind") == "trial_recorded")
+            # trial 2, held: a few ticks (a demonstration's trace has two rows at least)
+            await recv_until(again, lambda x: x["type"] == "observation" and x["tick"] >= 5)
+            await send(again, type="concede")
+            await recv_until(again, lambda x: x.get("kind") == "match_end")
+
+    asyncio.run(asyncio.wait_for(go(), 30))
+    trials = httpx.get(f"{live.http}/api/matches/{m['id']}/trials", timeout=5).json()
+    assert [(t["seat_held"], t["successful"]) for t in trials] == [
+        (False, {}),
+        (True, {"striker": False}),
+    ]
+    demos = httpx.get(f"{live.http}/api/demonstrations", timeout=5).json()
+    assert [d["trial"] for d in demos if d["match_id"] == m["id"]] == [1]
+    ours = (t for t in sqlite_trials(live.db) if t.match_id == m["id"])
+    sel = select(ours, TrialFilter(include_unsuccessful=True), "the test's records")
+    assert sel.dropped[NOT_HELD] == 1 and len(sel.kept) == 1  # arena learn's selection
