@@ -147,6 +147,15 @@ class StudySessions:
             for r in self.records.session_rows()
         ]
 
+    def _started(self, session_id: str, block: int) -> bool:
+        """Whether the block had a match already (its instructions were read)."""
+        with self.records.reading() as c:
+            row = c.execute(
+                "SELECT 1 FROM matches WHERE study_session = ? AND study_block = ? LIMIT 1",
+                (session_id, block),
+            ).fetchone()
+        return row is not None
+
     def _describe(self, row: sqlite3.Row, trials: list[sqlite3.Row]) -> dict[str, Any]:
         plan = self.plan_of(row)
         by_block: dict[int, list[dict[str, Any]]] = {}
@@ -201,6 +210,7 @@ class StudySessions:
             "updated_at": row["updated_at"],
             "consented_at": row["consented_at"],
             "position": {"block": pos, "trial": row["position_trial"]},
+            "block_started": self._started(row["id"], pos),
             "blocks": blocks,
             "match": match,
             "break_until": break_until,

@@ -144,7 +144,7 @@ class StudyClient:
                 continue
             pos = s["position"]
             block = s["blocks"][pos["block"]]
-            if not (s["match"] and s["match"]["running"]) and pos["trial"] == 0:
+            if not s["block_started"]:  # its instructions first; a block begun goes on
                 left = (s["break_until"] or 0.0) - s["now"]
                 if left > 0:
                     self.status.say(f"a break: the next block starts in {left:.0f} s")

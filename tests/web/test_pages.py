@@ -356,11 +356,9 @@ def test_study_shows_one_card_and_a_block_that_fails_says_why(server: LiveServer
     assert visible_cards(page) == ["failed"]
     assert page.inner_text("#failed-reason") == "An operator ended the match."
     assert "Block 1 did not finish" in page.inner_text("#failed-title")
-    # Going on plays the block's trials that are left (all of them: none was recorded, so
-    # its instructions come first again) in a new match.
+    # Going on plays the block's trials that are left (all of them: none was recorded) in a
+    # new match, straight away: its instructions were read.
     page.click("#failed-next")
-    page.wait_for_selector("#instructions:visible")
-    page.click("#begin")
     page.wait_for_function(
         "(m) => window.arena.game && window.arena.game.matchId !== m"
         " && window.arena.game.conn.state === 'connected'",

@@ -135,8 +135,8 @@ async function route() {
     return;
   }
   if (!s.consented_at) return consent();
-  // Mid-block (a reload, or the server back after a restart): straight back in.
-  if ((s.match && s.match.running) || s.position.trial > 0) return play();
+  // A block begun already (a reload, the server back after a restart): straight back in.
+  if ((s.match && s.match.running) || s.position.trial > 0 || s.block_started) return play();
   const left = s.break_until ? s.break_until - s.now : 0;
   if (left > 0) return pause(left);
   return instructions();
