@@ -19,6 +19,7 @@ PROTOCOL = """
 [study]
 name = "api-test"
 participant_codes = "P[0-9]{2}|K[0-9]{2}"
+intermission_s = 0.2
 
 [[group]]
 name = "strikers"
@@ -117,3 +118,49 @@ def test_a_server_without_a_study_says_so(tmp_path: Path) -> None:
         assert r.status_code == 404 and "--study" in r.json()["detail"]
     finally:
         s.stop()
+
+
+def test_a_block_stopped_with_the_server_is_interrupted_and_goes_on(tmp_path: Path) -> None:
+    """SIGTERM's path (uvicorn's should_exit, the hub's shutdown): the block's running match
+    is 'interrupted'; the same file served again starts the block anew at its next trial."""
+    import asyncio
+    import json
+
+    from websockets.asyncio.client import connect
+
+    study = write_protocol(tmp_path, PROTOCOL)
+    settings = replace(TEST_SETTINGS, study_file=study)
+    s = start_server(tmp_path / "arena.sqlite3", settings)
+    try:
+        sid = post(s, "/sessions", {"participant": "P09"}).json()["id"]
+        post(s, f"/sessions/{sid}/consent")
+        seat = post(s, f"/sessions/{sid}/next").json()
+
+        async def join() -> None:
+            async with connect(s.http.replace("http", "ws") + seat["ws_path"]) as ws:
+                await ws.send(
+                    json.dumps({"type": "join", "role": "striker", "token": seat["token"]})
+                )
+                while json.loads(await ws.recv()).get("kind") != "trial_start":
+                    pass
+
+        asyncio.run(join())
+    finally:
+        s.stop()
+    conn = sqlite3.connect(tmp_path / "arena.sqlite3")
+    try:
+        row = conn.execute(
+            "SELECT status, end_reason FROM matches WHERE id = ?", (seat["match_id"],)
+        ).fetchone()
+    finally:
+        conn.close()
+    assert row == ("interrupted", "interrupted: the server stopped during trial 1")
+    again = start_server(tmp_path / "arena.sqlite3", settings)
+    try:
+        view = httpx.get(f"{again.http}/api/study/sessions/{sid}", timeout=10).json()
+        assert view["position"] == {"block": 0, "trial": 0} and view["block_started"] is True
+        assert view["match"] is None
+        seat2 = post(again, f"/sessions/{sid}/next").json()
+        assert seat2["match_id"] != seat["match_id"] and seat2["first_trial"] == 0
+    finally:
+        again.stop()
