@@ -85,7 +85,7 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
 
     files = tuple(f for f in map(templates_from, args.templates) if f is not None)
     try:
-        TemplateLibrary(files)
+        library = TemplateLibrary(files)
     except ValueError as e:
         raise UsageError(f"--templates: {e}") from None
     known = names()
@@ -103,9 +103,15 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         from server.study_sessions import load_study
 
         try:
-            load_study(study)
+            protocol = load_study(study)
         except ProtocolError as e:
             raise UsageError(f"--study: {e}") from None
+        for i, c in enumerate(protocol.conditions):  # the opponents' templates, by name
+            try:
+                library.resolve(c.opponent, c.templates)
+            except ValueError as e:
+                where = f"{protocol.source}, line {protocol.line_of('condition', i, 'templates')}"
+                raise UsageError(f"--study: {where}: condition {c.name!r}: {e}") from None
     settings = ServerSettings(
         study_file=study,
         db_path=args.db,

@@ -240,3 +240,18 @@ def test_arena_teleop_study_arguments(
     with pytest.raises(SystemExit) as e:
         main(argv)
     assert e.value.code == 2 and words in capsys.readouterr().err
+
+
+def test_arena_serve_refuses_templates_it_was_not_given(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from arena_cli.main import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text(
+        MINIMAL.replace('opponent = "hag"', 'opponent = "bis"\ntemplates = "mine.json.gz"')
+    )
+    with pytest.raises(SystemExit):
+        main(["serve", "--study", str(bad), "--port", "0", "--db", str(tmp_path / "x.db")])
+    err = capsys.readouterr().err
+    assert f"{bad}, line 8: condition 'c': no templates 'mine.json.gz' on this server" in err
