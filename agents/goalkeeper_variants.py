@@ -1,4 +1,5 @@
-"""Four keepers of our own, each answering a feint differently from HAG (issue 13).
+"""Keepers of our own: four answering a feint differently from HAG (issue 13), and
+four that a person would try against BIS (issue 21).
 
 They exist to test whether BIS's online learning (equations 13 and 14) helps
 against keepers that neither the templates (recorded against HAG) nor any
@@ -19,21 +20,40 @@ templates hold in a known direction:
 - ``keeper-eager``: goes 1.5 times as far from the centre as HAG's point
   (within the box). A feint moves it further than the templates expect, and it
   has further to come back.
+
+The keepers a person would try (issue 21): each is what someone at the play
+page might do to see whether the robot striker can be beaten without skill.
+
+- ``keeper-still``: never moves and never dives (a person who leaves the pad
+  alone). The striker must shoot past a keeper on the centre line.
+- ``keeper-still-dive``: stands still on the centre line and dives once the
+  ball is kicked, with HAG's dive rule (towards the ball's predicted crossing,
+  when it passes within the dive's reach plus 0.1 m).
+- ``keeper-centre``: HAG's rule, but its target point kept within
+  ``CENTRE_LIMIT_M`` = 0.12 m of the goal's centre; dives on the kick like HAG.
+  It follows the striker's heading a little, never far enough for a feint to
+  draw it aside.
+- ``keeper-wander``: walks to random points within ``WANDER_LIMIT_M`` = 0.15 m
+  of the centre, a new point every 0.5 to 2 s (drawn from the keeper's seeded
+  generator), ignoring the striker; dives on the kick like HAG.
 """
 
 from __future__ import annotations
 
 from collections import deque
 
-from agents.goalkeeper_heuristic import HeuristicGoalkeeper
+from agents.goalkeeper_heuristic import DIVE_LEFT, DIVE_RIGHT, HeuristicGoalkeeper
 from agents.registry import register
 from arena_core.geometry import FieldGeometry
-from arena_core.types import Action, Observation, Role
+from arena_core.types import NEUTRAL, Action, Observation, Role
 
 SLOW_SPEED = 0.45  # fraction of HAG's walk command
 LATE_S = 0.5  # extra delay on the striker's heading, s
 HEDGE_FRACTION = 0.7  # of HAG's lateral target
 EAGER_FRACTION = 1.5
+CENTRE_LIMIT_M = 0.12  # keeper-centre: its target within this of the centre line
+WANDER_LIMIT_M = 0.15  # keeper-wander: its random points within this of the centre line
+WANDER_HOLD_S = (0.5, 2.0)  # keeper-wander: how long it walks to one point, s
 
 
 class SlowKeeper(HeuristicGoalkeeper):
@@ -85,9 +105,61 @@ class LateKeeper(HeuristicGoalkeeper):
         return super().target_y(obs._replace(opponent=obs.opponent._replace(theta=theta)))
 
 
+class StillKeeper(HeuristicGoalkeeper):
+    """Never moves, never dives: the neutral input every tick."""
+
+    name = "keeper-still"
+
+    def act(self, obs: Observation) -> Action:
+        return NEUTRAL
+
+
+class StillDiveKeeper(HeuristicGoalkeeper):
+    """Stands where it is; once the ball is kicked, HAG's dive rule."""
+
+    name = "keeper-still-dive"
+
+    def act(self, obs: Observation) -> Action:
+        dive = self._dive(obs)
+        if dive:
+            return DIVE_LEFT if dive > 0 else DIVE_RIGHT
+        return NEUTRAL
+
+
+class CentreKeeper(HeuristicGoalkeeper):
+    """HAG with its target point kept within ``CENTRE_LIMIT_M`` of the centre line."""
+
+    name = "keeper-centre"
+
+    def target_y(self, obs: Observation) -> float:
+        y = super().target_y(obs)
+        return max(-CENTRE_LIMIT_M, min(CENTRE_LIMIT_M, y))
+
+
+class WanderKeeper(HeuristicGoalkeeper):
+    """Walks to random points near the centre, ignoring the striker; HAG's dive."""
+
+    name = "keeper-wander"
+
+    def start_trial(self, index: int) -> None:
+        self._point = 0.0
+        self._until = -1.0
+
+    def target_y(self, obs: Observation) -> float:
+        if obs.t >= self._until:
+            self._point = float(self.rng.uniform(-WANDER_LIMIT_M, WANDER_LIMIT_M))
+            self._until = obs.t + float(self.rng.uniform(*WANDER_HOLD_S))
+        return self._point
+
+
 KEEPERS: dict[str, type[HeuristicGoalkeeper]] = {
     k.name: k for k in (SlowKeeper, LateKeeper, HedgeKeeper, EagerKeeper)
 }
+# The keepers a person would try against BIS (issue 21).
+PERSON_KEEPERS: dict[str, type[HeuristicGoalkeeper]] = {
+    k.name: k for k in (StillKeeper, StillDiveKeeper, CentreKeeper, WanderKeeper)
+}
+KEEPERS.update(PERSON_KEEPERS)
 
 for _name, _cls in KEEPERS.items():
     register(_name, lambda variant, cls=_cls: cls())

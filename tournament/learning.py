@@ -38,6 +38,11 @@ DEFAULT_KEEPERS = (
     "keeper-late",
     "keeper-hedge",
     "keeper-eager",
+    # The keepers a person would try against BIS (issue 21).
+    "keeper-still",
+    "keeper-still-dive",
+    "keeper-centre",
+    "keeper-wander",
 )
 LEVEL = 0.95
 

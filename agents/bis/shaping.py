@@ -56,6 +56,7 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.bis.regions import to_region_coords
+from agents.bis.shot import ShotModel, ShotParams, ShotTerms
 from agents.bis.tactics import keeper_change, segment_count
 from agents.bis.templates import Templates
 
@@ -89,12 +90,21 @@ class ShapingParams:
     # Eq. 6 predicts over the tactic's template dt ("template") or over the mean
     # duration it has run for in this set ("executed", learned like eq. 13).
     eq6_duration: str = "template"
+    # The open-shot case of the target test (issue 21, ``agents/bis/shot.py``).
+    shot: ShotParams = field(default_factory=ShotParams)
+    # Eq. 13's responses against the templates' (``ShapingModel.mobility``): the
+    # templates' keeper counts as this many of its mean responses.
+    mobility_prior: float = 3.0
+    # The keeper's dive: the templates' keeper counts as this many dives at a shot.
+    dive_prior: float = 2.0
 
     def __post_init__(self) -> None:
         if self.n_s < 1 or self.l_s < 1 or self.u < 1:
             raise ValueError("n_s, l_s and u must be >= 1")
         if self.min_bound < 0 or self.keeper_sd < 0:
             raise ValueError("min_bound and keeper_sd must be >= 0")
+        if self.mobility_prior <= 0 or self.dive_prior <= 0:
+            raise ValueError("mobility_prior and dive_prior must be > 0")
         if self.eq6_duration not in ("template", "executed"):
             raise ValueError("eq6_duration must be 'template' or 'executed'")
         if not (0.0 < self.beta <= 1.0 and 0.0 < self.gamma <= 1.0 and 0.0 < self.w < 1.0):
@@ -282,6 +292,37 @@ class ShapingModel:
         # the template's dt counted as the first of ``_runs`` runs.
         self.exec_dt = self.dt.copy()
         self._runs = np.ones(len(tactics))
+        # The open-shot case of the target test: its keeper-free terms per tactic
+        # target pose (Algorithm 1's predicted striker part) and the belief of how
+        # far the keeper moves (eq. 13's responses against the templates').
+        self.shot = ShotModel(self.params.shot)
+        self._open = self.params.shot.open_shot
+        self._tactic_shot: ShotTerms = self.shot.terms(self.target_z[:, :3])
+        self._shot_tactics = self._tactic_shot.lined.copy()
+        # The same terms as one (tactics, 8) array: one fancy index per pass of Algorithm 1.
+        self._walk_gain = math.nan
+        self._walk_cache = np.zeros(len(tactics))
+        self._tactic_shot_cols = np.column_stack([np.asarray(a, float) for a in self._tactic_shot])
+        # The templates' mean lateral response of each tactic (m per n_bar, signed).
+        self._template_lateral = np.array(
+            [float(np.asarray(t.responses)[:, 1].mean()) if len(t.responses) else 0.0
+             for t in tactics]
+        )  # fmt: skip
+        counted = self._template_lateral[self._template_lateral != 0.0]
+        prior = self.params.mobility_prior * (
+            float(np.square(counted).mean()) if len(counted) else 1.0
+        )
+        self._follow_xy = prior  # sum of expected x observed lateral change, with the prior's
+        self._follow_xx = prior  # sum of expected^2, with the prior's
+        self.mobility = 1.0
+        # Whether the keeper dives at a shot in its reach: the templates' keeper
+        # (HAG) did, counted as ``dive_prior`` dives; learned per kick (update_dive).
+        self._dives = self._dive_trials = self.params.dive_prior
+        self.dive_belief = 1.0
+        # How far the keeper moved towards the shot between the kick and the ball's
+        # arrival, as a gain on the full walk (update_reaction); prior: dive_prior shots at 1.
+        self._reaction_sum = self._reaction_n = self.params.dive_prior
+        self.reaction = 1.0
         self._build_caches()
         self.hops = self._hops_to_target()
 
@@ -327,36 +368,92 @@ class ShapingModel:
         g = self.gauss
         return bool(g.side[r] * float(np.asarray(z)[4]) >= g.floor_eps[r])
 
-    def locate(self, z: np.ndarray) -> tuple[int, bool]:
+    def locate(self, z: np.ndarray, v_keeper: float = 0.0) -> tuple[int, bool]:
         """The region of joint state ``z`` and whether ``z`` is in a target region.
 
-        In a target region means: eq. 4 (one-sided in y' for target regions)
-        picks a target region and its keeper part holds. With ``one_sided``, a
-        state that eq. 4 puts in a target region whose keeper part fails (the
-        keeper nearer the centre than the region's keepers were) is in the
-        nearest shaping region instead, in Algorithm 1 and for eq. 14 alike.
+        In a target region means either case of the one target test:
+        - *demonstrated* (equation 15): eq. 4 (one-sided in y' for target
+          regions) picks a target region and its keeper part holds;
+        - *open shot* (issue 21, ``agents/bis/shot.py``): the striker is lined
+          up and its shot scores against the keeper as believed (estimate,
+          its sd, its lateral velocity ``v_keeper`` in m/s, ``mobility``) with
+          probability at least ``ShotParams.p_goal``; the region is then the
+          target region eq. 4 ranks first.
+        With ``one_sided``, a state that eq. 4 puts in a target region whose
+        keeper part fails, and that is no open shot, is in the nearest shaping
+        region instead, in Algorithm 1 and for eq. 14 alike.
         """
         z = np.asarray(z, dtype=float)
         lp = self.gauss.log_pdf(z)
         r = int(np.argmax(lp))
-        if not self.is_target[r]:
-            return r, False
-        if self.keeper_part(z, r):
+        if self.is_target[r] and self.keeper_part(z, r):
             return r, True
-        if not self.params.one_sided:
+        if self.open_shot(z, v_keeper):
+            return int(np.argmax(lp + self._target_only)), True
+        if not self.is_target[r] or not self.params.one_sided:
             return r, False
         return int(np.argmax(np.where(self._n_tactics > 0, lp, -np.inf))), False
 
-    def _locate_many(self, states: np.ndarray) -> np.ndarray:
-        """``locate`` over rows of ``states``: the regions (target only if in it)."""
+    def shot_chance(self, z: np.ndarray, v_keeper: float = 0.0) -> float:
+        """The open-shot case's probability of a goal for one state (0 when not lined up)."""
+        return float(self.shot.p_goal(z, v_keeper, self.reach_gain, self.dive_belief)[0])
+
+    @property
+    def reach_gain(self) -> float:
+        """The keeper's believed mobility for the shot: the larger of how far it follows
+        a feint (``mobility``, eq. 13) and how far it moved during past shots (``reaction``)."""
+        return max(self.mobility, self.reaction)
+
+    def best_shot(self, z: np.ndarray, v_keeper: float = 0.0, around: float | None = None) -> float:
+        """The heading of the likeliest shot (near ``around`` if given), for the kick."""
+        return self.shot.best_aim(z, v_keeper, self.reach_gain, self.dive_belief, around)[0]
+
+    def open_shot(self, z: np.ndarray, v_keeper: float = 0.0) -> bool:
+        """The open-shot case of the target test for one state."""
+        return self._open and self.shot_chance(z, v_keeper) >= self.params.shot.p_goal
+
+    def _walk_of(self, taus: np.ndarray) -> np.ndarray:
+        """The keeper's walk from rest in each tactic's shot time, at the current reach_gain."""
+        gain = self.reach_gain
+        if gain != self._walk_gain:
+            self._walk_gain = gain
+            self._walk_cache = self.shot.walk(np.zeros(len(self.dt)), self._tactic_shot.t, gain)
+        return self._walk_cache[taus]
+
+    def _locate_many(self, states: np.ndarray, tau: np.ndarray | None = None) -> np.ndarray:
+        """``locate`` over rows of ``states``: the regions (target only if in it).
+
+        ``tau``: the tactics whose target poses are the rows' striker parts
+        (Algorithm 1), so the shot terms are read, not computed. The keepers
+        are taken at rest (lateral velocity 0).
+        """
         lp = self.gauss.log_pdf(states)
         nxt = lp.argmax(axis=-1)
-        if not self.params.one_sided:
-            return nxt
-        g = self.gauss
-        bad = self.is_target[nxt] & (g.side[nxt] * states[:, 4] < g.floor_eps[nxt])
-        if bad.any():
-            nxt[bad] = (lp[bad] + self._no_tactics_penalty).argmax(axis=-1)
+        if self.params.one_sided:
+            g = self.gauss
+            bad = self.is_target[nxt] & (g.side[nxt] * states[:, 4] < g.floor_eps[nxt])
+            if bad.any():
+                nxt[bad] = (lp[bad] + self._no_tactics_penalty).argmax(axis=-1)
+        if self._open:
+            miss = ~self.is_target[nxt]
+            if tau is not None:
+                miss &= self._shot_tactics[tau]
+            rows = np.flatnonzero(miss)
+            if len(rows):
+                y = states[rows, 4]
+                if tau is None:
+                    terms = self.shot.terms(states[rows, :3])
+                    p = self.shot.p_given(terms, y, 0.0, self.reach_gain, self.dive_belief)
+                else:
+                    # Algorithm 1: the keeper predicted at rest after the tactic (eq. 6
+                    # has moved it), so its walk depends on the tactic only (cached).
+                    t_rows = tau[rows]
+                    terms = ShotTerms(*self._tactic_shot_cols[t_rows].T)
+                    w = self._walk_of(t_rows)
+                    p = self.shot.p_between(terms, y + w, y - w, self.dive_belief)
+                hit = rows[p >= self.params.shot.p_goal]
+                if len(hit):
+                    nxt[hit] = (lp[hit] + self._target_only).argmax(axis=-1)
         return nxt
 
     # --- equation 5 -----------------------------------------------------------------
@@ -420,7 +517,7 @@ class ShapingModel:
             new = np.empty((len(idx), 6))
             new[:, :3] = self._target_striker[tau]
             new[:, 3:] = kp
-            nxt = self._locate_many(new)
+            nxt = self._locate_many(new, tau)
             passes.append((idx, tau, r, nxt))
             keeper[idx] = kp
             rho[idx] = nxt
@@ -446,6 +543,7 @@ class ShapingModel:
         h = self._target_striker[:, 2]
         self._target_striker[:, 2] = np.remainder(h + math.pi, 2.0 * math.pi) - math.pi
         self._no_tactics_penalty = np.where(n_t > 0, 0.0, -np.inf)
+        self._target_only = np.where(self.is_target, 0.0, -np.inf)
         self._tactic_ids = np.zeros((self.n_regions, width), dtype=np.int64)
         self._tactic_cdf = np.full((self.n_regions, width), 2.0)
         for r, ts in enumerate(self.region_tactics):
@@ -585,7 +683,44 @@ class ShapingModel:
                     self._pending[tau] = (change, span)
                     continue
             self.responses[tau].add(change * (n_bar / span))
+            self._learn_mobility(tau, float(change[1]), span)
         self._refresh_responses(tau)
+
+    def update_dive(self, dived: bool) -> None:
+        """After a shot that passed within the keeper's reach: did it dive? (issue 21)"""
+        if not self.params.learn:
+            return
+        self._dives += float(dived)
+        self._dive_trials += 1.0
+        self.dive_belief = self._dives / self._dive_trials
+
+    def update_reaction(self, gain: float) -> None:
+        """After a shot: the keeper's move towards it over the ball's time, per full walk."""
+        if not self.params.learn or not math.isfinite(gain):
+            return
+        self._reaction_sum += min(2.0, max(-1.0, gain))
+        self._reaction_n += 1.0
+        self.reaction = min(2.0, max(0.0, self._reaction_sum / self._reaction_n))
+
+    def _learn_mobility(self, tau: int, lateral: float, span: float) -> None:
+        """How far the keeper follows, against the templates' keeper (issue 21).
+
+        Each measured segment of eq. 13 gives the keeper's lateral change o over
+        ``span`` s and the change the templates expect of tau over that span,
+        e = (tau's mean template lateral response) * span / n_bar. mobility is
+        the least-squares gain of o on e, sum(e o) / sum(e^2), with a prior of
+        ``mobility_prior`` mean template responses at gain 1: 1 for a keeper that
+        follows as the templates' keeper (HAG) did, near 0 for one that does not
+        follow (the estimate's noise averages out, as it does not in |o|), above
+        1 for one that follows further. Clipped to [0, 2]. The open-shot case of
+        the target test reads it.
+        """
+        e = float(self._template_lateral[tau]) * span / self.params.n_bar
+        if e == 0.0:
+            return
+        self._follow_xy += e * lateral
+        self._follow_xx += e * e
+        self.mobility = min(2.0, max(0.0, self._follow_xy / self._follow_xx))
 
     def update_duration(self, tau: int, elapsed: float) -> None:
         """Eq. 6 with ``eq6_duration = "executed"``: the running mean of tau's run times."""

@@ -42,7 +42,7 @@ from agents.bis.regions import to_region_coords
 from agents.bis.shaping import Choice, ShapingModel, ShapingParams, Step
 from agents.bis.templates import Templates, load_default
 from agents.registry import register
-from agents.striker_skills import ball_at_foot, line_up
+from agents.striker_skills import FOOT_MARGIN, ball_at_foot, line_up
 from arena_core.geometry import FieldGeometry, wrap_angle
 from arena_core.types import NEUTRAL, Action, Observation, Outcome, Role, Vec2
 
@@ -50,7 +50,10 @@ POS_GAIN = 6.0
 TURN_GAIN = 3.0
 KICK_RETRY_S = 0.8  # a kick not seen within this long was rejected: carry on
 VELOCITY_WINDOW_S = 0.2  # the keeper's velocity is measured over this much of its track
-STEP_IN = 0.03  # m nearer the ball than striker_skills' kick spot, when stepping in
+STEP_IN = 0.03  # m: the line-up spot is this much further from the ball than the kick spot
+STEP_IN_RETRY = 0.02  # m further in after each kick that was not seen
+STEP_IN_MAX = 0.07  # m: the spot and the foot window at most 4 cm nearer than at first
+DIVE_MARGIN = 0.10  # m beyond the dive's reach where a keeper's dive (or none) is learned
 
 _TEMPLATES: Templates | None = None
 # Per trial: sample+select decisions, sampled sequences whose last expected region
@@ -89,6 +92,12 @@ class ExecutionParams:
     # Equation 13 measures the keeper on the pose estimate equation 4 uses
     # ("estimate": brought forward to now) or on the pose as received ("received").
     respond_on: str = "estimate"
+    # The last shot (issue 21): from ``time_limit_s - last_shot_s`` on, the striker
+    # lines up for the shot likeliest to score (``ShotModel.best_aim``) and takes
+    # it, whatever the target test says. The trial's limit is not in the
+    # Observation; 60 s is TrialConfig's and the server's default.
+    time_limit_s: float = 60.0
+    last_shot_s: float = 10.0
 
 
 @dataclass(slots=True)
@@ -139,10 +148,23 @@ class BisStriker(Agent):
         self.region = -1
         self._keeper_seen: list[tuple[float, float, float]] = []
         self._keeper_est = np.zeros(3)  # the keeper pose eq. 13 measures, set per tick
+        self._keeper_vy = 0.0  # the keeper's lateral velocity, m/s (field frame)
+        self._last_aim: float | None = None  # the last shot's heading, once chosen
+        self._shot_in_reach = False  # the last kick's shot passed within the keeper's reach
+        self._saw_dive = False
+        self._saw_kicked = False  # the ball left the foot this trial
+        # The last kick: (ball's arrival time, side, full walk, keeper y then, keeper y seen last).
+        self._shot: tuple[float, float, float, float, float] | None = None
+        self._step_in = STEP_IN  # grows after each kick the referee did not see
         self._diag = dict.fromkeys(DIAGNOSTICS, 0)
 
     def end_trial(self, outcome: Outcome) -> None:
         self.running = None
+        if self.model is not None and self._shot_in_reach:
+            self.model.update_dive(self._saw_dive)
+        if self.model is not None and self._shot is not None and self._saw_kicked:
+            _, side, walk, y0, y1 = self._shot
+            self.model.update_reaction(side * (y1 - y0) / walk)
         self.diagnostics.append(dict(self._diag))
 
     # --- acting ------------------------------------------------------------------------
@@ -151,11 +173,18 @@ class BisStriker(Agent):
         m = self.model
         assert m is not None, "reset() before act()"
         if obs.kicked:
+            self._saw_dive = self._saw_dive or obs.opponent_dived
+            self._saw_kicked = True
+            shot = self._shot
+            if shot is not None and obs.t <= shot[0]:
+                self._shot = (shot[0], shot[1], shot[2], shot[3], obs.opponent.y)
             return NEUTRAL
         if self.kick_t is not None:
             if obs.t - self.kick_t < KICK_RETRY_S:
                 return NEUTRAL
             self.kick_t = None
+            # Not seen: the ball was out of the foot's real reach (its own pose is off).
+            self._step_in = min(self._step_in + STEP_IN_RETRY, STEP_IN_MAX)
         keeper_now = self._keeper_now(obs)
         # Equation 13's responses are moves of R' in the state space of the
         # regions, so they are measured on the same keeper estimate as eq. 4.
@@ -165,19 +194,30 @@ class BisStriker(Agent):
             else np.array(obs.opponent, dtype=float)
         )
         z = to_region_coords(np.array([*obs.own, *keeper_now]))
-        # One target-region test for eq. 4, Algorithm 1 and the kick (ShapingModel.locate).
-        self.region, keeper_ok = m.locate(z)
+        # One target test for eq. 4, Algorithm 1, eq. 14 and the kick (ShapingModel.locate).
+        self.region, keeper_ok = m.locate(z, self._keeper_vy)
         in_target = bool(m.is_target[self.region])
+        aim: float | None = None
         if keeper_ok:
-            # The joint state is in a target region with the keeper where the
-            # demonstrators' keepers were: finish the line-up and shoot.
+            # A demonstrated target region (shoot along its mean heading) or an
+            # open shot along the heading the striker is lined up on.
+            if m.open_shot(z, self._keeper_vy):
+                aim = m.best_shot(z, self._keeper_vy, around=float(z[2]))
+            else:
+                aim = float(m.templates.regions[self.region].mean[2])
+        elif obs.t >= self.execution.time_limit_s - self.execution.last_shot_s:
+            if self._last_aim is None:
+                self._last_aim = m.best_shot(z, self._keeper_vy)
+            aim = self._last_aim
+        if aim is not None:
             if self.running is not None:
                 self._observe_keeper(obs)
                 self._complete(obs)
-            aim = float(m.templates.regions[self.region].mean[2])
             self._annotate(obs)
-            if self._heading_ok(obs.own.theta, aim) and ball_at_foot(obs, self.geometry):
+            if self._heading_ok(obs.own.theta, aim) and self._at_foot(obs):
                 self.kick_t = obs.t
+                self._shot_in_reach = self._in_reach(z)
+                self._shot = self._shot_record(obs, z)
                 return Action(kick=True)
             return self._line_up(obs, aim)
         if self.running is not None:
@@ -210,9 +250,51 @@ class BisStriker(Agent):
         t0, x0, y0 = seen[0]
         span = obs.t - t0
         if span <= 0.0:
+            self._keeper_vy = 0.0
             return (k.x, k.y, k.theta)
+        self._keeper_vy = (k.y - y0) / span
         lead = obs.opponent_delay_s / span
         return (k.x + (k.x - x0) * lead, k.y + (k.y - y0) * lead, k.theta)
+
+    def _shot_record(
+        self, obs: Observation, z: np.ndarray
+    ) -> tuple[float, float, float, float, float] | None:
+        """What a kick now needs for ``update_reaction``: when the ball arrives, and so on."""
+        assert self.model is not None
+        shot = self.model.shot
+        terms = shot.terms(z[None, :3])
+        t, y_s, y_k = float(terms.t[0]), float(terms.y_s[0]), float(obs.opponent.y)
+        walk = float(shot.walk(np.zeros(1), terms.t, 1.0)[0])
+        if walk <= 0.0:
+            return None
+        arrive = obs.t + t + shot.lost  # the ball at the keeper's line
+        return (arrive, 1.0 if y_s >= y_k else -1.0, walk, y_k, y_k)
+
+    def _at_foot(self, obs: Observation) -> bool:
+        """``ball_at_foot``, its window brought nearer after kicks that were not seen.
+
+        A kick the referee did not see had the ball out of the foot's real reach:
+        the striker's own pose was off (localisation error, 5 cm sd, correlated over
+        1.5 s). Each such kick brings the line-up spot and the judged window
+        ``STEP_IN_RETRY`` nearer (up to ``STEP_IN_MAX`` - ``STEP_IN``), so the next
+        attempt is made nearer the ball as the striker sees it.
+        """
+        shift = self._step_in - STEP_IN
+        if shift <= 0.0:
+            return ball_at_foot(obs, self.geometry)
+        dx, dy = obs.ball.x - obs.own.x, obs.ball.y - obs.own.y
+        c, s = math.cos(obs.own.theta), math.sin(obs.own.theta)
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        near = self.geometry.robot_radius + self.geometry.ball_radius - shift
+        return near - 0.01 <= lx <= near + 0.10 - FOOT_MARGIN and abs(ly) <= 0.07 - FOOT_MARGIN
+
+    def _in_reach(self, z: np.ndarray) -> bool:
+        """Whether a shot along z's heading passes within the keeper's dive (+0.1 m)."""
+        shot = self.model.shot if self.model is not None else None
+        if shot is None:
+            return False
+        y_s = float(shot.terms(z[None, :3]).y_s[0])
+        return abs(y_s - float(z[4])) < shot.reach + DIVE_MARGIN
 
     def _keeper_in_target(self, z: np.ndarray, region: int) -> bool:
         """The keeper part of a target region (``ShapingModel.keeper_part``)."""
@@ -327,9 +409,9 @@ class BisStriker(Agent):
     def _line_up(self, obs: Observation, aim: float) -> Action:
         """The short last move: to the ball's kick spot for heading ``aim`` (the region's)."""
         b = obs.ball
-        nearer = obs._replace(
-            ball=Vec2(b.x - STEP_IN * math.cos(aim), b.y - STEP_IN * math.sin(aim))
-        )
+        # STEP_IN as before; after kicks that were not seen, nearer by what they added.
+        off = 2.0 * STEP_IN - self._step_in
+        nearer = obs._replace(ball=Vec2(b.x - off * math.cos(aim), b.y - off * math.sin(aim)))
         return line_up(nearer, aim, self.geometry)
 
     # --- annotations -------------------------------------------------------------------

@@ -15,6 +15,9 @@ recomputes them:
   actions of every tick and each trial's outcome (this one also depends on the
   physics being unchanged).
 
+Recorded again for issue 21, which changes decisions on purpose (the target test's
+open-shot case, the last shot, the kick retry, the learned keeper beliefs).
+
 To record again (only when a change is meant to alter decisions, and say so):
 ``.venv/bin/python -m tests.bis.test_decisions_stable``.
 """
