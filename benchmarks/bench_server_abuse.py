@@ -34,7 +34,10 @@ The attacks, from this process:
 - utf8: 4 raw sockets send text frames that are not UTF-8 as fast as they can
   (1007 each time, reconnecting);
 - rest: one client reads ``GET /api/matches?limit=1000`` flat out, over
-  ``--recorded`` (400) ended matches made before the first phase.
+  ``--recorded`` (400) ended matches made before the first phase;
+- burner: a control, not an attack: a process that only spins beside the server.
+  On a loaded 2-core machine any busy process costs the ticks (the attackers' own
+  CPU too), and this says how much.
 
 Printed per phase: tick lateness p50/p99/p99.9/max, the server process's CPU
 (a share of one core: what the attack costs it, whatever the machine's load),
@@ -374,16 +377,64 @@ async def attack_utf8(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
 
 
 async def attack_rest(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
-    """GET /api/matches?limit=1000 flat out (one request after the other), as a lobby that
-    polls hard would, over the ``--recorded`` matches of the records."""
-    transport = httpx.AsyncHTTPTransport(local_address=ATTACKER["address"])
-    async with httpx.AsyncClient(transport=transport, timeout=30) as c:
-        while not stop.is_set():
-            r = await c.get(f"{srv.http}/api/matches", params={"limit": 1000})
-            key = f"HTTP {r.status_code}"
-            counts[key] = counts.get(key, 0) + 1
-            if r.status_code == 200:
-                counts["matches listed"] = len(r.json())
+    """GET /api/matches?limit=1000 flat out (one request after the other on a keep-alive
+    connection), as a lobby that polls hard would, over the ``--recorded`` matches of the
+    records. A raw socket, its answers read by their Content-Length and never parsed: an
+    HTTP library's own CPU (httpx: some milliseconds a request, with the JSON) on this
+    same 2-core machine slowed the server's ticks more than the server's work did."""
+    loop = asyncio.get_running_loop()
+    request = (
+        f"GET /api/matches?limit=1000 HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n\r\n"
+    ).encode()
+
+    async def session() -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setblocking(False)
+        s.bind((ATTACKER["address"], 0))
+        await loop.sock_connect(s, ("127.0.0.1", srv.port))
+        buf = b""
+        try:
+            while not stop.is_set():
+                await loop.sock_sendall(s, request)
+                while b"\r\n\r\n" not in buf:
+                    chunk = await loop.sock_recv(s, 1 << 16)
+                    if not chunk:
+                        raise ConnectionError("closed by the server")
+                    buf += chunk
+                head, _, buf = buf.partition(b"\r\n\r\n")
+                status = head.split(b" ", 2)[1].decode()
+                size = next(
+                    int(line.split(b":", 1)[1])
+                    for line in head.split(b"\r\n")
+                    if line.lower().startswith(b"content-length:")
+                )
+                while len(buf) < size:
+                    chunk = await loop.sock_recv(s, 1 << 16)
+                    if not chunk:
+                        raise ConnectionError("closed by the server")
+                    buf += chunk
+                counts[f"HTTP {status}"] = counts.get(f"HTTP {status}", 0) + 1
+                if status == "200":
+                    counts["KB a listing"] = size // 1024
+                buf = buf[size:]
+        finally:
+            s.close()
+
+    await reconnecting(stop, counts, session)
+
+
+async def attack_burner(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
+    """Not an attack, a control: one process that only spins, on this machine. What the
+    server's ticks lose to any busy process beside them (an attacker's own CPU included)."""
+    proc = await asyncio.create_subprocess_exec(
+        sys.executable, "-c", "while True: pass", stdout=asyncio.subprocess.DEVNULL
+    )
+    try:
+        await stop.wait()
+    finally:
+        proc.kill()
+        await proc.wait()
+    counts["spun"] = 1
 
 
 def record_matches(srv: Target, n: int) -> None:
@@ -408,6 +459,7 @@ ATTACKS: dict[str, Callable[[Target, asyncio.Event, Counts], Coroutine[Any, Any,
     "nested": attack_nested,
     "utf8": attack_utf8,
     "rest": attack_rest,
+    "burner": attack_burner,
 }
 
 

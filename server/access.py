@@ -89,7 +89,8 @@ def is_admin(request: Request) -> bool:
     return cookie is not None and _same(cookie, operator_session(token))
 
 
-def require_admin(request: Request) -> None:
+async def require_admin(request: Request) -> None:
+    """A dependency: ``async``, so no thread hop a request (see ``api.hub_of``)."""
     if not is_admin(request):
         raise unauthorized(
             "admin only: send 'Authorization: Bearer <admin token>' "

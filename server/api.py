@@ -61,7 +61,9 @@ NO_TRIAL: dict[int | str, dict[str, object]] = {
 }
 
 
-def hub_of(request: Request) -> MatchHub:
+async def hub_of(request: Request) -> MatchHub:
+    """``async``: FastAPI runs a plain ``def`` dependency in its thread pool, a thread hop
+    for every request (whose wake-ups took the GIL from the tick loop) to read an attribute."""
     hub: MatchHub = request.app.state.hub
     return hub
 
