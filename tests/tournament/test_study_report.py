@@ -38,7 +38,7 @@ from server.study_data import (
 )
 from tests.flows.readme import readme_argv
 from tests.loopback import start_serve_process
-from tests.tournament.study_db import build_study_db
+from tests.tournament.study_db import STUDY_COLUMNS, build_study_db
 from tournament.study_report import study_report
 from tournament.study_stats import mean_interval
 
@@ -240,3 +240,20 @@ def test_report_equals_a_recount_from_the_rest_api(db: Path, tmp_path: Path) -> 
             pytest.approx(m, abs=1e-4),
             pytest.approx(s, abs=1e-4),
         )
+
+
+def test_a_file_from_before_the_study_columns(db: Path, tmp_path: Path) -> None:
+    """Records from before protocols (no study columns, no seat_held) read as such."""
+    old = tmp_path / "old.sqlite3"
+    old.write_bytes(db.read_bytes())
+    c = sqlite3.connect(old)
+    c.execute("DROP INDEX IF EXISTS matches_by_study_session")
+    for table, col, _ in STUDY_COLUMNS:
+        c.execute(f"ALTER TABLE {table} DROP COLUMN {col}")
+    c.commit()
+    c.row_factory = sqlite3.Row
+    rows = trial_rows(c)
+    c.close()
+    assert len(rows) == 38 and all(r["data"] for r in rows)  # no practice, no seat_held: data
+    assert {r["condition"] for r in rows} == {"person-vs-hag", "bis-vs-person"}
+    assert {r["block"] for r in rows} == {None}
