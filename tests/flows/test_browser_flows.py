@@ -83,19 +83,15 @@ def test_play_goalkeeper_against_bis_to_an_outcome(arena_serve: ServeFactory, pa
     mid = click_lobby_button(page, served, button)
     info = served.get(f"/api/matches/{mid}")
     assert info["seats"]["striker"]["agent"] == "bis" and info["seats"]["keeper"]["kind"] == "human"
-    # The page tells the keeper what BIS waits for (docs/bis.md: it shoots only at a
-    # keeper off the goal's centre; one who stands still waits out the 60 s limit).
+    # The page tells the keeper what it faces (docs/bis.md, "The target test").
     hint = page.locator("[data-hud=hint]")
     hint.wait_for(state="visible", timeout=15000)
-    assert "left the centre of the goal" in hint.inner_text()
-    # The keeper does as it says: a second's walk to its left once the trial is on (in
-    # process, seeds 0-5, that drew a shot within 3.6-8.0 s every time); whatever BIS
-    # then does, the trial ends with an outcome.
+    assert "standing still does not stop it" in hint.inner_text()
+    # The keeper stands still, no key pressed (issue 21: a keeper on the centre line once
+    # waited out the 60 s limit): BIS shoots within the limit all the same.
     page.wait_for_function("() => window.arena.game.inTrial", timeout=30000)
-    page.keyboard.down("KeyA")
-    time.sleep(1.0)
-    page.keyboard.up("KeyA")
     (trial, *_) = served.wait_trials(mid, 1, timeout_s=90)
+    assert trial["outcome"] != "timeout" and trial["kick_time_s"] is not None
     page_shows_outcome(page, trial["outcome"])
     after = served.get(f"/api/matches/{mid}")
     assert after["status"] in ("running", "ended") and after["end_reason"] in (None, "set complete")

@@ -375,11 +375,12 @@ def test_study_shows_one_card_and_a_block_that_fails_says_why(server: LiveServer
 
 
 @pytest.mark.parametrize("striker", ["bis", "bis:no-update", "feint"])
-def test_a_keeper_against_bis_is_told_it_waits_for_a_move(
+def test_a_keeper_against_bis_is_told_what_it_faces(
     server: LiveServer, tab: Tab, striker: str
 ) -> None:
-    """BIS shoots only at a keeper off the goal's centre (docs/bis.md): a person who stands
-    still would see nothing happen for the trial's whole time limit, unwarned."""
+    """A keeper against BIS reads what it faces (docs/bis.md, "The target test"): it
+    feints, shoots when the keeper cannot reach the shot, and standing still does not
+    stop it (issue 21). No word against another striker."""
     seats = {"striker": {"kind": "agent", "agent": striker}, "keeper": {"kind": "human"}}
     m = server.create(clock="realtime", trials=1, time_limit_s=30, **seats)
     open_play(tab.page, server, m["id"], m["seats"]["keeper"]["token"], role="keeper")
@@ -387,7 +388,8 @@ def test_a_keeper_against_bis_is_told_it_waits_for_a_move(
     hint = tab.page.locator("[data-hud=hint]")
     if striker.startswith("bis"):
         assert hint.is_visible()
-        assert "shoots once you have left the centre of the goal" in hint.inner_text()
+        assert "standing still does not stop it" in hint.inner_text()
+        assert "centre of the goal" not in hint.inner_text()
     else:
         assert hint.is_hidden()
     server.end(m["id"])

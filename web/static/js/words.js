@@ -99,14 +99,15 @@ export function scoreText(results, role) {
 
 /**
  * A word on the opponent for a player of ``role`` in ``match`` (MatchInfo), or "".
- * The BIS striker only shoots at a keeper who has moved off the goal's centre
- * (its target regions, docs/bis.md "BIS against a keeper who stands still"): a
- * person who stands still sees nothing happen for the whole time limit. Not on the
- * study page: there the participants' own behaviour is what is measured.
+ * What a keeper faces against the BIS striker (docs/bis.md, "The target test"): it
+ * feints to draw the keeper aside and shoots once it judges that the keeper cannot
+ * reach the shot; a keeper who stands still is shot past, and as the time limit nears
+ * it takes its best shot. Not on the study page: there the participants' own
+ * behaviour is what is measured.
  */
 export function opponentHint(role, match) {
   const striker = match && match.seats && match.seats.striker;
   if (role !== "keeper" || !striker || striker.kind !== "agent") return "";
   if (String(striker.agent || "").split(":")[0] !== "bis") return "";
-  return "The BIS striker shoots once you have left the centre of the goal: if you stand still there, the trial may run out its time.";
+  return "The BIS striker feints to draw you aside and shoots when it judges you cannot reach the ball: standing still does not stop it.";
 }
