@@ -112,6 +112,21 @@ class _WriteWatch:
             self.timer = None
 
 
+class _ClientWarnings:
+    """uvicorn's HTTP protocol logger, but its warnings (a request that is not HTTP, an
+    unknown upgrade: a client's doing, one line each) counted and rate-limited as faults."""
+
+    def __init__(self, real: logging.Logger, report: Any) -> None:
+        self._real = real
+        self._report = report
+
+    def warning(self, msg: str, *args: Any, **kwargs: Any) -> None:
+        self._report(str(msg)[:100])
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._real, name)
+
+
 def _too_many(wait_s: float) -> bytes:
     """The 429 to a websocket handshake, written as is (the connection closes after it)."""
     retry = max(1, math.ceil(wait_s))
@@ -272,6 +287,10 @@ def protocols(
             self._timed_cycle: object = None
             self._host: str | None = None
             self._discarding = False  # a 408 was sent: what the peer still sends is dropped
+            self.logger = _ClientWarnings(  # type: ignore[assignment]
+                self.logger,
+                lambda msg: counted.report(self._host or "?", "invalid_http", msg),
+            )
 
         def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
             host = _peer(transport)

@@ -194,3 +194,18 @@ def test_a_fragmented_message_over_the_limit_gets_1009_every_time(
     _end(live, m)
     assert codes == [1009] * 4
     assert server_log.tracebacks() == []
+
+
+def test_requests_that_are_not_http_are_counted_with_one_log_line(
+    live: LiveServer, server_log: _Records
+) -> None:
+    before = _stats(live).get("fault_invalid_http", 0.0)
+    for _ in range(5):
+        s = rawclient.tcp(live.port)
+        s.sendall(b"NOT HTTP AT ALL\r\n\r\n")
+        s.settimeout(5)
+        assert s.recv(65536).startswith(b"HTTP/1.1 400")
+        s.close()
+    assert _stats(live)["fault_invalid_http"] - before == 5
+    assert len(server_log.lines("Invalid HTTP request")) == 1  # was one a request
+    assert server_log.tracebacks() == []
