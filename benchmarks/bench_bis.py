@@ -6,7 +6,8 @@ the BIS striker really meets (recorded while it plays HAG). Run on one core:
 
     taskset -c 0 .venv/bin/python benchmarks/bench_bis.py
 
-Target: p99 under 2 ms.
+Target: p99 under 2 ms. Also printed: the agent's per-tick target test
+(``ShapingModel.locate``: eq. 4 and the open-shot case, issue 21).
 """
 
 from __future__ import annotations
@@ -57,6 +58,11 @@ def main() -> None:
         t0 = time.perf_counter()
         model.current_region(z)
         region.append(time.perf_counter() - t0)
+    target = []
+    for z in states[:500]:  # the agent's per-tick target test (eq. 4 and the open shot)
+        t0 = time.perf_counter()
+        model.locate(z)
+        target.append(time.perf_counter() - t0)
     demos = load_demonstrations(data_path(DEFAULT_DEMONSTRATIONS))
     learn_s = []
     for _ in range(5):
@@ -70,6 +76,7 @@ def main() -> None:
           f"p50 {np.percentile(ms, 50):.3f} ms  p99 {np.percentile(ms, 99):.3f} ms  "
           f"max {ms.max():.3f} ms  (target p99 < 2 ms)")  # fmt: skip
     print(f"current region (eq 4): p50 {np.percentile(region, 50) * 1e6:.1f} us")
+    print(f"target test per tick (locate, issue 21): p50 {np.percentile(target, 50) * 1e6:.1f} us")
     print(f"template learning from the shipped demonstrations: "
           f"median {np.median(learn_s) * 1000:.1f} ms over {len(learn_s)} runs")  # fmt: skip
 
