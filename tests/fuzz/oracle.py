@@ -18,7 +18,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from jsonschema import Draft202012Validator
+from jsonschema import Draft202012Validator, validators
 
 from tests.fuzz.messages import client_schema
 
@@ -51,9 +51,19 @@ def documented_closes() -> frozenset[int]:
     return frozenset(int(c) for c in re.findall(r"\b(1\d{3}|4\d{3})\b", section))
 
 
+# An integer is written as one: JSON Schema counts 10.0 (and 1e-400, which is 0.0) as an
+# integer, the server does not (pydantic's strict mode), and docs/protocol.md does not say.
+# make fuzz found it (a spectator's `"tick": 1.0e1` got `invalid`); the protocol's reading
+# is taken here, and the gap is the docs'.
+_STRICT_INTEGERS = Draft202012Validator.TYPE_CHECKER.redefine(
+    "integer", lambda _checker, v: isinstance(v, int) and not isinstance(v, bool)
+)
+_Validator = validators.extend(Draft202012Validator, type_checker=_STRICT_INTEGERS)
+
+
 @cache
-def _validator() -> Draft202012Validator:
-    return Draft202012Validator(client_schema())
+def _validator() -> Any:
+    return _Validator(client_schema())
 
 
 def depth(text: str) -> int:

@@ -27,6 +27,9 @@ def _error(code: str) -> Seen:
         (b'{"type":"ping","id":1}', oracle.VALID),
         (b'{"type":"ping","id":1,"client_time":NaN}', oracle.INVALID),  # NaN is not JSON
         (b'{"type":"ping","id":1e400}', oracle.INVALID),
+        (b'{"type":"ping","id":1.0e1}', oracle.INVALID),  # an integer is written as one
+        (b'{"type":"ping","id":1e-400}', oracle.INVALID),
+        (b'{"type":"ping","id":2,"client_time":2}', oracle.VALID),  # a number may be
         (b'{"type":"ping","id":1,"x":2}', oracle.INVALID),  # an extra key
         (b'{"type":"join","role":"\\ud800"}', oracle.INVALID),  # a lone surrogate
         (b'{"type":"annotation","tick":0,"data":' + b"[" * 40 + b"]" * 40 + b"}", oracle.INVALID),
