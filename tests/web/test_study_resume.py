@@ -144,12 +144,15 @@ def test_a_reload_mid_block_resumes_the_block(study: tuple[LiveServer, Path], pa
     in_trial(page, 1)  # the block's second trial in play
     before = page.evaluate("() => window.arena.game.matchId")
     page.reload()
-    # Straight back into the block (no form, no consent), in the same match's seat.
+    # Straight back into the block (no form, no consent): the same match's seat if the trial
+    # is still on, else (a slow reload, past the 1.5 s trial) the block's next match.
     page.wait_for_function(
         "() => window.arena && window.arena.game && window.arena.game.conn.state === 'connected'",
         timeout=15000,
     )
-    assert page.evaluate("() => window.arena.game.matchId") == before
+    assert page.evaluate("() => document.body.dataset.step") == "game"
+    if page.evaluate("() => window.arena.game.matchId") != before:
+        assert live.get(f"/api/matches/{before}")["trial"] >= 1  # it had played its trial
     page.wait_for_selector("#results:visible", timeout=30000)
     assert page.inner_text("#results-title") == "Thank you!"
     data, replayed = data_and_replayed(db, "P11")
