@@ -72,8 +72,11 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     lan: LiveServer, browser: Browser
 ) -> None:
     assert httpx.get(lan.http + "/api/operator/live", timeout=5).status_code == 401
+    # Two windows (a context each), as an operator's screen and a participant's: a second
+    # tab of one window is hidden, and a hidden page draws no frames (clicks on it wait).
     ctx = browser.new_context(viewport={"width": 1280, "height": 900})
-    console, player = ctx.new_page(), ctx.new_page()
+    player_ctx = browser.new_context(viewport={"width": 1280, "height": 800})
+    console, player = ctx.new_page(), player_ctx.new_page()
     errors: list[str] = []
     for p in (console, player):
         p.on("pageerror", lambda e: errors.append(str(e)))
@@ -84,7 +87,8 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     console.click("#login button[type=submit]")
     console.wait_for_selector("#console:not([hidden])")
 
-    player.goto(lan.http + "/study.html")  # the operator's cookie lets the page start
+    player_ctx.add_cookies(ctx.cookies())  # the operator's login lets the study page start
+    player.goto(lan.http + "/study.html")
     player.fill("input[name=participant]", "P01")
     player.click("#setup-form button[type=submit]")
     player.click("#consent-agree")
@@ -144,4 +148,5 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     trials = _get(lan, f"/api/matches/{mid}/trials")
     assert [(t["outcome"], t["seat_held"]) for t in trials] == [("conceded", True)]
     assert not errors, errors
+    player_ctx.close()
     ctx.close()
