@@ -258,13 +258,23 @@ def test_a_drop_or_an_end_releases_a_lockstep_wait() -> None:
     effects = m.effects()
     assert TickDue() not in effects  # the striker is still awaited
     m.end("ended by admin")
-    assert m.effects() == [CancelTimer(empty_timer(K)), StopMatch(), CancelTimer(DEADLINE), TickDue()]
+    # the keeper's abandonment timer goes, the runner stops, the lockstep wait ends
+    assert m.effects() == [
+        CancelTimer(empty_timer(K)),
+        StopMatch(),
+        CancelTimer(DEADLINE),
+        TickDue(),
+    ]
     assert m.next_trial() is None and m.end_reason == "ended by admin"
 
 
 def test_inputs_beyond_the_rate_limit_are_refused() -> None:
     m = rules(settings=ServerSettings(static_dir=None, max_inputs_per_tick=2))
     m.join_seat(S, "tok-s", Client("a"), "a", False)
+    m.join_seat(K, "tok-k", Client("b"), "b", False)
+    m.begin()
+    m.next_trial()
+    m.start_trial(0)  # inputs for the trial's current tick: never stale (server/seats.py)
     m.effects()
     assert m.take_input(S, inp(1, 0), 5.0) is None
     assert m.take_input(S, inp(2, 0), 5.001) is None
