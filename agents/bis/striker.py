@@ -3,10 +3,15 @@
 Per control tick it estimates the joint state from its ``Observation`` (its
 own pose, the keeper's delayed pose brought forward by the keeper's velocity)
 and:
-  - when the current region (equation 4) is a target region and the keeper
-    is at least as far out as that region's keepers were, makes the short
-    last move (line up for the region's mean heading) and kicks once the
-    heading matches and the ball is at its foot;
+  - when the target test holds (``ShapingModel.locate``): the current region
+    (equation 4) is a target region and the keeper is at least as far out as
+    that region's keepers were, or the shot it is lined up for beats the
+    keeper as believed (``agents/bis/shot.py``, issue 21), makes the short
+    last move (line up for the region's mean heading, or the likeliest shot
+    near its heading) and kicks once the heading matches and the ball is at
+    its foot;
+  - from ``time_limit_s - last_shot_s`` on, otherwise, lines up for its
+    likeliest shot and takes it (no timeout while a shot has a chance);
   - otherwise runs the current tactic; when the tactic ends it records the
     keeper's responses (equation 13, measured on the same keeper estimate as
     equation 4) and the region reached (equation 14), and
