@@ -334,11 +334,14 @@ def test_a_records_file_from_before_the_templates_column_gets_it(tmp_path: Path)
     path = tmp_path / "old.sqlite3"
     con = sqlite3.connect(path)
     con.executescript(old)
+    before = [r[1] for r in con.execute("PRAGMA table_info(matches)")]
     con.close()
+    assert "templates_json" not in before
     records = Records(path)
     records.open()
     records.close()
     con = sqlite3.connect(path)
     columns = [r[1] for r in con.execute("PRAGMA table_info(matches)")]
     con.close()
-    assert columns[-1] == "templates_json"
+    # Added by the migration, after the old file's columns (later columns may follow it).
+    assert columns[: len(before)] == before and "templates_json" in columns[len(before) :]
