@@ -1,13 +1,9 @@
-"""Debian's Chromium, the only browser the tests drive, and how they start it."""
+"""Debian's Chromium, the only browser the tests drive, and how they start it.
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
+The flags are the product's own (``arena study rehearse`` starts its pages with them), so
+the tests and the rehearsal drive one browser the same way.
+"""
+
+from tournament.rehearsal import CHROMIUM, CHROMIUM_ARGS
+
+__all__ = ["CHROMIUM", "CHROMIUM_ARGS"]

@@ -21,17 +21,24 @@ def _by_key(outcomes: Sequence[Outcome]) -> dict[str, Outcome]:
 
 
 def plot_d_star(o: Outcome, path: Path) -> bool:
-    series = o.d_star_series()
+    return plot_d_star_series(o.d_star_series(), o.experiment.label, path)
+
+
+def plot_d_star_series(
+    series: Sequence[Sequence[tuple[float, float]]], label: str, path: Path
+) -> bool:
+    """Figure 8: the heat map of d* over time of ``series`` ((t, d*) per trial); False if empty."""
+    series = [s for s in series if s]
     if not series:
         return False
-    t_last = max((tr[-1][0] for tr in series if tr), default=1.0)
+    t_last = max(s[-1][0] for s in series)
     pct, t_edges, d_edges = d_star_histogram(series, t_max=min(30.0, t_last + 0.25))
     fig, ax = plt.subplots(figsize=(5.5, 3.4))
     mesh = ax.pcolormesh(t_edges, d_edges, pct, cmap="hot_r", vmin=0, vmax=max(1.0, pct.max()))
     ax.axhline(DIVE_REACH_M, color="k", ls=":", lw=1.5, label="d = 270 mm")
     ax.set_xlabel("time in trial, until the kick (s)")
     ax.set_ylabel("d* (m)")
-    ax.set_title(f"{o.experiment.label} ({len(series)} trials)", fontsize=10)
+    ax.set_title(f"{label} ({len(series)} trials)", fontsize=10)
     ax.legend(fontsize=7, loc="upper right")
     fig.colorbar(mesh, ax=ax, label="% of trials")
     save(fig, path)

@@ -42,7 +42,7 @@ from tournament.rehearsal_page import Participant, play_participant
 from tournament.study_report import study_report, write_study_report
 
 CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [  # as tests/chromium.py starts it
+CHROMIUM_ARGS = [  # headless, and nothing that reaches out to the network (the tests use these too)
     "--headless",
     "--no-sandbox",
     "--disable-gpu",

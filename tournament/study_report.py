@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt
 
 from server.study_data import Run, runs, trial_rows
 from tournament.markdown import save
-from tournament.paper import DIVE_REACH_M, d_star_histogram
+from tournament.paper_report import plot_d_star_series
 from tournament.results import BLOCK_SIZE
 from tournament.study_stats import (
     PAPER_AGENTS_ONLY,
@@ -184,21 +184,7 @@ def plot_figure7(rep: StudyReport, path: Path) -> bool:
 
 
 def plot_figure8(cond: str, series: Sequence[Sequence[tuple[float, float]]], path: Path) -> bool:
-    series = [s for s in series if s]
-    if not series:
-        return False
-    t_last = max(s[-1][0] for s in series)
-    pct, t_edges, d_edges = d_star_histogram(series, t_max=min(30.0, t_last + 0.25))
-    fig, ax = plt.subplots(figsize=(5.5, 3.4))
-    mesh = ax.pcolormesh(t_edges, d_edges, pct, cmap="hot_r", vmin=0, vmax=max(1.0, pct.max()))
-    ax.axhline(DIVE_REACH_M, color="k", ls=":", lw=1.5, label="d = 270 mm")
-    ax.set_xlabel("time in trial, until the kick (s)")
-    ax.set_ylabel("d* (m)")
-    ax.set_title(f"{cond} ({len(series)} trials)", fontsize=10)
-    ax.legend(fontsize=7, loc="upper right")
-    fig.colorbar(mesh, ax=ax, label="% of trials")
-    save(fig, path)
-    return True
+    return plot_d_star_series(series, cond, path)
 
 
 def write_study_report(

@@ -9,6 +9,7 @@ import argparse
 import asyncio
 import signal
 import sys
+from collections.abc import Awaitable, Callable
 from typing import TYPE_CHECKING
 
 from arena_cli.commands.common import non_negative_int, positive_int
@@ -18,9 +19,6 @@ from arena_core.types import Role
 if TYPE_CHECKING:  # the client pulls in pygame, httpx and websockets: imported when run
     from teleop.config import TeleopConfig
     from teleop.pad import Pad
-    from teleop.pad_client import ClientOptions
-    from teleop.status import StatusLine
-    from teleop.study_client import StudyOptions
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -65,8 +63,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from teleop.config import DEFAULT_CONFIG, DEFAULT_TOML, ConfigError, load_config
-    from teleop.pad import PadError, open_pad
-    from teleop.pad_client import ClientOptions, parse_match_url
+    from teleop.pad_client import ClientOptions, TeleopClient, parse_match_url
     from teleop.status import StatusLine
 
     if args.print_config:
@@ -92,33 +89,45 @@ def run(args: argparse.Namespace) -> int:
         trials=args.trials,
         opponent=args.against,
     )
+    return _with_pad(
+        args, config, lambda pad, stop: TeleopClient(options, pad, StatusLine(), stop).run()
+    )
+
+
+def _with_pad(
+    args: argparse.Namespace,
+    config: TeleopConfig,
+    client: Callable[[Pad, asyncio.Event], Awaitable[int]],
+) -> int:
+    """Open the pad, run ``client(pad, stop)`` until it returns, close the pad.
+
+    Ctrl-C (or SIGTERM) sets ``stop``: the client closes its websocket normally and
+    finishes the marks in flight, then the command returns.
+    """
+    from teleop.pad import PadError, open_pad
+
     try:
         pad = open_pad(args.pad, config.keyboard)
     except PadError as e:
         print(f"arena teleop: {e}", file=sys.stderr)
         return 1
+
+    async def main() -> int:
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        loop.add_signal_handler(signal.SIGINT, stop.set)
+        loop.add_signal_handler(signal.SIGTERM, stop.set)
+        return await client(pad, stop)
+
     try:
-        return asyncio.run(_play(options, pad, StatusLine()))
+        return asyncio.run(main())
     finally:
         pad.close()
 
 
-async def _play(options: ClientOptions, pad: Pad, status: StatusLine) -> int:
-    from teleop.pad_client import TeleopClient
-
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    # Ctrl-C asks the loop to leave: the websocket is closed normally, marks in
-    # flight are finished, then the command returns.
-    loop.add_signal_handler(signal.SIGINT, stop.set)
-    loop.add_signal_handler(signal.SIGTERM, stop.set)
-    return await TeleopClient(options, pad, status, stop).run()
-
-
 def _run_study(args: argparse.Namespace, config: TeleopConfig) -> int:
-    from teleop.pad import PadError, open_pad
     from teleop.status import StatusLine
-    from teleop.study_client import StudyOptions
+    from teleop.study_client import StudyClient, StudyOptions
 
     code = args.participant
     if not code or not all(c.isalnum() or c in "_-" for c in code) or len(code) > 64:
@@ -126,22 +135,6 @@ def _run_study(args: argparse.Namespace, config: TeleopConfig) -> int:
     if args.token or args.role:
         raise UsageError("--study plays the seats its session hands out: no --role or --token")
     options = StudyOptions(url=args.url, participant=code, config=config)
-    try:
-        pad = open_pad(args.pad, config.keyboard)
-    except PadError as e:
-        print(f"arena teleop: {e}", file=sys.stderr)
-        return 1
-    try:
-        return asyncio.run(_study(options, pad, StatusLine()))
-    finally:
-        pad.close()
-
-
-async def _study(options: StudyOptions, pad: Pad, status: StatusLine) -> int:
-    from teleop.study_client import StudyClient
-
-    stop = asyncio.Event()
-    loop = asyncio.get_running_loop()
-    loop.add_signal_handler(signal.SIGINT, stop.set)
-    loop.add_signal_handler(signal.SIGTERM, stop.set)
-    return await StudyClient(options, pad, status, stop).run()
+    return _with_pad(
+        args, config, lambda pad, stop: StudyClient(options, pad, StatusLine(), stop).run()
+    )
