@@ -15,6 +15,7 @@ import time
 from typing import Any
 
 import httpx
+import websockets
 
 from tests.server.conftest import LiveServer, recv_json, send, ws_connect
 
@@ -61,8 +62,14 @@ async def _stalling_player(live: LiveServer, m: dict[str, Any]) -> dict[str, Any
                     queued.append(text)
                 else:
                     running.set()
-                    for q in [*queued, text]:  # the queue flushed at once, then this one
-                        await ws.send(q)
+                    try:
+                        for q in [*queued, text]:  # the queue flushed at once, then this one
+                            await ws.send(q)
+                    except websockets.ConnectionClosedOK:
+                        # The set ended during a stall: the match_end is still in the
+                        # socket's buffer, for the reader to read.
+                        await asyncio.wait_for(reader, 5)
+                        break
                     seen["sent"] += len(queued) + 1
                     queued.clear()
                 await asyncio.sleep(0.02)
