@@ -1,4 +1,8 @@
-"""The README's numbered examples, read from README.md itself, so tests run what people paste.
+"""The numbered examples, read from README.md and docs/examples.md, so tests run what people paste.
+
+docs/examples.md holds every example, grouped by flow; the README shows one of each flow with
+the same number, and a number in both files must be the same example (its commands, and its
+prose but for where its links point).
 
 ``readme_example(n)`` gives example ``n``'s shell commands: the lines of its
 indented code block (backslash continuations joined), or else the backticked
@@ -18,7 +22,10 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+REPO = Path(__file__).resolve().parents[2]
+README = REPO / "README.md"
+EXAMPLES = REPO / "docs" / "examples.md"
+_LINK = re.compile(r"\]\([^)]*\)")
 _ITEM = re.compile(r"^(\s*)(\d+)\. (.*)$")
 _COMMAND_START = ("arena ", ".venv/bin/", "curl ", "make ", "taskset ", "source ")
 
@@ -32,7 +39,19 @@ class Example:
 
 @cache
 def examples() -> dict[int, Example]:
-    lines = README.read_text().splitlines()
+    out = examples_of(EXAMPLES)
+    for number, ex in examples_of(README).items():
+        full = out.get(number)
+        if full is not None and (
+            full.commands != ex.commands or _LINK.sub("]", full.text) != _LINK.sub("]", ex.text)
+        ):
+            raise ValueError(f"README.md's example {number} is not docs/examples.md's")
+        out.setdefault(number, ex)
+    return out
+
+
+def examples_of(path: Path) -> dict[int, Example]:
+    lines = path.read_text().splitlines()
     out: dict[int, Example] = {}
     i = 0
     while i < len(lines):
@@ -59,7 +78,7 @@ def examples() -> dict[int, Example]:
         text = " ".join(prose)
         commands = _join_continuations(block) if block else _inline_commands(text)
         if number in out:
-            raise ValueError(f"README.md numbers example {number} twice")
+            raise ValueError(f"{path.name} numbers example {number} twice")
         out[number] = Example(number, text, tuple(commands))
         i = j
     return out
@@ -69,7 +88,7 @@ def readme_example(n: int) -> list[str]:
     """The shell commands of README example ``n`` (KeyError if the README has none)."""
     ex = examples().get(n)
     if ex is None:
-        raise KeyError(f"README.md has no numbered example {n}")
+        raise KeyError(f"README.md and docs/examples.md have no numbered example {n}")
     return list(ex.commands)
 
 
@@ -77,7 +96,7 @@ def readme_text(n: int) -> str:
     """The prose of README example ``n``, one line (for the examples that are clicks)."""
     ex = examples().get(n)
     if ex is None:
-        raise KeyError(f"README.md has no numbered example {n}")
+        raise KeyError(f"README.md and docs/examples.md have no numbered example {n}")
     return ex.text
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from tests.flows.readme import README, examples, readme_argv, readme_emphasis
+from tests.flows.readme import EXAMPLES, README, examples, examples_of, readme_argv, readme_emphasis
 
 TESTS = Path(__file__).resolve().parents[1]
 _CALL = re.compile(r"readme_(?:example|argv|text|emphasis)\(\s*(\d+)")
@@ -45,5 +45,13 @@ def test_the_parser_reads_a_code_block_with_an_open_quote_as_one_command() -> No
     argv = readme_argv(6)
     assert argv[:4] == ["curl", "-s", "-X", "POST"]
     assert argv[-2] == "-d" and argv[-1].startswith("{") and argv[-1].endswith("}")
-    assert README.read_text().count("m_XXXX") >= 1
+    assert EXAMPLES.read_text().count("m_XXXX") >= 1
     assert readme_emphasis(11) == ["Play striker"]
+
+
+def test_the_readme_shows_a_few_examples_each_one_of_docs_examples() -> None:
+    # The README is short: one example a flow; docs/examples.md has them all (examples()
+    # refuses a README example that differs from the docs' one of the same number).
+    shown, full = set(examples_of(README)), set(examples_of(EXAMPLES))
+    assert shown <= full, sorted(shown - full)
+    assert 8 <= len(shown) <= 20 and len(full) > 2 * len(shown), (len(shown), len(full))
