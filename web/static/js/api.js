@@ -3,7 +3,11 @@
 // On a server with an admin token (arena serve --lan) the operator logs in once at
 // /operator.html; the browser then sends its cookie (same origin) with every call.
 
-async function call(method, path, body) {
+// A failure to reach the server (no answer, or a gateway's 502-504): worth a retry, unlike
+// an answer that refuses the call. Every other failure is an Error with `status`.
+export class Unreachable extends Error {}
+
+export async function call(method, path, body) {
   const opts = { method, headers: {}, credentials: "same-origin" };
   if (body !== undefined) {
     opts.headers["Content-Type"] = "application/json";
@@ -13,8 +17,9 @@ async function call(method, path, body) {
   try {
     r = await fetch(path, opts);
   } catch (e) {
-    throw new Error(`cannot reach the server (${e.message})`);
+    throw new Unreachable(`cannot reach the server (${e.message})`);
   }
+  if (r.status >= 502 && r.status <= 504) throw new Unreachable(`the server answers ${r.status}`);
   const text = await r.text();
   let data = null;
   try {
@@ -26,7 +31,9 @@ async function call(method, path, body) {
     let detail = data && data.detail !== undefined ? data.detail : text || r.statusText;
     if (Array.isArray(detail)) detail = detail.map((d) => `${(d.loc || []).join(".")}: ${d.msg}`).join("; ");
     if (r.status === 401 && !path.startsWith("/api/operator")) detail = `${detail} (${operatorHint()})`;
-    throw new Error(`${r.status}: ${detail}`);
+    const err = new Error(`${r.status}: ${detail}`);
+    err.status = r.status;
+    throw err;
   }
   return data;
 }

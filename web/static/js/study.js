@@ -7,7 +7,7 @@
 // connection or a restart of the server it asks the session where it is and goes on from
 // there, at the next trial, in a new match if the old one is gone.
 
-import { loadToken, saveToken } from "./api.js";
+import { Unreachable, call, loadToken, saveToken } from "./api.js";
 import { Game, keyHelpTable } from "./game.js";
 import { count, endReasonText, failed, outcomeText, scoreText, trialNumber } from "./words.js";
 
@@ -36,39 +36,6 @@ function show(id) {
   $("game").hidden = id !== "game";
   document.body.classList.toggle("in-game", id === "game");
   document.body.dataset.step = id;
-}
-
-class Unreachable extends Error {}
-
-async function call(method, path, body) {
-  const opts = { method, headers: {}, credentials: "same-origin" };
-  if (body !== undefined) {
-    opts.headers["Content-Type"] = "application/json";
-    opts.body = JSON.stringify(body);
-  }
-  let r;
-  try {
-    r = await fetch(path, opts);
-  } catch (e) {
-    throw new Unreachable(`cannot reach the server (${e.message})`);
-  }
-  if (r.status >= 502 && r.status <= 504) throw new Unreachable(`the server answers ${r.status}`);
-  const text = await r.text();
-  let data = null;
-  try {
-    data = text ? JSON.parse(text) : null;
-  } catch {
-    data = null;
-  }
-  if (!r.ok) {
-    let detail = data && data.detail !== undefined ? data.detail : text || r.statusText;
-    if (Array.isArray(detail)) detail = detail.map((d) => `${(d.loc || []).join(".")}: ${d.msg}`).join("; ");
-    if (r.status === 401) detail = `${detail} (the operator logs in at /operator.html?next=/study.html)`;
-    const err = new Error(`${r.status}: ${detail}`);
-    err.status = r.status;
-    throw err;
-  }
-  return data;
 }
 
 const sessionPath = (id, what = "") => `/api/study/sessions/${encodeURIComponent(id)}${what}`;
