@@ -5,10 +5,11 @@ agent's lifecycle from the server's messages, exactly as the in-process runner
 does: ``reset`` with the seat's ``agent_seed`` on the first welcome,
 ``start_trial`` on each ``trial_start``, ``act`` on each observation (its
 ``annotation`` sent before the input of the same tick), ``end_trial`` on each
-``outcome``. It returns when the match ends. The connection is an
-``agents.session_client.SessionClient``: a dropped one is joined again with the
-same token; the agent keeps its state and the input numbering continues from
-the server's ``last_seq``.
+``outcome``. It returns when the match ends. ``RemoteSeat`` is a shell: the
+server's texts are read, and the inputs written, by ``agents.client_core.ClientCore``,
+and the connection is an ``agents.session_client.SessionClient``: a dropped one is
+joined again with the same token; the agent keeps its state and the input numbering
+continues from the server's ``last_seq``.
 
 Actions are clamped as the core clamps them in-process, and the command of the
 other role (a keeper's kick, a striker's dive: ignored in-process) is left
@@ -21,40 +22,53 @@ from __future__ import annotations
 
 import asyncio
 import gc
-import json
 import math
 import sys
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
-from urllib.parse import urlsplit, urlunsplit
+from typing import Any
 
 import httpx
-import msgspec
 import websockets
 from websockets.asyncio.client import ClientConnection
 
 from agents.base import Agent
-from agents.session_client import SessionClient, SessionLost, SessionRefused
+from agents.client_core import (
+    Act,
+    ClientCore,
+    ClientEvent,
+    Happened,
+    Joined,
+    MatchOver,
+    ObsFrame,
+    Recorded,
+    SeatChanged,
+    ServerError,
+    TrialOutcome,
+    TrialStarted,
+    Unreadable,
+    decode_server_message,
+    observation_from,
+    wire_action,
+)
+from agents.match_url import parse_match_url
+from agents.session_client import Link, SessionClient, SessionLost, SessionRefused
 from arena_core.geometry import FieldGeometry
-from arena_core.protocol import (
-    ADMIN_TOKEN_ENV,
-    SERVER_ADAPTER,
-    ErrorMsg,
-    EventMsg,
-    ObservationMsg,
-    Welcome,
-    admin_headers,
-)
-from arena_core.types import (
-    Action,
-    Observation,
-    Outcome,
-    Pose,
-    Role,
-    Vec2,
-    plain_annotation,
-    sanitize_action,
-)
+from arena_core.protocol import ADMIN_TOKEN_ENV, admin_headers
+from arena_core.types import Outcome, Role, plain_annotation
+
+__all__ = [
+    "ClientError",
+    "ObsFrame",
+    "RemoteResult",
+    "RemoteSeat",
+    "claim_seat",
+    "decode_server_message",
+    "observation_from",
+    "play_remote",
+    "settle_heap",
+    "wire_action",
+    "ws_url",
+]
 
 
 class ClientError(RuntimeError):
@@ -72,19 +86,15 @@ class RemoteResult:
 
 
 def ws_url(url: str) -> str:
-    """Accept a ws:// URL of the match, or its http(s)://.../api/matches/ID address."""
-    parts = urlsplit(url)
-    scheme = {"http": "ws", "https": "wss"}.get(parts.scheme, parts.scheme)
-    path = parts.path.replace("/api/matches/", "/ws/matches/", 1)
-    return urlunsplit((scheme, parts.netloc, path, parts.query, ""))
+    """The ws:// URL of the match a URL names (``agents.match_url``): its ws:// URL, or its
+    http(s)://.../api/matches/ID address; ValueError for one that names no match."""
+    return parse_match_url(url).ws_url()
 
 
 def claim_seat(url: str, role: Role) -> str:
     """Claim an open seat over REST (``POST /api/matches/{id}/seats/{role}``); its token."""
-    parts = urlsplit(ws_url(url))
-    scheme = "https" if parts.scheme == "wss" else "http"
-    match_id = parts.path.rstrip("/").rsplit("/", 1)[-1]
-    api = f"{scheme}://{parts.netloc}/api/matches/{match_id}/seats/{role.value}"
+    address = parse_match_url(url)
+    api = address.api_url(f"/api/matches/{address.match_id}/seats/{role.value}")
     r = httpx.post(api, headers=admin_headers(), timeout=10.0)
     if r.status_code == 401:
         raise ClientError(
@@ -95,82 +105,6 @@ def claim_seat(url: str, role: Role) -> str:
         raise ClientError(f"cannot claim the {role.value} seat: {r.json().get('detail', r.text)}")
     token: str = r.json()["token"]
     return token
-
-
-def observation_from(tick: int, t: float, o: ObservationMsg) -> Observation:
-    return Observation(
-        tick,
-        t,
-        Pose(o.own.x, o.own.y, o.own.theta),
-        Pose(o.opponent.x, o.opponent.y, o.opponent.theta),
-        Vec2(o.ball.x, o.ball.y),
-        Vec2(o.ball_velocity.x, o.ball_velocity.y),
-        o.kicked,
-        o.opponent_dived,
-        o.opponent_delay_s,
-    )
-
-
-class ObsFrame(NamedTuple):
-    """An observation frame, decoded without pydantic (it arrives every tick)."""
-
-    trial: int
-    tick: int
-    obs: Observation
-
-
-def _pose(d: dict[str, Any]) -> Pose:
-    return Pose(float(d["x"]), float(d["y"]), float(d["theta"]))
-
-
-def _vec(d: dict[str, Any]) -> Vec2:
-    return Vec2(float(d["x"]), float(d["y"]))
-
-
-_DECODER = msgspec.json.Decoder()  # JSON to plain Python values, several times json's speed
-_ENCODER = msgspec.json.Encoder()
-
-
-def decode_server_message(text: str | bytes) -> object:
-    """A server message: observation frames by hand (hot path), the rest through pydantic.
-
-    An observation frame that lacks a field or has one of the wrong type goes
-    through the protocol's model too, which raises its usual validation error,
-    and so does text that is not JSON.
-    """
-    try:
-        d = _DECODER.decode(text)
-    except msgspec.DecodeError:
-        return SERVER_ADAPTER.validate_json(text)  # raises the model's json_invalid error
-    if isinstance(d, dict) and d.get("type") == "observation":
-        try:
-            o = d["obs"]
-            tick = int(d["tick"])
-            obs = Observation(
-                tick,
-                float(d["t"]),
-                _pose(o["own"]),
-                _pose(o["opponent"]),
-                _vec(o["ball"]),
-                _vec(o["ball_velocity"]),
-                bool(o["kicked"]),
-                bool(o["opponent_dived"]),
-                float(o["opponent_delay_s"]),
-            )
-            return ObsFrame(int(d["trial"]), tick, obs)
-        except (KeyError, TypeError, ValueError):
-            pass
-    return SERVER_ADAPTER.validate_python(d)
-
-
-def wire_action(a: Action, role: Role) -> dict[str, Any]:
-    a = sanitize_action(a)
-    out: dict[str, Any] = {"dx": a.dx, "dy": a.dy, "dtheta": a.dtheta}
-    if role is Role.STRIKER:
-        out["kick"] = a.kick
-    else:
-        out["dive"] = a.dive
-    return out
 
 
 class RemoteSeat:
@@ -191,6 +125,7 @@ class RemoteSeat:
         self.token = token
         self.client = client or f"agents.client/{agent.name}"
         self.verbose = verbose
+        self.core = ClientCore(role)
         self.session = SessionClient(
             self.url,
             role,
@@ -198,47 +133,52 @@ class RemoteSeat:
             self.client,
             first_join_for_s=math.inf,
             rejoin_for_s=math.inf,
+            core=self.core,
         )
-        self.was_reset = False
-        self.trial = -1
-        self.in_trial = False
         self.lockstep = True
         self.result = RemoteResult()
+
+    @property
+    def trial(self) -> int:
+        return self.core.trial
+
+    @property
+    def in_trial(self) -> bool:
+        return self.core.in_trial
 
     async def run(self, retries: int = 10) -> RemoteResult:
         """Play until the match ends; ``retries`` failed joins in a row give up."""
         session = self.session
         session.max_attempts = retries
         try:
-            async with session:
-                async for link in session:
-                    self.result.reconnects = session.attempts
-                    self._welcome(link.welcome)
-                    try:
-                        if await self._play(link.ws):
-                            return self.result
-                    except websockets.ConnectionClosed:
-                        continue  # dropped: the session joins again with the token
+            await session.play(self._play)
         except (SessionRefused, SessionLost) as e:
             self.result.reconnects = session.attempts
             raise ClientError(str(e)) from None
-        return self.result  # closed with 1000: the match is over
+        self.result.reconnects = session.attempts
+        return self.result  # the match is over (or closed with 1000)
 
-    async def _play(self, ws: ClientConnection) -> bool:
+    async def _play(self, link: Link) -> bool:
         # The welcome says which clock the match runs. Lockstep reads each message
         # straight off the connection: every observation is answered, and a reader task
         # would add a task switch to each round trip.
+        self.result.reconnects = self.session.attempts
+        for event in link.events:
+            if self._handle(event):
+                return True
         if self.lockstep:
-            return await self._lockstep_session(ws)
-        return await self._realtime_session(ws)
+            return await self._lockstep_session(link.ws)
+        return await self._realtime_session(link.ws)
 
     async def _lockstep_session(self, ws: ClientConnection) -> bool:
+        core = self.core
         while True:
-            m = decode_server_message(await ws.recv())
-            if isinstance(m, ObsFrame):
-                await self._act(ws, m)
-            elif await self._handle(m):
-                return True
+            for event in core.receive(await ws.recv()):
+                if type(event) is Act:
+                    if event.in_play:
+                        await self._act(ws, event)
+                elif self._handle(event):
+                    return True
 
     async def _realtime_session(self, ws: ClientConnection) -> bool:
         """Realtime: of the observations that arrived together, act on the newest only."""
@@ -250,79 +190,64 @@ class RemoteSeat:
                 while not inbox.empty() and len(batch) < 256:  # whatever else has arrived
                     batch.append(inbox.get_nowait())
                 texts = [t for t in batch if t is not None]
-                msgs = [decode_server_message(t) for t in texts]
-                last_obs = max(
-                    (i for i, m in enumerate(msgs) if isinstance(m, ObsFrame)), default=-1
-                )
-                for i, m in enumerate(msgs):
-                    if isinstance(m, ObsFrame):
-                        if i == last_obs:
-                            await self._act(ws, m)
-                    elif await self._handle(m):
+                for event in self.core.receive_batch(texts):
+                    if type(event) is Act:
+                        if event.in_play:
+                            await self._act(ws, event)
+                    elif self._handle(event):
                         return True
                 if len(texts) < len(batch):  # the reader saw the connection close
                     await ws.recv()  # raises ConnectionClosed, with the close code
         finally:
             reader.cancel()
 
-    async def _handle(self, m: object) -> bool:
-        if isinstance(m, Welcome):
-            self._welcome(m)
-        elif isinstance(m, EventMsg):
-            return self._event(m)
-        elif isinstance(m, ErrorMsg):
-            self.result.errors.append(f"{m.code.value}: {m.message}")
-            if self.verbose:
-                print(f"server error {m.code.value}: {m.message}", file=sys.stderr)
-        return False
-
-    def _welcome(self, w: Welcome) -> None:
-        self.lockstep = w.clock.value == "lockstep"
-        snap = w.snapshot
-        if not self.was_reset:
-            fields = FieldGeometry.__dataclass_fields__
-            geometry = FieldGeometry(**{k: v for k, v in w.geometry.items() if k in fields})
-            assert w.seeds.agent_seed is not None
-            self.agent.reset(geometry, self.role, w.seeds.agent_seed)
-            self.was_reset = True
-            if snap.in_trial:  # joined in the middle of a trial
-                self.trial, self.in_trial = snap.trial, True
-                self.agent.start_trial(snap.trial)
-
-    def _event(self, e: EventMsg) -> bool:
-        d = e.detail
-        if e.kind == "trial_start":
-            self.trial, self.in_trial = int(d["index"]), True
-            self.agent.start_trial(self.trial)
-        elif e.kind == "outcome" and self.in_trial:
-            self.in_trial = False
-            self.agent.end_trial(Outcome(d["outcome"]))
-        elif e.kind == "trial_recorded":
-            self.result.results.append(d["result"])
-            self.result.recorded.append(e.trial)
-        elif e.kind == "match_end":
-            self.result.end_reason = d.get("reason")
-            self.result.next_match = d.get("next_match")
+    def _handle(self, event: ClientEvent) -> bool:
+        """What the core read, for the agent and the result; True when the match is over."""
+        if isinstance(event, Joined):
+            w = event.welcome
+            self.lockstep = w.clock.value == "lockstep"
+            if event.first:
+                fields = FieldGeometry.__dataclass_fields__
+                geometry = FieldGeometry(**{k: v for k, v in w.geometry.items() if k in fields})
+                assert w.seeds.agent_seed is not None
+                self.agent.reset(geometry, self.role, w.seeds.agent_seed)
+        elif isinstance(event, TrialStarted):
+            self.agent.start_trial(event.trial)
+        elif isinstance(event, TrialOutcome):
+            if event.played:
+                self.agent.end_trial(Outcome(event.outcome))
+            self._say(f"trial {event.trial} outcome: {dict(event.detail)}")
+        elif isinstance(event, Recorded):
+            self.result.results.append(dict(event.result))
+            self.result.recorded.append(event.trial)
+        elif isinstance(event, MatchOver):
+            self.result.end_reason = event.reason
+            self.result.next_match = event.next_match
             return True
-        if self.verbose and e.kind in ("outcome", "seat_freed", "input_missed"):
-            print(f"trial {e.trial} {e.kind}: {d}", file=sys.stderr)
+        elif isinstance(event, ServerError):
+            e = event.error
+            self.result.errors.append(f"{e.code.value}: {e.message}")
+            self._say(f"server error {e.code.value}: {e.message}")
+        elif isinstance(event, Unreadable):
+            self.result.errors.append(f"unreadable: {event.reason}")
+            self._say(f"unreadable server message: {event.reason}: {event.text}")
+        elif isinstance(event, SeatChanged) and event.change == "freed":
+            self._say(f"trial {event.trial} seat_freed: {dict(event.detail)}")
+        elif isinstance(event, Happened) and event.event.kind == "input_missed":
+            self._say(f"trial {event.event.trial} input_missed: {event.event.detail}")
         return False
 
-    async def _act(self, ws: ClientConnection, f: ObsFrame) -> None:
-        if not self.in_trial or f.trial != self.trial:
-            return
+    def _say(self, text: str) -> None:
+        if self.verbose:
+            print(text, file=sys.stderr)
+
+    async def _act(self, ws: ClientConnection, f: Act) -> None:
         action = self.agent.act(f.obs)
         note = self.agent.annotation()
         if note is not None:
             data = plain_annotation(note)  # numpy values become plain JSON, as in-process
-            await ws.send(json.dumps({"type": "annotation", "tick": f.tick, "data": data}))
-        msg = {
-            "type": "input",
-            "seq": self.session.next_seq(),
-            "tick": f.tick,
-            "action": wire_action(action, self.role),
-        }
-        await ws.send(_ENCODER.encode(msg), text=True)  # UTF-8 bytes in a text frame
+            await ws.send(self.core.annotation_text(f.tick, data))
+        await ws.send(self.core.input_bytes(f.tick, action), text=True)  # UTF-8, a text frame
 
 
 def settle_heap() -> None:

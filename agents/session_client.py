@@ -1,17 +1,25 @@
 """One client session over a match's websocket: what every Python client shares.
 
-    async with SessionClient(url, Role.STRIKER, token) as session:
-        async for link in session:  # one Link per accepted join
-            try:
-                ...  # read link.ws, send inputs numbered by session.next_seq()
-            except ConnectionClosed:
-                continue  # dropped: the session joins again with the same token
+    session = SessionClient(url, Role.STRIKER, token)
 
-Each iteration connects, sends the ``join`` (token, client name, ``with_state``) and
-reads up to the ``welcome``; the input numbering then continues above the server's
-``snapshot.last_seq``, so a resumed seat never sends a seq the server has taken. The
-loop ends when the server closes with 1000 (the match is over), when ``stop`` is set,
-or when the body breaks out; it raises ``SessionRefused`` on a close of
+    async def body(link: Link) -> bool:  # one Link per accepted join
+        for event in link.events:  # what the join read, the welcome's among them
+            ...
+        while True:
+            for event in session.core.receive(await link.ws.recv()):
+                ...  # send session.core.input_text(tick, action) for an Act
+                # return True when done (the match is over)
+
+    await session.play(body)  # a ConnectionClosed in the body: joined again, same token
+
+The session is the I/O shell of an ``agents.client_core.ClientCore`` (``core``), which
+reads the server's texts and writes the client's: each iteration connects, sends the
+core's ``join`` (token, client name, ``with_state``) and hands the core what arrives up
+to the ``welcome``; the core's input numbering then continues above the server's
+``snapshot.last_seq``, so a resumed seat never sends a seq the server has taken.
+``play(body)`` is the one loop every client runs (iterating the session by hand is the
+same loop, written out). The loop ends when the server closes with 1000 (the match is
+over), when ``stop`` is set, or when the body breaks out; it raises ``SessionRefused`` on a close of
 ``arena_core.protocol.FINAL_CLOSES`` (a wrong token, no such match, another
 connection took the seat, ...) and ``SessionLost`` when no join succeeded for the
 seat's grace period. Leaving the ``async with`` closes the connection normally.
@@ -31,23 +39,21 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import json
 import math
 import random
 import time
 from collections import deque
-from collections.abc import AsyncIterator, Callable, Iterator
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from dataclasses import dataclass, field
 from types import TracebackType
-from typing import Any
 
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidStatus, InvalidURI
 
+from agents.client_core import ClientCore, ClientEvent, Joined, ServerError
 from arena_core.protocol import (
     FINAL_CLOSES,
     RECONNECT_BACKOFF,
-    SERVER_ADAPTER,
     CloseCode,
     ErrorMsg,
     Welcome,
@@ -101,6 +107,7 @@ class Link:
     welcome_text: str | bytes
     early: list[str | bytes]  # messages (events) the server sent before the welcome
     rejoined: bool  # not the session's first welcome
+    events: list[ClientEvent] = field(default_factory=list)  # the core's, of early + welcome
 
     async def recv(
         self, timeout: float | None = None, stop: asyncio.Event | None = None
@@ -154,7 +161,7 @@ class SessionClient:
     max_size: int = 2**22
     on_status: StatusHook | None = None
     rng: random.Random = field(default_factory=random.Random)
-    seq: int = 0  # the newest input seq sent (or taken by the server, after a welcome)
+    core: ClientCore | None = None  # None: a new one for ``role``
     joins: int = 0  # welcomes received
     attempts: int = 0  # connection attempts after the first
     errors: list[ErrorMsg] = field(default_factory=list)
@@ -166,13 +173,26 @@ class SessionClient:
     _pinger: asyncio.Task[None] | None = None
     _retry_after_s: float = 0.0  # a 429's Retry-After: the next wait is at least this
 
+    def __post_init__(self) -> None:
+        if self.core is None:
+            self.core = ClientCore(self.role)
+
+    @property
+    def the_core(self) -> ClientCore:
+        assert self.core is not None
+        return self.core
+
     @property
     def role_name(self) -> str:
         return self.role.value if isinstance(self.role, Role) else self.role
 
+    @property
+    def seq(self) -> int:
+        """The newest input seq sent (or taken by the server, after a welcome)."""
+        return self.the_core.seq
+
     def next_seq(self) -> int:
-        self.seq += 1
-        return self.seq
+        return self.the_core.next_seq()
 
     def saw_pong(self, client_time: float | None) -> None:
         if client_time is not None:
@@ -201,6 +221,21 @@ class SessionClient:
                 await self.ws.close(CloseCode.NORMAL)
 
     # --- the loop ----------------------------------------------------------------------
+
+    async def play(self, body: Callable[[Link], Awaitable[bool]]) -> bool:
+        """Run ``body`` on each link until it returns True (done): then True. A body that
+        raises ``ConnectionClosed`` was dropped: the session joins again, unless the core
+        has read the match's end (True). False: the loop ended without the body being
+        done (closed with 1000, or ``stop``). Raises ``SessionRefused``, ``SessionLost``."""
+        async with self:
+            async for link in self:
+                try:
+                    if await body(link):
+                        return True
+                except ConnectionClosed:
+                    if self.the_core.over:
+                        return True
+        return False
 
     async def __aiter__(self) -> AsyncIterator[Link]:
         delays: Iterator[float] | None = None
@@ -276,29 +311,32 @@ class SessionClient:
             return f"connection lost (code {code})"
 
     async def _join(self, ws: ClientConnection) -> Link:
-        join: dict[str, Any] = {"type": "join", "role": self.role_name, "client": self.client}
-        if self.token is not None:
-            join["token"] = self.token
-        if self.with_state:
-            join["with_state"] = True
+        core = self.the_core
+        join = core.join_text(self.token, self.client, self.with_state)
         with contextlib.suppress(ConnectionClosed):  # refused at once: its error is still read
-            await ws.send(json.dumps(join))
+            await ws.send(join)
         early: list[str | bytes] = []
+        events: list[ClientEvent] = []
         error: ErrorMsg | None = None
-        while (kind := _type_of(text := await ws.recv())) != "welcome":
-            msg = SERVER_ADAPTER.validate_json(text) if kind == "error" else None
-            if isinstance(msg, ErrorMsg):
-                self.errors.append(msg)  # the close that follows says whether it is final
-                error = msg
-            elif error is None:
+        while True:
+            text = await ws.recv()
+            got = core.receive(text)
+            joined = next((e for e in got if type(e) is Joined), None)
+            if joined is not None:
+                events += got
+                break
+            for e in got:
+                if type(e) is ServerError:
+                    self.errors.append(e.error)  # the close that follows says if it is final
+                    error = e.error
+            if error is None:
                 early.append(text)
-        welcome = Welcome.model_validate_json(text)
-        last = welcome.snapshot.last_seq
-        self.seq = max(self.seq, last or 0)
+                events += got
+        welcome = joined.welcome
         if self.rejoin_for_s is None and welcome.role != "spectator":
             self.rejoin_for_s = welcome.match.grace_s
         self.joins += 1
-        link = Link(ws, welcome, text, early, rejoined=self.joins > 1)
+        link = Link(ws, welcome, text, early, rejoined=self.joins > 1, events=events)
         self._status("connected", "resumed" if welcome.resumed else "")
         return link
 
@@ -347,8 +385,7 @@ class SessionClient:
         with contextlib.suppress(ConnectionClosed):
             while True:
                 self._ping_id += 1
-                ping = {"type": "ping", "id": self._ping_id, "client_time": time.monotonic()}
-                await ws.send(json.dumps(ping))
+                await ws.send(ClientCore.ping_text(self._ping_id, time.monotonic()))
                 await asyncio.sleep(every_s)
 
 
@@ -358,11 +395,3 @@ def _seconds(header: str | None) -> float:
         return max(0.0, float(header or 0))
     except ValueError:
         return 0.0
-
-
-def _type_of(text: str | bytes) -> str | None:
-    try:
-        d = json.loads(text)
-    except ValueError:
-        return None
-    return str(d.get("type")) if isinstance(d, dict) else None
