@@ -8,7 +8,8 @@ that is unplugged sends the neutral input from the next tick on. Between trials
 which set the last recorded trial's ``successful`` annotation over REST. A
 dropped connection is joined again with the seat token within the server's
 grace period (``agents.session_client``); Ctrl-C (``stop``) closes the websocket
-normally. Messages are the models of ``arena_core.protocol``.
+normally. The client is a shell: ``agents.client_core.ClientCore`` reads the server's
+messages and writes the inputs, ``agents.match_url`` reads the URL.
 """
 
 from __future__ import annotations
@@ -16,29 +17,35 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import time
-import urllib.parse
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import httpx
 from websockets.asyncio.client import ClientConnection
-from websockets.exceptions import ConnectionClosed
 
+from agents.client_core import (
+    Act,
+    ClientCore,
+    ClientEvent,
+    Happened,
+    Joined,
+    MatchOver,
+    PongSeen,
+    Recorded,
+    SeatChanged,
+    ServerError,
+    TrialOutcome,
+    TrialStarted,
+    Unreadable,
+)
+from agents.match_url import MatchAddress, parse_match_url
 from agents.session_client import Backoff, Link, SessionClient, SessionLost, SessionRefused
 from arena_core.protocol import (
     PROTOCOL_VERSION,
-    SERVER_ADAPTER,
-    ActionMsg,
     AnnotationPatch,
     Clock,
-    Concede,
-    ErrorMsg,
-    EventMsg,
-    Input,
     MatchCreate,
     MatchInfo,
-    ObservationFrame,
-    Pong,
     SeatKind,
     SeatSpec,
     SeatToken,
@@ -52,6 +59,8 @@ from teleop.mapping import Command, PadMapper
 from teleop.pad import Pad
 from teleop.status import StatusLine
 
+__all__ = ["ClientOptions", "MatchAddress", "TeleopClient", "TeleopError", "parse_match_url"]
+
 CLIENT_NAME = "arena-teleop/1"
 # The opponent of a match the client creates, by the person's own role: a striker
 # plays against HAG, a keeper against the BIS striker (the paper's two studies).
@@ -60,39 +69,6 @@ DEFAULT_OPPONENT = {Role.STRIKER: "hag", Role.KEEPER: "bis"}
 
 class TeleopError(Exception):
     """The client cannot go on: a one-line reason for the player."""
-
-
-@dataclass(frozen=True, slots=True)
-class MatchAddress:
-    """Where the server is, and which match (None: the client creates one)."""
-
-    http_base: str
-    ws_base: str
-    match_id: str | None
-
-    def ws_url(self, match_id: str) -> str:
-        return f"{self.ws_base}/ws/matches/{urllib.parse.quote(match_id)}"
-
-
-def parse_match_url(url: str) -> MatchAddress:
-    """``ws://host:port/ws/matches/m_1``, ``http://host:port/matches/m_1`` (a page
-    of the match) or just ``http://host:port``; ValueError with the reason."""
-    u = urllib.parse.urlsplit(url.strip())
-    schemes = {"http": ("http", "ws"), "https": ("https", "wss")}
-    schemes |= {"ws": schemes["http"], "wss": schemes["https"]}
-    if u.scheme not in schemes or not u.netloc:
-        raise ValueError(f"not a server URL: {url!r} (use http://HOST:PORT[/ws/matches/ID])")
-    http, ws = schemes[u.scheme]
-    parts = [p for p in u.path.split("/") if p]
-    match_id = None
-    if "matches" in parts:
-        i = parts.index("matches")
-        if i + 1 >= len(parts):
-            raise ValueError(f"no match id after /matches/ in {url!r}")
-        match_id = urllib.parse.unquote(parts[i + 1])
-    elif parts:
-        raise ValueError(f"URL path {u.path!r} names no match (expected .../matches/ID)")
-    return MatchAddress(f"{http}://{u.netloc}", f"{ws}://{u.netloc}", match_id)
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,22 +111,23 @@ class TeleopClient:
         self.address = parse_match_url(options.url)
         self.match_id: str | None = self.address.match_id
         self.token: str | None = options.token
+        self.core = ClientCore(options.role)
         self.session: SessionClient | None = None
         self.latest_tick: int | None = None  # tick of the newest observation (being) answered
         self.joins = 0  # welcomes received: 1 + the number of reconnections
         self.marks: list[tuple[int, bool]] = []  # (trial index, successful) stored by the server
-        self.match_over = False
         self._http: httpx.AsyncClient | None = None
         self._pad_connected: bool | None = None
-        self._finished: int | None = None  # last trial with an outcome
-        self._recorded: int | None = None  # last trial committed by the server
         self._pending_mark: bool | None = None
-        self._in_trial = False
         self._tasks: set[asyncio.Task[None]] = set()
         self._attempt = 0  # reconnection attempts since the last drop
         self._role_key: Literal["striker", "keeper"] = (
             "striker" if options.role is Role.STRIKER else "keeper"
         )
+
+    @property
+    def match_over(self) -> bool:
+        return self.core.over
 
     # --- seat ----------------------------------------------------------------------------
 
@@ -223,18 +200,11 @@ class TeleopClient:
             open_timeout_s=5.0,
             close_timeout_s=2.0,
             on_status=self._on_status,
+            core=self.core,
         )
         self.session = session
         try:
-            async with session:
-                async for link in session:
-                    self._welcome(link.welcome)
-                    try:
-                        await self._session(link)
-                        return  # the match ended, or the player left (the close is normal)
-                    except ConnectionClosed:
-                        if self.match_over:
-                            return
+            await session.play(self._session)  # a drop: joined again (not after the end)
         except (SessionRefused, SessionLost) as e:
             raise TeleopError(str(e)) from None
 
@@ -254,8 +224,6 @@ class TeleopClient:
         self._attempt = 0
         self.joins += 1
         snap = welcome.snapshot
-        if snap.results:
-            self._finished = self._recorded = max(self._recorded or -1, snap.results[-1].index)
         self.status.update(
             connection="connected",
             role=self.role.value,
@@ -276,27 +244,29 @@ class TeleopClient:
 
     # --- one connected session -----------------------------------------------------------
 
-    async def _session(self, link: Link) -> None:
+    async def _session(self, link: Link) -> bool:
+        """One joined connection, until the match ends or the player leaves (True)."""
         ws, welcome = link.ws, link.welcome
+        for event in link.events:
+            if self._handle(event):
+                return True
         dt = welcome.control_dt
         realtime = welcome.clock is Clock.REALTIME
         snap = welcome.snapshot
-        self._in_trial = snap.in_trial
         if snap.in_trial and snap.observation is not None:
             await self._answer(ws, snap.tick)
         next_poll = time.monotonic() + dt
         while not self.stop.is_set():
             text = await link.recv(max(0.0, next_poll - time.monotonic()))
-            if text is not None:
-                msg = SERVER_ADAPTER.validate_json(text)
-                if isinstance(msg, ObservationFrame):
-                    self.status.update(trial=msg.trial + 1, time_left_s=msg.time_left_s)
-                    await self._answer(ws, msg.tick)
+            for event in () if text is None else self.core.receive(text):
+                if isinstance(event, Act):
+                    self.status.update(trial=event.trial + 1, time_left_s=event.time_left_s)
+                    await self._answer(ws, event.tick)
                     next_poll = time.monotonic() + 1.5 * dt  # frames drive the polls
-                elif self._handle(msg):
-                    return
+                elif self._handle(event):
+                    return True
             if time.monotonic() >= next_poll:
-                if realtime and self._in_trial and self.latest_tick is not None:
+                if realtime and self.core.in_trial and self.latest_tick is not None:
                     # Frames are late (a slow network): send anyway, so an unplugged
                     # pad is neutral within a tick even then. Realtime takes the newest.
                     await self._answer(ws, self.latest_tick)
@@ -305,53 +275,46 @@ class TeleopClient:
                 next_poll = time.monotonic() + dt
         assert self.session is not None
         await self.session.close("player left")
+        return True
 
     async def _answer(self, ws: ClientConnection, tick: int) -> None:
         assert self.session is not None
         self.latest_tick = tick
         cmd = self._poll()
-        action = cmd.action
-        seq = self.session.next_seq()
-        msg = Input(type="input", seq=seq, tick=tick, action=ActionMsg(**action._asdict()))
-        await ws.send(msg.model_dump_json())
-        if cmd.concede and self._in_trial:  # the server refuses it after the kick, and says so
-            await ws.send(Concede(type="concede").model_dump_json())
+        await ws.send(self.core.input_text(tick, cmd.action))
+        if cmd.concede and self.core.in_trial:  # the server refuses it after the kick, says so
+            await ws.send(self.core.concede_text())
             self.status.say("you gave this trial up")
 
-    def _handle(self, msg: Any) -> bool:
-        """Non-frame messages; True when the match is over."""
-        if isinstance(msg, Pong) and msg.client_time is not None and self.session is not None:
-            self.session.saw_pong(msg.client_time)
-            rtt = self.session.rtt_s
-            self.status.update(rtt_ms=None if rtt is None else rtt * 1000.0)
-        elif isinstance(msg, ErrorMsg):
-            self.status.say(f"server error {msg.code.value}: {msg.message}")
-        elif isinstance(msg, EventMsg):
-            return self._event(msg)
-        return False
-
-    def _event(self, ev: EventMsg) -> bool:
-        d = ev.detail
-        if ev.kind == "trial_start":
-            self._in_trial = True
-            self.status.update(trial=ev.trial + 1, time_left_s=d.get("time_limit_s"))
-        elif ev.kind == "kick_rejected":
-            self.status.say(f"kick rejected: {d.get('reason', '')}")
-        elif ev.kind == "outcome":
-            self._in_trial = False
-            self._finished = ev.trial
-            self.status.update(last_outcome=str(d.get("outcome")), last_mark=None)
-        elif ev.kind == "trial_recorded":
-            self._recorded = ev.trial
+    def _handle(self, event: ClientEvent) -> bool:
+        """What the core read, for the status line and the marks; True when the match is over."""
+        if isinstance(event, Joined):
+            self._welcome(event.welcome)
+        elif isinstance(event, PongSeen):
+            if event.pong.client_time is not None and self.session is not None:
+                self.session.saw_pong(event.pong.client_time)
+                rtt = self.session.rtt_s
+                self.status.update(rtt_ms=None if rtt is None else rtt * 1000.0)
+        elif isinstance(event, ServerError):
+            self.status.say(f"server error {event.error.code.value}: {event.error.message}")
+        elif isinstance(event, Unreadable):
+            self.status.say(f"unreadable server message: {event.reason}")
+        elif isinstance(event, TrialStarted):
+            if not event.joined_mid_trial:  # the welcome's snapshot was shown already
+                self.status.update(trial=event.trial + 1, time_left_s=event.time_limit_s)
+        elif isinstance(event, Happened) and event.event.kind == "kick_rejected":
+            self.status.say(f"kick rejected: {event.event.detail.get('reason', '')}")
+        elif isinstance(event, TrialOutcome):
+            self.status.update(last_outcome=event.outcome, last_mark=None)
+        elif isinstance(event, Recorded):
             if self._pending_mark is not None:
                 mark, self._pending_mark = self._pending_mark, None
                 self._mark(mark)
         elif (
-            ev.kind in ("seat_dropped", "seat_resumed", "seat_freed") and d.get("role") != self.role
+            isinstance(event, SeatChanged) and event.role != self.role and event.change != "joined"
         ):
-            self.status.say(f"the {d.get('role')} {ev.kind.removeprefix('seat_')}")
-        elif ev.kind == "match_end":
-            self.match_over = True
+            self.status.say(f"the {event.role} {event.change}")
+        elif isinstance(event, MatchOver):
             self.status.update(connection="match over", time_left_s=None)
             return True
         return False
@@ -378,13 +341,14 @@ class TeleopClient:
     # --- marks (demonstration annotations) -----------------------------------------------
 
     def _mark(self, successful: bool) -> None:
-        if self._finished is not None and self._finished != self._recorded:
+        finished, recorded = self.core.finished, self.core.recorded
+        if finished is not None and finished != recorded:
             self._pending_mark = successful  # the server has not committed that trial yet
             return
-        if self._recorded is None:
+        if recorded is None:
             self.status.say("no finished trial to mark yet")
             return
-        task = asyncio.get_running_loop().create_task(self._patch(self._recorded, successful))
+        task = asyncio.get_running_loop().create_task(self._patch(recorded, successful))
         self._tasks.add(task)
         task.add_done_callback(self._tasks.discard)
 
@@ -414,7 +378,7 @@ class TeleopClient:
 
     async def _linger(self) -> None:
         """After the match: a little time to mark the last trial, then leave."""
-        if self._recorded is None or self.options.linger_s <= 0:
+        if self.core.recorded is None or self.options.linger_s <= 0:
             return
         self.status.say("match over: Y/X marks the last trial; Ctrl-C leaves")
         marks_before = len(self.marks)
