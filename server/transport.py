@@ -47,7 +47,8 @@ import logging
 import math
 import socket
 from collections import Counter
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar, cast
 
 from uvicorn.protocols.http.h11_impl import H11Protocol
 from uvicorn.protocols.websockets.websockets_sansio_impl import WebSocketsSansIOProtocol
@@ -140,255 +141,320 @@ def _too_many(wait_s: float) -> bytes:
     )
 
 
+@dataclass(frozen=True)
+class Limits:
+    """What every connection of one server shares: its settings, where the clients' faults
+    are counted, the open connections per address and the new-websocket budget."""
+
+    settings: ServerSettings
+    faults: ClientFaults
+    book: AddressBook
+    guard: ReconnectGuard
+
+    @classmethod
+    def of(cls, settings: ServerSettings, faults: ClientFaults | None = None) -> Limits:
+        guard = ReconnectGuard(
+            settings.websockets_per_s,
+            settings.websocket_burst,
+            settings.abuse_backoff_s,
+            settings.abuse_backoff_max_s,
+            settings.reconnect_exempt,
+        )
+        book = AddressBook(settings.max_tcp_per_address)
+        return cls(settings, faults if faults is not None else ClientFaults(), book, guard)
+
+
+class GuardedWebSocket(WebSocketsSansIOProtocol):
+    """uvicorn's sans-I/O websocket protocol with the write timeout, the pong cap, the
+    control-frame budget, the 1007 for text that is not UTF-8, the failed close that
+    waits for the peer and the reconnect back-off (the module's docstring).
+
+    Use the subclass ``protocols`` binds to a server's ``Limits``.
+    """
+
+    limits: ClassVar[Limits]
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """uvicorn's, plus this connection's write watch and control-frame bucket."""
+        super().__init__(*args, **kwargs)
+        self._watch = _WriteWatch(self.loop, self.limits.settings.write_timeout_s)
+        self._failing = False
+        self._host = "?"
+        rate = self.limits.settings.control_frames_per_s
+        self._control = Bucket(rate, 2 * rate, self.loop.time())
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        """uvicorn's; the connection is counted against its address from here."""
+        super().connection_made(transport)
+        self._host = _peer(transport)
+        self.limits.book.open[self._host] += 1  # admitted as HTTP already (GuardedHTTP)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        """uvicorn's; the write watch stops and the address's count goes down."""
+        self._watch.resumed()
+        self.limits.book.release(self._host)
+        super().connection_lost(exc)
+
+    def pause_writing(self) -> None:
+        """uvicorn's; the peer stopped reading, so the write timeout starts."""
+        super().pause_writing()
+        self._watch.paused(self.transport)
+
+    def resume_writing(self) -> None:
+        """uvicorn's; the peer read the buffer down in time."""
+        super().resume_writing()
+        self._watch.resumed()
+
+    def _abort_for_abuse(self, reason: str) -> None:
+        if not self.transport.is_closing():
+            self.limits.guard.offended(self._host, self.loop.time())
+            self.limits.faults.report(self._host, reason, "connection cut")
+        self.transport.abort()
+
+    def _control_frame(self) -> bool:
+        """Within the control-frame budget; else the connection is aborted."""
+        if self._control.take(1.0, self.loop.time()):
+            return True
+        self._abort_for_abuse("control_frame_flood")
+        return False
+
+    def handle_ping(self) -> None:
+        """uvicorn's pong, within the control-frame budget and only while the peer reads."""
+        if not self._control_frame():
+            self.conn.data_to_send()
+            return
+        if self.transport.get_write_buffer_size() > self.limits.settings.max_write_buffer_bytes:
+            self.conn.data_to_send()  # the pong is not kept either
+            self._abort_for_abuse("pongs_unread")
+            return
+        super().handle_ping()
+
+    def handle_pong(self, event: Any) -> None:
+        """uvicorn's, within the control-frame budget (a pong costs nothing to send)."""
+        if self._control_frame():
+            super().handle_pong(event)
+
+    def handle_events(self) -> None:
+        """uvicorn's, but frames parsed after an abort are dropped, not given to the app."""
+        if not self.transport.is_closing():
+            super().handle_events()
+
+    def send_receive_event_to_app(self) -> None:
+        """uvicorn's, but text that is not UTF-8 is a fault of the client's, not a traceback."""
+        if self.curr_msg_data_type != "text" or self.close_sent:
+            super().send_receive_event_to_app()
+            return
+        data = self.frames[0] if len(self.frames) == 1 else b"".join(self.frames)
+        self.frames = []
+        try:
+            text = data.decode()
+        except UnicodeDecodeError as e:
+            self.conn.send_close(1007, f"invalid UTF-8 at byte {e.start}")
+            self.handle_parser_exception()
+            return
+        self.queue.put_nowait({"type": "websocket.receive", "text": text})
+        if not self.read_paused:
+            self.read_paused = True
+            self.transport.pause_reading()
+
+    async def send(self, message: Any) -> None:
+        """uvicorn's; the app's close for abuse (4008) starts the address's back-off."""
+        if message["type"] == "websocket.close" and message.get("code") in ABUSE_CLOSES:
+            self.limits.guard.offended(self._host, self.loop.time())
+        await super().send(message)
+
+    def data_received(self, data: bytes) -> None:
+        """uvicorn's, parsed in pieces: a flood of small frames is cut (the control-frame
+        budget) after one piece, not after the whole read (hundreds of frames); on a
+        failed connection what the peer still sends is read and discarded."""
+        if self._failing:
+            self.conn.receive_data(data)  # discarded until the peer closes
+            self.conn.data_to_send()
+            return
+        for i in range(0, len(data), PARSE_PIECE_BYTES):
+            if self.transport.is_closing():
+                return
+            if self._failing:  # the piece before failed the connection (1009, 1007)
+                self.data_received(data[i:])
+                return
+            super().data_received(data[i : i + PARSE_PIECE_BYTES])
+
+    def handle_parser_exception(self) -> None:
+        """uvicorn's drops the connection with the peer's data unread (a reset that lost
+        the close frame); here the close frame is written, then the connection is read
+        (and discarded) until the peer closes or ``FAILED_CLOSE_WAIT_S`` passes, so the
+        peer gets the frame (1009, 1007) and no reset. The fault is counted."""
+        if self._failing:
+            return
+        self._failing = True
+        self.limits.guard.offended(self._host, self.loop.time())
+        close = self.conn.close_sent
+        code = close.code if close is not None else 1002
+        reason = close.reason if close is not None else ""
+        self.limits.faults.report(
+            self._host, FAULT_OF_CLOSE.get(code, f"close_{code}"), reason[:100]
+        )
+        self.queue.put_nowait({"type": "websocket.disconnect", "code": code, "reason": reason})
+        self.transport.write(b"".join(self.conn.data_to_send()))
+        self.close_sent = True
+        if self.read_paused:
+            self.read_paused = False
+            self.transport.resume_reading()
+        if self.transport.can_write_eof():
+            self.transport.write_eof()
+        # uvicorn closes the transport when the app returns, unless a close timer runs
+        if self.close_timer is not None:
+            self.close_timer.cancel()
+        self.close_timer = self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
+
+
+class GuardedHTTP(H11Protocol):
+    """uvicorn's h11 protocol with the connections per address, the header and body
+    timeouts, the write timeout, the small send buffer, the 429 to a websocket over the
+    address's budget and the client's warnings counted as faults (the module's docstring).
+
+    Use the subclass ``protocols`` binds to a server's ``Limits``.
+    """
+
+    limits: ClassVar[Limits]
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """uvicorn's, plus the timers, and its logger's warnings counted as faults."""
+        super().__init__(*args, **kwargs)
+        self._watch = _WriteWatch(self.loop, self.limits.settings.write_timeout_s)
+        self._headers_timer: asyncio.TimerHandle | None = None
+        self._body_timer: asyncio.TimerHandle | None = None
+        self._timed_cycle: object = None
+        self._host: str | None = None
+        self._discarding = False  # a 408 was sent: what the peer still sends is dropped
+        self.logger = _ClientWarnings(  # type: ignore[assignment]
+            self.logger,
+            lambda msg: self.limits.faults.report(self._host or "?", "invalid_http", msg),
+        )
+
+    def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+        """uvicorn's, for an address under its connection limit (else aborted at once),
+        with the small send buffer and the headers' timer started."""
+        host = _peer(transport)
+        if not self.limits.book.admit(host):
+            transport.abort()
+            return
+        self._host = host
+        sock = transport.get_extra_info("socket")
+        if self.limits.settings.socket_send_buffer_bytes > 0 and sock is not None:
+            with contextlib.suppress(OSError):
+                sock.setsockopt(
+                    socket.SOL_SOCKET,
+                    socket.SO_SNDBUF,
+                    self.limits.settings.socket_send_buffer_bytes,
+                )
+        super().connection_made(transport)
+        self._arm_headers_timer()
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        """uvicorn's; the timers stop and the address's count goes down."""
+        if self._host is None:
+            return  # refused in connection_made
+        self._disarm()
+        self._watch.resumed()
+        self.limits.book.release(self._host)
+        self._host = None
+        super().connection_lost(exc)
+
+    def _arm_headers_timer(self) -> None:
+        self._disarm()
+        self._timed_cycle = self.cycle
+        self._headers_timer = self.loop.call_later(
+            self.limits.settings.header_timeout_s, self.transport.abort
+        )
+
+    def _disarm(self) -> None:
+        if self._headers_timer is not None:
+            self._headers_timer.cancel()
+            self._headers_timer = None
+        self._disarm_body()
+
+    def _disarm_body(self) -> None:
+        if self._body_timer is not None:
+            self._body_timer.cancel()
+            self._body_timer = None
+
+    def data_received(self, data: bytes) -> None:
+        """uvicorn's; the headers' timer stops when a request's headers are in, and the
+        body's timer runs while its body comes; dropped after a 408."""
+        if self._discarding:
+            return
+        super().data_received(data)
+        if self._headers_timer is not None and self.cycle is not self._timed_cycle:
+            self._disarm()  # a new request's headers are in
+            if self.cycle is not None and self.cycle.more_body:
+                self._body_timer = self.loop.call_later(
+                    self.limits.settings.body_timeout_s, self._body_timed_out
+                )
+        elif self._body_timer is not None and (self.cycle is None or not self.cycle.more_body):
+            self._disarm_body()  # the body is in
+
+    def _body_timed_out(self) -> None:
+        """408 for a body that trickles; the app's read ends as a disconnect."""
+        self._body_timer = None
+        cycle = self.cycle
+        if cycle is None or not cycle.more_body or self.transport.is_closing():
+            return
+        if not cycle.response_started:
+            self.transport.write(REQUEST_TIMEOUT)
+        cycle.disconnected = True
+        cycle.message_event.set()
+        self._discarding = True
+        if self.transport.can_write_eof():
+            self.transport.write_eof()
+        self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
+
+    def on_response_complete(self) -> None:
+        """uvicorn's; the next request's headers are timed from here (keep-alive)."""
+        done = self.cycle
+        super().on_response_complete()
+        # no timer while a pipelined request (started by the call above) runs
+        if not self.transport.is_closing() and self.cycle is done:
+            self._arm_headers_timer()
+
+    def handle_websocket_upgrade(self, event: Any) -> None:
+        """uvicorn's, but a websocket over its address's budget or in its back-off is
+        answered 429 here, before the websocket protocol and the app run."""
+        self._disarm()
+        wait = self.limits.guard.admit(self._host or "?", self.loop.time())
+        if wait > 0:  # answered here: the websocket protocol and the app never run
+            self.limits.faults.report(self._host or "?", "websocket_refused", "429", logging.INFO)
+            # one write: each is a send(2), most of what a refusal costs on loopback
+            self.transport.write(_too_many(wait))
+            self.transport.close()
+            return
+        if self._host is not None:
+            self.limits.book.release(self._host)  # the websocket protocol counts it from now on
+            self._host = None
+        super().handle_websocket_upgrade(event)
+
+    def pause_writing(self) -> None:
+        """uvicorn's; the peer stopped reading, so the write timeout starts."""
+        super().pause_writing()
+        self._watch.paused(self.transport)
+
+    def resume_writing(self) -> None:
+        """uvicorn's; the peer read the buffer down in time."""
+        super().resume_writing()
+        self._watch.resumed()
+
+
 def protocols(
     settings: ServerSettings, faults: ClientFaults | None = None
-) -> tuple[type[asyncio.Protocol], type[asyncio.Protocol]]:
+) -> tuple[type[GuardedHTTP], type[GuardedWebSocket]]:
     """The HTTP and websocket protocol classes to give ``uvicorn.Config(http=, ws=)``.
 
+    uvicorn makes a protocol object per connection from the class alone, so the
+    limits the connections share are bound to a subclass of each (one pair a server).
     ``faults``: where the clients' faults are counted and logged (the app's
     ``state.faults``, read by ``/api/stats``); a fresh one if not given.
     """
-    counted: ClientFaults = faults if faults is not None else ClientFaults()
-    book = AddressBook(settings.max_tcp_per_address)
-    guard = ReconnectGuard(
-        settings.websockets_per_s,
-        settings.websocket_burst,
-        settings.abuse_backoff_s,
-        settings.abuse_backoff_max_s,
-        settings.reconnect_exempt,
-    )
-
-    class GuardedWebSocket(WebSocketsSansIOProtocol):
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, **kwargs)
-            self._watch = _WriteWatch(self.loop, settings.write_timeout_s)
-            self._failing = False
-            self._host = "?"
-            rate = settings.control_frames_per_s
-            self._control = Bucket(rate, 2 * rate, self.loop.time())
-
-        def connection_made(self, transport: asyncio.BaseTransport) -> None:
-            super().connection_made(transport)
-            self._host = _peer(transport)
-            book.open[self._host] += 1  # admitted as HTTP already (GuardedHTTP)
-
-        def connection_lost(self, exc: Exception | None) -> None:
-            self._watch.resumed()
-            book.release(self._host)
-            super().connection_lost(exc)
-
-        def pause_writing(self) -> None:
-            super().pause_writing()
-            self._watch.paused(self.transport)
-
-        def resume_writing(self) -> None:
-            super().resume_writing()
-            self._watch.resumed()
-
-        def _abort_for_abuse(self, reason: str) -> None:
-            if not self.transport.is_closing():
-                guard.offended(self._host, self.loop.time())
-                counted.report(self._host, reason, "connection cut")
-            self.transport.abort()
-
-        def _control_frame(self) -> bool:
-            """Within the control-frame budget; else the connection is aborted."""
-            if self._control.take(1.0, self.loop.time()):
-                return True
-            self._abort_for_abuse("control_frame_flood")
-            return False
-
-        def handle_ping(self) -> None:
-            if not self._control_frame():
-                self.conn.data_to_send()
-                return
-            if self.transport.get_write_buffer_size() > settings.max_write_buffer_bytes:
-                self.conn.data_to_send()  # the pong is not kept either
-                self._abort_for_abuse("pongs_unread")
-                return
-            super().handle_ping()
-
-        def handle_pong(self, event: Any) -> None:
-            if self._control_frame():
-                super().handle_pong(event)
-
-        def handle_events(self) -> None:
-            if not self.transport.is_closing():  # frames parsed after an abort: dropped
-                super().handle_events()
-
-        def send_receive_event_to_app(self) -> None:
-            """uvicorn's, but text that is not UTF-8 is a fault of the client's, not a traceback."""
-            if self.curr_msg_data_type != "text" or self.close_sent:
-                super().send_receive_event_to_app()
-                return
-            data = self.frames[0] if len(self.frames) == 1 else b"".join(self.frames)
-            self.frames = []
-            try:
-                text = data.decode()
-            except UnicodeDecodeError as e:
-                self.conn.send_close(1007, f"invalid UTF-8 at byte {e.start}")
-                self.handle_parser_exception()
-                return
-            self.queue.put_nowait({"type": "websocket.receive", "text": text})
-            if not self.read_paused:
-                self.read_paused = True
-                self.transport.pause_reading()
-
-        async def send(self, message: Any) -> None:
-            if message["type"] == "websocket.close" and message.get("code") in ABUSE_CLOSES:
-                guard.offended(self._host, self.loop.time())
-            await super().send(message)
-
-        def data_received(self, data: bytes) -> None:
-            if self._failing:
-                self.conn.receive_data(data)  # discarded until the peer closes
-                self.conn.data_to_send()
-                return
-            # Parsed in pieces: a flood of small frames is cut (the control-frame
-            # budget) after one piece, not after the whole read (hundreds of frames).
-            for i in range(0, len(data), PARSE_PIECE_BYTES):
-                if self.transport.is_closing():
-                    return
-                if self._failing:  # the piece before failed the connection (1009, 1007)
-                    self.data_received(data[i:])
-                    return
-                super().data_received(data[i : i + PARSE_PIECE_BYTES])
-
-        def handle_parser_exception(self) -> None:
-            # The close frame is written; then the connection is read (and discarded)
-            # until the peer closes, so the peer gets the frame and no reset.
-            if self._failing:
-                return
-            self._failing = True
-            guard.offended(self._host, self.loop.time())
-            close = self.conn.close_sent
-            code = close.code if close is not None else 1002
-            reason = close.reason if close is not None else ""
-            counted.report(self._host, FAULT_OF_CLOSE.get(code, f"close_{code}"), reason[:100])
-            self.queue.put_nowait({"type": "websocket.disconnect", "code": code, "reason": reason})
-            self.transport.write(b"".join(self.conn.data_to_send()))
-            self.close_sent = True
-            if self.read_paused:
-                self.read_paused = False
-                self.transport.resume_reading()
-            if self.transport.can_write_eof():
-                self.transport.write_eof()
-            # uvicorn closes the transport when the app returns, unless a close timer runs
-            if self.close_timer is not None:
-                self.close_timer.cancel()
-            self.close_timer = self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
-
-    class GuardedHTTP(H11Protocol):
-        def __init__(self, *args: Any, **kwargs: Any) -> None:
-            super().__init__(*args, **kwargs)
-            self._watch = _WriteWatch(self.loop, settings.write_timeout_s)
-            self._headers_timer: asyncio.TimerHandle | None = None
-            self._body_timer: asyncio.TimerHandle | None = None
-            self._timed_cycle: object = None
-            self._host: str | None = None
-            self._discarding = False  # a 408 was sent: what the peer still sends is dropped
-            self.logger = _ClientWarnings(  # type: ignore[assignment]
-                self.logger,
-                lambda msg: counted.report(self._host or "?", "invalid_http", msg),
-            )
-
-        def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
-            host = _peer(transport)
-            if not book.admit(host):
-                transport.abort()
-                return
-            self._host = host
-            sock = transport.get_extra_info("socket")
-            if settings.socket_send_buffer_bytes > 0 and sock is not None:
-                with contextlib.suppress(OSError):
-                    sock.setsockopt(
-                        socket.SOL_SOCKET, socket.SO_SNDBUF, settings.socket_send_buffer_bytes
-                    )
-            super().connection_made(transport)
-            self._arm_headers_timer()
-
-        def connection_lost(self, exc: Exception | None) -> None:
-            if self._host is None:
-                return  # refused in connection_made
-            self._disarm()
-            self._watch.resumed()
-            book.release(self._host)
-            self._host = None
-            super().connection_lost(exc)
-
-        def _arm_headers_timer(self) -> None:
-            self._disarm()
-            self._timed_cycle = self.cycle
-            self._headers_timer = self.loop.call_later(
-                settings.header_timeout_s, self.transport.abort
-            )
-
-        def _disarm(self) -> None:
-            if self._headers_timer is not None:
-                self._headers_timer.cancel()
-                self._headers_timer = None
-            self._disarm_body()
-
-        def _disarm_body(self) -> None:
-            if self._body_timer is not None:
-                self._body_timer.cancel()
-                self._body_timer = None
-
-        def data_received(self, data: bytes) -> None:
-            if self._discarding:
-                return
-            super().data_received(data)
-            if self._headers_timer is not None and self.cycle is not self._timed_cycle:
-                self._disarm()  # a new request's headers are in
-                if self.cycle is not None and self.cycle.more_body:
-                    self._body_timer = self.loop.call_later(
-                        settings.body_timeout_s, self._body_timed_out
-                    )
-            elif self._body_timer is not None and (self.cycle is None or not self.cycle.more_body):
-                self._disarm_body()  # the body is in
-
-        def _body_timed_out(self) -> None:
-            """408 for a body that trickles; the app's read ends as a disconnect."""
-            self._body_timer = None
-            cycle = self.cycle
-            if cycle is None or not cycle.more_body or self.transport.is_closing():
-                return
-            if not cycle.response_started:
-                self.transport.write(REQUEST_TIMEOUT)
-            cycle.disconnected = True
-            cycle.message_event.set()
-            self._discarding = True
-            if self.transport.can_write_eof():
-                self.transport.write_eof()
-            self.loop.call_later(FAILED_CLOSE_WAIT_S, self.transport.abort)
-
-        def on_response_complete(self) -> None:
-            done = self.cycle
-            super().on_response_complete()
-            # no timer while a pipelined request (started by the call above) runs
-            if not self.transport.is_closing() and self.cycle is done:
-                self._arm_headers_timer()
-
-        def handle_websocket_upgrade(self, event: Any) -> None:
-            self._disarm()
-            wait = guard.admit(self._host or "?", self.loop.time())
-            if wait > 0:  # answered here: the websocket protocol and the app never run
-                counted.report(self._host or "?", "websocket_refused", "429", logging.INFO)
-                # one write: each is a send(2), most of what a refusal costs on loopback
-                self.transport.write(_too_many(wait))
-                self.transport.close()
-                return
-            if self._host is not None:
-                book.release(self._host)  # the websocket protocol counts it from now on
-                self._host = None
-            super().handle_websocket_upgrade(event)
-
-        def pause_writing(self) -> None:
-            super().pause_writing()
-            self._watch.paused(self.transport)
-
-        def resume_writing(self) -> None:
-            super().resume_writing()
-            self._watch.resumed()
-
-    return GuardedHTTP, GuardedWebSocket
+    limits = Limits.of(settings, faults)
+    http = type("GuardedHTTP", (GuardedHTTP,), {"limits": limits})
+    ws = type("GuardedWebSocket", (GuardedWebSocket,), {"limits": limits})
+    return cast(type[GuardedHTTP], http), cast(type[GuardedWebSocket], ws)
