@@ -78,3 +78,75 @@ def test_the_check_sees_an_upward_or_sideways_import(
 def test_no_two_modules_share_a_file_name() -> None:
     names = Counter(f.name for _, f in modules() if f.name not in ("__init__.py", "__main__.py"))
     assert [n for n, k in names.items() if k > 1] == []
+
+
+# The pure layers: the game and the match rules take their clock and their randomness from
+# the caller and do no I/O, so they import none of these, nor (inside server/) a module that
+# does. Modules of server/ that are pure, by the rule above.
+NOT_PURE = frozenset({"asyncio", "time", "secrets", "sqlite3", "socket"})
+PURE_SERVER = ("match_rules", "seat_rules", "seats", "match_effects")
+# What they still import today, to be gone by issue 25 item 2 (one match state machine:
+# the clock and the token source injected, the effects free of server.records).
+KNOWN_IMPURE = {
+    "server/seats.py": {"secrets", "time"},
+    "server/match_effects.py": {"sqlite3 (server.records)", "time (server.records)"},
+    "server/match_rules.py": {"sqlite3 (server.records)", "time (server.records)"},
+}
+
+
+def stdlib_and_server_imports(source: str) -> tuple[set[str], set[str]]:
+    """The top-level modules ``source`` imports, and the ``server.X`` modules among them."""
+    top: set[str] = set()
+    server: set[str] = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            names = [node.module] + [f"{node.module}.{a.name}" for a in node.names]
+        else:
+            continue
+        for name in names:
+            top.add(name.split(".")[0])
+            parts = name.split(".")
+            if (
+                parts[0] == "server"
+                and len(parts) > 1
+                and (REPO / "server" / f"{parts[1]}.py").exists()
+            ):
+                server.add(parts[1])
+    return top, server
+
+
+def impure_imports(path: Path) -> set[str]:
+    """What of ``NOT_PURE`` the module at ``path`` imports, itself or through server/."""
+    top, server = stdlib_and_server_imports(path.read_text())
+    found = top & NOT_PURE
+    seen: set[str] = set()
+    server -= set(PURE_SERVER)  # checked on their own
+    while server - seen:
+        name = (server - seen).pop()
+        seen.add(name)
+        t, s = stdlib_and_server_imports((REPO / "server" / f"{name}.py").read_text())
+        found |= {f"{bad} (server.{name})" for bad in t & NOT_PURE}
+        server |= s - set(PURE_SERVER)
+    return found
+
+
+def pure_modules() -> list[Path]:
+    return sorted((REPO / "arena_core").rglob("*.py")) + [
+        REPO / "server" / f"{m}.py" for m in PURE_SERVER
+    ]
+
+
+def test_the_pure_layers_import_no_clock_socket_or_database() -> None:
+    found = {str(p.relative_to(REPO)): impure_imports(p) for p in pure_modules()}
+    assert {p: bad for p, bad in found.items() if bad} == KNOWN_IMPURE
+
+
+def test_the_purity_check_sees_a_lazy_and_a_server_internal_import(tmp_path: Path) -> None:
+    lazy = tmp_path / "lazy.py"
+    lazy.write_text("def f():\n    import time\n    from asyncio import sleep\n")
+    assert impure_imports(lazy) == {"time", "asyncio"}
+    inner = tmp_path / "inner.py"
+    inner.write_text("from server.records import TrialRow\n")
+    assert impure_imports(inner) == {"sqlite3 (server.records)", "time (server.records)"}

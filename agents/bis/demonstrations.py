@@ -13,8 +13,9 @@ Sources, all read the same way (``load_demonstrations``):
     compact demonstration set (``{"format": FORMAT, ...}``, what ships in
     ``agents/data``), ``.json`` or ``.json.gz``;
   - a directory of such files;
-  - the match server's SQLite file (``server/records.py``), read by
-    ``agents/bis/server_trials.py``, which also reads a running server's REST API.
+  - the match server's SQLite file (``server/records.py``), read here
+    (``sqlite_trials``, ``select``) in the format of ``arena_core/records_format.py``;
+    ``agents/bis/server_trials.py`` reads a running server's REST API the same way.
 Anything malformed raises ``DemonstrationError`` with one line naming the file.
 """
 
@@ -22,13 +23,23 @@ from __future__ import annotations
 
 import gzip
 import json
-from collections.abc import Iterable
-from dataclasses import dataclass
+import sqlite3
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from arena_core.records_format import (
+    NO_TRACE,
+    UNREADABLE,
+    RecordsFormatError,
+    StoredTrial,
+    TrialFilter,
+    read_trials,
+)
 from arena_core.trace import COLUMNS, Trace
 from arena_core.types import Outcome
 
@@ -249,8 +260,6 @@ def load_demonstrations(source: str | Path, successful_only: bool = True) -> lis
         )
         demos = [d for p in files for d in _from_document(read_json_file(p), str(p))]
     elif is_sqlite(path):
-        from agents.bis.server_trials import TrialFilter, select, sqlite_trials
-
         flt = TrialFilter(include_unsuccessful=not successful_only)
         return select(sqlite_trials(path), flt, str(path)).kept
     else:
@@ -266,3 +275,68 @@ def demonstration_set_json(demos: Iterable[Demonstration], meta: dict[str, Any])
         **meta,
         "demonstrations": [d.to_json() for d in demos],
     }
+
+
+# --- the match server's records (arena_core/records_format.py) ----------------------------
+
+
+@dataclass(slots=True)
+class Selection:
+    source: str
+    read: int = 0
+    kept: list[Demonstration] = field(default_factory=list)
+    dropped: Counter[str] = field(default_factory=Counter)
+    matches: set[str] = field(default_factory=set)
+
+    def lines(self) -> list[str]:
+        """What ``arena learn`` prints: trials read, kept, and each reason for dropping."""
+        out = [
+            f"read {self.read} trials of {len(self.matches)} matches from {self.source}",
+            f"kept {len(self.kept)} as demonstrations",
+        ]
+        if self.dropped:
+            out.append(f"dropped {sum(self.dropped.values())}:")
+            out += [f"  {n} {why}" for why, n in self.dropped.most_common()]
+        return out
+
+
+def select(trials: Iterator[StoredTrial], flt: TrialFilter, source: str) -> Selection:
+    """Read each trial's trace only when it passes the filter (a trace is 100-300 kB)."""
+    sel = Selection(source)
+    for t in trials:
+        sel.read += 1
+        sel.matches.add(t.match_id)
+        why = flt.drop_reason(t)
+        if why is None:
+            doc = t.load_trace()
+            if doc is None:
+                why = NO_TRACE
+            else:
+                where = f"{source}: {t.match_id} trial {t.index}"
+                try:
+                    sel.kept.append(
+                        from_trace_json(
+                            {**doc, "outcome": t.outcome, "successful": t.successful}, where
+                        )
+                    )
+                except DemonstrationError as e:
+                    why = f"{UNREADABLE} ({e})"
+        if why is not None:
+            sel.dropped[why] += 1
+    return sel
+
+
+def sqlite_trials(path: Path) -> Iterator[StoredTrial]:
+    """Trials of a database written by ``server/records.py`` (read-only; the server may run)."""
+    try:
+        con = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    except sqlite3.Error as e:
+        raise DemonstrationError(f"{path}: not a readable SQLite database: {e}") from None
+    try:
+        yield from read_trials(con, str(path))
+    except RecordsFormatError as e:
+        raise DemonstrationError(str(e)) from None
+    except sqlite3.DatabaseError as e:
+        raise DemonstrationError(f"{path}: not a readable SQLite database: {e}") from None
+    finally:
+        con.close()
