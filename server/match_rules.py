@@ -25,9 +25,10 @@ running match (no tick is played and no trial starts) and ``resume`` it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 
+from agents.base import Agent
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.protocol import (
     Clock,
@@ -64,6 +65,7 @@ from server.records import TrialRow
 from server.seat_rules import SeatRules
 from server.seats import Seat
 from server.settings import ServerSettings
+from server.study_resume import SeenTrial, replay
 
 ROLES = (Role.STRIKER, Role.KEEPER)
 
@@ -108,6 +110,11 @@ class MatchRules(SeatRules):
         self._empty: set[Role] = set()
         self.seat_lost = False
         self.paused = False
+        # A set continued from an earlier match (a study block resumed, server/study_resume.py):
+        # trial i here is the set's trial first_trial + i (its seed too), and each seat's
+        # agent is given its earlier trials, as it saw them, after its reset.
+        self.first_trial = 0
+        self.history: dict[Role, Sequence[SeenTrial]] = {}
 
     def effects(self) -> list[Effect]:
         """The effects queued since the last call, oldest first; the runner does them in order."""
@@ -134,10 +141,14 @@ class MatchRules(SeatRules):
         self._out.append(RecordStart())
         seed = self.spec.seed
         return [
-            partial(s.agent.reset, self.geometry, s.role, agent_seed(seed, s.role))
+            partial(self._reset_agent, s.agent, s.role, agent_seed(seed, s.role))
             for s in self.seats.values()
             if s.agent is not None
         ]
+
+    def _reset_agent(self, agent: Agent, role: Role, seed: int) -> None:
+        agent.reset(self.geometry, role, seed)
+        replay(agent, self.history.get(role, ()))
 
     def next_trial(self) -> int | None:
         """The index of the trial to play next; None when the set is over (or ending)."""
@@ -152,7 +163,7 @@ class MatchRules(SeatRules):
         return i
 
     def start_trial(self, index: int) -> PenaltyTrial:
-        seed = trial_seed(self.spec.seed, index)
+        seed = trial_seed(self.spec.seed, self.first_trial + index)
         trial = PenaltyTrial(self.config, seed, index, self.geometry)
         self.trial = trial
         self.seat_lost = any(
@@ -161,7 +172,7 @@ class MatchRules(SeatRules):
         for seat in self.seats.values():
             seat.new_trial()
             if seat.agent is not None:
-                seat.agent.start_trial(index)
+                seat.agent.start_trial(self.first_trial + index)
         detail = {
             "index": index,
             "trial_seed": seed,

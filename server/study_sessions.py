@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import json
+import logging
 import secrets
 import time
 from dataclasses import dataclass
@@ -30,6 +31,7 @@ from arena_core.protocol import Clock, MatchCreate, SeatKind, SeatSpec, StudySpe
 from arena_core.study_protocol import BlockPlan, ProtocolError, StudyProtocol, load_protocol
 from arena_core.types import Role
 from server.hub import SeatError, TooManyWaiting
+from server.study_resume import SeenTrial, block_history, delay_s
 
 if TYPE_CHECKING:
     import sqlite3
@@ -39,6 +41,8 @@ if TYPE_CHECKING:
     from server.records import TrialRow
 
 ACTIVE, PAUSED, ENDED, DONE = "active", "paused", "ended", "done"
+log = logging.getLogger(__name__)
+
 PAUSED_REASON = "paused by the operator"
 SKIPPED_REASON = "block skipped by the operator"
 ENDED_REASON = "session ended by the operator"
@@ -69,10 +73,11 @@ def load_study(path: Path) -> StudyProtocol:
     return protocol
 
 
-def block_seed(digest: str, participant: str, block: int, first_trial: int) -> int:
-    """The set seed of a block's match: the same participant, block and first trial give
-    the same trials on any run of the same protocol file."""
-    text = f"{digest}:{participant}:{block}:{first_trial}"
+def block_seed(digest: str, participant: str, block: int) -> int:
+    """The set seed of a block's matches: the same participant and block give the same
+    trials on any run of the same protocol file; a match that resumes the block plays its
+    trial first_trial + i as trial i (``MatchRules.first_trial``), the block's own seeds."""
+    text = f"{digest}:{participant}:{block}:0"  # ':0': the seeds of the blocks before resumes
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "big")
 
 
@@ -285,9 +290,31 @@ class StudySessions:
             block = row["position_block"]
             if block >= len(plan):
                 raise StudyError(409, "the session has played every block")
-            live = self._start_block(row, plan, block, row["position_trial"])
+            first = row["position_trial"]
+            live = self._start_block(row, plan, block, first)
             self.live[session_id] = live
+            if first > 0:
+                await self._give_history(session_id, live, plan[block])
             return self._seat_answer(row, live)
+
+    async def _give_history(self, session_id: str, live: LiveBlock, b: BlockPlan) -> None:
+        """A block resumed past its first trial: the opponent agent gets the block's earlier
+        trials after its reset, which comes once the participant joins, after this returns
+        (server/study_resume.py)."""
+        match = self.hub.get(live.match_id)
+        if match is None:
+            return
+        role = Role.KEEPER if b.role == "striker" else Role.STRIKER
+        delay = delay_s(match.rules.config, role)
+
+        def read() -> list[SeenTrial]:
+            rows = self.records.session_trial_rows(session_id)
+            return block_history(rows, live.block, live.first_trial, role, delay)
+
+        try:
+            match.rules.history = {role: await asyncio.to_thread(read)}
+        except ValueError as e:  # a trace not kept: the opponent starts afresh, said so
+            log.warning("study %s block %s: the opponent starts afresh: %s", session_id, b.name, e)
 
     def _start_block(
         self, row: sqlite3.Row, plan: list[BlockPlan], block: int, first: int
@@ -300,7 +327,7 @@ class StudySessions:
         spec = MatchCreate(
             trials=b.trials - first,
             clock=Clock.REALTIME,
-            seed=block_seed(self.protocol.digest, participant, block, first),
+            seed=block_seed(self.protocol.digest, participant, block),
             time_limit_s=b.time_limit_s,
             striker=striker,
             keeper=keeper,
@@ -330,6 +357,7 @@ class StudySessions:
             raise StudyError(429, str(e)) from None
         except ValueError as e:
             raise StudyError(422, f"cannot start block {b.name!r}: {e}") from None
+        match.rules.first_trial = first  # the block's trials (and seeds) from its trial first
         token = match.seats[Role(b.role)].token
         assert token is not None
         return LiveBlock(match.id, token, block, first)
