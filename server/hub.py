@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from agents import registry
 from arena_core.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
 from arena_core.types import Role
+from server.lockstep_worker import AgentSeat, LockstepWorker, WorkerMatch, offloaded
 from server.match_effects import ERROR_PREFIX, SERVER_STOPPED, SET_COMPLETE
 from server.match_rules import ROLES
 from server.matches import Match
@@ -68,6 +69,8 @@ class MatchHub:
         self.exhibition_failures = 0  # crashed exhibition sets in a row (the back-off)
         self._exhibition_retry: asyncio.TimerHandle | None = None
         self._stopping = False
+        # agents-only lockstep matches are played in this worker process (None: on the loop)
+        self.lockstep_worker = LockstepWorker(settings) if settings.lockstep_worker else None
         # the protocol study served (arena serve --study; None: no study)
         self.studies: StudySessions | None = None
         if settings.study_file is not None:
@@ -115,10 +118,17 @@ class MatchHub:
             self._check_waiting()
         seats = {role: self._seat(role, getattr(spec, role.value)) for role in ROLES}
         match_id = "m_" + secrets.token_hex(6)
-        match = Match(
-            match_id, spec, seats, self.settings, self.records, self.stats, keep_traces,
-            self.metronome,
-        )  # fmt: skip
+        match: Match
+        if self.lockstep_worker is not None and offloaded(spec):
+            match = WorkerMatch(
+                match_id, spec, seats, self.settings, self.records, self.stats, keep_traces,
+                self.lockstep_worker, self._agent_seats(spec),
+            )  # fmt: skip
+        else:
+            match = Match(
+                match_id, spec, seats, self.settings, self.records, self.stats, keep_traces,
+                self.metronome,
+            )  # fmt: skip
         study = spec.study
         self.records.add_match(
             {
@@ -152,6 +162,19 @@ class MatchHub:
             expiry = loop.call_later(self.settings.waiting_expiry_s, self._expire, match)
             reaper.add_done_callback(lambda _: expiry.cancel())
         return match
+
+    def _agent_seats(self, spec: MatchCreate) -> dict[Role, AgentSeat]:
+        """What the lockstep worker makes each agent seat from: its name and templates."""
+        out: dict[Role, AgentSeat] = {}
+        for role in ROLES:
+            seat: SeatSpec = getattr(spec, role.value)
+            assert seat.agent is not None
+            tf = self.templates.resolve(seat.agent, seat.templates)
+            if tf is None:
+                out[role] = (seat.agent, None, None)
+            else:
+                out[role] = (seat.agent, f"{tf.name}@{tf.digest}", tf.templates)
+        return out
 
     def _check_waiting(self) -> None:
         waiting = sum(1 for m in self.matches.values() if m.status is MatchStatus.WAITING)
@@ -265,6 +288,8 @@ class MatchHub:
             )
         for r in list(self._reapers):
             r.cancel()
+        if self.lockstep_worker is not None:
+            await self.lockstep_worker.stop()
         self.metronome.stop()
 
     @property

@@ -171,10 +171,23 @@ def successful_by_default(role: str, outcome: str) -> bool:
 
 
 @dataclass(frozen=True, slots=True)
+class PackedTrace:
+    """A trace packed where it was played (server/lockstep_worker.py): what its row needs."""
+
+    blob: bytes | None  # pack_trace's bytes; None when traces are not kept
+    ticks: int
+    annotations: int
+
+    @classmethod
+    def of(cls, trace: Trace, keep: bool) -> PackedTrace:
+        return cls(pack_trace(trace) if keep else None, trace.ticks, len(trace.annotations))
+
+
+@dataclass(frozen=True, slots=True)
 class TrialRow:
     match_id: str
     result: TrialResult
-    trace: Trace
+    trace: Trace | PackedTrace
     misses: dict[str, int]
     human_roles: tuple[str, ...]
     keep_trace: bool
@@ -341,9 +354,12 @@ class Records:
         def op(c: sqlite3.Connection) -> None:
             r = row.result
             j = row.result.to_json()  # rounded as on the wire, so records and messages agree
-            blob = None
-            if row.keep_trace:
-                blob = pack_trace(row.trace)
+            trace = row.trace
+            if isinstance(trace, PackedTrace):
+                blob, ticks, notes = trace.blob, trace.ticks, trace.annotations
+            else:
+                blob = pack_trace(trace) if row.keep_trace else None
+                ticks, notes = trace.ticks, len(trace.annotations)
             now = time.time()
             c.execute(
                 "INSERT INTO trials (match_id, idx, seed, outcome, duration_s, kick_time_s,"
@@ -359,8 +375,8 @@ class Records:
                     j["final_d_star_m"],
                     row.misses.get("striker", 0),
                     row.misses.get("keeper", 0),
-                    row.trace.ticks,
-                    len(row.trace.annotations),
+                    ticks,
+                    notes,
                     blob,
                     now,
                     int(row.seat_held),

@@ -81,6 +81,9 @@ class ServerSettings:
     exhibition_keeper: str = "hag"
     exhibition_trials: int = 5
     ended_match_linger_s: float = 60.0  # an ended match stays in memory this long
+    # a lockstep match of in-process agents only is played in a worker process
+    # (server/lockstep_worker.py); False: on the event loop, paced (server/lockstep_pacing.py)
+    lockstep_worker: bool = True
     # arena serve --templates: BIS seats play from the first; a seat spec may name another
     template_files: tuple[TemplateFile, ...] = ()
     viewer_url: str | None = None  # the 3D viewer's address, for the lobby's link to it
