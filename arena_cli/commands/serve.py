@@ -42,6 +42,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "login for creating, ending, claiming, exports, demonstrations",
     )
     p.add_argument("--no-exhibition", action="store_true", help="no looping agent exhibition match")
+    p.add_argument(
+        "--lockstep-on-loop",
+        action="store_true",
+        help="play agents-only lockstep matches on the event loop, paced, not in a worker process",
+    )
     p.add_argument("--exhibition-striker", metavar="AGENT", help="default: bis, else feint")
     p.add_argument("--exhibition-keeper", metavar="AGENT", default="hag", help="default: hag")
     p.add_argument("--grace", type=float, default=10.0, help="seat grace period, s (default: 10)")
@@ -120,6 +125,7 @@ def settings_from(args: argparse.Namespace) -> ServerSettings:
         grace_s=args.grace,
         allowed_origins=tuple(args.allow_origin),
         exhibition=not args.no_exhibition,
+        lockstep_worker=not args.lockstep_on_loop,
         exhibition_striker=args.exhibition_striker,
         exhibition_keeper=args.exhibition_keeper,
         template_files=files,
