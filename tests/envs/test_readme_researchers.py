@@ -1,8 +1,8 @@
-"""README examples 40-46 ("For learning researchers"), run from the README's own text.
+"""README examples 55-61 ("For learning researchers"), run from the README's own text.
 
 The CEM example (41) runs with small arguments appended to the README's command
 (argparse keeps the last value), so its flow (train, save, tournament, server)
-is the README's, in seconds; its weights then play examples 42-44.
+is the README's, in seconds; its weights then play examples 57-59.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def run(argv: list[str], env: dict[str, str] | None = None, cwd: Path = REPO) ->
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     out = tmp_path_factory.mktemp("cem") / "cem_keeper.json"
-    text = run([*readme_argv(41), *SMALL, "--out", str(out)])
+    text = run([*readme_argv(56), *SMALL, "--out", str(out)])
     return out, text
 
 
@@ -47,7 +47,7 @@ def policy_env(trained: tuple[Path, str]) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Path]]:
-    # data/arena.sqlite3 under a scratch folder: example 45's `arena export` reads its default
+    # data/arena.sqlite3 under a scratch folder: example 60's `arena export` reads its default
     tmp = tmp_path_factory.mktemp("served")
     (tmp / "data").mkdir()
     proc, url = start_serve_process(tmp / "data" / "arena.sqlite3", tmp / "serve.log")
@@ -59,7 +59,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, Path
 
 
 def test_40_the_checkers() -> None:
-    out = run(readme_argv(40))
+    out = run(readme_argv(55))
     assert out.count("ok   ") == 4 and "FAIL" not in out
 
 
@@ -77,21 +77,21 @@ def test_41_the_cem_example(trained: tuple[Path, str]) -> None:
 def test_42_to_44_in_process_tournament_network(
     policy_env: dict[str, str], server: tuple[str, Path], tmp_path: Path
 ) -> None:
-    played = json.loads(run([*readme_argv(42), "--json", "-"], policy_env))
+    played = json.loads(run([*readme_argv(57), "--json", "-"], policy_env))
     in_process = [(t["outcome"], t["duration_s"]) for t in played["trials"]]
     assert len(in_process) == 10
 
     db = tmp_path / "cem.sqlite3"
-    argv = readme_argv(43, subs={"/tmp/cem.sqlite3": str(db)})
+    argv = readme_argv(58, subs={"/tmp/cem.sqlite3": str(db)})
     tour = json.loads(run([*argv, "--json", "-", "--no-progress"], policy_env))
     assert [p["keeper"] for p in tour["pairings"]] == ["examples/cem_keeper.py:policy", "hag"]
 
     url, _ = server
     port = {"http://127.0.0.1:8000": url}
-    created = json.loads(run(readme_argv(44, 0, port)))
+    created = json.loads(run(readme_argv(59, 0, port)))
     match_id = created["id"]
     got = json.loads(
-        run([*readme_argv(44, 1, {**port, "m_XXXX": match_id}), "--json", "-"], policy_env)
+        run([*readme_argv(59, 1, {**port, "m_XXXX": match_id}), "--json", "-"], policy_env)
     )
     assert [(t["outcome"], t["duration_s"]) for t in got["trials"]] == in_process
 
@@ -111,11 +111,11 @@ def test_45_mcap_export(server: tuple[str, Path], tmp_path: Path) -> None:
         assert time.monotonic() < deadline, "the match did not end"
         time.sleep(0.05)
     subs = {"m_XXXX": match_id, "http://127.0.0.1:8000": url}
-    exported = readme_argv(45, 0, subs)
+    exported = readme_argv(60, 0, subs)
     run(exported, cwd=folder)  # reads ./data/arena.sqlite3, the default --db
     file_bytes = (folder / "match.mcap").read_bytes()
     (folder / "match.mcap").unlink()
-    run(readme_argv(45, 1, subs), cwd=folder)
+    run(readme_argv(60, 1, subs), cwd=folder)
     assert (folder / "match.mcap").read_bytes() == file_bytes
     with (folder / "match.mcap").open("rb") as f:
         summary = make_reader(f).get_summary()
@@ -126,7 +126,7 @@ def test_45_mcap_export(server: tuple[str, Path], tmp_path: Path) -> None:
 
 
 def test_46_the_benchmark_prints_its_figures() -> None:
-    argv = [*readme_argv(46), "--trials", "2", "--repeat", "1", "--vector-steps", "100"]
+    argv = [*readme_argv(61), "--trials", "2", "--repeat", "1", "--vector-steps", "100"]
     out = run([*argv, "--rounds", "1"])
     assert re.search(r"ratio env / full trial: \d+\.\d\d", out)
     # per ticks_per_step (1 and 10): the bare processes' two ideals, then the four vector
@@ -145,4 +145,4 @@ def test_the_python_snippet_runs() -> None:
     out = run([sys.executable, "-c", snippet])
     outcome, reward = out.split()
     assert outcome in ("goal", "saved", "missed") and float(reward) in (-1.0, 1.0)
-    assert readme_example(41)  # the section's examples are numbered from 40
+    assert readme_example(56)  # the section's examples are numbered from 40

@@ -48,7 +48,7 @@ def test_a_tab_closed_mid_block_gives_an_abandoned_match_and_no_timeouts(
     keys = page.locator("[data-hud=keys]").text_content() or ""
     assert "give this trial up" in keys  # the Controls box says so
     button = page.locator("[data-hud=concede]")
-    assert button.is_enabled() and [button.inner_text()] == readme_emphasis(72)
+    assert button.is_enabled() and [button.inner_text()] == readme_emphasis(21)
     page.keyboard.press("KeyG")
     page.wait_for_selector("[data-hud=results] li[data-outcome=conceded]")
     assert "Given up by the striker" in page.locator("[data-hud=results]").inner_text()

@@ -51,8 +51,8 @@ def remote_bis_match(served: Served, clock: str, trials: int, seed: int) -> dict
 def test_bis_in_lockstep_over_the_network_equals_in_process(arena_serve: ServeFactory) -> None:
     served = arena_serve()
     m = remote_bis_match(served, "lockstep", trials=3, seed=0)
-    # README example 34, on this server's match
-    argv = readme_argv(34, subs={"http://127.0.0.1:8000": served.url, "m_XXXX": m["id"]})
+    # README example 29, on this server's match
+    argv = readme_argv(29, subs={"http://127.0.0.1:8000": served.url, "m_XXXX": m["id"]})
     argv += ["--json", "-"]
     out = json.loads(run(argv).stdout)
     assert out["end_reason"] == "set complete"
@@ -70,7 +70,7 @@ def test_bis_in_lockstep_over_the_network_equals_in_process(arena_serve: ServeFa
 def test_bis_in_realtime_over_the_network_plays_whole_trials(arena_serve: ServeFactory) -> None:
     served = arena_serve()
     m = remote_bis_match(served, "realtime", trials=2, seed=5)
-    argv = readme_argv(34, subs={"http://127.0.0.1:8000": served.url, "m_XXXX": m["id"]})
+    argv = readme_argv(29, subs={"http://127.0.0.1:8000": served.url, "m_XXXX": m["id"]})
     out = json.loads(run([*argv, "--json", "-"], timeout_s=200).stdout)
     assert out["end_reason"] == "set complete"
     trials = served.get(f"/api/matches/{m['id']}/trials")

@@ -62,8 +62,8 @@ def hold_forward_and_kick(page: Page, served: Served, match_id: str, limit_s: fl
 
 def test_play_striker_against_hag_to_an_outcome(arena_serve: ServeFactory, page: Page) -> None:
     served = arena_serve()
-    (button,) = readme_emphasis(11)
-    assert "W/S walk" in readme_text(11) and "Space kicks" in readme_text(11)
+    (button,) = readme_emphasis(1)
+    assert "W/S walk" in readme_text(1) and "Space kicks" in readme_text(1)
     mid = click_lobby_button(page, served, button)
     info = served.get(f"/api/matches/{mid}")
     assert info["seats"]["striker"]["kind"] == "human"
@@ -79,7 +79,7 @@ def test_play_striker_against_hag_to_an_outcome(arena_serve: ServeFactory, page:
 
 def test_play_goalkeeper_against_bis_to_an_outcome(arena_serve: ServeFactory, page: Page) -> None:
     served = arena_serve()
-    (button,) = readme_emphasis(12)
+    (button,) = readme_emphasis(2)
     mid = click_lobby_button(page, served, button)
     info = served.get(f"/api/matches/{mid}")
     assert info["seats"]["striker"]["agent"] == "bis" and info["seats"]["keeper"]["kind"] == "human"
@@ -113,12 +113,12 @@ def test_watch_bis_against_hag_to_an_outcome(arena_serve: ServeFactory, page: Pa
 def test_study_with_a_striker_and_a_keeper_block_against_bis(
     arena_serve: ServeFactory, page: Page, tmp_path: Path
 ) -> None:
-    """Example 15 with a protocol of one striker trial against HAG, then one keeper trial
+    """Example 13 with a protocol of one striker trial against HAG, then one keeper trial
     against BIS (`arena serve --study FILE`): the page follows it to the results."""
     blocks = (("striker", "hag", 1, 8.0), ("keeper", "bis", 1, 8.0))
     study = write_protocol(tmp_path, protocol(*blocks))
     served = arena_serve("--study", str(study))
-    assert "study.html" in readme_text(15) and "--study FILE" in readme_text(15)
+    assert "study.html" in readme_text(13) and "--study FILE" in readme_text(13)
     page.goto(served.url + "/study.html")
     page.fill("input[name=participant]", "P42")
     page.click("#setup-form button[type=submit]")
@@ -154,11 +154,11 @@ def test_study_with_a_striker_and_a_keeper_block_against_bis(
         assert match["has_study"] is True and match["end_reason"] == "set complete"
 
 
-def test_example_10_the_lobby_lists_running_matches_with_seats_and_score(
+def test_example_5_the_lobby_lists_running_matches_with_seats_and_score(
     arena_serve: ServeFactory, page: Page
 ) -> None:
     served = arena_serve()
-    assert readme_text(10).startswith("`arena serve` and open http://127.0.0.1:8000/")
+    assert readme_text(5).startswith("`arena serve` and open http://127.0.0.1:8000/")
     m = served.create(
         trials=3,
         clock="lockstep",
@@ -180,11 +180,11 @@ def test_example_10_the_lobby_lists_running_matches_with_seats_and_score(
     assert "feint" in text and "hag" in text
 
 
-def test_example_14_the_custom_match_form(arena_serve: ServeFactory, page: Page) -> None:
+def test_example_4_the_custom_match_form(arena_serve: ServeFactory, page: Page) -> None:
     served = arena_serve()
     for part in ("who you play", "the opponent", "trials", "time limit", "clock",
                  "opponent delay", "full"):  # fmt: skip
-        assert part in readme_text(14)
+        assert part in readme_text(4)
     page.goto(served.url + "/")
     page.wait_for_selector("#custom select[name=opponent] option[value=hag]", state="attached")
     page.select_option("#custom select[name=me]", "keeper")
@@ -214,9 +214,9 @@ navigator.getGamepads = () => [{id: "stub pad", index: 0, connected: true, mappi
 """
 
 
-def test_example_13_the_gamepad_and_its_dead_zone(arena_serve: ServeFactory, page: Page) -> None:
+def test_example_3_the_gamepad_and_its_dead_zone(arena_serve: ServeFactory, page: Page) -> None:
     served = arena_serve()
-    text = readme_text(13)
+    text = readme_text(3)
     default = float(re.search(r"dead zone \((\d\.\d+)", text).group(1))  # type: ignore[union-attr]
     asked = re.search(r"`\?deadzone=(\d\.\d+)`", text).group(1)  # type: ignore[union-attr]
     assert default < 0.25 < float(asked)

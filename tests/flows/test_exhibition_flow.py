@@ -29,8 +29,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
 
 def start_viewer(server_url: str, log: Path) -> tuple[subprocess.Popen[bytes], str]:
-    # README example 16, with the server this test started and a free port
-    argv = readme_argv(16, subs={"http://127.0.0.1:8000": server_url, "--port 8080": "--port 0"})
+    # README example 11, with the server this test started and a free port
+    argv = readme_argv(11, subs={"http://127.0.0.1:8000": server_url, "--port 8080": "--port 0"})
     with log.open("w") as out:
         proc = subprocess.Popen(argv, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
     deadline = time.monotonic() + 60
@@ -84,8 +84,8 @@ async def stopped(ws_url: str, match_id: str, stop: Any) -> tuple[list[str], int
 def test_the_exhibition_plays_whole_trials_watched_by_a_spectator_and_the_viewer(
     arena_serve: ServeFactory, tmp_path: Path, page: Page
 ) -> None:
-    served = arena_serve(exhibition=True)  # README example 5's `arena serve`, its defaults
-    assert readme_argv(5)[-1] == "serve"  # what example 5 starts (the test adds --port/--db)
+    served = arena_serve(exhibition=True)  # README example 30's `arena serve`, its defaults
+    assert readme_argv(30)[-1] == "serve"  # what example 30 starts (the test adds --port/--db)
     ex = served.wait_for(lambda: served.get("/api/exhibition").get("match_id"), what="exhibition")
     info = served.get(f"/api/matches/{ex}")
     assert info["seats"]["striker"]["agent"] == "bis" and info["seats"]["keeper"]["agent"] == "hag"

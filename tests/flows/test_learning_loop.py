@@ -1,4 +1,4 @@
-"""The human-to-robot loop, README examples 21 to 27 and 29, as written, on a real server.
+"""The human-to-robot loop, README examples 35 to 41 and 43, as written, on a real server.
 
 Trials are played on ``arena serve`` (a study participant's striker block, a
 human-model subject standing in for the person at the pad, and a program in a
@@ -29,7 +29,7 @@ from tests.flows.readme import local_argv, readme_argv, readme_emphasis
 from tests.loopback import REPO
 
 STUDY_TRIALS = 8
-FEINT_TRIALS = 20  # README example 23
+FEINT_TRIALS = 20  # README example 37
 
 
 def run(
@@ -80,13 +80,13 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
     subs = {"data/": f"{data}/", "/tmp/learned.sqlite3": str(tmp_path / "learned.sqlite3")}
     db = data / "study.sqlite3"
 
-    # 21: the study's server.
-    argv = readme_argv(21, subs=subs)
+    # 35: the study's server.
+    argv = readme_argv(35, subs=subs)
     assert argv[3:] == ["serve", "--db", str(db)]
     s = arena_serve(*argv[4:], db=db)
     subs["127.0.0.1:8000"] = s.url.removeprefix("http://")
 
-    # 22: participant P07's striker block against HAG. The study page creates this match; a
+    # 36: participant P07's striker block against HAG. The study page creates this match; a
     # human-model subject plays the human seat in lockstep, as a person at the pad would.
     study = {"participant": "P07", "schedule": [{"role": "striker", "trials": STUDY_TRIALS}]}
     block = s.create(
@@ -107,29 +107,29 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
         assert r.status_code == 200, r.text
     p07_successful = {t["index"]: t["outcome"] == "goal" for t in trials}
     p07_successful[misses[0]], p07_successful[goals[0]] = True, False
-    listed = json.loads(run(readme_argv(22, subs=subs)).stdout)
+    listed = json.loads(run(readme_argv(36, subs=subs)).stdout)
     assert {(d["match_id"], d["participant"], d["role"]) for d in listed} == {
         (block["id"], "P07", "striker")
     }
     assert {d["trial"]: d["successful"] for d in listed} == p07_successful
     p07_kept = sum(p07_successful.values())
 
-    # 23: a program plays a remote-agent striker seat; its trials serve as demonstrations too.
-    created = json.loads(run(readme_argv(23, 0, subs=subs)).stdout)
+    # 37: a program plays a remote-agent striker seat; its trials serve as demonstrations too.
+    created = json.loads(run(readme_argv(37, 0, subs=subs)).stdout)
     subs["m_XXXX"] = created["id"]
-    agent_out = run(readme_argv(23, 1, subs=subs)).stdout
+    agent_out = run(readme_argv(37, 1, subs=subs)).stdout
     feint = s.wait_trials(created["id"], FEINT_TRIALS)
     assert len(outcomes(agent_out)) == FEINT_TRIALS
     feint_goals = sum(t["outcome"] == "goal" for t in feint)
 
-    # 24: learn from the server's file (while it runs) and from the server itself.
+    # 38: learn from the server's file (while it runs) and from the server itself.
     learned, p07 = data / "learned.json.gz", data / "p07.json.gz"
-    got = counts(run(readme_argv(24, 0, subs=subs)).stdout)
+    got = counts(run(readme_argv(38, 0, subs=subs)).stdout)
     total = STUDY_TRIALS + FEINT_TRIALS
     assert got["read"] == total and got["matches"] == 2
     assert got["kept"] == p07_kept + feint_goals
     assert got["dropped"] == got["unsuccessful"] == total - got["kept"]
-    got = counts(run(readme_argv(24, 1, subs=subs)).stdout)
+    got = counts(run(readme_argv(38, 1, subs=subs)).stdout)
     assert got["read"] == total and got["kept"] == p07_kept
     assert got["striker seat of another kind"] == FEINT_TRIALS
     assert got["unsuccessful"] == STUDY_TRIALS - p07_kept
@@ -138,15 +138,15 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
     assert load(learned).demonstrations == p07_kept + feint_goals
     assert load(p07).demonstrations == p07_kept
 
-    # 25: the learned BIS against HAG in-process; the results name the file and its digest.
-    argv = readme_argv(25, subs=subs)
+    # 39: the learned BIS against HAG in-process; the results name the file and its digest.
+    argv = readme_argv(39, subs=subs)
     played = json.loads(run(argv).stdout)
     assert played["templates"] == ref(learned)
     assert len(played["trials"]) == int(argv[argv.index("--trials") + 1])
     s.stop()
 
-    # 26: the server again, with the template files; its BIS seats play from the first.
-    argv = readme_argv(26, subs=subs)
+    # 40: the server again, with the template files; its BIS seats play from the first.
+    argv = readme_argv(40, subs=subs)
     s = arena_serve(*argv[4:], db=db)
     subs["127.0.0.1:8000"] = s.url.removeprefix("http://")
     listing = s.get("/api/templates")
@@ -170,7 +170,7 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
     assert [(r["outcome"], f"{r['duration_s']:.2f}") for r in records] == outcomes(in_process)
 
     # The lobby: *Play goalkeeper* faces the default templates, *BIS templates* picks another.
-    assert readme_emphasis(26) == ["Play goalkeeper", "BIS templates"]
+    assert readme_emphasis(40) == ["Play goalkeeper", "BIS templates"]
     assert Path(CHROMIUM).exists(), "the browser tests need Debian's chromium"
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -196,16 +196,16 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
     for mid in (keeper_match, watched):
         s.end(mid)
 
-    # 27: the learned BIS as a network client (same outcomes as in-process), and a tournament.
+    # 41: the learned BIS as a network client (same outcomes as in-process), and a tournament.
     seat = s.create(
         trials=3, clock="lockstep", seed=0,
         striker={"kind": "remote_agent", "agent": "bis"}, keeper={"kind": "agent", "agent": "hag"},
     )  # fmt: skip
     subs["m_XXXX"] = seat["id"]
-    client = run(readme_argv(27, 0, subs=subs)).stdout
+    client = run(readme_argv(41, 0, subs=subs)).stdout
     assert f"(templates {learned.name} {ref(learned)['sha256']})" in client
     assert outcomes(client) == outcomes(in_process)
-    argv = readme_argv(27, 1, subs=subs)
+    argv = readme_argv(41, 1, subs=subs)
     tournament = json.loads(run(argv).stdout)
     assert tournament["templates"] == ref(learned)
     sets, per_set = (int(argv[argv.index(k) + 1]) for k in ("--sets", "--trials"))
@@ -215,9 +215,9 @@ def test_trials_played_on_the_server_teach_bis_which_then_plays_people_and_hag(
         ("bis", "hag"), ("bis", "strategic"),
     ]  # fmt: skip
 
-    # 29: the README's learn command on the server's records as the server wrote them.
+    # 43: the README's learn command on the server's records as the server wrote them.
     stored = sum(len(s.get(f"/api/matches/{m['id']}/trials")) for m in s.get("/api/matches"))
-    got = counts(run(readme_argv(29, subs={"data/arena.sqlite3": str(db)}), cwd=tmp_path).stdout)
+    got = counts(run(readme_argv(43, subs={"data/arena.sqlite3": str(db)}), cwd=tmp_path).stdout)
     assert got["read"] == stored >= total + 6
     assert load(tmp_path / "mine.json.gz").demonstrations == got["kept"]
     con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)

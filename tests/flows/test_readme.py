@@ -35,18 +35,23 @@ def test_every_numbered_example_is_run_by_a_test() -> None:
     assert not missing, f"README examples no test runs: {missing}"
 
 
+def test_examples_are_numbered_one_to_n_without_a_gap_in_the_pages_order() -> None:
+    numbers = list(examples_of(EXAMPLES))  # in the order the page gives them
+    assert numbers == list(range(1, len(numbers) + 1)), numbers
+
+
 def test_no_test_runs_an_example_the_readme_does_not_have() -> None:
     stale = {n: files for n, files in _referenced().items() if n not in examples()}
     assert not stale, f"tests run README examples that are gone: {stale}"
 
 
 def test_the_parser_reads_a_code_block_with_an_open_quote_as_one_command() -> None:
-    # example 6 is a curl whose JSON body spans three lines of the README
-    argv = readme_argv(6)
+    # example 31 is a curl whose JSON body spans three lines of the README
+    argv = readme_argv(31)
     assert argv[:4] == ["curl", "-s", "-X", "POST"]
     assert argv[-2] == "-d" and argv[-1].startswith("{") and argv[-1].endswith("}")
     assert EXAMPLES.read_text().count("m_XXXX") >= 1
-    assert readme_emphasis(11) == ["Play striker"]
+    assert readme_emphasis(1) == ["Play striker"]
 
 
 def test_the_readme_shows_a_few_examples_each_one_of_docs_examples() -> None:
@@ -55,3 +60,10 @@ def test_the_readme_shows_a_few_examples_each_one_of_docs_examples() -> None:
     shown, full = set(examples_of(README)), set(examples_of(EXAMPLES))
     assert shown <= full, sorted(shown - full)
     assert 8 <= len(shown) <= 20 and len(full) > 2 * len(shown), (len(shown), len(full))
+
+
+def test_the_readme_is_short_and_its_table_cells_are_too() -> None:
+    lines = README.read_text().splitlines()
+    assert len(lines) <= 200, len(lines)
+    cells = [c.strip() for x in lines if x.startswith("|") for c in x.strip("|").split("|")]
+    assert cells and max(len(c) for c in cells) <= 300, max(cells, key=len)

@@ -40,14 +40,14 @@ def shell(command: str, cwd: Path) -> str:
     return res.stdout
 
 
-def test_example_1_a_headless_set() -> None:
-    out = run(readme_argv(1))
+def test_example_6_a_headless_set() -> None:
+    out = run(readme_argv(6))
     assert len(re.findall(r"^trial +\d+ ", out, re.M)) == 5
     assert re.search(r"feint vs hag: \d/5 goals", out)
 
 
-def test_example_2_the_same_json_every_time() -> None:
-    first, second = run(readme_argv(2)), run(readme_argv(2))
+def test_example_7_the_same_json_every_time() -> None:
+    first, second = run(readme_argv(7)), run(readme_argv(7))
     assert first == second
     got = json.loads(first)
     assert len(got["trials"]) == 20 and got["goals"] == sum(
@@ -56,29 +56,29 @@ def test_example_2_the_same_json_every_time() -> None:
 
 
 @pytest.mark.slow
-def test_example_3_the_cost_of_the_core() -> None:
-    out = run(readme_argv(3))
+def test_example_9_the_cost_of_the_core() -> None:
+    out = run(readme_argv(9))
     assert re.search(r"bare physics: +[\d.]+ us per tick", out)
     assert re.search(r"full trial: +[\d.]+ us per tick", out)
     assert re.search(r"real-time factor: \d+x", out)
 
 
 @pytest.mark.slow
-def test_example_4_the_calibration_table() -> None:
+def test_example_10_the_calibration_table() -> None:
     # The README's command with fewer trials: 200 is the measurement's size (about a
     # minute of the suite), the command, its options and its table are the same.
-    argv = readme_argv(4, subs={"--trials 200": "--trials 30"})
-    assert "--trials" in readme_example(4)[0] and "30" in argv
+    argv = readme_argv(10, subs={"--trials 200": "--trials 30"})
+    assert "--trials" in readme_example(10)[0] and "30" in argv
     out = run(argv)
     for striker in ("corner", "feint", "random"):
         assert f"`{striker}`" in out or striker in out
 
 
-def test_example_5_a_server_with_its_own_db_token_and_no_exhibition(
+def test_example_30_a_server_with_its_own_db_token_and_no_exhibition(
     arena_serve: ServeFactory, tmp_path: Path
 ) -> None:
-    argv = readme_argv(5, 1)
-    assert argv[argv.index("--port") + 1] != "8080", "example 5 would take the viewer's port"
+    argv = readme_argv(30, 1)
+    assert argv[argv.index("--port") + 1] != "8080", "example 30 would take the viewer's port"
     i = argv.index("serve")
     args = argv[i + 1 :]
     for flag, value in (("--port", "0"), ("--db", str(tmp_path / "other.sqlite3"))):
@@ -99,24 +99,24 @@ def test_example_5_a_server_with_its_own_db_token_and_no_exhibition(
         served.get("/api/exhibition")  # --no-exhibition: none
 
 
-def test_examples_6_7_8_a_remote_agent_seat_then_the_records(
+def test_examples_31_32_33_a_remote_agent_seat_then_the_records(
     arena_serve: ServeFactory, tmp_path: Path
 ) -> None:
     served = arena_serve()
-    (create,) = readme_example(6)
+    (create,) = readme_example(31)
     answer = json.loads(run(local_argv(shlex.split(create.replace(LOCAL, served.url)))))
     mid, token = answer["id"], answer["seats"]["striker"]["token"]
     assert token and answer["clock"] == "lockstep"
-    # 7: the agent claims the open seat itself (the README's command has no --token)
-    run(readme_argv(7, subs={LOCAL: served.url, "m_XXXX": mid}))
+    # 32: the agent claims the open seat itself (the README's command has no --token)
+    run(readme_argv(32, subs={LOCAL: served.url, "m_XXXX": mid}))
     trials = served.get(f"/api/matches/{mid}/trials")
     in_process = json.loads(
-        run(local_argv([*shlex.split(_claimed_equal(readme_text(7))), "--json", "-"]))
+        run(local_argv([*shlex.split(_claimed_equal(readme_text(32))), "--json", "-"]))
     )
     assert [t["outcome"] for t in trials] == [r["outcome"] for r in in_process["trials"]]
-    # 8: the records, with curl as written
+    # 33: the records, with curl as written
     outs = []
-    for command in readme_example(8):
+    for command in readme_example(33):
         outs.append(shell(command.replace(LOCAL, served.url).replace("m_XXXX", mid), tmp_path))
     listed = json.loads(outs[0])
     assert [t["index"] for t in listed] == list(range(5))
@@ -127,20 +127,20 @@ def test_examples_6_7_8_a_remote_agent_seat_then_the_records(
 
 
 def _claimed_equal(text: str) -> str:
-    """The in-process command example 7 says the lockstep results equal."""
+    """The in-process command example 32 says the lockstep results equal."""
     found = re.search(r"`(arena play [^`]+)`", text)
     assert found, text
     return found.group(1)
 
 
-def test_example_9_the_protocol_description_is_current() -> None:
-    (command,) = readme_example(9)
+def test_example_34_the_protocol_description_is_current() -> None:
+    (command,) = readme_example(34)
     run(local_argv(shlex.split(command.replace("[--check]", "--check"))))
 
 
 @pytest.mark.slow
-def test_example_28_the_shipped_data_regenerates_byte_for_byte(tmp_path: Path) -> None:
-    make, direct = readme_example(28)
+def test_example_42_the_shipped_data_regenerates_byte_for_byte(tmp_path: Path) -> None:
+    make, direct = readme_example(42)
     assert make == "make templates"
     makefile = (REPO / "Makefile").read_text()
     assert "arena learn --record-defaults" in makefile.split("templates:")[1].split("\n\n")[0]
@@ -161,15 +161,15 @@ def _json_gz(path: Path) -> Any:
 
 
 @pytest.mark.slow
-def test_examples_30_31_bis_and_a_human_model_subject() -> None:
-    out = run(readme_argv(30))
+def test_examples_44_31_bis_and_a_human_model_subject() -> None:
+    out = run(readme_argv(44))
     assert re.search(r"bis vs hag: \d+/25 goals", out)
-    out = run(readme_argv(31))
+    out = run(readme_argv(8))
     assert re.search(r"human-model:7 vs hag: \d/5 goals", out)
 
 
-def test_example_32_the_ablations_play() -> None:
-    names = re.findall(r"`(bis:[a-z-]+)`", readme_text(32))
+def test_example_45_the_ablations_play() -> None:
+    names = re.findall(r"`(bis:[a-z-]+)`", readme_text(45))
     assert len(names) >= 3
     for name in names:
         out = run(local_argv(["arena", "play", "--striker", name, "--keeper", "hag",
@@ -178,7 +178,7 @@ def test_example_32_the_ablations_play() -> None:
 
 
 @pytest.mark.slow
-def test_example_33_the_decision_latency_benchmark() -> None:
-    out = run(readme_argv(33))
+def test_example_46_the_decision_latency_benchmark() -> None:
+    out = run(readme_argv(46))
     assert re.search(r"p99", out)
     assert sys.executable

@@ -22,9 +22,9 @@ PROTOCOL = REPO / "tests" / "flows" / "rehearsal_tiny.toml"
 
 
 def test_two_participant_rehearsal(tmp_path: Path) -> None:
-    """README example 76 as written (its database in a temporary directory)."""
+    """README example 24 as written (its database in a temporary directory)."""
     db, out = tmp_path / "rehearsal.sqlite3", tmp_path / "report"  # --out's default: beside --db
-    argv = readme_argv(76, subs={"data/rehearsal.sqlite3": str(db)})
+    argv = readme_argv(24, subs={"data/rehearsal.sqlite3": str(db)})
     assert argv[argv.index("--protocol") + 1] == str(PROTOCOL.relative_to(REPO))
     done = subprocess.run(argv, capture_output=True, text=True, timeout=240, cwd=REPO)
     assert done.returncode == 0, done.stderr + done.stdout

@@ -1,4 +1,4 @@
-"""README example 69: a study block survives its server. ``arena serve`` killed (SIGKILL)
+"""README example 18: a study block survives its server. ``arena serve`` killed (SIGKILL)
 in the middle of a participant's block and started again on the same database goes on at
 the block's next trial, with no trial lost or played twice, and the participant's page
 finds it by itself.
@@ -50,7 +50,7 @@ def stored(db: Path) -> list[tuple[str, int, str, str]]:
 def test_a_block_goes_on_at_its_next_trial_after_the_server_was_killed(
     arena_serve: ServeFactory, page: Page, tmp_path: Path
 ) -> None:
-    said = readme_text(69)  # the README's restart, done as it says
+    said = readme_text(18)  # the README's restart, done as it says
     assert "kill -9" in said and "same `--db`" in said and "`interrupted`" in said
     study = write_protocol(tmp_path, protocol(("striker", "hag", TRIALS, 1.5), pause=0.3))
     db = tmp_path / "study.sqlite3"

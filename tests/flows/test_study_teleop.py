@@ -1,4 +1,4 @@
-"""README example 68 as written: `arena teleop --study` plays a participant's session of the
+"""README example 17 as written: `arena teleop --study` plays a participant's session of the
 served protocol with a pad, the same session the study page began, to its end.
 
 ``arena teleop`` runs in this process with SDL's virtual game controller as the pad (as in
@@ -47,7 +47,7 @@ def pad() -> Iterator[Any]:
             os.environ[k] = old
 
 
-def test_example_68_teleop_plays_the_session_the_page_began(
+def test_example_17_teleop_plays_the_session_the_page_began(
     arena_serve: ServeFactory, pad: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     study = write_protocol(tmp_path, protocol(("striker", "hag", 1, 1.5), practice=1, pause=0.3))
@@ -56,7 +56,7 @@ def test_example_68_teleop_plays_the_session_the_page_began(
     s = httpx.post(f"{served.url}/api/study/sessions", json={"participant": "K01"}, timeout=10)
     sid = s.json()["id"]
     httpx.post(f"{served.url}/api/study/sessions/{sid}/consent", timeout=10).raise_for_status()
-    argv = readme_argv(68, subs={"http://127.0.0.1:8000": served.url})
+    argv = readme_argv(17, subs={"http://127.0.0.1:8000": served.url})
     assert argv[3:6] == ["teleop", "--study", "--participant"]
     done = threading.Event()
 

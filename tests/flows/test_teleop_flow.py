@@ -1,4 +1,4 @@
-"""README examples 17 to 20, as written, against `arena serve` as a process, with SDL's
+"""README examples 25 to 28, as written, against `arena serve` as a process, with SDL's
 virtual game controller as the pad (the same game-controller layer a real pad goes through).
 
 ``arena teleop`` runs in this process (SDL's virtual pad lives in the process
@@ -105,11 +105,11 @@ def dx_column(served: Served, match_id: str) -> list[float]:
     return [r[i] for r in trace["rows"]]
 
 
-def test_example_17_a_new_match_as_striker_against_hag(
+def test_example_25_a_new_match_as_striker_against_hag(
     arena_serve: ServeFactory, pads: list[Any], capsys: pytest.CaptureFixture[str]
 ) -> None:
     served = arena_serve()
-    argv = readme_argv(17, subs={"http://127.0.0.1:8000": served.url})
+    argv = readme_argv(25, subs={"http://127.0.0.1:8000": served.url})
     seen: dict[str, Any] = {}
 
     def drive() -> None:
@@ -125,14 +125,14 @@ def test_example_17_a_new_match_as_striker_against_hag(
     assert "left the match" in capsys.readouterr().err
 
 
-def test_example_18_the_open_keeper_seat_of_an_existing_match(
+def test_example_26_the_open_keeper_seat_of_an_existing_match(
     arena_serve: ServeFactory, pads: list[Any], capsys: pytest.CaptureFixture[str]
 ) -> None:
     served = arena_serve()
     created = served.create(
         trials=2, striker={"kind": "agent", "agent": "feint"}, keeper={"kind": "human"}
     )
-    argv = readme_argv(18, subs={"http://127.0.0.1:8000": served.url, "m_abc123": created["id"]})
+    argv = readme_argv(26, subs={"http://127.0.0.1:8000": served.url, "m_abc123": created["id"]})
 
     joined: list[str] = []
 
@@ -147,7 +147,7 @@ def test_example_18_the_open_keeper_seat_of_an_existing_match(
     assert "left the match" in capsys.readouterr().err
 
 
-def test_example_19_a_seat_by_token_with_the_second_pad(
+def test_example_27_a_seat_by_token_with_the_second_pad(
     arena_serve: ServeFactory, pads: list[Any]
 ) -> None:
     served = arena_serve()
@@ -157,7 +157,7 @@ def test_example_19_a_seat_by_token_with_the_second_pad(
     token = created["seats"]["striker"]["token"]
     ws = served.ws
     argv = readme_argv(
-        19,
+        27,
         subs={
             "ws://127.0.0.1:8000": ws,
             "m_abc123": created["id"],
@@ -174,7 +174,7 @@ def test_example_19_a_seat_by_token_with_the_second_pad(
     assert 1.0 in dx_column(served, created["id"]), "the second pad did not drive the striker"
 
 
-def test_example_20_a_mapping_printed_edited_and_used(
+def test_example_28_a_mapping_printed_edited_and_used(
     arena_serve: ServeFactory,
     pads: list[Any],
     tmp_path: Path,
@@ -183,7 +183,7 @@ def test_example_20_a_mapping_printed_edited_and_used(
 ) -> None:
     served = arena_serve()
     monkeypatch.chdir(tmp_path)
-    printing, using = readme_argv(20, 0), readme_argv(20, 1)
+    printing, using = readme_argv(28, 0), readme_argv(28, 1)
     assert printing[-2:] == [">", "pad.toml"]  # the shell's redirection
     assert main(printing[3:-2]) == 0
     (tmp_path / "pad.toml").write_text(capsys.readouterr().out)

@@ -156,7 +156,7 @@ def _curl(argv: list[str]) -> Any:
     return json.loads(r.stdout)
 
 
-def test_readme_examples_70_and_71_read_the_console_and_pause_a_match(live: LiveServer) -> None:
+def test_readme_examples_19_and_20_read_the_console_and_pause_a_match(live: LiveServer) -> None:
     m = _match(live, trials=1)
     token = m["seats"]["striker"]["token"]
     subs = {"127.0.0.1:8000": f"127.0.0.1:{live.port}", "m_XXXX": m["id"]}
@@ -165,13 +165,13 @@ def test_readme_examples_70_and_71_read_the_console_and_pause_a_match(live: Live
         async with ws_connect(live.ws(m["id"])) as ws:
             await send(ws, type="join", role="striker", token=token)
             await recv_until(ws, lambda x: x["type"] == "observation")
-            paused = await asyncio.to_thread(_curl, readme_argv(71, 0, subs=subs))
+            paused = await asyncio.to_thread(_curl, readme_argv(20, 0, subs=subs))
             assert paused["id"] == m["id"] and paused["paused"] is True
-            view = await asyncio.to_thread(_curl, readme_argv(70, subs=subs))
+            view = await asyncio.to_thread(_curl, readme_argv(19, subs=subs))
             ours = [x for x in view["matches"] if x["id"] == m["id"]]
             assert ours and ours[0]["paused"] and ours[0]["seats"]["striker"]["connected"]
             assert isinstance(view["sessions"], list)  # the served study's participants
-            resumed = await asyncio.to_thread(_curl, readme_argv(71, 1, subs=subs))
+            resumed = await asyncio.to_thread(_curl, readme_argv(20, 1, subs=subs))
             assert resumed["paused"] is False
             await send(ws, type="concede")
             await recv_until(ws, lambda x: x.get("kind") == "match_end")

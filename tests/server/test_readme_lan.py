@@ -1,7 +1,7 @@
-"""README examples 50-53 ("Running on a lab network"), run as the README writes them.
+"""README examples 62-65 ("Running on a lab network"), run as the README writes them.
 
-Example 50 starts `arena serve --lan` as a process (on a free port and a scratch
-database, the only substitutions); example 51 is the operator's login in a real
+Example 62 starts `arena serve --lan` as a process (on a free port and a scratch
+database, the only substitutions); example 63 is the operator's login in a real
 headless Chromium at the address the server printed; 52 and 53 are the README's
 curl commands with the printed token.
 """
@@ -35,7 +35,7 @@ class Lan:
 @pytest.fixture(scope="module")
 def lan(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Lan]:
     d = tmp_path_factory.mktemp("lan")
-    argv = readme_argv(50, subs={"--port 8000": "--port 0", "data/study.sqlite3": str(d / "s.db")})
+    argv = readme_argv(62, subs={"--port 8000": "--port 0", "data/study.sqlite3": str(d / "s.db")})
     log = d / "serve.log"
     with log.open("w") as out:
         proc = subprocess.Popen(
@@ -80,16 +80,16 @@ def _curl(argv: list[str]) -> str:
     return r.stdout
 
 
-def test_example_50_binds_the_lab_network_with_a_token(lan: Lan) -> None:
+def test_example_62_binds_the_lab_network_with_a_token(lan: Lan) -> None:
     assert lan.operator_url.endswith("/operator.html") and len(lan.token) >= 16
     assert httpx.post(f"{lan.url}/api/matches", json={}).status_code == 401
     port = lan.url.rsplit(":", 1)[1]
     assert f":{port}/" in lan.operator_url
 
 
-def test_example_51_the_operator_logs_in_then_the_lobby_plays(lan: Lan) -> None:
-    assert "operator.html" in readme_text(51)
-    [button] = readme_emphasis(51)
+def test_example_63_the_operator_logs_in_then_the_lobby_plays(lan: Lan) -> None:
+    assert "operator.html" in readme_text(63)
+    [button] = readme_emphasis(63)
     assert Path(CHROMIUM).exists()
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
@@ -112,10 +112,10 @@ def test_example_51_the_operator_logs_in_then_the_lobby_plays(lan: Lan) -> None:
     assert ended.status_code == 200
 
 
-def test_examples_52_and_53_send_the_token(lan: Lan) -> None:
-    created = json.loads(_curl(readme_argv(52, subs=_subs(lan))))
+def test_examples_64_and_65_send_the_token(lan: Lan) -> None:
+    created = json.loads(_curl(readme_argv(64, subs=_subs(lan))))
     assert created["clock"] == "lockstep" and created["seats"]["striker"]["token"]
-    assert json.loads(_curl(readme_argv(53, subs=_subs(lan)))) == []  # nobody P07 yet, but admitted
+    assert json.loads(_curl(readme_argv(65, subs=_subs(lan)))) == []  # nobody P07 yet, but admitted
     without = httpx.get(f"{lan.url}/api/demonstrations?participant=P07")
     assert without.status_code == 401
     httpx.post(

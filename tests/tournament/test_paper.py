@@ -70,19 +70,8 @@ def test_report_says_which_experiments_could_not_run(tmp_path: Path) -> None:
     assert f"| feint vs strategic keeper | {goals}/{trials} |" in md
 
 
-def test_quick_report_command(tmp_path: Path) -> None:
-    out = tmp_path / "rep"
-    res = arena(
-        "report", "--quick", "--only", "hcs-hag,feint-hag", "--out", str(out),
-        "--db", str(tmp_path / "r.sqlite3"), "--no-progress",
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr
-    md = (out / "report.md").read_text()
-    assert "61/150" in md and "138/250" in md and "40.67%" in md and "36.80%" in md
-    assert "| Human-model strikers vs HAG | " in md
-    assert (out / "figure7_learning.png").exists() and (out / "figure8_hcs-hag.png").exists()
-    for png in out.glob("*.png"):
-        assert 0 < png.stat().st_size < 200_000
+def test_report_refuses_an_unknown_experiment(tmp_path: Path) -> None:
+    # the quick report is an example of docs/examples.md: tests/flows/test_readme_results.py
     bad = arena("report", "--only", "everything", "--db", str(tmp_path / "r.sqlite3"))
     assert bad.returncode == 2 and "unknown experiment 'everything'" in bad.stderr
 

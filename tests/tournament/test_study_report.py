@@ -164,11 +164,11 @@ def test_intervals_by_the_sample() -> None:
 
 
 def test_cli_report_and_export(db: Path, tmp_path: Path) -> None:
-    """README examples 75 (report) and 73 (export), as written, on the hand-made records."""
+    """README examples 48 (report) and 73 (export), as written, on the hand-made records."""
     out = tmp_path / "study-report"
     js = out / "report.json"
     subs = {"data/study.sqlite3": str(db), "data/study-report": str(out)}
-    done = run(readme_argv(75, subs=subs))
+    done = run(readme_argv(48, subs=subs))
     assert done.returncode == 0, done.stderr
     assert "hcs-vs-hag: 7/15, 46.67% ±30.55 over 3 participants" in done.stdout
     data = json.loads(js.read_text())
@@ -181,7 +181,7 @@ def test_cli_report_and_export(db: Path, tmp_path: Path) -> None:
     )
     export = tmp_path / "study-export"
     subs = {"data/study.sqlite3": str(db), "data/study-export": str(export)}
-    done = run(readme_argv(73, subs=subs))
+    done = run(readme_argv(22, subs=subs))
     assert done.returncode == 0, done.stderr
     assert "38 trials (35 data trials) of 4 participants" in done.stdout
     trials = list(csv.DictReader(io.StringIO((export / "trials.csv").read_text())))
@@ -208,8 +208,8 @@ def test_report_equals_a_recount_from_the_rest_api(db: Path, tmp_path: Path) -> 
     try:
         refused = httpx.get(f"{url}/api/study/trials.csv")
         got = httpx.get(f"{url}/api/study/trials.csv", headers={"Authorization": f"Bearer {TOKEN}"})
-        for i in (0, 1):  # README example 74, as written
-            done = run(readme_argv(74, i, subs=subs), cwd=tmp_path)
+        for i in (0, 1):  # README example 23, as written
+            done = run(readme_argv(23, i, subs=subs), cwd=tmp_path)
             assert done.returncode == 0, done.stderr
     finally:
         proc.terminate()

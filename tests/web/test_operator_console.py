@@ -114,7 +114,7 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     assert player.locator("[data-hud=concede]").is_disabled()  # the study page has it too
     screenshot(console, "operator-console.png")
     buttons = set(console.locator("#sessions button").all_inner_texts())
-    assert set(readme_emphasis(70)) == buttons | {"Pause"}  # the README's buttons
+    assert set(readme_emphasis(19)) == buttons | {"Pause"}  # the README's buttons
     row.locator("button[data-act=resume]").click()
     player.wait_for_selector("[data-hud=banner]:has-text('Resumed')")
     assert _get(lan, f"/api/matches/{mid}")["paused"] is False

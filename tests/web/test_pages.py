@@ -189,10 +189,10 @@ def answers(url: str) -> bool:
         return False
 
 
-def test_example_60_arena_serve_viewer_url_links_the_lobby_to_the_viewer(
+def test_example_12_arena_serve_viewer_url_links_the_lobby_to_the_viewer(
     tab: Tab, tmp_path: Path
 ) -> None:
-    argv = readme_argv(60)  # the README's command, on a free port and a scratch database
+    argv = readme_argv(12)  # the README's command, on a free port and a scratch database
     assert argv[-2:] == ["--viewer-url", "http://127.0.0.1:8080/"]
     argv += ["--port", "0", "--db", str(tmp_path / "arena.sqlite3"), "--no-exhibition"]
     log = tmp_path / "serve.log"
@@ -215,7 +215,7 @@ def test_example_60_arena_serve_viewer_url_links_the_lobby_to_the_viewer(
         proc.terminate()
         proc.wait(timeout=30)
     bad = subprocess.run(
-        [*readme_argv(60, subs={"http://127.0.0.1:8080/": "ftp://x"}), "--port", "0"],
+        [*readme_argv(12, subs={"http://127.0.0.1:8080/": "ftp://x"}), "--port", "0"],
         cwd=REPO,
         capture_output=True,
         text=True,
