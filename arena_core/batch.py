@@ -127,6 +127,7 @@ else:  # pragma: no cover - a numpy with its own trigonometry (SVML on AVX-512)
         _mapped(math.atan2),
     )
 hypot = _mapped(math.hypot)
+_step_c: Any = chipmunk._lib.cpSpaceStep if chipmunk.FAST else None
 
 
 def wrap(a: np.ndarray) -> np.ndarray:
@@ -234,6 +235,8 @@ class _Slot:
     striker_unfreeze_t: float | None = None
     dive_land_t: float | None = None
     dive_side: int = 0
+    ptr: Any = None  # the space's C pointer, for cpSpaceStep
+    dirty: bool = True  # step through pymunk (bodies to check after the set-up, a leg added)
 
 
 @dataclass(frozen=True, slots=True)
@@ -300,7 +303,7 @@ class TrialBatch:
         self.state = np.zeros((n, 10))
         self.last_d_star = np.full(n, np.nan)
         self._defined = np.full(n, np.nan)  # the last defined d* of the rows written so far
-        self.walk = np.zeros((n, 6))  # striker vx vy w, keeper vx vy w (own frames)
+        self.walk = np.zeros((n, 2, 3))  # striker's, keeper's vx vy w (own frames)
         self.frozen = np.zeros((n, 2), dtype=bool)
         self.kick_pressed = np.zeros(n, dtype=bool)
         self.kick_commanded = np.zeros(n, dtype=bool)
@@ -310,6 +313,7 @@ class TrialBatch:
         self.obs = (np.zeros((n, OBS_WIDTH)), np.zeros((n, OBS_WIDTH)))
         self._obs_tick = np.full(n, -1, dtype=np.int64)
         self._rows = np.zeros((n, 256, WIDTH)) if keep_traces else np.zeros((n, 0, WIDTH))
+        self._row = np.zeros((n, WIDTH))
 
     # --- slots ------------------------------------------------------------------------
 
@@ -336,6 +340,7 @@ class TrialBatch:
             chipmunk.handle(bodies.keeper),
             chipmunk.handle(bodies.ball),
         )
+        s.ptr = bodies.space._space if _step_c is not None else None
         bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=self._keeper_touch(slot))
         bodies.space.on_collision(CT_BALL, CT_POST, begin=self._post(slot))
         self.slots[slot] = s
@@ -397,9 +402,9 @@ class TrialBatch:
         Rows of free slots hold whatever they held. The arrays are the batch's own,
         overwritten by the next tick: copy what must be kept.
         """
-        idx = np.flatnonzero(self.active & (self._obs_tick != self.tick))
-        if idx.size:
-            self._observe(idx)
+        stale = self.active & (self._obs_tick != self.tick)
+        if stale.any():
+            self._observe(stale)
         return self.obs
 
     def observation(self, slot: int, side: int) -> Observation:
@@ -423,53 +428,53 @@ class TrialBatch:
             0.0 if exact else sense.delay_s,
         )
 
-    def _observe(self, idx: np.ndarray) -> None:
-        ticks = self.tick[idx]
+    def _observe(self, stale: np.ndarray) -> None:
+        """Sense every slot at its tick (free slots' rows are junk); the ``stale`` slots
+        (active, not sensed at this tick yet) draw their next block where one begins."""
+        ticks = self.tick
         j = ticks % _BLOCK
-        st = self.state[idx]
+        st = self.state
+        n = self.n
+        rows_n = np.arange(n)
         est = []
+        starts = np.flatnonzero(stale & (j == 0)).tolist()
         for side_i, sense in enumerate(self._sides):
-            for slot in idx[j == 0].tolist():
+            for slot in starts:
                 sense.draw(slot)
             own = st[:, 3 * side_i : 3 * side_i + 3]
             if sense.exact:
-                e = own
+                e = own.copy()
             else:
-                nz = sense.blocks[idx, j]
+                nz = sense.blocks[rows_n, j]
                 a = own[:, 2] + nz[:, 9]
-                ok = (a > -_PI) & (a <= _PI)
-                e = np.empty((idx.size, 3))
+                e = np.empty((n, 3))
                 e[:, 0] = own[:, 0] + nz[:, 7]
                 e[:, 1] = own[:, 1] + nz[:, 8]
-                e[:, 2] = np.where(ok, a, wrap(a))
-            sense.est[idx, ticks % sense.ring] = e
+                e[:, 2] = np.where((a > -_PI) & (a <= _PI), a, wrap(a))
+            sense.est[rows_n, ticks % sense.ring] = e
             est.append(e)
-        kicked = ~np.isnan(self.contact_t[idx])
+        kicked = ~np.isnan(self.contact_t)
         t = ticks * self.dt
         for side_i, sense in enumerate(self._sides):
             other = 1 - side_i
-            out = self.obs[side_i]
-            rows = np.empty((idx.size, OBS_WIDTH))
+            rows = self.obs[side_i]
             if sense.exact:
                 rows[:, 0:3] = st[:, 3 * side_i : 3 * side_i + 3]
                 rows[:, 3:6] = st[:, 3 * other : 3 * other + 3]
                 rows[:, 6:10] = st[:, 6:10]
             else:
-                nz = sense.blocks[idx, j]
+                nz = sense.blocks[rows_n, j]
                 rows[:, 0:3] = est[side_i]
                 k = np.maximum(ticks - sense.delay_ticks, 0) % self._sides[other].ring
-                opp = self._sides[other].est[idx, k]
-                rows[:, 3] = opp[:, 0] + nz[:, 0]
-                rows[:, 4] = opp[:, 1] + nz[:, 1]
+                opp = self._sides[other].est[rows_n, k]
+                rows[:, 3:5] = opp[:, 0:2] + nz[:, 0:2]
                 a = np.fmod(opp[:, 2] + nz[:, 2] + _PI, _TWO_PI)
-                a = np.where(a <= 0.0, a + _TWO_PI, a)
-                rows[:, 5] = a - _PI
+                rows[:, 5] = np.where(a <= 0.0, a + _TWO_PI, a) - _PI
                 rows[:, 6:10] = st[:, 6:10] + nz[:, 3:7]
             rows[:, 10] = kicked
-            rows[:, 11] = self.dived[idx] if side_i == 0 else False
+            rows[:, 11] = self.dived if side_i == 0 else False
             rows[:, 12] = t
-            out[idx] = rows
-        self._obs_tick[idx] = ticks
+        self._obs_tick = np.where(self.active, ticks, self._obs_tick)
 
     # --- stepping -----------------------------------------------------------------------
 
@@ -480,73 +485,76 @@ class TrialBatch:
         ignored). The striker's command is applied before the keeper's, as in
         ``PenaltyTrial.advance``.
         """
-        idx = np.flatnonzero(self.active)
-        if idx.size == 0:
+        active = self.active
+        idx = np.flatnonzero(active)
+        m = idx.size
+        if m == 0:
             return []
+        n = self.n
+        sel: Any = slice(None) if m == n else idx
         self.observations()
-        sa = sanitize_actions(np.asarray(striker_actions)[idx])
-        ka = sanitize_actions(np.asarray(keeper_actions)[idx])
-        ticks = self.tick[idx]
+        both = sanitize_actions(np.concatenate((striker_actions, keeper_actions)))
+        sa, ka = both[:n], both[n:]
+        ticks = self.tick.copy()
         t0 = ticks * self.dt
-        slots = self.slots
         # the commands: a kick on the press's edge, a dive; rare, per slot as the core does
-        press = sa[:, 3] != 0.0
-        prev = self.kick_pressed[idx]
-        self.kick_pressed[idx] = press
-        for i in np.flatnonzero(press & ~prev & ~self.kick_commanded[idx]).tolist():
-            self._command_kick(int(idx[i]), float(t0[i]), int(ticks[i]))
-        for i in np.flatnonzero((ka[:, 4] != 0.0) & ~self.dived[idx]).tolist():
-            self._command_dive(int(idx[i]), int(ka[i, 4]), float(t0[i]), int(ticks[i]))
-        # the walk model of both robots (robots.Walk.drive), on each slot's row
-        st = self.state[idx]
-        walk = self.walk[idx]
-        frozen = self.frozen[idx]
-        cmd = np.empty((idx.size, 6))
-        vel = np.empty((idx.size, 4))
-        set_w = np.empty((idx.size, 2), dtype=bool)
-        for r, act in ((0, sa), (1, ka)):
-            self._drive(
-                st[:, 3 * r + 2], act, walk[:, 3 * r : 3 * r + 3], frozen[:, r], cmd, vel, set_w, r
-            )
-        self.walk[idx] = cmd
+        press = (sa[:, 3] != 0.0) & active
+        edge = press & ~self.kick_pressed & ~self.kick_commanded
+        self.kick_pressed = press
+        if edge.any():
+            for slot in np.flatnonzero(edge).tolist():
+                self._command_kick(slot, float(t0[slot]), int(ticks[slot]))
+        dive = (ka[:, 4] != 0.0) & ~self.dived & active
+        if dive.any():
+            for slot in np.flatnonzero(dive).tolist():
+                self._command_dive(slot, int(ka[slot, 4]), float(t0[slot]), int(ticks[slot]))
+        # the walk model of both robots at once (robots.Walk.drive), on each slot's row
+        st = self.state.copy()
+        vel_x, vel_y, w, set_w = self._drive(st[:, 2::3][:, :2], np.stack((sa, ka), axis=1))
         # physics, per slot: the velocities, the substeps, the ball's rolling friction
-        timed = self.timed[idx].tolist()
+        timed = self.timed.tolist()
         h = self._h
         nsub = self._substeps
         decel = self._decel
         out: list[float] = []
         extend = out.extend
-        vl = vel.tolist()
-        wl = cmd[:, 2::3].tolist()
-        swl = set_w.tolist()
-        for i, slot in enumerate(idx.tolist()):
+        vxl, vyl, wl, swl = vel_x.tolist(), vel_y.tolist(), w.tolist(), set_w.tolist()
+        step_c = _step_c
+        slots = self.slots
+        for slot in idx.tolist():
             s = slots[slot]
             assert s is not None
             hs, hk, hb = s.hs, s.hk, s.hb
-            v = vl[i]
-            sw = swl[i]
+            vx, vy, sw = vxl[slot], vyl[slot], swl[slot]
             if sw[0]:
-                set_angular_velocity(hs, wl[i][0])
-            set_velocity(hs, (v[0], v[1]))
+                set_angular_velocity(hs, wl[slot][0])
+            set_velocity(hs, (vx[0], vy[0]))
             if sw[1]:
-                set_angular_velocity(hk, wl[i][1])
-            set_velocity(hk, (v[2], v[3]))
-            step = s.step
-            if timed[i]:
-                start = float(t0[i])
+                set_angular_velocity(hk, wl[slot][1])
+            set_velocity(hk, (vx[1], vy[1]))
+            if timed[slot]:
+                start = float(t0[slot])
+                step = s.step
                 for k in range(nsub):
                     self._timed_commands(slot, s, start + k * h)
                     step(h)
-            else:
+                s.dirty = True  # a leg may have been added: next tick through pymunk again
+            elif s.dirty or step_c is None:
+                step = s.step
                 for _ in range(nsub):
                     step(h)
+                s.dirty = False
+            else:
+                ptr = s.ptr
+                for _ in range(nsub):
+                    step_c(ptr, h)
             bv = get_velocity(hb)
-            vx, vy = bv.x, bv.y
-            sp = _hypot(vx, vy)
+            bvx, bvy = bv.x, bv.y
+            sp = _hypot(bvx, bvy)
             if sp > 0.0:
                 f = max(0.0, sp - decel) / sp
-                vx, vy, sp = vx * f, vy * f, sp * f
-                set_velocity(hb, (vx, vy))
+                bvx, bvy, sp = bvx * f, bvy * f, sp * f
+                set_velocity(hb, (bvx, bvy))
                 set_angular_velocity(hb, 0.0)
             p = get_position(hs)
             a = get_angle(hs)
@@ -563,35 +571,30 @@ class TrialBatch:
                     b if -_PI < b <= _PI else wrap_angle(b),
                     bp.x,
                     bp.y,
-                    vx,
-                    vy,
+                    bvx,
+                    bvy,
                     sp,
                 )
             )
-        new = np.array(out).reshape(idx.size, 11)
+        new = np.array(out).reshape(m, 11)
         # the trace row: the state the actions were applied to
         if self.keep_traces:
-            self._write_rows(idx, ticks, t0, st, sa, ka)
-        new_ticks = ticks + 1
-        self.tick[idx] = new_ticks
-        self.state[idx] = new[:, :10]
-        prev = self.last_d_star[idx]
-        self._defined[idx] = np.where(np.isnan(prev), self._defined[idx], prev)
-        self.last_d_star[idx] = _d_star(new[:, 0:3], new[:, 3:6], self._line_x)
-        return self._judge(idx, new_ticks * self.dt, new[:, 6], new[:, 7], new[:, 10])
+            self._write_rows(idx, sel, ticks, t0, st, sa, ka)
+        self.tick += active
+        self.state[sel] = new[:, :10]
+        prev = self.last_d_star[sel]
+        self._defined[sel] = np.where(np.isnan(prev), self._defined[sel], prev)
+        self.last_d_star[sel] = _d_star(new[:, 0:3], new[:, 3:6], self._line_x)
+        return self._judge(idx, (ticks[sel] + 1) * self.dt, new[:, 6], new[:, 7], new[:, 10])
 
     def _drive(
-        self,
-        heading: np.ndarray,
-        a: np.ndarray,
-        walk: np.ndarray,
-        frozen: np.ndarray,
-        cmd: np.ndarray,
-        vel: np.ndarray,
-        set_w: np.ndarray,
-        r: int,
-    ) -> None:
-        dx, dy, dth = a[:, 0], a[:, 1], a[:, 2]
+        self, heading: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``Walk.drive`` of both robots of every slot: ``heading`` (n, 2), ``a`` (n, 2, 5).
+
+        Returns the field-frame velocities x and y, the turn rates and where the turn
+        rate is written (as ``Walk.drive`` writes it), each (n, 2)."""
+        dx, dy, dth = a[:, :, 0], a[:, :, 1], a[:, :, 2]
         tx = dx * np.where(dx >= 0.0, self._fwd, self._back)
         ty = dy * self._side
         tw = dth * self._turn
@@ -602,46 +605,48 @@ class TrialBatch:
             tx = np.where(big, tx * rr, tx)
             ty = np.where(big, ty * rr, ty)
             tw = np.where(big, tw * rr, tw)
-        dv, dw = self._dv, self._dw
-        vx = _approach(walk[:, 0], tx, dv)
-        vy = _approach(walk[:, 1], ty, dv)
-        w = _approach(walk[:, 2], tw, dw)
-        vx = np.where(frozen, 0.0, vx)
-        vy = np.where(frozen, 0.0, vy)
-        w = np.where(frozen, 0.0, w)
-        set_w[:, r] = (w != walk[:, 2]) | (w != 0.0)
-        cmd[:, 3 * r] = vx
-        cmd[:, 3 * r + 1] = vy
-        cmd[:, 3 * r + 2] = w
+        walk = self.walk
+        vx = _approach(walk[:, :, 0], tx, self._dv)
+        vy = _approach(walk[:, :, 1], ty, self._dv)
+        w = _approach(walk[:, :, 2], tw, self._dw)
+        frozen = self.frozen
+        if frozen.any():
+            vx[frozen] = 0.0
+            vy[frozen] = 0.0
+            w[frozen] = 0.0
+        set_w = (w != walk[:, :, 2]) | (w != 0.0)
+        walk[:, :, 0] = vx
+        walk[:, :, 1] = vy
+        walk[:, :, 2] = w
         c, s = cos(heading), sin(heading)
-        vel[:, 2 * r] = c * vx - s * vy
-        vel[:, 2 * r + 1] = s * vx + c * vy
+        return c * vx - s * vy, s * vx + c * vy, w, set_w
 
     def _write_rows(
         self,
         idx: np.ndarray,
+        sel: Any,
         ticks: np.ndarray,
         t0: np.ndarray,
         st: np.ndarray,
         sa: np.ndarray,
         ka: np.ndarray,
     ) -> None:
-        need = int(ticks.max()) + 1
+        need = int(ticks[sel].max()) + 1
         cap = self._rows.shape[1]
         if need > cap:
             grown = np.zeros((self.n, max(need, 2 * cap), WIDTH))
             grown[:, :cap] = self._rows
             self._rows = grown
-        row = np.empty((idx.size, WIDTH))
+        row = self._row
         row[:, 0] = ticks
         row[:, 1] = t0
         row[:, 2:12] = st
         row[:, 12:17] = sa
         row[:, 17:22] = ka
-        row[:, 22:32] = self.obs[0][idx, :10]
-        row[:, 32:42] = self.obs[1][idx, :10]
-        row[:, 42] = self.last_d_star[idx]
-        self._rows[idx, ticks] = row
+        row[:, 22:32] = self.obs[0][:, :10]
+        row[:, 32:42] = self.obs[1][:, :10]
+        row[:, 42] = self.last_d_star
+        self._rows[idx, ticks[idx]] = row[idx]
 
     def _judge(
         self, idx: np.ndarray, t: np.ndarray, bx: np.ndarray, by: np.ndarray, sp: np.ndarray

@@ -5,6 +5,12 @@ pymunk world, the same number of substeps, no agents, sensing, referee or
 trace), the cost of full trials (physics, sensing, referee, both agents,
 trace), their ratio and the real-time factor. Figures, not a test: the
 machine may be shared, so compare the ratio within one run.
+
+``--batch N`` also plays the same trials (same seeds, same agents' batched forms,
+``agents.batched``) in ``arena_core.batch``'s batch of N slots, checks that every
+trace equals the scalar one, and prints the batched cost beside the scalar:
+``batched speed-up`` (control ticks a second against the scalar full trial) and
+``batched / bare physics`` (its cost a trial-tick against bare pymunk steps).
 """
 
 from __future__ import annotations
@@ -12,8 +18,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from arena_cli.commands.common import agent_for, non_negative_int, positive_int
+from arena_cli.commands.common import UsageError, agent_for, non_negative_int, positive_int
 from arena_core import chipmunk
+from arena_core.batch import SetJob, play_sets
 from arena_core.field import build_field
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.robots import Walk
@@ -31,6 +38,13 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--seed", type=non_negative_int, default=0)
     p.add_argument(
         "--repeat", type=positive_int, default=3, help="runs of the whole bench; best figures"
+    )
+    p.add_argument(
+        "--batch",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="also play the trials in a batch of N slots (arena_core.batch) and compare",
     )
     p.set_defaults(func=run)
 
@@ -96,6 +110,32 @@ def core_replay_s(traces: list[Trace], config: TrialConfig, set_seed: int) -> fl
     return total
 
 
+def batched_s(
+    striker: str, keeper: str, traces: list[Trace], trials: int, seed: int, slots: int
+) -> tuple[float, float]:
+    """Seconds to play the set in a batch of ``slots``, and the mean number of slots busy.
+
+    The batched set must give the scalar set's traces; a difference stops the bench.
+    """
+    from agents.batched import batched
+
+    s, k = batched(agent_for(striker, Role.STRIKER)), batched(agent_for(keeper, Role.KEEPER))
+    if s is None or k is None:
+        which = striker if s is None else keeper
+        raise UsageError(f"--batch: {which!r} has no batched form (agents.batched)")
+    t0 = time.perf_counter()
+    played = play_sets([SetJob(s, k, trials, seed)], slots)[0]
+    elapsed = time.perf_counter() - t0
+    for i, (p, trace) in enumerate(zip(played, traces, strict=True)):
+        assert p.trace is not None
+        if p.trace.flat != trace.flat or p.trace.events != trace.events:
+            raise RuntimeError(f"trial {i} played differently in the batch")
+    ticks = sum(t.ticks for t in traces)
+    longest = max(t.ticks for t in traces)
+    # steps of the batch: at least the longest trial; busy slots a step on average
+    return elapsed, ticks / max(longest, -(-ticks // slots))
+
+
 def run(args: argparse.Namespace) -> int:
     config = TrialConfig()
     best: dict[str, float] = {}
@@ -120,6 +160,10 @@ def run(args: argparse.Namespace) -> int:
             "bare": bare_physics_s(ticks, config),
             "walking": walking_physics_s(traces, config),
         }
+        if args.batch is not None:
+            run_s["batched"], busy = batched_s(
+                args.striker, args.keeper, traces, args.trials, args.seed, args.batch
+            )
         for k, v in run_s.items():
             best[k] = min(best.get(k, v), v)
     full, core, bare, walking = best["full"], best["core"], best["bare"], best["walking"]
@@ -148,4 +192,12 @@ def run(args: argparse.Namespace) -> int:
         f"{full / walking:.1f} (target 3)"
     )
     print(f"real-time factor: {sim_s / full:.0f}x (target 1000x)")
+    if args.batch is not None:
+        batch = best["batched"]
+        print(
+            f"batched, {args.batch} slots: {us(batch)}  (the same trials, traces equal; "
+            f"about {busy:.0f} slots busy a step)"
+        )
+        print(f"batched speed-up: {full / batch:.2f}x (target 5x)")
+        print(f"batched / bare physics: {batch / bare:.1f} (target 6.0)")
     return 0
