@@ -164,3 +164,57 @@ def test_a_block_stopped_with_the_server_is_interrupted_and_goes_on(tmp_path: Pa
         assert seat2["match_id"] != seat["match_id"] and seat2["first_trial"] == 0
     finally:
         again.stop()
+
+
+def test_trials_given_up_at_their_start_store_a_trace_the_records_and_report_read(
+    live: LiveServer,
+) -> None:
+    """A concede sent on trial_start: the trial ends before (or just after) its first tick.
+    Its row is data (``conceded``, a striker's miss), its trace unpacks to at most one row,
+    and the exports and the report read it (figure 8 gets at most its first sample)."""
+    import asyncio
+    import json
+
+    from websockets.asyncio.client import connect
+
+    from arena_core.packed_trace import unpack_trace
+    from server.study_data import trial_rows
+    from tournament.study_report import study_report
+
+    sid = post(live, "/sessions", {"participant": "P11"}).json()["id"]
+    post(live, f"/sessions/{sid}/consent")
+
+    async def give_up(seat: dict[str, Any]) -> None:
+        async with connect(live.http.replace("http", "ws") + seat["ws_path"]) as ws:
+            await ws.send(json.dumps({"type": "join", "role": "striker", "token": seat["token"]}))
+            while True:
+                m = json.loads(await asyncio.wait_for(ws.recv(), 30))
+                if m.get("kind") == "trial_start":
+                    await ws.send(json.dumps({"type": "concede"}))
+                if m.get("kind") == "match_end":
+                    return
+
+    for _ in range(2):  # the practice block, then the data block
+        asyncio.run(give_up(post(live, f"/sessions/{sid}/next").json()))
+    view = httpx.get(f"{live.http}/api/study/sessions/{sid}", timeout=10).json()
+    assert view["state"] == "done"
+    conn = sqlite3.connect(live.db)
+    conn.row_factory = sqlite3.Row
+    try:
+        stored = conn.execute(
+            "SELECT t.outcome, t.ticks, t.duration_s, t.trace_gz FROM trials t"
+            " JOIN matches m ON m.id = t.match_id WHERE m.study_session = ?",
+            (sid,),
+        ).fetchall()
+        rows = [r for r in trial_rows(conn) if r["participant"] == "P11"]
+        report = study_report(conn)
+    finally:
+        conn.close()
+    assert [r["outcome"] for r in stored] == ["conceded"] * 5
+    for r in stored:
+        trace = unpack_trace(r["trace_gz"])
+        assert r["ticks"] <= 1 and len(trace["rows"]) == r["ticks"]
+        assert r["duration_s"] == pytest.approx(0.02 * r["ticks"])
+        assert [e["kind"] for e in trace["events"]][-1] == "outcome"
+    assert sum(r["data"] for r in rows) == 4 and not any(r["outcome"] == "goal" for r in rows)
+    assert all(len(s) <= 1 for s in report.figure8["s"])

@@ -218,6 +218,7 @@ export class Game extends EventTarget {
     if (this.answered && this.answered.trial === trial && this.answered.tick >= tick) return;
     this.answered = { trial, tick };
     const action = this.input.read();
+    if (this.input.concedePressed()) this.concede(); // the pad's B, read at the input rate
     if (this.conn.sendInput(tick, action)) {
       this.inputsSent += 1;
       this.lastAction = action;

@@ -33,6 +33,7 @@ export const KEY_HELP = {
     ["left stick", "walk (up: forward, sideways: step)"],
     ["right stick, sideways", "turn"],
     ["A (bottom face button)", "kick (striker); dive (keeper), to the side the left stick points"],
+    ["B (right face button)", "give this trial up (before the kick), as G"],
   ],
 };
 
@@ -58,6 +59,7 @@ export class InputController {
     this.gamepadIndex = null;
     this.gamepadButtonWasDown = false;
     this.gamepadTap = false;
+    this.concedeWasDown = false;
     this._down = (e) => this.onKey(e, true);
     this._up = (e) => this.onKey(e, false);
     this._blur = () => this.keys.clear();
@@ -136,6 +138,17 @@ export class InputController {
     if (this.role === "keeper" && down && a.dy !== 0) a.dive = Math.sign(a.dy);
     const active = down || a.dx !== 0 || a.dy !== 0 || a.dtheta !== 0;
     return { action: a, active };
+  }
+
+  /** The pad's B button (standard mapping 1) went down since the last call: the player gives
+   * the trial up, as with G (arena teleop's pad B too). */
+  concedePressed() {
+    const pad = this.gamepad();
+    const b = pad && pad.buttons && pad.buttons[1];
+    const down = Boolean(b && (b.pressed || b.value > 0.5));
+    const edge = down && !this.concedeWasDown;
+    this.concedeWasDown = down;
+    return edge;
   }
 
   /** The action to send now; clears the taps seen since the last call. */
