@@ -28,7 +28,7 @@ from fastapi import APIRouter, HTTPException, Request, Response
 from pydantic import Field
 from starlette.datastructures import Headers
 from starlette.responses import JSONResponse
-from starlette.types import ASGIApp, Receive, Scope, Send
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from arena_core.protocol import Body
 from server.admission import Bucket, ReconnectGuard
@@ -208,6 +208,8 @@ class OriginCheck:
 # --- HTTP requests per address ------------------------------------------------------------
 
 MAX_REFUSAL_DELAY_S = 1.0
+BYTES_A_REQUEST = 64 * 1024  # a response counts one request more for each of these it sends
+MAX_EXTRA_REQUESTS = 16.0  # ... at most this many more (a big export costs under a second)
 
 
 class RequestRate:
@@ -218,6 +220,11 @@ class RequestRate:
     wait (at most ``MAX_REFUSAL_DELAY_S``): a client that polls flat out, one request
     after the other, is paced to the budget instead of spinning on refusals, each of
     which costs the loop the matches tick on.
+
+    A response counts one request more for each ``BYTES_A_REQUEST`` of body it sent (at
+    most ``MAX_EXTRA_REQUESTS`` more): writing the bytes is most of what a big answer
+    costs the loop (a 290 KB listing, ``limit=1000`` over 400 matches, is written on
+    it), so a client reading it flat out gets about a fifth as many.
     """
 
     def __init__(self, app: ASGIApp, settings: ServerSettings, faults: ClientFaults) -> None:
@@ -233,9 +240,25 @@ class RequestRate:
             return
         client = scope.get("client")
         host = str(client[0]) if client else "?"
-        wait = self.guard.admit(host, time.monotonic())
+        guard = self.guard
+        wait = guard.admit(host, time.monotonic())
         if wait <= 0:
-            await self.app(scope, receive, send)
+            if host in guard.exempt or guard.rate <= 0:
+                await self.app(scope, receive, send)
+                return
+            sent = 0
+
+            async def counted(message: Message) -> None:
+                nonlocal sent
+                if message["type"] == "http.response.body":
+                    sent += len(message.get("body", b""))
+                await send(message)
+
+            try:
+                await self.app(scope, receive, counted)
+            finally:
+                extra = min(MAX_EXTRA_REQUESTS, sent // BYTES_A_REQUEST)
+                guard.charge(host, extra, time.monotonic())
             return
         self.faults.report(host, "http_rate_limited", "429", logging.INFO)
         delay = min(wait, MAX_REFUSAL_DELAY_S)

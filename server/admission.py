@@ -269,6 +269,15 @@ class ReconnectGuard:
             return 0.0
         return (1.0 - e.handshakes.level) / self.rate
 
+    def charge(self, host: str, tokens: float, now: float) -> None:
+        """Take ``tokens`` more from ``host``'s budget, into debt down to ``-burst`` (a
+        request that turned out to cost more than one: server/access.py)."""
+        if host in self.exempt or self.rate <= 0 or tokens <= 0:
+            return
+        b = self._entry(host, now).handshakes
+        b.level = max(-self.burst, b.peek(now) - tokens)
+        b.at = now
+
     def offended(self, host: str, now: float) -> None:
         if host in self.exempt or self.backoff_s <= 0:
             return

@@ -140,12 +140,15 @@ async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
 
 
 @router.get("/matches", response_model=list[MatchInfo])
-def list_matches(
+async def list_matches(
     request: Request, hub: Hub, limit: Annotated[int, Query(ge=1, le=1000)] = 200
 ) -> Response:
-    """Newest first. Built in a worker thread as JSON, ended matches from a cache
-    (server/match_listing.py): nothing of it runs on the loop that ticks the matches."""
-    body = listing_of(request.app.state, info_from_row).json(hub, limit)
+    """Newest first. The bytes kept from the last listing while nothing changed, else built
+    in a worker thread as JSON, ended matches from a cache (server/match_listing.py)."""
+    listing = listing_of(request.app.state, info_from_row)
+    body = listing.kept(hub, limit)
+    if body is None:
+        body = await run_in_threadpool(listing.json, hub, limit)
     return Response(body, media_type="application/json")
 
 

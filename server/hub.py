@@ -59,6 +59,8 @@ class MatchHub:
         self.settings = settings
         self.records = records
         self.matches: dict[str, Match] = {}
+        self.live: dict[str, Match] = {}  # the matches not ended yet
+        self.version = 0  # one more at each match created, ended or out of memory
         self.stats = TickStats()
         self.metronome = Metronome()  # realtime ticks' wake-ups; started by start()
         self.started = time.monotonic()
@@ -153,6 +155,8 @@ class MatchHub:
             }
         )
         self.matches[match_id] = match
+        self.live[match_id] = match
+        self.version += 1
         match.start()
         reaper = asyncio.get_running_loop().create_task(self._reap(match))
         self._reapers.add(reaper)
@@ -189,11 +193,18 @@ class MatchHub:
             match.end(f"expired: not all seats joined in {self.settings.waiting_expiry_s:g} s")
 
     async def _reap(self, match: Match) -> None:
-        await match.wait_done()
+        try:
+            await match.wait_done()
+        finally:
+            self.live.pop(match.id, None)
+            self.version += 1
         if match.id == self.exhibition_id:
             self._exhibition_ended(match)
-        await asyncio.sleep(self.settings.ended_match_linger_s)
-        self.matches.pop(match.id, None)
+        try:
+            await asyncio.sleep(self.settings.ended_match_linger_s)
+        finally:
+            self.matches.pop(match.id, None)
+            self.version += 1
 
     def get(self, match_id: str) -> Match | None:
         return self.matches.get(match_id)

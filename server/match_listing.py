@@ -16,14 +16,23 @@ lateness p99 from 0.94 to 36 ms). Now the handler returns the bytes made here:
   (one ``SELECT``), so a client polling it flat out costs a few attribute reads
   and one query a request, where Python work in the worker thread took the GIL
   from the tick loop at every one of its system calls;
-- everything runs in the caller's thread (a worker), nothing on the loop but the
-  write of the bytes.
+- a request whose listing was made less than ``KEEP_S`` ago, and whose live
+  matches show what they showed then, is answered on the loop from the kept
+  bytes (``kept``: a few attribute reads a live match, no query, no thread);
+  only the others go to a worker thread (``json``). The hop to a thread and
+  back was most of what a poller cost the loop: each wake-up of the worker
+  took the GIL from the tick loop (issue 23: +1.3 ms of realtime p99, polled
+  flat out). Matches change only through this server, and a live match stays in
+  ``hub.matches`` for ``ended_match_linger_s`` after it ended, so the live keys
+  see every change the server makes at once; what another program writes to
+  the records shows within ``KEEP_S``.
 """
 
 from __future__ import annotations
 
 import sqlite3
 import threading
+import time
 from collections import OrderedDict
 from collections.abc import Callable
 
@@ -33,6 +42,7 @@ from server.matches import Match
 
 MAX_CACHED = 4096  # ended matches' JSON kept (about 1-2 KB each)
 LIVE_STATUSES = ("waiting", "running")  # a row in these may still change
+KEEP_S = 1.0  # a kept listing is answered on the loop for this long (if its live keys hold)
 
 
 def _encode(info: MatchInfo) -> bytes:
@@ -47,6 +57,12 @@ def _live_key(m: Match) -> tuple[object, ...]:
     return (r.status, r.trial_index, len(r.results), r.ended_at, r.paused, len(r.spectators), seats)
 
 
+def _shown(hub: MatchHub) -> tuple[object, ...]:
+    """What the in-memory matches show: the hub's count of matches created, ended and let go
+    (an ended match shows the same until it goes), and each live match's key."""
+    return (hub.version, tuple((m.id, _live_key(m)) for m in list(hub.live.values())))
+
+
 class MatchListing:
     """The listing's JSON; ``info_of_row`` builds a recorded match's ``MatchInfo``."""
 
@@ -54,10 +70,12 @@ class MatchListing:
         self.info_of_row = info_of_row
         self._ended: OrderedDict[str, bytes] = OrderedDict()
         self._live: dict[str, tuple[tuple[object, ...], float, bytes]] = {}  # key, created, JSON
-        self._bodies: dict[int, tuple[object, bytes]] = {}  # limit -> (what it showed, body)
+        # limit -> (what it showed, body, when it was made or found unchanged)
+        self._bodies: dict[int, tuple[tuple[object, tuple[object, ...]], bytes, float]] = {}
         self._lock = threading.Lock()
         self.built = 0  # rows built from the records (the rest came from the cache)
         self.bodies_built = 0  # whole listings made (the rest were kept ones)
+        self.answered_on_loop = 0  # requests answered by ``kept``
 
     def _recorded(self, hub: MatchHub, match_id: str) -> bytes | None:
         with self._lock:
@@ -108,21 +126,31 @@ class MatchListing:
         out.sort(key=lambda e: e[0], reverse=True)
         return out[:limit]
 
+    def kept(self, hub: MatchHub, limit: int) -> bytes | None:
+        """(On the loop) The body kept for ``limit`` if it is younger than ``KEEP_S`` and the
+        live matches show what they showed; None: build it with ``json`` (in a thread)."""
+        kept = self._bodies.get(limit)
+        if kept is None or time.monotonic() - kept[2] > KEEP_S or kept[0][1] != _shown(hub):
+            return None
+        self.answered_on_loop += 1
+        return kept[1]
+
     def json(self, hub: MatchHub, limit: int) -> bytes:
         """The body of ``GET /api/matches?limit=``: a JSON array of ``MatchInfo``."""
-        matches = list(hub.matches.values())
+        live = _shown(hub)  # before the build: a change meanwhile makes the next one build
         with hub.records.reading() as c:
             recorded = tuple(c.execute("SELECT count(*), max(created_at) FROM matches").fetchone())
-        shown = (recorded, tuple((m.id, _live_key(m)) for m in matches))
+        shown = (recorded, live)
         kept = self._bodies.get(limit)
         if kept is not None and kept[0] == shown:
-            return kept[1]
-        body = b"[" + b",".join(data for _, data in self.entries(hub, limit)) + b"]"
-        self.bodies_built += 1
+            body = kept[1]
+        else:
+            body = b"[" + b",".join(data for _, data in self.entries(hub, limit)) + b"]"
+            self.bodies_built += 1
         with self._lock:
-            if len(self._bodies) >= 16:  # limits asked for: 1..1000, a few in practice
-                self._bodies.clear()
-            self._bodies[limit] = (shown, body)
+            if len(self._bodies) >= 16 and limit not in self._bodies:
+                self._bodies.clear()  # limits asked for: 1..1000, a few in practice
+            self._bodies[limit] = (shown, body, time.monotonic())
         return body
 
 
