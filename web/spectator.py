@@ -8,6 +8,8 @@ say what the connection is doing (``connecting``, ``connected``,
 ``agents.session_client.SessionClient``: a dropped one is joined again after a
 growing back-off; the match's end (``match_end`` or close 1000) and an unknown
 match (close 4004) end ``run``, as does any other final close of the protocol.
+The spectator is a shell: ``agents.client_core.ClientCore`` says what each message
+means (a pong, the match's end), ``agents.match_url`` reads the server's URL.
 """
 
 from __future__ import annotations
@@ -15,12 +17,11 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
-from urllib.parse import urlsplit, urlunsplit
 
-from websockets.exceptions import ConnectionClosed
-
+from agents.client_core import ClientCore, ClientEvent, MatchOver, PongSeen
+from agents.match_url import parse_match_url
 from agents.session_client import Backoff, Link, SessionClient, SessionLost, SessionRefused
 from arena_core.protocol import FINAL_CLOSES, CloseCode
 
@@ -32,13 +33,8 @@ PING_EVERY_S = 2.0
 
 
 def ws_url(base_url: str, match_id: str) -> str:
-    """``http://host:port`` (or ``ws://...``) to the match's websocket URL."""
-    parts = urlsplit(base_url)
-    if parts.scheme not in ("http", "https", "ws", "wss") or not parts.netloc:
-        raise ValueError(f"not a server URL: {base_url!r} (expected http://host:port)")
-    scheme = "wss" if parts.scheme in ("https", "wss") else "ws"
-    path = parts.path.rstrip("/") + f"/ws/matches/{match_id}"
-    return urlunsplit((scheme, parts.netloc, path, "", ""))
+    """``http://host:port`` (or ``ws://...``, or under a path) to the match's websocket URL."""
+    return parse_match_url(base_url, base=True).ws_url(match_id)
 
 
 class Spectator:
@@ -47,6 +43,7 @@ class Spectator:
         self.match_id = match_id
         self.on_message = on_message
         self.received = 0
+        self.core = ClientCore("spectator")
         self.session: SessionClient | None = None
 
     @property
@@ -68,17 +65,18 @@ class Spectator:
             max_size=2**20,
             open_timeout_s=5.0,
             on_status=self._status,
+            core=self.core,
         )
         self.session = session
+        final: list[str] = []
+
+        async def body(link: Link) -> bool:
+            reason = await self._session(link, stop)
+            final.append(reason)
+            return True
+
         try:
-            async with session:
-                async for link in session:
-                    try:
-                        final = await self._session(link, stop)
-                    except ConnectionClosed:
-                        continue
-                    self._status("ended", final)
-                    return
+            done = await session.play(body)
         except SessionRefused as e:
             if e.error is not None:
                 self._deliver(e.error.model_dump(mode="json"))
@@ -88,6 +86,9 @@ class Spectator:
         except SessionLost as e:
             self._status("failed", str(e))
             return
+        if done:
+            self._status("ended", final[-1] if final else self._end_words())
+            return
         self._status("ended", "stopped" if stop.is_set() else FINAL_CLOSES[CloseCode.NORMAL])
 
     def _deliver(self, msg: Message) -> None:
@@ -96,29 +97,43 @@ class Spectator:
 
     async def _session(self, link: Link, stop: asyncio.Event) -> str:
         """One joined connection; returns why the match is over (ConnectionClosed: dropped)."""
-        for early in (*link.early, link.welcome_text):
-            self._take(early)
-        while True:
+        for early in (*link.early, link.welcome_text):  # the core has read them (the join)
+            msg = _dict_of(early)
+            if msg is not None:
+                self._deliver(msg)
+        reason = self._meaning(link.events)
+        while reason is None:
             text = await link.recv(stop=stop)
             if text is None:
                 return "stopped"
             reason = self._take(text)
-            if reason is not None:
-                return reason
+        return reason
 
     def _take(self, text: str | bytes) -> str | None:
         """Hand one message on; the match's end reason if it was ``match_end``."""
-        try:
-            msg = json.loads(text)
-        except ValueError:
+        msg = _dict_of(text)
+        if msg is None:
             return None  # not ours to repair; the next frame will do
-        if not isinstance(msg, dict):
-            return None
-        kind = msg.get("type")
-        if kind == "pong" and self.session is not None:
-            sent = msg.get("client_time")
-            self.session.saw_pong(float(sent) if isinstance(sent, int | float) else None)
+        reason = self._meaning(self.core.receive_value(msg))
         self._deliver(msg)
-        if kind == "event" and msg.get("kind") == "match_end":
-            return str((msg.get("detail") or {}).get("reason") or "the match ended")
+        return reason
+
+    def _meaning(self, events: Iterable[ClientEvent]) -> str | None:
+        """Pongs to the session's round trip; the end reason if the match is over."""
+        for event in events:
+            if isinstance(event, PongSeen) and self.session is not None:
+                self.session.saw_pong(event.pong.client_time)
+            elif isinstance(event, MatchOver):
+                return self._end_words()
         return None
+
+    def _end_words(self) -> str:
+        return self.core.end_reason or "the match ended"
+
+
+def _dict_of(text: str | bytes) -> Message | None:
+    try:
+        msg = json.loads(text)
+    except ValueError:
+        return None
+    return msg if isinstance(msg, dict) else None
