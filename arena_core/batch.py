@@ -37,6 +37,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import pymunk
 from scipy.signal import lfilter
 
 from arena_core import chipmunk
@@ -127,6 +128,57 @@ else:  # pragma: no cover - a numpy with its own trigonometry (SVML on AVX-512)
         _mapped(math.atan2),
     )
 hypot = _mapped(math.hypot)
+
+
+def _body_layout() -> tuple[int, int, int, int] | None:
+    """Where a cpBody keeps, in doubles: the velocity, the angle, the angular velocity and
+    the position as ``cpBodyGetPosition`` reads it (the body's transform); None if the
+    pinned pymunk's layout is not the one found here (then every read goes through
+    ``arena_core.chipmunk``). Written as ``cpBodySetVelocity`` does but for the wake-up,
+    which a space that never sleeps (ours) does not need."""
+    if not chipmunk.FAST:
+        return None
+    try:
+        from pymunk._chipmunk import ffi, lib
+
+        body = pymunk.Body(5.2, float("inf"))
+        body.position = (1.25, 2.5)
+        body.velocity = (3.75, 4.125)
+        body.angle = 0.3125
+        body.angular_velocity = 0.6875
+        m = memoryview(ffi.buffer(ffi.cast("char *", body._body), _BODY_BYTES)).cast("d")
+        found: list[Any] = m.tolist()
+        v, a, w = found.index(3.75), found.index(0.3125), found.index(0.6875)
+        m[v], m[v + 1], m[a], m[w] = -0.5, 0.75, 0.125, -0.25
+        got = lib.cpBodyGetVelocity(body._body)
+        if (got.x, got.y, lib.cpBodyGetAngle(body._body)) != (-0.5, 0.75, 0.125):
+            return None
+        if lib.cpBodyGetAngularVelocity(body._body) != -0.25:
+            return None
+        values = m.tolist()
+        for p in range(len(values) - 1, 0, -1):  # the transform's tx, ty come last
+            if values[p - 1 : p + 1] == [1.25, 2.5]:
+                m[p - 1], m[p] = 9.5, -8.5
+                q = lib.cpBodyGetPosition(body._body)
+                return (v, a, w, p - 1) if (q.x, q.y) == (9.5, -8.5) else None
+    except (ImportError, AttributeError, ValueError, TypeError):  # pragma: no cover
+        return None
+    return None  # pragma: no cover
+
+
+_BODY_BYTES = 8 * 24
+BODY_LAYOUT = _body_layout()
+
+
+def _body_memory(body: pymunk.Body) -> Any:
+    """The body's C struct as doubles (``BODY_LAYOUT``'s offsets), or None."""
+    if BODY_LAYOUT is None:
+        return None
+    from pymunk._chipmunk import ffi
+
+    return memoryview(ffi.buffer(ffi.cast("char *", body._body), _BODY_BYTES)).cast("d")
+
+
 _step_c: Any = chipmunk._lib.cpSpaceStep if chipmunk.FAST else None
 
 
@@ -236,6 +288,9 @@ class _Slot:
     dive_land_t: float | None = None
     dive_side: int = 0
     ptr: Any = None  # the space's C pointer, for cpSpaceStep
+    ms: Any = None  # the bodies' memory (striker, keeper, ball), with BODY_LAYOUT
+    mk: Any = None
+    mb: Any = None
     dirty: bool = True  # step through pymunk (bodies to check after the set-up, a leg added)
 
 
@@ -341,6 +396,7 @@ class TrialBatch:
             chipmunk.handle(bodies.ball),
         )
         s.ptr = bodies.space._space if _step_c is not None else None
+        s.ms, s.mk, s.mb = (_body_memory(b) for b in (bodies.striker, bodies.keeper, bodies.ball))
         bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=self._keeper_touch(slot))
         bodies.space.on_collision(CT_BALL, CT_POST, begin=self._post(slot))
         self.slots[slot] = s
@@ -513,12 +569,116 @@ class TrialBatch:
         vel_x, vel_y, w, set_w = self._drive(st[:, 2::3][:, :2], np.stack((sa, ka), axis=1))
         # physics, per slot: the velocities, the substeps, the ball's rolling friction
         timed = self.timed.tolist()
-        h = self._h
-        nsub = self._substeps
-        decel = self._decel
         out: list[float] = []
         extend = out.extend
         vxl, vyl, wl, swl = vel_x.tolist(), vel_y.tolist(), w.tolist(), set_w.tolist()
+        if BODY_LAYOUT is not None:
+            self._physics_memory(idx, vxl, vyl, wl, swl, timed, t0, extend)
+        else:
+            self._physics_calls(idx, vxl, vyl, wl, swl, timed, t0, extend)
+        new = np.array(out).reshape(m, 11)
+        # the trace row: the state the actions were applied to
+        if self.keep_traces:
+            self._write_rows(idx, sel, ticks, t0, st, sa, ka)
+        self.tick += active
+        self.state[sel] = new[:, :10]
+        prev = self.last_d_star[sel]
+        self._defined[sel] = np.where(np.isnan(prev), self._defined[sel], prev)
+        self.last_d_star[sel] = _d_star(new[:, 0:3], new[:, 3:6], self._line_x)
+        return self._judge(idx, (ticks[sel] + 1) * self.dt, new[:, 6], new[:, 7], new[:, 10])
+
+    def _physics_memory(
+        self,
+        idx: np.ndarray,
+        vxl: list[list[float]],
+        vyl: list[list[float]],
+        wl: list[list[float]],
+        swl: list[list[bool]],
+        timed: list[bool],
+        t0: np.ndarray,
+        extend: Callable[[tuple[float, ...]], None],
+    ) -> None:
+        """``_physics_calls`` with the bodies read and written in their memory."""
+        assert BODY_LAYOUT is not None
+        V, A, W, P = BODY_LAYOUT
+        V1, P1 = V + 1, P + 1
+        h = self._h
+        nsub = self._substeps
+        decel = self._decel
+        step_c = _step_c
+        slots = self.slots
+        for slot in idx.tolist():
+            s = slots[slot]
+            assert s is not None
+            ms, mk, mb = s.ms, s.mk, s.mb
+            vx, vy, sw = vxl[slot], vyl[slot], swl[slot]
+            if sw[0]:
+                ms[W] = wl[slot][0]
+            ms[V] = vx[0]
+            ms[V1] = vy[0]
+            if sw[1]:
+                mk[W] = wl[slot][1]
+            mk[V] = vx[1]
+            mk[V1] = vy[1]
+            if timed[slot]:
+                start = float(t0[slot])
+                step = s.step
+                for k in range(nsub):
+                    self._timed_commands(slot, s, start + k * h)
+                    step(h)
+                s.dirty = True
+            elif s.dirty:
+                step = s.step
+                for _ in range(nsub):
+                    step(h)
+                s.dirty = False
+            else:
+                ptr = s.ptr
+                for _ in range(nsub):
+                    step_c(ptr, h)
+            bvx = mb[V]
+            bvy = mb[V1]
+            sp = _hypot(bvx, bvy)
+            if sp > 0.0:
+                f = max(0.0, sp - decel) / sp
+                bvx, bvy, sp = bvx * f, bvy * f, sp * f
+                mb[V] = bvx
+                mb[V1] = bvy
+                mb[W] = 0.0
+            a = ms[A]
+            b = mk[A]
+            extend(
+                (
+                    ms[P],
+                    ms[P1],
+                    a if -_PI < a <= _PI else wrap_angle(a),
+                    mk[P],
+                    mk[P1],
+                    b if -_PI < b <= _PI else wrap_angle(b),
+                    mb[P],
+                    mb[P1],
+                    bvx,
+                    bvy,
+                    sp,
+                )
+            )
+
+    def _physics_calls(
+        self,
+        idx: np.ndarray,
+        vxl: list[list[float]],
+        vyl: list[list[float]],
+        wl: list[list[float]],
+        swl: list[list[bool]],
+        timed: list[bool],
+        t0: np.ndarray,
+        extend: Callable[[tuple[float, ...]], None],
+    ) -> None:
+        """Per slot: the robots' velocities, the substeps, the ball's rolling friction,
+        the new state (through ``arena_core.chipmunk``'s calls)."""
+        h = self._h
+        nsub = self._substeps
+        decel = self._decel
         step_c = _step_c
         slots = self.slots
         for slot in idx.tolist():
@@ -576,16 +736,6 @@ class TrialBatch:
                     sp,
                 )
             )
-        new = np.array(out).reshape(m, 11)
-        # the trace row: the state the actions were applied to
-        if self.keep_traces:
-            self._write_rows(idx, sel, ticks, t0, st, sa, ka)
-        self.tick += active
-        self.state[sel] = new[:, :10]
-        prev = self.last_d_star[sel]
-        self._defined[sel] = np.where(np.isnan(prev), self._defined[sel], prev)
-        self.last_d_star[sel] = _d_star(new[:, 0:3], new[:, 3:6], self._line_x)
-        return self._judge(idx, (ticks[sel] + 1) * self.dt, new[:, 6], new[:, 7], new[:, 10])
 
     def _drive(
         self, heading: np.ndarray, a: np.ndarray
@@ -694,6 +844,7 @@ class TrialBatch:
         outcome = s.referee.outcome
         assert outcome is not None
         result = TrialResult(s.index, s.seed, outcome, t, s.referee.kick_command_t, final)
+        s.ms = s.mk = s.mb = None  # views of memory that release_field lets go
         release_field(s.bodies)
         self.slots[slot] = None
         self.active[slot] = False
