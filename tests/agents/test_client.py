@@ -7,7 +7,7 @@ import json
 import pytest
 from pydantic import ValidationError
 
-from agents.client import ObsFrame, decode_server_message, observation_from
+from agents.client_core import ObsFrame, decode_server_message, observation_from
 from arena_core.protocol import SERVER_ADAPTER, EventMsg, ObservationFrame
 from arena_core.trial import PenaltyTrial
 from arena_core.types import Action, Role, TrialConfig
