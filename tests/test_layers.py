@@ -150,3 +150,16 @@ def test_the_purity_check_sees_a_lazy_and_a_server_internal_import(tmp_path: Pat
     inner = tmp_path / "inner.py"
     inner.write_text("from server.records import TrialRow\n")
     assert impure_imports(inner) == {"sqlite3 (server.records)", "time (server.records)"}
+
+
+# The client core (issue 25 item 1), the mirror of the match rules, is pure as they are: of
+# the project it reads arena_core only (checked above), and of the rest nothing of NOT_PURE.
+CLIENT_CORE = ("agents/client_core.py", "agents/match_url.py")
+
+
+@pytest.mark.parametrize("module", CLIENT_CORE)
+def test_the_client_core_imports_no_clock_socket_or_database(module: str) -> None:
+    source = (REPO / module).read_text()
+    top, _ = stdlib_and_server_imports(source)
+    assert top & NOT_PURE == set()
+    assert imported_packages(source) <= {"arena_core"}
