@@ -3,11 +3,15 @@
 // The page is a thin client. The server owns the game; this module draws the
 // server's state frames and answers each observation with one input, so
 // inputs go out at the server's control rate (50 Hz) and never between trials.
+// Each server message is read as the Python clients' core reads it
+// (agents/client_core.py): the same event names, from client_events.js, generated from
+// that module, so a page and an agent call the same message the same thing.
 
 import { MatchConnection } from "./connection.js";
 import { FieldView, FrameBuffer } from "./field.js";
 import { InputController, KEY_HELP } from "./input.js";
-import { CLIENT_MSG } from "./protocol.js";
+import { CLIENT_EVENT, clientEventOf } from "./client_events.js";
+import { CLIENT_MSG, EVENT } from "./protocol.js";
 import { opponentHint, outcomeText, scoreText, trialNumber, verdict } from "./words.js";
 
 // The key that gives the trial in play up (the "concede" message; before the kick only).
@@ -151,23 +155,29 @@ export class Game extends EventTarget {
   }
 
   onMessage(m) {
-    switch (m.type) {
-      case "welcome":
+    switch (clientEventOf(m)) {
+      case CLIENT_EVENT.JOINED:
         return this.onWelcome(m);
-      case "observation":
+      case CLIENT_EVENT.ACT:
         return this.onObservation(m);
-      case "state":
+      case CLIENT_EVENT.STATE:
         this.inTrial = true;
         this.timeLeft = m.time_left_s;
         this.buffer.push(m.trial, m.t, m.state);
         this.answer(m.trial, m.tick);
         return;
-      case "event":
-        return this.onEvent(m);
-      case "error":
-        if (m.ref === "concede") this.banner(`Cannot give up: ${m.message}`, "warn", 2500);
+      case CLIENT_EVENT.ERROR:
+        if (m.ref === CLIENT_MSG.CONCEDE) this.banner(`Cannot give up: ${m.message}`, "warn", 2500);
         return;
-      default:
+      case CLIENT_EVENT.TRIAL_STARTED:
+      case CLIENT_EVENT.OUTCOME:
+      case CLIENT_EVENT.RECORDED:
+      case CLIENT_EVENT.SET_OVER:
+      case CLIENT_EVENT.SEAT_CHANGED:
+      case CLIENT_EVENT.MATCH_OVER:
+      case CLIENT_EVENT.HAPPENED:
+        return this.onEvent(m);
+      default: // pong (the connection reads it), annotation, unreadable
     }
   }
 
@@ -230,41 +240,43 @@ export class Game extends EventTarget {
     this.timeLeft = this.match ? this.match.time_limit_s : null;
   }
 
+  /** An event message, by the client core's name for it (and, for the rest, its kind). */
   onEvent(m) {
     const d = m.detail || {};
-    if (m.kind === "trial_start") {
+    const event = clientEventOf(m);
+    if (event === CLIENT_EVENT.TRIAL_STARTED) {
       this.trial = d.index ?? m.trial;
       this.inTrial = true;
       this.countdownUntil = null;
       this.lastOutcome = null;
       this.kicked = false;
       this.timeLeft = d.time_limit_s ?? this.timeLeft;
-    } else if (m.kind === "kick") {
-      this.kicked = true;
-    } else if (m.kind === "match_paused") {
-      this.paused = true;
-      this.banner("Paused by the operator: wait for them to resume", "warn", 0);
-    } else if (m.kind === "match_resumed") {
-      this.paused = false;
-      this.banner("Resumed", "ok", 1500);
-    } else if (m.kind === "outcome") {
+    } else if (event === CLIENT_EVENT.OUTCOME) {
       this.inTrial = false;
       this.lastOutcome = { outcome: d.outcome, reason: d.reason || "", trial: m.trial, at: performance.now() };
       this.reasons[m.trial] = d.reason || "";
       this.timeLeft = null;
       const n = this.match ? this.match.trials : Infinity;
       if (m.trial + 1 < n) this.startCountdown(this.match ? this.match.intermission_s : 0);
-    } else if (m.kind === "trial_recorded" && d.result) {
+    } else if (event === CLIENT_EVENT.RECORDED && d.result) {
       if (!this.results.some((r) => r.index === d.result.index)) this.results.push(d.result);
-    } else if (m.kind === "set_end" && Array.isArray(d.results)) {
+    } else if (event === CLIENT_EVENT.SET_OVER && Array.isArray(d.results)) {
       this.results = d.results;
-    } else if (m.kind === "kick_rejected" && this.role === "striker") {
-      this.banner(`Kick refused: ${d.reason || "ball not in reach"}`, "warn", 1200);
-    } else if (m.kind === "seat_dropped" && d.role !== this.role) {
+    } else if (event === CLIENT_EVENT.SEAT_CHANGED && m.kind === EVENT.SEAT_DROPPED && d.role !== this.role) {
       this.banner(`The ${d.role} disconnected`, "warn", 2000);
-    } else if (m.kind === "match_end") {
+    } else if (event === CLIENT_EVENT.MATCH_OVER) {
       this.nextMatch = typeof d.next_match === "string" ? d.next_match : null;
       this.finish(d.reason || "the match is over");
+    } else if (m.kind === EVENT.KICK) {
+      this.kicked = true;
+    } else if (m.kind === EVENT.MATCH_PAUSED) {
+      this.paused = true;
+      this.banner("Paused by the operator: wait for them to resume", "warn", 0);
+    } else if (m.kind === EVENT.MATCH_RESUMED) {
+      this.paused = false;
+      this.banner("Resumed", "ok", 1500);
+    } else if (m.kind === EVENT.KICK_REJECTED && this.role === "striker") {
+      this.banner(`Kick refused: ${d.reason || "ball not in reach"}`, "warn", 1200);
     }
     this.drawHud();
   }
