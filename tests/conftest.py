@@ -14,6 +14,13 @@ if TYPE_CHECKING:
     from playwright.sync_api import Browser, Page
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """Playwright's ``expect`` retries its check up to 20 s, not 5: the machine is shared."""
+    from playwright.sync_api import expect
+
+    expect.set_options(timeout=20_000)
+
+
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Browser]:
     """Debian's headless Chromium, as the pages' users run it (never a downloaded one)."""

@@ -23,6 +23,7 @@ import httpx
 import pytest
 
 from tests.loopback import start_serve_process
+from tests.waiting import wait_for
 
 
 @dataclass
@@ -62,15 +63,11 @@ class Served:
             assert time.monotonic() < deadline, f"{len(trials)} of {n} trials in {timeout_s} s"
             time.sleep(0.2)
 
+    def alive(self) -> None:
+        assert self.proc.poll() is None, f"arena serve exited: {self.log_text()}"
+
     def wait_for(self, pred: Callable[[], Any], timeout_s: float = 30.0, what: str = "") -> Any:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            got = pred()
-            if got:
-                return got
-            assert self.proc.poll() is None, f"arena serve exited: {self.log_text()}"
-            assert time.monotonic() < deadline, f"not reached in {timeout_s} s: {what}"
-            time.sleep(0.1)
+        return wait_for(pred, timeout_s, what, interval_s=0.1, alive=self.alive)
 
     def wait_trial_time(self, match_id: str, t_s: float, timeout_s: float = 60.0) -> float:
         """Watch the match as a spectator until its live trial's clock reaches ``t_s``."""

@@ -9,13 +9,14 @@ stored, and no timeout is ever stored for the empty seat (the time limit is 20 s
 from __future__ import annotations
 
 import json
+import re
 import sqlite3
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
-from playwright.sync_api import Browser
+from playwright.sync_api import Browser, expect
 
 from tests.flows.conftest import ServeFactory
 from tests.flows.readme import readme_emphasis
@@ -48,10 +49,13 @@ def test_a_tab_closed_mid_block_gives_an_abandoned_match_and_no_timeouts(
     keys = page.locator("[data-hud=keys]").text_content() or ""
     assert "give this trial up" in keys  # the Controls box says so
     button = page.locator("[data-hud=concede]")
-    assert button.is_enabled() and [button.inner_text()] == readme_emphasis(21)
+    (label,) = readme_emphasis(21)
+    expect(button).to_be_enabled()
+    expect(button).to_have_text(label)
     page.keyboard.press("KeyG")
-    page.wait_for_selector("[data-hud=results] li[data-outcome=conceded]")
-    assert "Given up by the striker" in page.locator("[data-hud=results]").inner_text()
+    expect(page.locator("[data-hud=results] li[data-outcome=conceded]")).to_contain_text(
+        "Given up by the striker"
+    )
     # the next trial starts: the tab is closed while it is in play
     page.wait_for_function("() => window.arena.game.inTrial && window.arena.game.trial === 1")
     assert not errors, errors
@@ -78,6 +82,5 @@ def test_a_tab_closed_mid_block_gives_an_abandoned_match_and_no_timeouts(
     lobby = browser.new_page()
     lobby.goto(served.url + "/")
     reason = lobby.locator(f"tr:has-text('{mid}') .reason")
-    reason.wait_for()
-    assert reason.inner_text().startswith("Abandoned: the striker's seat was empty")
+    expect(reason).to_have_text(re.compile(r"^Abandoned: the striker's seat was empty"))
     lobby.close()

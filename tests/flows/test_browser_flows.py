@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Page, expect
 
 from tests.flows.conftest import Served, ServeFactory
 from tests.flows.readme import readme_emphasis, readme_text
@@ -85,8 +85,8 @@ def test_play_goalkeeper_against_bis_to_an_outcome(arena_serve: ServeFactory, pa
     assert info["seats"]["striker"]["agent"] == "bis" and info["seats"]["keeper"]["kind"] == "human"
     # The page tells the keeper what it faces (docs/bis.md, "The target test").
     hint = page.locator("[data-hud=hint]")
-    hint.wait_for(state="visible", timeout=15000)
-    assert "standing still does not stop it" in hint.inner_text()
+    expect(hint).to_be_visible(timeout=15000)
+    expect(hint).to_contain_text("standing still does not stop it")
     # The keeper stands still, no key pressed (issue 21: a keeper on the centre line once
     # waited out the 60 s limit): BIS shoots within the limit all the same.
     page.wait_for_function("() => window.arena.game.inTrial", timeout=30000)
@@ -169,15 +169,9 @@ def test_example_5_the_lobby_lists_running_matches_with_seats_and_score(
     served.wait_trials(m["id"], 1)
     page.goto(served.url + "/")
     row = page.locator(f"#matches tr[data-match={m['id']}]")
-    row.wait_for()
     goals = sum(t["outcome"] == "goal" for t in served.get(f"/api/matches/{m['id']}/trials"))
-    page.wait_for_function(
-        "([id, g]) => { const r = document.querySelector(`#matches tr[data-match=${id}]`);"
-        " return r && r.innerText.includes(String(g)); }",
-        arg=[m["id"], goals],
-    )
-    text = row.inner_text()
-    assert "feint" in text and "hag" in text
+    for says in (str(goals), "feint", "hag"):
+        expect(row).to_contain_text(says)
 
 
 def test_example_4_the_custom_match_form(arena_serve: ServeFactory, page: Page) -> None:

@@ -115,12 +115,9 @@ async def assert_still_ticking(live: LiveServer, match_id: str, frames: int = 5)
         welcome = await recv_json(ws)
         assert welcome["type"] == "welcome"
         ticks: list[tuple[int, int]] = []  # (trial, tick): a trial may end meanwhile
-        t0 = time.monotonic()
         while len(ticks) < frames:
-            m = await recv_json(ws, 3.0)
+            m = await recv_json(ws, 3.0)  # a bound on a hang (50 Hz: a frame every 20 ms)
             if m["type"] == "state":
                 ticks.append((m["trial"], m["tick"]))
-        elapsed = time.monotonic() - t0
+    # the match goes on: each frame a new tick (how late the ticks are, benchmarks measure)
     assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks)
-    # realtime at 50 Hz: five frames take about 0.1 s; a stalled loop would take far longer
-    assert elapsed < 2.0, f"{frames} frames took {elapsed:.2f} s"

@@ -6,13 +6,13 @@ import asyncio
 import json
 import sqlite3
 import subprocess
-import time
 from typing import Any
 
 import httpx
 
 from tests.flows.readme import readme_argv
 from tests.server.conftest import LiveServer, drop, recv_json, recv_until, send, ws_connect
+from tests.waiting import wait_for
 
 
 def _match(live: LiveServer, **kw: Any) -> dict[str, Any]:
@@ -37,13 +37,11 @@ def _events(live: LiveServer, match_id: str) -> list[tuple[int, str, dict[str, A
 
 
 def _ended(live: LiveServer, match_id: str, timeout_s: float = 10.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while True:
+    def ended() -> dict[str, Any] | None:
         m: dict[str, Any] = httpx.get(f"{live.http}/api/matches/{match_id}", timeout=5).json()
-        if m["status"] == "ended":
-            return m
-        assert time.monotonic() < deadline, m
-        time.sleep(0.05)
+        return m if m["status"] == "ended" else None
+
+    return wait_for(ended, timeout_s, f"{match_id} ended")
 
 
 def test_a_concede_over_the_websocket_is_stored_as_conceded(live: LiveServer) -> None:

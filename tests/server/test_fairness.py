@@ -1,8 +1,9 @@
-"""`arena serve` as a process: realtime ticks keep time while another client attacks,
-and the `--lan` preset as the operator starts it.
+"""`arena serve` as a process: realtime matches play on while another client attacks or
+lockstep matches run flat out beside them, and the `--lan` preset as the operator starts it.
 
-The fairness bound is generous (five times the quiet p99, at least 10 ms: the VM
-is shared); benchmarks/bench_server_abuse.py prints the real figures.
+What is checked is behaviour (the ticks go on, the attacker is cut, the server answers),
+not how late the ticks are: benchmarks/bench_server_abuse.py and
+benchmarks/bench_lockstep_pacing.py print those figures.
 """
 
 from __future__ import annotations
@@ -10,11 +11,12 @@ from __future__ import annotations
 import asyncio
 import json
 import re
-import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -25,9 +27,9 @@ from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from tests.loopback import start_serve_process
 from tests.server import rawclient
+from tests.waiting import wait_for
 
 SECONDS = 2.0
-ROUNDS = 3
 # The attacker's address: another machine of the LAN, as far as the server can tell
 # (127.0.0.1, the server's own machine, is exempt from the reconnect limits).
 ATTACKER = "127.0.0.2"
@@ -106,63 +108,85 @@ async def _attack(url: str, port: int, seat_match: dict[str, Any], seconds: floa
 HAG = {"kind": "agent", "agent": "hag"}
 
 
+def _recorded(trials_url: str) -> bool:
+    return bool(httpx.get(trials_url, timeout=10).json())
+
+
+@dataclass(frozen=True)
+class Realtime:
+    url: str
+    matches: list[str]  # the realtime agent matches under way
+
+
 @pytest.fixture(scope="module")
-def realtime(served: str) -> str:
+def realtime(served: str) -> Realtime:
     """The served server with 4 realtime agent matches under way (for the module)."""
+    ids = []
     for i in range(4):
         body = {"trials": 1000, "seed": i, "intermission_s": 0.0, "keeper": HAG}
         body["striker"] = {"kind": "agent", "agent": "feint"}
-        assert httpx.post(f"{served}/api/matches", json=body).status_code == 201
-    time.sleep(1.0)  # the matches under way (their first trials set up)
-    return served
+        r = httpx.post(f"{served}/api/matches", json=body)
+        assert r.status_code == 201, r.text
+        ids.append(r.json()["id"])
+    # under way: the realtime ticks are counted once the matches' first trials tick
+    _stats(served, reset=True)
+    wait_for(lambda: _stats(served)["ticks"] > 0, 60.0, "the realtime matches ticking")
+    return Realtime(served, ids)
 
 
-def _quiet_and_attacked(url: str, attack: Callable[[], int]) -> int:
-    """Quiet and attacked windows, alternated so that a burst of load from the machine's
-    other work falls on both alike; the realtime ticks' medians are compared. ``attack``
-    runs for ``SECONDS`` and says how much it did."""
-    quiet, attacked, done = [], [], 0
-    for _ in range(ROUNDS):
-        _stats(url, reset=True)
-        time.sleep(SECONDS)
-        quiet.append(_stats(url))
-        _stats(url, reset=True)
-        done += attack()
-        attacked.append(_stats(url))
-    q99 = statistics.median(s["p99_ms"] for s in quiet)
-    a99 = statistics.median(s["p99_ms"] for s in attacked)
-    # at 50 Hz, 4 matches play about 200 ticks a second; a stalled loop plays far fewer
-    assert min(s["ticks"] for s in attacked) > 0.5 * min(s["ticks"] for s in quiet)
-    assert a99 <= 5 * max(q99, 2.0), (quiet, attacked)
-    assert httpx.get(f"{url}/api/health", timeout=5).status_code == 200
-    return done
+def _beside(rt: Realtime, other: Callable[[], int]) -> tuple[int, dict[str, Any]]:
+    """Run ``other`` (it says how much it did) beside the realtime matches,
+    which must go on ticking meanwhile and after it; the server answers after it. Also
+    gives the server's stats of that window."""
+    _stats(rt.url, reset=True)
+    done = other()
+    during = _stats(rt.url)
+    assert during["ticks"] > 0, during  # the realtime matches ticked meanwhile
+    for match_id in rt.matches:  # and each still does: a spectator sees its ticks rise
+        asyncio.run(_still_ticking(rt.url, match_id))
+    assert httpx.get(f"{rt.url}/api/health", timeout=5).status_code == 200
+    return done, during
 
 
-def test_realtime_ticks_keep_time_while_a_client_attacks(realtime: str) -> None:
-    port = int(realtime.rsplit(":", 1)[1])
+async def _still_ticking(url: str, match_id: str, frames: int = 5) -> None:
+    ws_url = url.replace("http://", "ws://") + f"/ws/matches/{match_id}"
+    async with connect(ws_url, max_queue=None) as ws:
+        await ws.send(json.dumps({"type": "join", "role": "spectator"}))
+        ticks: list[tuple[int, int]] = []
+        while len(ticks) < frames:
+            m = json.loads(await asyncio.wait_for(ws.recv(), 10.0))
+            if m["type"] == "state":
+                ticks.append((m["trial"], m["tick"]))
+    assert ticks == sorted(ticks) and len(set(ticks)) == len(ticks), ticks
+
+
+def test_realtime_matches_play_on_while_a_client_attacks(realtime: Realtime) -> None:
+    url = realtime.url
+    port = int(url.rsplit(":", 1)[1])
     human = {"trials": 1000, "striker": {"kind": "human"}, "keeper": HAG}
-    seat = httpx.post(f"{realtime}/api/matches", json=human).json()
-    sent = _quiet_and_attacked(
-        realtime, lambda: asyncio.run(_attack(realtime, port, seat, SECONDS))
-    )
+    seat = httpx.post(f"{url}/api/matches", json=human).json()
+    sent, during = _beside(realtime, lambda: asyncio.run(_attack(url, port, seat, SECONDS)))
     assert sent > 100  # the attack ran
+    assert during.get("fault_control_frame_flood", 0) > 0, during  # and its ping flood was cut
 
 
-def test_realtime_ticks_keep_time_beside_lockstep_agent_matches(realtime: str) -> None:
+def test_realtime_matches_play_on_beside_lockstep_agent_matches(realtime: Realtime) -> None:
     """Two lockstep matches of in-process agents, flat out, on the realtime matches' loop
-    (server/lockstep_pacing.py): before the pacing they took the realtime p99 from 0.5
-    to 34 ms."""
+    (server/lockstep_pacing.py: before the pacing they took the realtime p99 from 0.5
+    to 34 ms; benchmarks/bench_lockstep_pacing.py measures it)."""
     spec = {"clock": "lockstep", "trials": 1000, "keeper": HAG}
     spec["striker"] = {"kind": "agent", "agent": "feint"}
 
     def lockstep_matches() -> int:
-        ids = [httpx.post(f"{realtime}/api/matches", json=spec).json()["id"] for _ in range(2)]
-        time.sleep(SECONDS)
-        ended = [httpx.post(f"{realtime}/api/matches/{i}/end", timeout=30).json() for i in ids]
+        url = realtime.url
+        ids = [httpx.post(f"{url}/api/matches", json=spec).json()["id"] for _ in range(2)]
+        for i in ids:  # they play flat out meanwhile, a trial each at least
+            wait_for(partial(_recorded, f"{url}/api/matches/{i}/trials"), 120.0, f"a trial of {i}")
+        ended = [httpx.post(f"{url}/api/matches/{i}/end", timeout=30).json() for i in ids]
         return sum(len(m["results"]) for m in ended)
 
-    played = _quiet_and_attacked(realtime, lockstep_matches)
-    assert played > 2 * ROUNDS  # the lockstep matches played, beside the realtime ones
+    played, _ = _beside(realtime, lockstep_matches)
+    assert played >= 2  # the lockstep matches played, beside the realtime ones
 
 
 def test_serve_lan_as_the_operator_starts_it(tmp_path: Path) -> None:

@@ -20,6 +20,7 @@ from agents import registry
 from agents.base import Agent
 from arena_core.types import Action, Observation, Role
 from tests.server.conftest import TEST_SETTINGS, LiveServer, start_server
+from tests.waiting import wait_for
 
 
 class CrashingStriker(Agent):
@@ -46,16 +47,6 @@ def crashing_agent() -> Iterator[str]:
     registry.unregister("crash-test")
 
 
-def _wait(pred: Any, timeout: float = 20.0) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        got = pred()
-        if got:
-            return got
-        time.sleep(0.05)
-    raise AssertionError("condition not reached in time")
-
-
 def test_a_crashed_match_names_its_error_and_the_exhibition_comes_back(
     tmp_path: Path, crashing_agent: str
 ) -> None:
@@ -64,13 +55,15 @@ def test_a_crashed_match_names_its_error_and_the_exhibition_comes_back(
     )
     live = start_server(tmp_path / "arena.sqlite3", settings)
     try:
-        first = _wait(lambda: live.hub.exhibition_id)
-        info = _wait(lambda: _ended(live, first))
+        first = wait_for(lambda: live.hub.exhibition_id)
+        info = wait_for(lambda: _ended(live, first))
         assert info["end_reason"] == "error: RuntimeError: boom at tick 21"
         # the exhibition starts again after its back-off (1 s for the first failure)
-        second = _wait(lambda: live.hub.exhibition_id != first and live.hub.exhibition_id)
+        second = wait_for(
+            lambda: None if live.hub.exhibition_id == first else live.hub.exhibition_id
+        )
         assert second != first
-        info2 = _wait(lambda: _ended(live, second))
+        info2 = wait_for(lambda: _ended(live, second))
         assert info2["end_reason"].startswith("error: RuntimeError")
         assert live.hub.exhibition_failures >= 2  # the next wait is 2 s, then 4, ...
         # the records keep the reason too
@@ -139,7 +132,7 @@ def test_the_records_say_waiting_running_then_ended(tmp_path: Path) -> None:
             striker={"kind": "remote_agent", "agent": "feint"},
             keeper={"kind": "agent", "agent": "hag"},
         )
-        _wait(lambda: status(m["id"]) == "waiting")
+        wait_for(lambda: status(m["id"]) == "waiting")
 
         async def join_and_play() -> None:
             async with connect(live.ws(m["id"])) as ws:
@@ -151,9 +144,9 @@ def test_the_records_say_waiting_running_then_ended(tmp_path: Path) -> None:
                         return  # the match runs: its seat is joined
 
         asyncio.run(asyncio.wait_for(join_and_play(), 20))
-        _wait(lambda: status(m["id"]) == "running")
+        wait_for(lambda: status(m["id"]) == "running")
         httpx.post(f"{live.http}/api/matches/{m['id']}/end", timeout=10)
-        _wait(lambda: status(m["id"]) == "ended")
+        wait_for(lambda: status(m["id"]) == "ended")
     finally:
         live.stop()
 
@@ -192,7 +185,7 @@ def test_a_match_says_ended_only_once_its_last_trial_is_stored(
             time.sleep(0.05)
         gate.set()
         url = f"{server.http}/api/matches/{m['id']}"
-        assert _wait(lambda: httpx.get(url, timeout=10).json()["status"] == "ended")
+        assert wait_for(lambda: httpx.get(url, timeout=10).json()["status"] == "ended")
         assert len(httpx.get(url + "/trials", timeout=10).json()) == 1
     finally:
         gate.set()

@@ -193,13 +193,19 @@ def test_rejoining_within_grace_cancels_its_timer_and_resumes() -> None:
 
 def test_leaving_on_purpose_frees_the_seat_at_once() -> None:
     m = rules()
-    a = Client("a")
+    a, b = Client("a"), Client("b")
     m.join_seat(S, "tok-s", a, "alice", False)
-    m.effects()
+    m.join_seat(K, "tok-k", b, "bob", False)
+    deliver(m.effects())
+    a.got.clear()
+    b.got.clear()
     m.release_seat(S, a, "left")
     rest = deliver(m.effects())
-    assert not any(isinstance(e, SetTimer) for e in rest)
-    assert a.got == [] or a.got[-1]["kind"] != "seat_dropped"
+    assert not any(isinstance(e, SetTimer) for e in rest)  # no grace: freed, not dropped
+    # the one left in the match hears the seat freed (not dropped); the leaver nothing more
+    assert b.kinds() == ["event:seat_freed"]
+    assert b.got[0]["detail"] == {"role": "striker", "client": "alice", "reason": "left"}
+    assert a.got == []
     assert m.seats[S].token is None
 
 

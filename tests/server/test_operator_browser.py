@@ -13,7 +13,7 @@ from collections.abc import Iterator
 
 import httpx
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Page, expect
 
 from server.settings import LOOPBACK_HOSTS
 from tests.web.live import LiveServer, start_server
@@ -44,8 +44,9 @@ def _login(page: Page, base: str, token: str) -> None:
 def test_lobby_needs_the_operator_then_plays(locked: LiveServer, page: Page) -> None:
     page.goto(locked.http + "/")
     page.click("[data-quick=striker-hag]")
-    err = page.wait_for_selector("#quick-error:not([hidden])")
-    assert err is not None and "401" in err.inner_text() and "/operator.html" in err.inner_text()
+    err = page.locator("#quick-error:not([hidden])")
+    expect(err).to_contain_text("401")
+    expect(err).to_contain_text("/operator.html")
 
     _login(page, locked.http, "not-the-token")
     page.wait_for_selector("#login-error:not([hidden])")

@@ -53,8 +53,9 @@ def hold_until(page: Page, key: str, condition: str, timeout_ms: float = 10000) 
 def test_lobby_lists_matches_and_quick_match_makes_one(live: LiveServer, page: Page) -> None:
     watched = live.create(trials=1, time_limit_s=30, striker={"kind": "agent", "agent": "feint"})
     page.goto(live.http + "/")
-    row = page.wait_for_selector(f"#matches tr[data-match={watched['id']}]")
-    assert row is not None and "feint (agent)" in row.inner_text()
+    expect(page.locator(f"#matches tr[data-match={watched['id']}]")).to_contain_text(
+        "feint (agent)"
+    )
     page.wait_for_selector("#health:has-text('server ok')")
     page.click("[data-quick=striker-hag]")
     page.wait_for_url("**/play.html?match=*&role=striker")

@@ -10,24 +10,15 @@ from __future__ import annotations
 
 import math
 import threading
-import time
-from collections.abc import Callable
 from typing import Any
 
 from arena_core.types import Pose, Vec2
+from tests.waiting import wait_for
 from tests.web.live import LiveServer
 from web.feeds import MAX_NOTE_BYTES, MAX_NOTE_KEYS, TRIAL_KEYS, Notes, Subscription
 from web.frames import NO_ACTIONS, Frame
 from web.timeline import MAX_LIVE_FRAMES, Timeline
 from web.viewer import Viewer
-
-
-def wait_for(cond: Callable[[], object], timeout_s: float = 30.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.05)
-
 
 # --- the bounds ---------------------------------------------------------------------------
 

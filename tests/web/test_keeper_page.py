@@ -11,7 +11,7 @@ then the keeper gives the third trial up with the page's button. A save would be
 from __future__ import annotations
 
 import pytest
-from playwright.sync_api import Page
+from playwright.sync_api import Page, expect
 
 from tests.web.live import LiveServer, screenshot
 
@@ -39,16 +39,18 @@ def test_the_keepers_page_scores_from_the_keepers_side(live: LiveServer, page: P
         "[data-hud=results] li", "(els) => els.map((e) => getComputedStyle(e).color)"
     )
     assert colours[1] == "rgb(229, 72, 77)" and colours[0] != colours[1]  # --bad: #e5484d
-    assert page.locator("[data-hud=score]").inner_text() == "0 saves, 1 goal against in 2 trials"
-    assert "trial 2: Goal against" in page.locator("[data-hud=results]").inner_text()
+    expect(page.locator("[data-hud=score]")).to_have_text("0 saves, 1 goal against in 2 trials")
+    expect(page.locator("[data-hud=results]")).to_contain_text("trial 2: Goal against")
     # the goal against stays on the field until the next trial starts: bad, not good
     page.wait_for_function("() => window.arena.game.inTrial && window.arena.game.trial === 2")
     page.locator("[data-hud=concede]").click()
-    page.wait_for_selector("[data-hud=outcome-big][data-kind=bad]")
-    assert page.locator("[data-hud=outcome-big]").inner_text() == "Given up by the keeper"
-    page.wait_for_selector("[data-hud=end]:not([hidden])", timeout=10_000)
-    summary = page.locator("[data-end=summary]").inner_text()
-    assert summary == "You: 0 saves, 1 goal against in 3 trials"
+    expect(page.locator("[data-hud=outcome-big][data-kind=bad]")).to_have_text(
+        "Given up by the keeper"
+    )
+    expect(page.locator("[data-hud=end]")).to_be_visible()
+    expect(page.locator("[data-end=summary]")).to_have_text(
+        "You: 0 saves, 1 goal against in 3 trials"
+    )
     screenshot(page, "keeper-end-screen.png")
     words = page.evaluate(
         """async () => {

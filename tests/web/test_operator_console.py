@@ -10,13 +10,14 @@ to the next block's instructions) and ends the session.
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
-from playwright.sync_api import Browser, Page
+from playwright.sync_api import Browser, Locator, Page, expect
 
 from server.settings import LOOPBACK_HOSTS
 from tests.flows.readme import readme_emphasis
@@ -53,19 +54,12 @@ def _get(s: LiveServer, path: str) -> Any:
     return r.json()
 
 
-def _cell(page: Page, session_id: str, col: str) -> str:
-    return page.locator(f"tr[data-session={session_id}] [data-col={col}]").inner_text()
+def _cell(page: Page, session_id: str, col: str) -> Locator:
+    return page.locator(f"tr[data-session={session_id}] [data-col={col}]")
 
 
 def _wait_cell(page: Page, session_id: str, col: str, pattern: str) -> None:
-    page.wait_for_function(
-        """([sid, col, pattern]) => {
-          const c = document.querySelector(`tr[data-session=${sid}] [data-col=${col}]`);
-          return c && new RegExp(pattern).test(c.textContent);
-        }""",
-        arg=[session_id, col, pattern],
-        timeout=10_000,
-    )
+    expect(_cell(page, session_id, col)).to_have_text(re.compile(pattern), timeout=10_000)
 
 
 def test_the_console_shows_participants_live_and_acts_on_them(
@@ -98,9 +92,9 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     sid, mid = session["id"], player.evaluate("() => window.arena.game.matchId")
 
     _wait_cell(console, sid, "seat", "^connected$")
-    assert _cell(console, sid, "participant") == "P01"
-    assert _cell(console, sid, "block") == "1 of 2: block-0"
-    assert _cell(console, sid, "trial") == "1 of 3"
+    expect(_cell(console, sid, "participant")).to_have_text("P01")
+    expect(_cell(console, sid, "block")).to_have_text("1 of 2: block-0")
+    expect(_cell(console, sid, "trial")).to_have_text("1 of 3")
     console.wait_for_selector(f"tr[data-match={mid}]")  # and among the running matches
 
     row = console.locator(f"tr[data-session={sid}]")
@@ -123,7 +117,7 @@ def test_the_console_shows_participants_live_and_acts_on_them(
     console.wait_for_selector(f"tr[data-session={sid}] .outcome[data-outcome=conceded]")
     _wait_cell(console, sid, "trial", "^2 of 3$")
     chip = console.locator(f"tr[data-session={sid}] .outcome").first
-    assert chip.inner_text() == "1.1 gave up"
+    expect(chip).to_have_text("1.1 gave up")
     chip.click()
     assert console.input_value("#note input[name=match]") == mid
     assert console.input_value("#note input[name=trial]") == "1"

@@ -17,7 +17,7 @@ from typing import Any
 
 import httpx
 import pytest
-from playwright.sync_api import Browser, Page, Response
+from playwright.sync_api import Browser, Page, Response, expect
 
 from tests.flows.readme import readme_argv
 from tests.loopback import REPO
@@ -168,8 +168,9 @@ def test_lobby_links_the_viewer_and_says_why_matches_ended(server: LiveServer, t
     link = page.wait_for_selector("#viewer-link:visible")
     assert link is not None and link.get_attribute("href") == VIEWER_URL
     assert server.get("/api/health")["viewer_url"] == VIEWER_URL
-    row = page.wait_for_selector(f"#matches tr[data-match={ended}] .reason")
-    assert row is not None and row.inner_text() == "An operator ended the match."
+    expect(page.locator(f"#matches tr[data-match={ended}] .reason")).to_have_text(
+        "An operator ended the match."
+    )
     assert (
         page.locator(f"#matches tr[data-match={ended}] .reason").get_attribute("data-reason")
         == "ended by admin"
@@ -208,9 +209,10 @@ def test_example_12_arena_serve_viewer_url_links_the_lobby_to_the_viewer(
             url = found.group(1) if found else None
             time.sleep(0.05)
         tab.page.goto(url + "/")
-        link = tab.page.wait_for_selector("#viewer-link:visible", timeout=30000)
-        assert link is not None and link.get_attribute("href") == "http://127.0.0.1:8080/"
-        assert link.inner_text() == "3D viewer"
+        link = tab.page.locator("#viewer-link")
+        expect(link).to_be_visible(timeout=30000)
+        expect(link).to_have_attribute("href", "http://127.0.0.1:8080/")
+        expect(link).to_have_text("3D viewer")
     finally:
         proc.terminate()
         proc.wait(timeout=30)
@@ -228,8 +230,7 @@ def test_a_play_link_to_an_ended_match_says_so(server: LiveServer, tab: Tab) -> 
     mid, token = human_match(server, trials=1, time_limit_s=30)
     server.end(mid)
     tab.page.goto(f"{server.http}/play.html?match={mid}&role=striker#token={token}")
-    end = tab.page.wait_for_selector("[data-hud=end]:visible", timeout=20000)
-    assert end is not None and "No such match, or it has ended." in end.inner_text()
+    expect(tab.page.locator("[data-hud=end]")).to_contain_text("No such match, or it has ended.")
     assert tab.page.locator("[data-end=again]").is_hidden()  # nothing to play again from
     assert tab.page.locator("[data-end=lobby]").is_visible()
 
@@ -258,11 +259,10 @@ def test_a_set_ends_on_the_end_screen_and_play_again_starts_a_new_match(
     page.wait_for_function("() => window.arena.game.lastOutcome?.trial === 1", timeout=20000)
     assert page.locator("[data-hud=outcome-big]").is_visible()
     assert page.locator("[data-hud=banner]").is_hidden()  # no "Match over: set complete"
-    end = page.wait_for_selector("[data-hud=end]:visible", timeout=20000)
-    assert end is not None
-    text = end.inner_text()
-    assert "Set over" in text and "All trials played." in text
-    assert "You: 0 goals in 2 trials" in text
+    end = page.locator("[data-hud=end]")
+    expect(end).to_be_visible()
+    for says in ("Set over", "All trials played.", "You: 0 goals in 2 trials"):
+        expect(end).to_contain_text(says)
     items = page.locator("[data-end=results] li").all_inner_texts()
     assert [i.split(",")[0] for i in items] == ["trial 1: Time up", "trial 2: Time up"]
     assert [r["outcome"] for r in server.get(f"/api/matches/{mid}/trials")] == ["timeout"] * 2
@@ -387,9 +387,9 @@ def test_a_keeper_against_bis_is_told_what_it_faces(
     tab.page.wait_for_function("() => window.arena.game.match !== null")
     hint = tab.page.locator("[data-hud=hint]")
     if striker.startswith("bis"):
-        assert hint.is_visible()
-        assert "standing still does not stop it" in hint.inner_text()
-        assert "centre of the goal" not in hint.inner_text()
+        expect(hint).to_be_visible()
+        expect(hint).to_contain_text("standing still does not stop it")
+        expect(hint).not_to_contain_text("centre of the goal")
     else:
         assert hint.is_hidden()
     server.end(m["id"])

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from viser import _messages
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.metrics import blocking_point
 from arena_core.types import Pose, Vec2
+from tests.waiting import wait_for
 from tests.web.live import LiveServer, screenshot
 from web.camera import TOP_HEIGHT, place_camera
 from web.frames import Frame
@@ -23,13 +23,6 @@ from web.plots import MAX_POINTS, thinned
 from web.scene import FieldScene
 from web.session import Session
 from web.viewer import Viewer
-
-
-def wait_for(cond: Callable[[], object], timeout_s: float = 20.0, what: str = "condition") -> None:
-    deadline = time.monotonic() + timeout_s
-    while not cond():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.05)
 
 
 def latest_position(server: viser.ViserServer, name: str) -> tuple[float, ...] | None:
