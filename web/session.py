@@ -15,6 +15,8 @@ share a slider, a speed or a camera. A session is in one of three modes:
 
 Unless a match was pinned (chosen in the list, or ``arena view --match``), a
 live session moves on to the newest live match when the one it follows ends.
+What the live feed's messages mean is read by ``web.live_reader`` (the client core of
+``agents.client_core``); this module draws it.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import viser
 
+from agents.client_core import Joined, MatchOver, StateSeen, TrialStarted
 from arena_core.geometry import FieldGeometry
 from web.archive import ArchiveError, match_label
 from web.camera import place_camera
@@ -34,6 +37,7 @@ from web.frames import (
     actions_from_state_message,
     frame_from_state_message,
 )
+from web.live_reader import LiveReader
 from web.overlays import read_bis_annotation
 from web.plots import TrialPlots
 from web.scene import OVERLAY_PARTS, FieldScene
@@ -68,6 +72,7 @@ class Session:
         self.frames_shown = 0
         self.states_received = 0
         self.sub: Subscription | None = None  # the live match's feed
+        self.reader = LiveReader(self.status)  # what the feed's messages mean
         self._status_drawn = 0.0
         self._trails_drawn = 0.0
         self._slider_drawn = 0.0
@@ -342,6 +347,7 @@ class Session:
             self.status = Status(
                 match_id=match_id, label=str(info.get("label") or ""), connection="connecting"
             )
+            self.reader = LiveReader(self.status)
             self.plots.clear()
             self.scene.show_trails(None)
             self.scene.show_overlay(None)
@@ -364,22 +370,22 @@ class Session:
         with self.lock:
             if self.mode != "live" or source is not self.sub:
                 return  # a subscription that was replaced meanwhile
-            st = self.status
-            if kind == "state":
-                self._on_state(m)
-            elif kind == "connection":
-                st.connection, st.detail = str(m.get("state")), str(m.get("detail", ""))
-                if st.connection == "ended" and st.end_reason is None:
-                    ask_why = True
-            elif kind == "welcome":
-                self._on_welcome(m)
-            elif kind == "event":
-                nxt = self._on_event(m)
-            elif kind == "annotation":
+            if kind == "annotation":  # the server's, or the feed's merged ones (web.live_reader)
                 if self.notes.update(m.get("role"), m.get("data")):
                     self._redraw_overlay()
-            elif kind == "error":
-                st.detail = f"server error {m.get('code')}: {m.get('message')}"
+                events = []
+            else:
+                events = self.reader.take(m)
+                ask_why = kind == "connection" and self.reader.asks_why_it_ended
+            for ev in events:
+                if isinstance(ev, StateSeen):
+                    self._on_state(m)
+                elif isinstance(ev, Joined):
+                    self._on_welcome(m)
+                elif isinstance(ev, TrialStarted) and not ev.joined_mid_trial:
+                    self._new_trial(ev.trial)  # (a welcome's trial: its snapshot's state)
+                elif isinstance(ev, MatchOver):
+                    nxt = ev.next_match
         if ask_why:  # joined too late for match_end (or it never came): the records say why
             threading.Thread(target=self._read_end_reason, args=(source,), daemon=True).start()
         self.draw_status(force=kind != "state")
@@ -433,12 +439,8 @@ class Session:
         self._redraw_overlay()
 
     def _on_welcome(self, m: dict[str, Any]) -> None:
-        match = m.get("match") or {}
+        """The welcome's snapshot state, as a frame (its status: ``LiveReader``)."""
         snap = m.get("snapshot") or {}
-        self.status.trials = int(match.get("trials", 0))
-        self.status.label = str(match.get("label") or self.status.label)
-        self.status.results = list(snap.get("results") or match.get("results") or [])
-        self.status.trial = int(snap.get("trial", 0))
         if isinstance(snap.get("state"), dict):
             self._on_state(
                 {
@@ -449,23 +451,6 @@ class Session:
                     "state": snap["state"],
                 }
             )
-
-    def _on_event(self, m: dict[str, Any]) -> str | None:
-        st, ev, detail = self.status, m.get("kind"), m.get("detail") or {}
-        if ev == "trial_start":
-            self._new_trial(int(detail.get("index", m.get("trial", st.trial))))
-        elif ev == "outcome":
-            st.last_outcome = f"trial {int(m.get('trial', 0)) + 1}: {outcome_words(detail)}"
-        elif ev == "trial_recorded" and isinstance(detail.get("result"), dict):
-            if all(r.get("index") != detail["result"].get("index") for r in st.results):
-                st.results.append(detail["result"])
-        elif ev == "set_end" and isinstance(detail.get("results"), list):
-            st.results = list(detail["results"])
-        elif ev == "match_end":
-            st.end_reason = str(detail.get("reason") or "ended")
-            nxt = detail.get("next_match")
-            return nxt if isinstance(nxt, str) and nxt else None
-        return None
 
     def _redraw_overlay(self) -> None:
         with self.lock:
