@@ -27,7 +27,10 @@ The attacks, from this process:
   bursts of 30) and then never read (the phase lasts
   ``--stalled-seconds``: the server's buffers take a while to fill at a
   spectator's 20 KB/s, then the write timeout runs);
-- lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out;
+- lockstep: 2 lockstep matches of in-process agents (feint vs HAG), flat out (in
+  the server's lockstep worker process; ``-- --lockstep-on-loop`` for the event
+  loop, paced); a 1-trial one is played before the first phase, so that the worker
+  is up; the attacker's column gives the worker's CPU (a share of one core);
 - annotations: a seat's holder sends 8 annotations of 60 KB every tick;
 - nested: a seat's holder sends 50 KB frames of objects nested 10 000 deep, 100 a
   second (each refused ``invalid`` before decoding; was a RecursionError);
@@ -93,6 +96,20 @@ def cpu_s(pid: int) -> float:
     with open(f"/proc/{pid}/stat") as f:
         fields = f.read().rsplit(")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def children_cpu_s(pid: int) -> float:
+    """CPU seconds so far of the running child processes of ``pid`` (the lockstep worker)."""
+    total = 0.0
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            kids = [int(k) for k in f.read().split()]
+    except OSError:
+        return 0.0
+    for kid in kids:
+        with contextlib.suppress(OSError):
+            total += cpu_s(kid)
+    return total
 
 
 def rss_mb(pid: int) -> float:
@@ -296,13 +313,32 @@ async def attack_lockstep(srv: Target, stop: asyncio.Event, counts: Counts) -> N
         "keeper": {"kind": "agent", "agent": "hag"},
     }
     ids = [str(srv.create(**spec)["id"]) for _ in range(2)]
+    cpu0, t0 = children_cpu_s(srv.proc.pid), time.monotonic()
     await stop.wait()
+    worker = (children_cpu_s(srv.proc.pid) - cpu0) / (time.monotonic() - t0)
     async with httpx.AsyncClient() as c:
         for mid in ids:
             info = (await c.post(f"{srv.http}/api/matches/{mid}/end", timeout=30)).json()
             counts["lockstep trials played"] = counts.get("lockstep trials played", 0) + len(
                 info["results"]
             )
+    counts["worker cpu %"] = round(100 * worker)
+
+
+def warm_lockstep(srv: Target) -> None:
+    """One agents-only lockstep trial played to its end: the lockstep worker is started
+    (1.5 s of imports, longer on a busy machine) before the phases, not in the first."""
+    m = srv.create(
+        clock="lockstep",
+        trials=1,
+        striker={"kind": "agent", "agent": "feint"},
+        keeper={"kind": "agent", "agent": "hag"},
+    )
+    with httpx.Client(timeout=30) as c:
+        for _ in range(1200):
+            if c.get(f"{srv.http}/api/matches/{m['id']}").json()["status"] == "ended":
+                return
+            time.sleep(0.1)
 
 
 async def attack_annotations(srv: Target, stop: asyncio.Event, counts: Counts) -> None:
@@ -518,6 +554,8 @@ async def main(args: argparse.Namespace) -> None:
             srv.ids.append(str(m["id"]))
         if "rest" in args.attacks.split(","):
             record_matches(srv, args.recorded)
+        if "lockstep" in args.attacks.split(","):
+            warm_lockstep(srv)
         watchers = [asyncio.create_task(spectate(srv.ws(i), stop)) for i in srv.ids]
         await asyncio.sleep(3.0)  # warm up
         rss0 = rss_mb(srv.proc.pid)

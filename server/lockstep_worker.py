@@ -10,8 +10,9 @@ interpreter and GIL, one for all such matches of the server:
 - the worker (``python -m server.lockstep_worker FD``, started on the first such
   match) holds the match's real rules (``MatchRules``) and agents, made from the
   spec as the hub makes them, and plays them round-robin, a tick each, as
-  ``Match`` does (so its trials are ``arena_core.rollout.iter_set``'s); it runs
-  at ``WORKER_NICE``;
+  ``Match`` does (so its trials are ``arena_core.rollout.iter_set``'s). It is not
+  niced: at nice 5 it played no trial in 8 s at a load of 40 (the first such
+  match waited out its imports), where on the loop they shared the server's share;
 - what the rules ask for comes back in batches, at most every ``FLUSH_S``
   while it works: events and frames for the spectators (a frame replaced by a
   newer one of the same peer and kind within a batch, as ``Outbox`` would),
@@ -83,7 +84,6 @@ if TYPE_CHECKING:
 log = logging.getLogger("arena.lockstep_worker")
 FLUSH_S = 0.02  # a working worker sends what it has at most this often (50 a second)
 VIEW_EVERY_S = 0.25  # ... and the tick it reached, for the console, this often
-WORKER_NICE = 5  # the worker yields the CPU to the server's realtime ticks
 END_TIMEOUT_S = 5.0  # a match told to end that the worker does not end in this is ended
 QUIT_TIMEOUT_S = 5.0  # the worker is killed if it has not exited this long after quit
 LOST = f"{ERROR_PREFIX}lockstep worker exited"
@@ -334,6 +334,11 @@ class WorkerProcess:
             pass
         except RuntimeError:  # the loop is closed: the server is gone
             return
+        try:  # reaped here: the channel closes as the process ends (killed, crashed, quit)
+            self.proc.wait(QUIT_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(QUIT_TIMEOUT_S)
         with contextlib.suppress(RuntimeError):
             loop.call_soon_threadsafe(self._lost)
 
@@ -664,8 +669,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the server's to handle
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    with contextlib.suppress(OSError):
-        os.nice(WORKER_NICE)
     from agents import registry
 
     registry.names()  # the optional agents, imported before the first match
