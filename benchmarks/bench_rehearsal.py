@@ -1,7 +1,7 @@
 """The dress rehearsal at the paper's scale, and the same server's tick lateness without pages.
 
     .venv/bin/python benchmarks/bench_rehearsal.py [--participants 30] [--browsers 10]
-        [--protocol studies/paper2013.toml] [--baseline-s 120] [--out DIR]
+        [--protocol studies/paper2013.toml] [--baseline-s 120] [--out DIR] [--pin]
 
 1. Without pages: ``arena serve --study`` (as the rehearsal starts it) plays ``--browsers``
    realtime matches at once with in-process agents in both seats, the same pairings the
@@ -10,6 +10,10 @@
 2. The rehearsal (tournament/rehearsal.py): ``--participants`` people-like participants
    through ``--browsers`` headless Chromium pages at once, then the records checked and the
    report written. Its lateness over the whole run, from the same route.
+
+``--pin`` makes it fair to the server: in a lab each page is on its own machine, here the
+pages would share the server's cores. The server (in both runs) is pinned to the first CPU
+and the pages (this process, Playwright's driver, Chromium) to the others.
 
 Target (issue 22): the rehearsal's p99 within 2 ms of the server without pages, and the
 records exactly the trials the protocol asks for. Prints both, the load average before and
@@ -27,11 +31,13 @@ from pathlib import Path
 
 import httpx
 
-from tournament.rehearsal import rehearse, start_server, stop_server
+from tournament.rehearsal import cpu_seconds, rehearse, start_server, stop_server
 
 
-def baseline(protocol: Path, matches: int, seconds: float, tmp: Path) -> dict[str, float]:
-    proc, url = start_server(protocol, tmp / "baseline.sqlite3", None, tmp / "baseline.log")
+def baseline(
+    protocol: Path, matches: int, seconds: float, tmp: Path, cpus: set[int] | None
+) -> dict[str, float]:
+    proc, url = start_server(protocol, tmp / "baseline.sqlite3", None, tmp / "baseline.log", cpus)
     try:
         with httpx.Client(base_url=url, timeout=30) as http:
             for i in range(matches):
@@ -47,8 +53,10 @@ def baseline(protocol: Path, matches: int, seconds: float, tmp: Path) -> dict[st
                 r = http.post("/api/matches", json=spec)
                 r.raise_for_status()
             http.post("/api/stats/reset")
+            cpu0 = cpu_seconds(proc.pid)
             time.sleep(seconds)
             stats: dict[str, float] = http.get("/api/stats").json()
+            stats["server_cores"] = (cpu_seconds(proc.pid) - cpu0) / seconds
             return stats
     finally:
         stop_server(proc)
@@ -71,23 +79,44 @@ def main() -> None:
     ap.add_argument("--protocol", type=Path, default=Path("studies/paper2013.toml"))
     ap.add_argument("--baseline-s", type=float, default=120.0)
     ap.add_argument("--out", type=Path, default=None, help="default: a temporary directory")
+    ap.add_argument(
+        "--pin",
+        action="store_true",
+        help="the server (both runs) on the first CPU, the pages (this process, Playwright, "
+        "Chromium) on the others, as in a lab where each page has its own machine",
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="arena-rehearsal-"))
     out = args.out or tmp / "report"
+    server_cpus: set[int] | None = None
+    if args.pin:
+        cpus = sorted(os.sched_getaffinity(0))
+        if len(cpus) < 2:
+            raise SystemExit("--pin needs two CPUs at least")
+        server_cpus = {cpus[0]}
+        os.sched_setaffinity(0, set(cpus[1:]))  # the pages inherit it
+        print(f"pinned: the server on CPU {cpus[0]}, the pages on {cpus[1:]}")
     load0 = os.getloadavg()
-    base = baseline(args.protocol, args.browsers, args.baseline_s, tmp)
+    base = baseline(args.protocol, args.browsers, args.baseline_s, tmp, server_cpus)
     load1 = os.getloadavg()
     line, ok = rehearse(
-        args.protocol, tmp / "rehearsal.sqlite3", args.participants, args.browsers, out
+        args.protocol,
+        tmp / "rehearsal.sqlite3",
+        args.participants,
+        args.browsers,
+        out,
+        server_cpus=server_cpus,
     )
     load2 = os.getloadavg()
     result = json.loads((out / "rehearsal.json").read_text())
     late = result["tick_lateness"]
     print(f"without pages ({args.browsers} agent matches, {args.baseline_s:.0f} s):")
     print(lateness(base))
+    print(f"    server CPU {base.get('server_cores', float('nan')):.3f} cores")
     print(f"    load average {load0[0]:.2f} before, {load1[0]:.2f} after")
     print(f"rehearsal: {line}")
     print(lateness(late))
+    print(f"    server CPU {result['server_cpu_s'] / result['wall_s']:.3f} cores (whole run)")
     print(f"    load average after (1, 5, 15 min): {', '.join(f'{v:.2f}' for v in load2)}")
     if "p99_ms" in base and "p99_ms" in late:
         d = late["p99_ms"] - base["p99_ms"]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import re
 import signal
 import sqlite3
@@ -78,9 +79,11 @@ def participants_for(protocol: StudyProtocol, n: int) -> list[Participant]:
 
 
 def start_server(
-    protocol: Path, db: Path, port: int | None, log: Path
+    protocol: Path, db: Path, port: int | None, log: Path, cpus: set[int] | None = None
 ) -> tuple[subprocess.Popen[bytes], str]:
-    """``arena serve --study FILE --db PATH`` as its own process; its URL once it answers."""
+    """``arena serve --study FILE --db PATH`` as its own process; its URL once it answers.
+
+    ``cpus``: the CPUs the server may run on (``os.sched_setaffinity``), None for all."""
     cmd = [
         sys.executable, "-m", "arena_cli.main", "serve", "--study", str(protocol), "--db", str(db),
         "--port", str(port or 0), "--no-exhibition", "--log-level", "warning",
@@ -88,7 +91,13 @@ def start_server(
     with log.open("wb") as out:
         # A session of its own: a Ctrl-C at the terminal reaches the rehearsal, which closes
         # the pages first and then stops the server itself.
-        proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            cmd,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            preexec_fn=None if cpus is None else lambda: os.sched_setaffinity(0, cpus),
+        )
     deadline = time.monotonic() + 60
     while True:
         if proc.poll() is not None:
@@ -104,6 +113,15 @@ def start_server(
             except httpx.HTTPError:
                 pass
         time.sleep(0.1)
+
+
+def cpu_seconds(pid: int) -> float:
+    """The user + system CPU time a process has used so far (from /proc), 0 if unknown."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def stop_server(proc: subprocess.Popen[bytes]) -> None:
@@ -202,9 +220,13 @@ def rehearse(
     port: int | None = None,
     seed: int = 0,
     log: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
+    server_cpus: set[int] | None = None,
 ) -> tuple[str, bool]:
     """Run the rehearsal; returns its summary line (the numbers are in ``out``/rehearsal.json)
-    and whether it went as the protocol asks: every page done, the records exact."""
+    and whether it went as the protocol asks: every page done, the records exact.
+
+    ``server_cpus`` pins the server to those CPUs; the pages (Playwright, Chromium) run
+    where this process may run (``os.sched_setaffinity`` before calling, to pin them)."""
     try:
         proto = load_protocol(protocol)
     except ProtocolError as e:
@@ -216,7 +238,7 @@ def rehearse(
     people.sort(key=lambda p: -sum(b.trials for b in proto.plan_for(p.code)))
     db.parent.mkdir(parents=True, exist_ok=True)
     out.mkdir(parents=True, exist_ok=True)
-    proc, url = start_server(protocol, db, port, out / "serve.log")
+    proc, url = start_server(protocol, db, port, out / "serve.log", server_cpus)
     started = time.monotonic()
     try:
         httpx.post(f"{url}/api/stats/reset", timeout=10)
@@ -229,6 +251,7 @@ def rehearse(
             stats = httpx.get(f"{url}/api/stats", timeout=10).json()
         except httpx.HTTPError:
             stats = {}
+        server_cpu = cpu_seconds(proc.pid)
     finally:
         stop_server(proc)
     wall = time.monotonic() - started
@@ -244,6 +267,8 @@ def rehearse(
         "participants": len(people),
         "browsers": browsers,
         "wall_s": round(wall, 1),
+        "server_cpu_s": round(server_cpu, 1),
+        "server_cpus": sorted(server_cpus) if server_cpus is not None else None,
         "protocol_digest": proto.digest,
         "expected_data_trials": check.expected,
         "stored_data_trials": check.stored,

@@ -23,13 +23,18 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from agents.base import Agent
 from agents.registry import make_agent
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.protocol import STICK_DEAD_ZONE
 from arena_core.types import Observation, Outcome, Pose, Role, Vec2
 
-STEP_POLL_S = 0.2
+STEP_POLL_S = 0.2  # a card is read again this often
+# ... and the game this often: nothing to click there, and each look is a round trip to the
+# page (Playwright's pipe, the page's main thread) that the pad changes and dives queue behind
+GAME_POLL_S = 1.0
 PAD_DELTA = 0.1  # stick moves smaller than this (tremor) are not sent to the page
 REST = 0.1  # |action| under this is a thumb at rest (the models' lowest push level is 0.25)
 DIVE_PRESS_S = 0.1
@@ -37,8 +42,8 @@ ACTION_TIMEOUT_MS = 5000
 LEAVE_TIMEOUT_MS = 30000  # a card clicked and not left by then is clicked again
 
 
-# The Gamepad API stub: one standard pad whose axes and A button the driver sets
-# through ``window.__rehearsalPad.set({axes, a})``. Documented in docs/study.md.
+# The Gamepad API stub: one standard pad whose axes and A and B buttons the driver (or a
+# test) sets through ``window.__rehearsalPad.set({axes, a, b})``. Documented in docs/study.md.
 PAD_SCRIPT = """
 (() => {
   const button = (on) => ({ pressed: on, touched: on, value: on ? 1 : 0 });
@@ -51,6 +56,7 @@ PAD_SCRIPT = """
     set(v) {
       pad.axes = v.axes.slice();
       pad.buttons[0] = button(Boolean(v.a));
+      pad.buttons[1] = button(Boolean(v.b));
       pad.timestamp = performance.now();
     },
   };
@@ -100,22 +106,48 @@ class PageDriver:
     trials_started: int = 0
     dives: int = 0  # dive keys pressed
     pad_sends: int = 0
+    # The driver's own lag (docs/study.md): each state frame's lateness at the driver (its
+    # arrival less its trial time, over the least of the trial), the round trip of each pad
+    # change to the page, and each dive's ticks from the frame it answered to the server's
+    # dive event.
+    frame_late_s: list[float] = field(default_factory=list)
+    pad_rtt_s: list[float] = field(default_factory=list)
+    dive_lag_ticks: list[int] = field(default_factory=list)
+    _offset: float = math.inf
+    _latest: str | None = None  # the newest state frame not read yet
+    frames_read: int = 0  # state frames the model acted on (the rest were behind a newer one)
+    _dive_tick: int | None = None
 
     def on_websocket(self, ws: Any) -> None:
         if "/ws/matches/" in ws.url:
             ws.on("framereceived", self.on_frame)
 
     def on_frame(self, payload: str | bytes) -> None:
+        """Latest wins, as on the page: a state frame is kept, and the newest one kept is
+        read once the frames that came with it are in, so a driver that fell behind acts
+        on what the page shows now, not on a backlog (which grew to seconds on a loaded
+        machine). Events and the welcome are read in order, each at once; a state frame
+        from before them is dropped."""
         if isinstance(payload, bytes) or not payload.startswith('{"type":'):
             return
         head = payload[:24]
         if '"state"' in head:
             self.frames += 1
-            self._state(json.loads(payload))
+            if self._latest is None:
+                asyncio.get_running_loop().call_soon(self._read_latest)
+            self._latest = payload
         elif '"welcome"' in head:
+            self._latest = None
             self._welcome(json.loads(payload))
         elif '"event"' in head:
+            self._latest = None
             self._event(json.loads(payload))
+
+    def _read_latest(self) -> None:
+        payload, self._latest = self._latest, None
+        if payload is not None:
+            self.frames_read += 1
+            self._state(json.loads(payload))
 
     def _welcome(self, m: dict[str, Any]) -> None:
         seats = m["match"]["seats"]
@@ -134,9 +166,14 @@ class PageDriver:
     def _event(self, m: dict[str, Any]) -> None:
         if self.brain is None:
             return
+        if m.get("kind") == "dive" and self._dive_tick is not None:
+            self.dive_lag_ticks.append(int(m.get("tick", 0)) - self._dive_tick)
+            self._dive_tick = None
         if m.get("kind") == "trial_start":
             self.trials_started += 1
             self.dive = 0
+            self._offset = math.inf
+            self._dive_tick = None
             self.brain.start_trial(int(m.get("trial", 0)))
             self._set(0.0, 0.0, 0.0, False)
         elif m.get("kind") == "outcome":
@@ -149,6 +186,9 @@ class PageDriver:
         if self.brain is None or self.role is None:
             return
         s = m["state"]
+        offset = time.monotonic() - float(m["t"])
+        self._offset = min(self._offset, offset)
+        self.frame_late_s.append(offset - self._offset)
         own, opp = (
             (s["striker"], s["keeper"]) if self.role == "striker" else (s["keeper"], s["striker"])
         )
@@ -167,6 +207,7 @@ class PageDriver:
         a = self.brain.act(obs)
         if a.dive and not self.dive:
             self.dive = int(a.dive)
+            self._dive_tick = int(m["tick"])
             asyncio.get_running_loop().create_task(self._press_dive(self.dive))
         self._set(a.dx, a.dy, a.dtheta, bool(a.kick))
 
@@ -189,6 +230,16 @@ class PageDriver:
         await asyncio.sleep(DIVE_PRESS_S)
         await self.page.keyboard.up(key)
 
+    def lag(self) -> dict[str, Any]:
+        """The driver's lag, in ms (frames, pad round trips) and ticks (dives)."""
+        return {
+            "frame_late_ms_p50": _pct(self.frame_late_s, 50),
+            "frame_late_ms_p99": _pct(self.frame_late_s, 99),
+            "pad_rtt_ms_p50": _pct(self.pad_rtt_s, 50),
+            "pad_rtt_ms_p99": _pct(self.pad_rtt_s, 99),
+            "dive_lag_ticks": self.dive_lag_ticks,
+        }
+
     async def pad_updates(self) -> None:
         """Newest wins: the page gets the latest stick, never a queue of old ones."""
         while True:
@@ -197,10 +248,16 @@ class PageDriver:
             want = self.want
             self.sent = want
             self.pad_sends += 1
+            t0 = time.monotonic()
             try:
                 await self.page.evaluate("v => window.__rehearsalPad.set(v)", want)
             except Exception:  # the page navigated or closed meanwhile
                 return
+            self.pad_rtt_s.append(time.monotonic() - t0)
+
+
+def _pct(xs: list[float], q: float) -> float | None:
+    return None if not xs else round(float(np.percentile(xs, q)) * 1e3, 1)
 
 
 CLICKS = {
@@ -278,21 +335,24 @@ async def play_participant(
                     break
             except PlaywrightError as e:  # a timeout: the card changed under the click
                 log(f"{who.code} on {step!r}: {str(e).splitlines()[0]} (reading the page again)")
-            await asyncio.sleep(STEP_POLL_S)
+            await asyncio.sleep(GAME_POLL_S if step == "game" else STEP_POLL_S)
     finally:
         updater.cancel()
         await ctx.close()
     took = time.monotonic() - started
+    lag = d.lag()
     log(
-        f"{who.code}: done in {took:.0f} s, {d.trials_started} trials, {d.frames} frames, "
-        f"{d.pad_sends} pad changes, {d.dives} dives: {summary}"
+        f"{who.code}: done in {took:.0f} s, {d.trials_started} trials, {d.frames} frames "
+        f"({d.frames_read} read), {d.pad_sends} pad changes, {d.dives} dives (lag {lag}): {summary}"
     )
     return {
         "code": who.code,
         "seconds": round(took, 1),
         "trials": d.trials_started,
         "frames": d.frames,
+        "frames_read": d.frames_read,
         "pad_changes": d.pad_sends,
         "dives": d.dives,
+        "lag": lag,
         "failures": failures,
     }
