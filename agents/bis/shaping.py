@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+from scipy.special import ndtr
 
 from agents.bis.regions import to_region_coords
 from agents.bis.shot import ShotModel, ShotParams, ShotTerms
@@ -161,9 +162,11 @@ class RegionGaussians:
         )
 
         # All regions' whitening stacked into one matrix: one BLAS product per batch.
+        # Its columns are component-major (component i of every region, then i + 1),
+        # so that the squared components of all regions are contiguous blocks.
         r, k = self.means.shape
-        self._w_flat = self.whiten.reshape(r * k, k)
-        self._w_mu = np.einsum("rij,rj->ri", self.whiten, self.means).reshape(r * k)
+        self._w_flat = self.whiten.transpose(1, 0, 2).reshape(r * k, k)
+        self._w_mu = np.einsum("rij,rj->ir", self.whiten, self.means).reshape(r * k)
         self.one_sided = (
             np.zeros(r, dtype=bool) if one_sided is None else np.asarray(one_sided, dtype=bool)
         )
@@ -192,6 +195,13 @@ class RegionGaussians:
         # The comparison thresholds of ``beyond``, computed once (the same values).
         self.floor_eps = self.keeper_floor - 1e-12
         self._os_floor_eps = self._os_floor - 1e-12
+        # The whitening is lower triangular (L^-1), so the first three whitened
+        # components depend on the striker part alone: ``striker_sq`` precomputes
+        # their squares' sum for fixed striker poses and ``log_pdf_given`` adds the
+        # keeper's three (the columns from 3R on), the same numbers in the same order.
+        self.split = k == 6 and not np.triu(self.whiten, 1).any()
+        self._w_keeper = self._w_all[:, 3 * r :].copy()
+        self._b_keeper = self._b_all[3 * r :].copy()
 
     def beyond(self, y_keeper: np.ndarray | float) -> np.ndarray:
         """(..., R): the keeper on region r's side and at least its floor out (any region)."""
@@ -206,21 +216,69 @@ class RegionGaussians:
         """
         z = np.asarray(z, dtype=float)
         r, k = self.means.shape
-        out = z @ self._w_all - self._b_all
+        rk = self._rk
+        out = z @ self._w_all
+        np.subtract(out, self._b_all, out=out)
         # Squared whitened components summed left to right, k = 0..5: the order of
-        # numpy's reduction over a short axis, in a few calls on (..., R) views
-        # instead of one reduction that costs more per element than the sum.
-        sq = np.square(out[..., : self._rk]).reshape(*z.shape[:-1], r, k)
-        q = sq[..., 0] + sq[..., 1]
+        # numpy's reduction over a short axis, in a few in-place calls on
+        # contiguous (..., R) blocks instead of one reduction that costs more per
+        # element than the sum.
+        sq = out[..., :rk]
+        np.square(sq, out=sq)
+        q = sq[..., :r] + sq[..., r : 2 * r]
         for i in range(2, k):
-            q += sq[..., i]
+            np.add(q, sq[..., i * r : (i + 1) * r], out=q)
         if len(self._os):
-            yk = z[..., 4:5]
-            delta = (self._os_mu - yk) * (self._os_side * yk >= self._os_floor_eps)
-            q[..., self._os_at] += delta * (2.0 * out[..., self._rk :] + delta * self._os_ww)
+            self._one_sided(q, z, out[..., rk:])
         q *= -0.5
         q += self.log_norm
         return q
+
+    def striker_sq(self, striker: np.ndarray) -> np.ndarray:
+        """(n, R): the summed squares of the whitened components 0-2 for striker poses.
+
+        Computed as ``log_pdf`` computes them (a keeper of 0 changes nothing:
+        its coefficients there are exact zeros); at least two rows per product,
+        as the matrix-matrix product and the matrix-vector one round differently.
+        """
+        st = np.atleast_2d(np.asarray(striker, dtype=float))
+        n, r = len(st), self.means.shape[0]
+        z = np.zeros((max(n, 2), 6))
+        z[:n, :3] = st
+        out = z @ self._w_all - self._b_all
+        sq = np.square(out[:n, : 3 * r])
+        q = sq[:, :r] + sq[:, r : 2 * r]
+        q += sq[:, 2 * r : 3 * r]
+        return q
+
+    def log_pdf_given(self, z: np.ndarray, s_sq: np.ndarray) -> np.ndarray:
+        """``log_pdf`` of (n, 6) states, n >= 2, given ``striker_sq`` of their striker parts."""
+        r = self.means.shape[0]
+        out = z @ self._w_keeper
+        np.subtract(out, self._b_keeper, out=out)
+        extra = out[:, 3 * r :].copy()  # the one-sided regions' y' terms, unsquared
+        np.square(out, out=out)  # (contiguous: faster than the strided squares alone)
+        q = s_sq + out[:, :r]
+        np.add(q, out[:, r : 2 * r], out=q)
+        np.add(q, out[:, 2 * r : 3 * r], out=q)
+        if len(self._os):
+            self._one_sided(q, z, extra)
+        q *= -0.5
+        q += self.log_norm
+        return q
+
+    def _one_sided(self, q: np.ndarray, z: np.ndarray, extra: np.ndarray) -> None:
+        """Add the one-sided target regions' y' correction to q in place (``log_pdf``)."""
+        yk = z[..., 4:5]
+        beyond = self._os_side * yk >= self._os_floor_eps
+        if not np.count_nonzero(beyond):
+            return  # every correction is an exact 0
+        delta = self._os_mu - yk
+        delta *= beyond
+        extra *= 2.0
+        extra += delta * self._os_ww
+        extra *= delta
+        q[..., self._os_at] += extra
 
     def mahalanobis2(self, z: np.ndarray, r: int) -> float:
         """Squared Mahalanobis distance of one state from region r."""
@@ -323,6 +381,11 @@ class ShapingModel:
         # arrival, as a gain on the full walk (update_reaction); prior: dive_prior shots at 1.
         self._reaction_sum = self._reaction_n = self.params.dive_prior
         self.reaction = 1.0
+        self._powers: list[float] = []  # gamma^i for eq. 10, as many as the longest sequence
+        self._pass_gain = math.nan
+        self._pass_shot = np.zeros((len(tactics), 5))
+        # Eq. 4's striker share of each tactic's target pose (``RegionGaussians.split``).
+        self._tactic_sq = self.gauss.striker_sq(self._target_striker_wrapped())
         self._build_caches()
         self.hops = self._hops_to_target()
 
@@ -396,6 +459,9 @@ class ShapingModel:
 
     def shot_chance(self, z: np.ndarray, v_keeper: float = 0.0) -> float:
         """The open-shot case's probability of a goal for one state (0 when not lined up)."""
+        z = np.asarray(z, dtype=float)
+        if not self.shot.is_lined(z[:3]):
+            return 0.0  # p_goal's answer for a striker not lined up, without the rest
         return float(self.shot.p_goal(z, v_keeper, self.reach_gain, self.dive_belief)[0])
 
     @property
@@ -498,37 +564,108 @@ class ShapingModel:
         rho = np.full(n, first, dtype=np.int64)
         # Only the keeper part of a predicted state carries over to the next pass:
         # the striker part is the chosen tactic's target (``_target_striker``).
-        keeper = np.tile(np.asarray(z, dtype=float)[3:], (n, 1))
-        idx = np.flatnonzero(self._extendable[rho])  # the sequences still being extended
+        keeper = np.empty((n, 3))
+        keeper[:] = np.asarray(z, dtype=float)[3:]
+        # Every row advances in every pass (a finished row's results are dropped:
+        # the rows are independent, and a fixed batch costs fewer calls than
+        # compacting it); ``active``: the sequences still being extended.
+        if not self._extendable[first]:
+            return [() for _ in range(n)]
+        active = np.ones(n, dtype=bool)
         passes = []
         for j in range(p.l_s):
-            if len(idx) == 0:
-                break
-            r = rho[idx]
-            # Equation 5: inverse-CDF draw over each region's tactics.
-            k = (self._tactic_cdf[r] < u_tactic[j, idx, None]).sum(axis=1)
-            tau = self._tactic_ids[r, np.minimum(k, self._n_tactics[r] - 1)]
+            # Equation 5: inverse-CDF draw over each region's tactics (the last
+            # cumulative weight is above 1 and the padding 2, so k < |tactics|).
+            k = np.add.reduce(self._tactic_cdf[rho] < u_tactic[j][:, None], axis=1)
+            tau = self._tactic_ids[rho, k]
             # Equation 6: ceil(dt / n_bar) responses drawn from tau.{r}, summed (weighted).
             counts = self._resp_count[tau][:, None]
-            picks = np.minimum((u_resp[j, idx] * counts).astype(np.int64), counts - 1)
+            picks = (u_resp[j] * counts).astype(np.int64)
+            if not self._all_responded:
+                # (u < 1 times a whole c >= 1 rounds below c, so this is needed only
+                # for a tactic with no response, c = 0.)
+                picks = np.minimum(picks, counts - 1)
             resp = self._resp_pad[tau[:, None], picks]
-            kp = keeper[idx] + (self._seg_weight[tau][:, None, :] @ resp)[:, 0, :]
-            kp[:, 2] = np.remainder(kp[:, 2] + math.pi, 2.0 * math.pi) - math.pi
-            new = np.empty((len(idx), 6))
-            new[:, :3] = self._target_striker[tau]
-            new[:, 3:] = kp
-            nxt = self._locate_many(new, tau)
-            passes.append((idx, tau, r, nxt))
-            keeper[idx] = kp
-            rho[idx] = nxt
-            idx = idx[self._extendable[nxt]]
+            keeper = keeper + (self._seg_weight[tau][:, None, :] @ resp)[:, 0, :]
+            keeper[:, 2] = np.remainder(keeper[:, 2] + math.pi, 2.0 * math.pi) - math.pi
+            nxt = self._locate_pass(
+                np.concatenate((self._target_striker[tau], keeper), axis=1), tau
+            )
+            passes.append((active, tau, rho, nxt))
+            rho = nxt
+            active = active & self._extendable[nxt]
+            if not np.count_nonzero(active):
+                break
         seqs: list[list[Step]] = [[] for _ in range(n)]
-        for ids, taus, prevs, nxts in passes:
-            for i, t, a, b in zip(
-                ids.tolist(), taus.tolist(), prevs.tolist(), nxts.tolist(), strict=True
-            ):
-                seqs[i].append(Step(t, a, b))
+        make = tuple.__new__  # Step(t, a, b) without the Python-level __new__
+        for on, taus, prevs, nxts in passes:
+            t_l, a_l, b_l = taus.tolist(), prevs.tolist(), nxts.tolist()
+            for i in on.nonzero()[0].tolist():
+                seqs[i].append(make(Step, (t_l[i], a_l[i], b_l[i])))
         return [tuple(q) for q in seqs]
+
+    def _locate_pass(self, states: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """``_locate_many(states, tau)`` for one pass of Algorithm 1, the same numbers.
+
+        The striker parts are the tactics' target poses, so their share of eq. 4
+        (``_tactic_sq``) and of the shot test (``_pass_shot``) is read, not computed.
+        """
+        g = self.gauss
+        if g.split and len(tau) >= 2:
+            lp = g.log_pdf_given(states, self._tactic_sq[tau])
+        else:
+            lp = g.log_pdf(states)
+        nxt = lp.argmax(axis=-1)
+        tn = self.is_target[nxt]
+        if self.params.one_sided and np.count_nonzero(tn):
+            bad = tn & (g.side[nxt] * states[:, 4] < g.floor_eps[nxt])
+            if np.count_nonzero(bad):
+                nxt[bad] = (lp[bad] + self._no_tactics_penalty).argmax(axis=-1)
+                tn = self.is_target[nxt]
+        if not self._open:
+            return nxt
+        # The keeper predicted at rest after the tactic (eq. 6 has moved it), so its
+        # walk depends on the tactic only: ``ShotModel.p_between`` with hi, lo = y +- walk,
+        # for every row (cheaper in calls than picking the rows first; a row that is
+        # not lined up, or already in a target region, is dropped after).
+        c = self._pass_shot_terms()[tau]
+        y = states[:, 4]
+        w = c[:, 4]
+        hi = y + w
+        lo = y - w
+        shot = self.shot
+        dive = self.dive_belief
+        e = np.empty((4 if dive < 1.0 else 2, len(tau)))
+        np.add(hi, shot.reach, out=e[0])
+        np.subtract(lo, shot.reach, out=e[1])
+        if dive < 1.0:
+            body = shot.reach - shot.dive_reach
+            np.add(hi, body, out=e[2])
+            np.subtract(lo, body, out=e[3])
+        e -= c[:, 0]
+        e /= c[:, 1]
+        phi = ndtr(e)
+        p = np.maximum(c[:, 2] - phi[0], 0.0) + np.maximum(phi[1] - c[:, 3], 0.0)
+        if dive < 1.0:
+            p_body = np.maximum(c[:, 2] - phi[2], 0.0) + np.maximum(phi[3] - c[:, 3], 0.0)
+            p = dive * p + (1.0 - dive) * p_body
+        open_ = p >= self.params.shot.p_goal
+        open_ &= self._shot_tactics[tau]
+        open_ &= ~tn
+        hit = open_.nonzero()[0]
+        if len(hit):
+            nxt[hit] = (lp[hit] + self._target_only).argmax(axis=-1)
+        return nxt
+
+    def _pass_shot_terms(self) -> np.ndarray:
+        """(tactics, 5): y_s, sd_e, top, bottom of each target pose's shot and the walk."""
+        gain = self.reach_gain
+        if gain != self._pass_gain:
+            self._pass_gain = gain
+            t = self._tactic_shot
+            walk = self.shot.walk(np.zeros(len(self.dt)), t.t, gain)
+            self._pass_shot = np.column_stack([t.y_s, t.sd_e, t.top, t.bottom, walk])
+        return self._pass_shot
 
     def _build_caches(self) -> None:
         """Padded arrays behind the vectorised sampler (rebuilt rows on every update)."""
@@ -539,9 +676,7 @@ class ShapingModel:
         self._extendable = ~self.is_target & (n_t > 0)
         # A tactic's target striker pose in region coordinates, heading wrapped to
         # [-pi, pi) as Algorithm 1 wraps a predicted state.
-        self._target_striker = self.target_z[:, :3].copy()
-        h = self._target_striker[:, 2]
-        self._target_striker[:, 2] = np.remainder(h + math.pi, 2.0 * math.pi) - math.pi
+        self._target_striker = self._target_striker_wrapped()
         self._no_tactics_penalty = np.where(n_t > 0, 0.0, -np.inf)
         self._target_only = np.where(self.is_target, 0.0, -np.inf)
         self._tactic_ids = np.zeros((self.n_regions, width), dtype=np.int64)
@@ -561,6 +696,14 @@ class ShapingModel:
         self._resp_count = np.zeros(len(self.responses), dtype=np.int64)
         for t in range(len(self.responses)):
             self._refresh_responses(t)
+        # Every tactic holds a response (eq. 13 only ever adds one, so this stays true).
+        self._all_responded = bool(self._resp_count.min(initial=1) >= 1)
+
+    def _target_striker_wrapped(self) -> np.ndarray:
+        """The tactics' target striker poses, heading wrapped to [-pi, pi)."""
+        out = self.target_z[:, :3].copy()
+        out[:, 2] = np.remainder(out[:, 2] + math.pi, 2.0 * math.pi) - math.pi
+        return out
 
     def _refresh_cdf(self, r: int) -> None:
         n = len(self.region_tactics[r])
@@ -636,13 +779,51 @@ class ShapingModel:
         ps = prior.sum()
         return prior / ps if ps > 0 else np.full(len(seqs), 1.0 / max(len(seqs), 1))
 
+    def _posterior_fast(self, cands: list[tuple[Step, ...]]) -> tuple[np.ndarray, bool]:
+        """``posterior`` of non-empty sequences, and whether any of them reaches a target.
+
+        The same arithmetic in the same order, on arrays padded with zeros: the
+        sums of eqs. 8 and 10 are running sums (``cumsum`` adds left to right, as
+        Python's ``sum`` does, and adding the padding's 0.0 changes nothing).
+        """
+        lens = np.array([len(q) for q in cands])
+        flat = [s for q in cands for s in q]
+        steps = np.array(flat, dtype=np.int64).reshape(-1, 3)  # tactic, prev, nxt
+        m, width = len(cands), int(lens.max())
+        ends = np.cumsum(lens)
+        row = np.repeat(np.arange(m), lens)
+        col = np.arange(len(flat)) - np.repeat(ends - lens, lens)
+        pad = np.zeros((m, width))
+        pad[row, col] = self.dt[steps[:, 0]]
+        inv = 1.0 / np.cumsum(pad, axis=1)[:, -1]
+        hit = self.is_target[steps[ends - 1, 2]]
+        betas = np.where(hit, 1.0, self.params.beta)
+        if len(self._powers) < width:
+            g = self.params.gamma
+            self._powers = [g**i for i in range(width)]
+        gi = np.array(self._powers[:width])[col]
+        rd = self.rd
+        if rd:  # P(rho_+1 | rho_-1, tau, rho_+1): perfect control until updated
+            reach = [1.0 if (p := rd.get((a, t, c))) is None else float(p[c]) for t, a, c in flat]
+            gi = gi * np.array(reach)
+        pad[row, col] = gi
+        lik = betas / lens * np.cumsum(pad, axis=1)[:, -1]
+        tot = inv.sum()
+        prior = betas * (inv / tot if tot > 0 else inv)
+        joint = lik * prior
+        z = joint.sum()
+        if z > 0:
+            return joint / z, bool(hit.any())
+        ps = prior.sum()
+        post = prior / ps if ps > 0 else np.full(m, 1.0 / m)
+        return post, bool(hit.any())
+
     def select(self, seqs: list[tuple[Step, ...]]) -> Choice | None:
         """Equation 12 (argmax posterior), or the section 3.3.2 fallback; None if nothing to do."""
         cands = [q for q in seqs if q]
         if not cands:
             return None
-        post = self.posterior(cands)
-        reaching = [i for i, q in enumerate(cands) if self.is_target[q[-1].nxt]]
+        post, reaching = self._posterior_fast(cands)
         if reaching:
             best = int(np.argmax(post))
             fallback = False

@@ -126,6 +126,14 @@ class ShotModel:
         t1 = np.minimum(t, (vcap - v) / a)
         return v * t1 + 0.5 * a * t1 * t1 + vcap * (t - t1)
 
+    def is_lined(self, striker: np.ndarray) -> bool:
+        """``terms(striker).lined`` for one pose (x, y, theta), as cheaply."""
+        x, y, theta = (float(v) for v in striker)
+        c, s = np.cos(theta), np.sin(theta)
+        spot_x = self.mark_x - self.spot_d * c
+        spot_y = self.mark_y - self.spot_d * s
+        return bool(np.hypot(x - spot_x, y - spot_y) < self.params.spot_tol and c > 0.5)
+
     def terms(self, striker: np.ndarray) -> ShotTerms:
         """The keeper-free part of the test for (n, 3) striker poses (x, y, theta)."""
         st = np.atleast_2d(np.asarray(striker, dtype=float))
@@ -141,9 +149,9 @@ class ShotModel:
         upper = self.goal_half * dx / (self.goal_x - self.mark_x)
         t = np.maximum(self.arrival(dx / cs) - self.lost, 0.0)
         sd_e = np.sqrt(sd_s * sd_s + self.params.keeper_sd**2)
-        inside = ndtr((upper - y_s) / sd_s) - ndtr((-upper - y_s) / sd_s)
-        return ShotTerms(lined, y_s, sd_s, sd_e, t, ndtr((upper - y_s) / sd_s),
-                         ndtr((-upper - y_s) / sd_s), inside)  # fmt: skip
+        top = ndtr((upper - y_s) / sd_s)
+        bottom = ndtr((-upper - y_s) / sd_s)
+        return ShotTerms(lined, y_s, sd_s, sd_e, t, top, bottom, top - bottom)
 
     def p_given(
         self,
@@ -192,6 +200,29 @@ class ShotModel:
         """(n,) probability that the shot along each state's heading scores (0 if not lined up)."""
         z = np.atleast_2d(np.asarray(z, dtype=float))
         return self.p_given(self.terms(z[:, :3]), z[:, 4], v_keeper, mobility, dive)
+
+    def in_reach(self, z: np.ndarray, margin: float) -> bool:
+        """Whether the shot along z's heading passes within the keeper's reach plus margin."""
+        y_s = float(self.terms(np.asarray(z, dtype=float)[None, :3]).y_s[0])
+        return abs(y_s - float(z[4])) < self.reach + margin
+
+    def kick_record(
+        self, t_now: float, z: np.ndarray, y_keeper: float
+    ) -> tuple[float, float, float, float, float] | None:
+        """What a kick at ``t_now`` from state z needs for ``ShapingModel.update_reaction``.
+
+        (the ball's arrival at the keeper's line, the shot's side of the keeper
+        at ``y_keeper`` (its received y'), the full walk of mobility 1 in the
+        shot's time, and y_keeper twice: then and as last seen); None when the
+        keeper has no time to move.
+        """
+        terms = self.terms(np.asarray(z, dtype=float)[None, :3])
+        t, y_s, y_k = float(terms.t[0]), float(terms.y_s[0]), float(y_keeper)
+        walk = float(self.walk(np.zeros(1), terms.t, 1.0)[0])
+        if walk <= 0.0:
+            return None
+        arrive = t_now + t + self.lost  # the ball at the keeper's line
+        return (arrive, 1.0 if y_s >= y_k else -1.0, walk, y_k, y_k)
 
     def lined_up(self, z: np.ndarray, theta: float) -> np.ndarray:
         """``z`` (one state) with the striker moved to the kick spot for heading ``theta``."""
