@@ -108,7 +108,7 @@ def _load_optional() -> None:
     import importlib
 
     for module in (
-        "agents.bis.striker",
+        "agents.bis.variants",
         "agents.human_model",
         "agents.human_model_keeper",
         "agents.goalkeeper_strategic",

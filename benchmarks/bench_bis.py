@@ -19,8 +19,9 @@ import numpy as np
 from agents.bis.demonstrations import load_demonstrations
 from agents.bis.regions import to_region_coords
 from agents.bis.shaping import ShapingModel
-from agents.bis.striker import BisStriker, relearned, variant_settings
+from agents.bis.striker import BisStriker
 from agents.bis.templates import DEFAULT_DEMONSTRATIONS, data_path, learn, load_default
+from agents.bis.variants import relearned, variant_settings
 from agents.registry import make_agent
 from arena_core.rollout import iter_set
 from arena_core.trace import COLUMNS
@@ -47,12 +48,14 @@ def main() -> None:
     states = states_met()
     for z in states[:50]:  # warm-up
         model.select(model.sample(z, rng))
-    lat = []
+    lat, cpu = [], []
     for z in np.resize(states, (2000, 6)):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         model.select(model.sample(z, rng))
         lat.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
     ms = np.array(lat) * 1000.0
+    cpu_ms = np.array(cpu) * 1000.0
     region = []
     for z in states[:500]:
         t0 = time.perf_counter()
@@ -75,6 +78,9 @@ def main() -> None:
     print(f"decision (Algorithm 1 + eqs 7-12), {len(ms)} decisions: "
           f"p50 {np.percentile(ms, 50):.3f} ms  p99 {np.percentile(ms, 99):.3f} ms  "
           f"max {ms.max():.3f} ms  (target p99 < 2 ms)")  # fmt: skip
+    # Thread CPU time: less disturbed than wall time when other processes share the core.
+    print(f"  its thread CPU time: p50 {np.percentile(cpu_ms, 50):.3f} ms  "
+          f"p99 {np.percentile(cpu_ms, 99):.3f} ms  mean {cpu_ms.mean():.3f} ms")  # fmt: skip
     print(f"current region (eq 4): p50 {np.percentile(region, 50) * 1e6:.1f} us")
     print(f"target test per tick (locate, issue 21): p50 {np.percentile(target, 50) * 1e6:.1f} us")
     print(f"template learning from the shipped demonstrations: "

@@ -29,9 +29,8 @@ corrected. A moving tactic ends after dt or once its target pose is reached; a
 tactic whose mean input stays below psi on every axis runs its whole dt.
 ``execution="mean"`` holds the mean action instead, as the paper words it.
 
-Variants: ``bis`` (defaults), ``bis:no-update`` (no belief updates),
-``bis:random`` (a uniformly random sampled sequence instead of equation 12),
-``bis:mean`` (mean-action execution).
+Variants (``bis:no-update``, ``bis:random``, ``bis:mean``, ...) and the ``bis``
+factory: ``agents/bis/variants.py``.
 """
 
 from __future__ import annotations
@@ -43,10 +42,12 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
+from agents.bis.notes import region_note, same_note
 from agents.bis.regions import to_region_coords
 from agents.bis.shaping import Choice, ShapingModel, ShapingParams, Step
 from agents.bis.templates import Templates, load_default
-from agents.registry import register
+from agents.bis.variants import LEARNING_ONLY as LEARNING_ONLY  # (re-exported)
+from agents.bis.variants import ExecutionParams
 from agents.striker_skills import FOOT_MARGIN, ball_at_foot, line_up
 from arena_core.geometry import FieldGeometry, wrap_angle
 from arena_core.types import NEUTRAL, Action, Observation, Outcome, Role, Vec2
@@ -73,36 +74,6 @@ def default_templates() -> Templates:
     if _TEMPLATES is None:
         _TEMPLATES = load_default()
     return _TEMPLATES
-
-
-@dataclass(frozen=True, slots=True)
-class ExecutionParams:
-    execution: str = "target"  # "target" (drive to the tactic's target pose) or "mean"
-    psi: float = 0.4
-    selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
-    # (The keeper part of a target region is ShapingParams.keeper_sd, one test for all.)
-    # Bring the keeper's delayed pose forward to now (see BisStriker._keeper_now).
-    predict_keeper: bool = True
-    # The striker part: its heading within this of the region's mean heading.
-    heading_tol: float = 0.08  # rad
-    # A moving tactic ends after dt or, with end_early, once its target pose is this near.
-    end_early: bool = True
-    reached_pos: float = 0.04  # m
-    reached_angle: float = 0.08  # rad
-    # A waiting tactic (mean input below psi): hold still, or drive to its target pose.
-    hold_still: bool = False
-    feed_forward: float = 1.0  # weight of the tactic's mean input added to the feedback
-    # Fallback along the tactic graph when no sampled sequence reaches a target.
-    descend: bool = True
-    # Equation 13 measures the keeper on the pose estimate equation 4 uses
-    # ("estimate": brought forward to now) or on the pose as received ("received").
-    respond_on: str = "estimate"
-    # The last shot (issue 21): from ``time_limit_s - last_shot_s`` on, the striker
-    # lines up for the shot likeliest to score (``ShotModel.best_aim``) and takes
-    # it, whatever the target test says. The trial's limit is not in the
-    # Observation; 60 s is TrialConfig's and the server's default.
-    time_limit_s: float = 60.0
-    last_shot_s: float = 10.0
 
 
 @dataclass(slots=True)
@@ -221,8 +192,8 @@ class BisStriker(Agent):
             self._annotate(obs)
             if self._heading_ok(obs.own.theta, aim) and self._at_foot(obs):
                 self.kick_t = obs.t
-                self._shot_in_reach = self._in_reach(z)
-                self._shot = self._shot_record(obs, z)
+                self._shot_in_reach = m.shot.in_reach(z, DIVE_MARGIN)
+                self._shot = m.shot.kick_record(obs.t, z, obs.opponent.y)
                 return Action(kick=True)
             return self._line_up(obs, aim)
         if self.running is not None:
@@ -261,20 +232,6 @@ class BisStriker(Agent):
         lead = obs.opponent_delay_s / span
         return (k.x + (k.x - x0) * lead, k.y + (k.y - y0) * lead, k.theta)
 
-    def _shot_record(
-        self, obs: Observation, z: np.ndarray
-    ) -> tuple[float, float, float, float, float] | None:
-        """What a kick now needs for ``update_reaction``: when the ball arrives, and so on."""
-        assert self.model is not None
-        shot = self.model.shot
-        terms = shot.terms(z[None, :3])
-        t, y_s, y_k = float(terms.t[0]), float(terms.y_s[0]), float(obs.opponent.y)
-        walk = float(shot.walk(np.zeros(1), terms.t, 1.0)[0])
-        if walk <= 0.0:
-            return None
-        arrive = obs.t + t + shot.lost  # the ball at the keeper's line
-        return (arrive, 1.0 if y_s >= y_k else -1.0, walk, y_k, y_k)
-
     def _at_foot(self, obs: Observation) -> bool:
         """``ball_at_foot``, its window brought nearer after kicks that were not seen.
 
@@ -292,14 +249,6 @@ class BisStriker(Agent):
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         near = self.geometry.robot_radius + self.geometry.ball_radius - shift
         return near - 0.01 <= lx <= near + 0.10 - FOOT_MARGIN and abs(ly) <= 0.07 - FOOT_MARGIN
-
-    def _in_reach(self, z: np.ndarray) -> bool:
-        """Whether a shot along z's heading passes within the keeper's dive (+0.1 m)."""
-        shot = self.model.shot if self.model is not None else None
-        if shot is None:
-            return False
-        y_s = float(shot.terms(z[None, :3]).y_s[0])
-        return abs(y_s - float(z[4])) < shot.reach + DIVE_MARGIN
 
     def _keeper_in_target(self, z: np.ndarray, region: int) -> bool:
         """The keeper part of a target region (``ShapingModel.keeper_part``)."""
@@ -422,129 +371,18 @@ class BisStriker(Agent):
     # --- annotations -------------------------------------------------------------------
 
     def _annotate(self, obs: Observation) -> None:
-        m = self.model
-        assert m is not None
-        region = m.templates.regions[self.region]
-        seq = self.choice.sequence if self.choice else ()
-        note: dict[str, Any] = {
-            "region": self.region,
-            "region_mean": [round(float(v), 3) for v in region.mean],
-            "region_cov_striker_xy": _block(region.cov, 0),
-            "region_cov_keeper_xy": _block(region.cov, 3),
-            "in_target": bool(m.is_target[self.region]),
-            "sequence": [s.tactic for s in seq],
-            "expected_regions": [s.nxt for s in seq],
-            "posterior": None if self.choice is None else round(self.choice.posterior, 4),
-            "fallback": bool(self.choice.fallback) if self.choice else False,
-            "tactic": None if self.running is None else self.running.step.tactic,
-            "expected_next_region": None if self.running is None else self.running.step.nxt,
-        }
-        if self._published is None:
-            note["targets"] = [int(i) for i in np.flatnonzero(m.is_target)]
-        self._note = note
+        assert self.model is not None
+        self._note = region_note(
+            self.model, self.region, self.choice, self.running, self._published is None
+        )
 
     def annotation(self) -> dict[str, object] | None:
         note, self._note = self._note, None
-        if note is None or (self._published is not None and _same(note, self._published)):
+        if note is None or (self._published is not None and same_note(note, self._published)):
             return None
         self._published = note
         return note
 
 
-def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
-    return all(a.get(k) == b.get(k) for k in a if k != "targets")
-
-
-def _block(cov: np.ndarray, i: int) -> list[list[float]]:
-    return [[round(float(cov[i + r, i + c]), 5) for c in (0, 1)] for r in (0, 1)]
-
-
 def _clip(v: float) -> float:
     return max(-1.0, min(1.0, v))
-
-
-@dataclass(frozen=True, slots=True)
-class Variant:
-    """A named setting of the parameters (never a fork of the code)."""
-
-    doc: str
-    shaping: dict[str, Any]
-    execution: dict[str, Any]
-    delta: float | None = None  # relearn the shipped demonstrations with this delta
-
-
-# ``bis:A+B`` combines named variants; ``bis`` alone is DEFAULT_VARIANT.
-VARIANTS: dict[str, Variant] = {
-    "no-update": Variant("no belief updates (eqs. 13 and 14 off)", {"learn": False}, {}),
-    "random": Variant(
-        "a uniformly random sampled sequence instead of eq. 12", {}, {"selection": "random"}
-    ),
-    "mean": Variant(
-        "the paper's literal execution: each tactic's mean action for dt",
-        {},
-        {"execution": "mean"},
-    ),
-    "two-sided": Variant(
-        "eq. 4 and Algorithm 1 with target regions' full Gaussian in y' (before issue 13)",
-        {"one_sided": False},
-        {},
-    ),
-    "m8": Variant(
-        "eq. 13's bound m at least 8: responses averaged, not replaced", {"min_bound": 8}, {}
-    ),
-    "exec-dt": Variant(
-        "eq. 6 over each tactic's mean executed duration", {"eq6_duration": "executed"}, {}
-    ),
-    "u3": Variant("a new sequence every 3 tactics (u = 3)", {"u": 3}, {}),
-    "fine": Variant("regions at the paper's granularity: delta 1.0, 133 regions", {}, {}, 1.0),
-    "full-dt": Variant("every moving tactic runs its whole dt", {}, {"end_early": False}),
-}
-DEFAULT_VARIANT: tuple[str, ...] = ()
-# Parts that change only the belief updates: with no-update they change nothing.
-LEARNING_ONLY = frozenset({"m8", "exec-dt"})
-
-_RELEARNED: dict[float, Templates] = {}
-
-
-def relearned(delta: float) -> Templates:
-    """The shipped demonstrations learned again with region threshold ``delta`` (cached)."""
-    if delta not in _RELEARNED:
-        from agents.bis.demonstrations import load_demonstrations
-        from agents.bis.templates import DEFAULT_DEMONSTRATIONS, LearnParams, data_path, learn
-
-        demos = load_demonstrations(data_path(DEFAULT_DEMONSTRATIONS))
-        _RELEARNED[delta] = learn(demos, LearnParams(delta=delta))
-    return _RELEARNED[delta]
-
-
-def variant_settings(variant: str | None) -> tuple[ShapingParams, ExecutionParams, float | None]:
-    """The parameters of ``bis[:A+B...]``; ValueError naming the unknown part."""
-    tokens = list(DEFAULT_VARIANT) if variant is None else [v for v in variant.split("+") if v]
-    if variant is not None and not tokens:
-        raise ValueError(f"empty bis variant {variant!r}")
-    shaping: dict[str, Any] = {}
-    execution: dict[str, Any] = {}
-    delta = None
-    for tok in tokens:
-        v = VARIANTS.get(tok)
-        if v is None:
-            raise ValueError(f"unknown bis variant {tok!r}; known: {', '.join(VARIANTS)}")
-        shaping.update(v.shaping)
-        execution.update(v.execution)
-        delta = v.delta if v.delta is not None else delta
-    return ShapingParams(**shaping), ExecutionParams(**execution), delta
-
-
-def _factory(variant: str | None, templates: Templates | None = None) -> Agent:
-    """``templates``: play from these instead of the shipped ones (``arena ... --templates``).
-
-    A variant that relearns the regions (``fine``) relearns the shipped
-    demonstrations; with ``templates`` given, those are played as they are.
-    """
-    params, execution, delta = variant_settings(variant)
-    if templates is None and delta is not None:
-        templates = relearned(delta)
-    return BisStriker(params, execution, templates)
-
-
-register("bis", _factory, templated=True)

@@ -33,8 +33,9 @@ import numpy as np
 import pytest
 
 from agents.bis.shaping import ShapingModel
-from agents.bis.striker import BisStriker, relearned, variant_settings
+from agents.bis.striker import BisStriker
 from agents.bis.templates import load_default
+from agents.bis.variants import relearned, variant_settings
 from agents.registry import make_agent
 from arena_core.rollout import iter_set
 from arena_core.trace import COLUMNS

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from agents.bis.shaping import ShapingModel, ShapingParams
-from agents.bis.striker import BisStriker, relearned, variant_settings
+from agents.bis.striker import BisStriker
+from agents.bis.variants import relearned, variant_settings
 from agents.registry import make_agent
 from arena_core.types import Role
 from tests.bis.small import small_templates
