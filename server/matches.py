@@ -10,8 +10,10 @@ wake-up:
 - realtime: an absolute schedule on the metronome (``server/metronome.py``),
   whose phase slot spreads matches over the control period;
 - lockstep: when the rules wait for inputs, a future that their ``TickDue``
-  resolves; a match of in-process agents only (nothing to wait for) works in
-  the gaps between realtime ticks, a slice at a time (``lockstep_pacing.py``).
+  resolves; a match of in-process agents only (nothing to wait for) is played
+  in the lockstep worker process (``server/lockstep_worker.py``, a subclass of
+  this one), or, with ``ServerSettings.lockstep_worker`` off, here in the gaps
+  between realtime ticks, a slice at a time (``lockstep_pacing.py``).
 
 It plays a set exactly as ``arena_core.rollout.iter_set`` does, so a lockstep
 match with remote agents gives the same trials as the in-process set.
