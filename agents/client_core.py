@@ -160,16 +160,18 @@ def wire_action(a: Action, role: Role) -> dict[str, Any]:
 
 
 # --- events --------------------------------------------------------------------------
+# Plain data, not to be changed by their reader (not frozen: an ``act`` is made every tick,
+# and a frozen dataclass is about four times as slow to make).
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Joined:
     name: ClassVar[str] = "joined"
     welcome: Welcome
     first: bool  # the core's first welcome (an agent is reset on it)
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Act:
     name: ClassVar[str] = "act"
     trial: int
@@ -179,13 +181,13 @@ class Act:
     in_play: bool  # of the trial the core has in play
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class StateSeen:
     name: ClassVar[str] = "state"
     frame: StateFrame
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class TrialStarted:
     name: ClassVar[str] = "trial_started"
     trial: int
@@ -193,7 +195,7 @@ class TrialStarted:
     joined_mid_trial: bool  # read from a welcome's snapshot, not a trial_start event
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class TrialOutcome:
     name: ClassVar[str] = "outcome"
     trial: int
@@ -203,14 +205,14 @@ class TrialOutcome:
     detail: Mapping[str, Any]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Recorded:
     name: ClassVar[str] = "recorded"
     trial: int
     result: Mapping[str, Any]  # a TrialResultMsg as JSON
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class SetOver:
     name: ClassVar[str] = "set_over"
     results: list[Any]
@@ -219,7 +221,7 @@ class SetOver:
 SeatChange = Literal["joined", "dropped", "resumed", "freed"]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class SeatChanged:
     name: ClassVar[str] = "seat_changed"
     role: str
@@ -228,38 +230,38 @@ class SeatChanged:
     detail: Mapping[str, Any]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class MatchOver:
     name: ClassVar[str] = "match_over"
     reason: str | None
     next_match: str | None
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class AnnotationSeen:
     name: ClassVar[str] = "annotation"
     frame: AnnotationFrame
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class PongSeen:
     name: ClassVar[str] = "pong"
     pong: Pong
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ServerError:
     name: ClassVar[str] = "error"
     error: ErrorMsg
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Happened:
     name: ClassVar[str] = "happened"
     event: EventMsg
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Unreadable:
     name: ClassVar[str] = "unreadable"
     reason: str
@@ -331,6 +333,11 @@ class ClientCore:
     next_match: str | None = None
     errors: list[ErrorMsg] = field(default_factory=list)
     unreadable: int = 0  # messages that could not be read
+    _seat: Role | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        name = self.role_name
+        self._seat = Role(name) if name in ("striker", "keeper") else None
 
     @property
     def role_name(self) -> str:
@@ -338,7 +345,7 @@ class ClientCore:
 
     @property
     def player(self) -> bool:
-        return self.role_name in ("striker", "keeper")
+        return self._seat is not None
 
     # --- what the client sends ---------------------------------------------------------
 
@@ -358,15 +365,11 @@ class ClientCore:
 
     def input_bytes(self, tick: int, action: Action) -> bytes:
         """The next numbered ``input`` for ``tick``, as UTF-8 JSON (send it as text)."""
-        if not self.player:
+        role = self._seat
+        if role is None:
             raise ValueError(f"a {self.role_name} sends no inputs")
-        role = Role(self.role_name)
-        msg = {
-            "type": "input",
-            "seq": self.next_seq(),
-            "tick": tick,
-            "action": wire_action(action, role),
-        }
+        self.seq += 1
+        msg = {"type": "input", "seq": self.seq, "tick": tick, "action": wire_action(action, role)}
         return _ENCODER.encode(msg)
 
     def input_text(self, tick: int, action: Action) -> str:
