@@ -109,24 +109,25 @@ class BatchedHAG(BatchedAgent):
         theta = obs[:, 5]
         bx, by = obs[:, 6], obs[:, 7]
         y = np.where(cos(theta) <= 1e-3, by, by + tan(theta) * (line_x - bx))
-        m = np.where(y < lim, y, lim)
-        target = np.where(m > -lim, m, -lim)
+        target = np.maximum(np.minimum(y, lim), -lim)  # HAG's clamp: y is never NaN here
         ey = target - oy
         ex = line_x - ox
         c, s = cos(oth), sin(oth)
-        lx = c * ex + s * ey
-        ly = -s * ex + c * ey
-        turn = wrap(math.pi - oth)
-        out = _actions(clip1(GAIN * lx), clip1(GAIN * ly), clip1(2.0 * turn))
+        out = np.zeros((obs.shape[0], 5))
+        gains = out[:, :3]
+        gains[:, 0] = GAIN * (c * ex + s * ey)
+        gains[:, 1] = GAIN * (-s * ex + c * ey)
+        gains[:, 2] = 2.0 * wrap(math.pi - oth)
+        out[:, :3] = clip1(gains)
         kicked = obs[:, 10] != 0.0
         if kicked.any():
-            dive = self._dive(obs, kicked)
+            dive = self._dive(obs, kicked, c)
             diving = dive != 0
             out[diving] = 0.0
             out[diving, 4] = dive[diving]
         return out
 
-    def _dive(self, obs: np.ndarray, kicked: np.ndarray) -> np.ndarray:
+    def _dive(self, obs: np.ndarray, kicked: np.ndarray, cos_own: np.ndarray) -> np.ndarray:
         g = self.geometry
         vx, vy = obs[:, 8], obs[:, 9]
         fast = kicked & (vx >= MIN_BALL_SPEED)
@@ -137,7 +138,7 @@ class BatchedHAG(BatchedAgent):
         reach = g.robot_radius + g.dive_reach + 0.1
         go = fast & ~((aoff < g.robot_radius * 0.5) | (aoff > reach))
         side_field = np.where(off > 0, 1.0, -1.0)
-        side = np.where(side_field * cos(obs[:, 2]) > 0, 1, -1)
+        side = np.where(side_field * cos_own > 0, 1, -1)
         return np.where(go, side, 0)
 
 
@@ -148,29 +149,31 @@ class _LineUp:
     def approach(
         obs: np.ndarray, aim: np.ndarray, g: FieldGeometry
     ) -> tuple[np.ndarray, np.ndarray]:
+        m = obs.shape[0]
         ox, oy, oth = obs[:, 0], obs[:, 1], obs[:, 2]
         ballx, bally = obs[:, 6], obs[:, 7]
         d = g.robot_radius + g.ball_radius + STAND_OFF
-        spot_x = ballx - d * cos(aim)
-        spot_y = bally - d * sin(aim)
-        ready = (hypot(spot_x - ox, spot_y - oy) < 0.03) & (np.abs(wrap(aim - oth)) < 0.06)
-        ex, ey = spot_x - ox, spot_y - oy
+        ex = ballx - d * cos(aim) - ox  # the kick spot's offset from the robot
+        ey = bally - d * sin(aim) - oy
         bx, by = ballx - ox, bally - oy
-        dist_ball = hypot(bx, by)
+        dists = hypot(np.concatenate((ex, bx)), np.concatenate((ey, by)))
+        turn = wrap(aim - oth)
+        ready = (dists[:m] < 0.03) & (np.abs(turn) < 0.06)
+        dist_ball = dists[m:]
         near = dist_ball < g.robot_radius + g.ball_radius + 0.03
         if near.any():
             behind = cos(atan2(by, bx) - aim) > 0.9
             push = near & ~behind
-            m = np.maximum(dist_ball, 1e-6)
-            ex = np.where(push, ex - 0.5 * bx / m, ex)
-            ey = np.where(push, ey - 0.5 * by / m, ey)
+            r = np.maximum(dist_ball, 1e-6)
+            ex = np.where(push, ex - 0.5 * bx / r, ex)
+            ey = np.where(push, ey - 0.5 * by / r, ey)
         c, s = cos(oth), sin(oth)
-        lx = c * ex + s * ey
-        ly = -s * ex + c * ey
-        turn = wrap(aim - oth)
-        walk = _actions(
-            clip1(POS_GAIN * lx) * 1.0, clip1(POS_GAIN * ly) * 1.0, clip1(TURN_GAIN * turn) * 1.0
-        )
+        walk = np.zeros((m, 5))
+        gains = walk[:, :3]
+        gains[:, 0] = POS_GAIN * (c * ex + s * ey)
+        gains[:, 1] = POS_GAIN * (-s * ex + c * ey)
+        gains[:, 2] = TURN_GAIN * turn
+        walk[:, :3] = clip1(gains)  # times the skill's speed, 1.0: the same numbers
         return ready, walk
 
 
@@ -292,4 +295,11 @@ def batched(agent: Agent) -> BatchedAgent | None:
     return None
 
 
-__all__ = ["BatchedAgent", "BatchedCorner", "BatchedFeint", "BatchedHAG", "BatchedPolicy", "batched"]
+__all__ = [
+    "BatchedAgent",
+    "BatchedCorner",
+    "BatchedFeint",
+    "BatchedHAG",
+    "BatchedPolicy",
+    "batched",
+]

@@ -235,9 +235,9 @@ def noise_block(
 
 
 class _Side:
-    """One side's sensing for every slot: noise blocks, own-pose estimates' history."""
+    """One side's sensing: its settings, and each slot's generator and AR(1) state."""
 
-    def __init__(self, n: int, cfg: SensingConfig, dt: float, ring: int) -> None:
+    def __init__(self, n: int, cfg: SensingConfig, dt: float) -> None:
         self.exact = cfg.full_visibility
         self.delay_ticks = 0 if cfg.full_visibility else round(cfg.opponent_delay_s / dt)
         self.delay_s = self.delay_ticks * dt
@@ -251,21 +251,19 @@ class _Side:
         )
         self.rngs: list[np.random.Generator | None] = [None] * n
         self.states: list[np.ndarray | None] = [None] * n
-        self.blocks = np.zeros((n, _BLOCK, _COLS))
-        self.ring = ring
-        self.est = np.zeros((n, ring, 3))  # own pose estimates, ring[tick % ring]
 
     def start(self, slot: int, rng: np.random.Generator) -> None:
         self.rngs[slot] = rng
         self.states[slot] = None
 
-    def draw(self, slot: int) -> None:
+    def draw(self, slot: int) -> np.ndarray:
+        """The slot's next block of noise."""
         rng = self.rngs[slot]
         assert rng is not None
         block, self.states[slot] = noise_block(
             rng, self.states[slot], self.a, self.sigma, self.white_scale
         )
-        self.blocks[slot] = block
+        return block
 
 
 @dataclass(slots=True)
@@ -330,8 +328,8 @@ class TrialBatch:
             for s in (cfg.striker_sensing, cfg.keeper_sensing)
         )
         self._sides = (
-            _Side(n, cfg.striker_sensing, dt, ring),
-            _Side(n, cfg.keeper_sensing, dt, ring),
+            _Side(n, cfg.striker_sensing, dt),
+            _Side(n, cfg.keeper_sensing, dt),
         )
         lim = cfg.limits
         self._fwd, self._back, self._side, self._turn = (
@@ -342,6 +340,10 @@ class TrialBatch:
         )
         self._dv = lim.accel * dt
         self._dw = lim.turn_accel * dt
+        self._accel = np.array([self._dv, self._dv, self._dw])
+        self._scale = np.empty((n, 2, 3))
+        self._scale[:, :, 1] = lim.sideways
+        self._scale[:, :, 2] = lim.turn
         self._decel = cfg.ball_deceleration * dt
         # referee lines, as Referee reads them
         g = geometry
@@ -365,7 +367,15 @@ class TrialBatch:
         self.contact_t = np.full(n, np.nan)
         self.dived = np.zeros(n, dtype=bool)
         self.timed = np.zeros(n, dtype=bool)  # a timed command pending: per-substep path
-        self.obs = (np.zeros((n, OBS_WIDTH)), np.zeros((n, OBS_WIDTH)))
+        self._obs2 = np.zeros((n, 2, OBS_WIDTH))  # both sides' observations
+        self.obs = (self._obs2[:, 0], self._obs2[:, 1])
+        self._rows_n = np.arange(n)
+        self._blocks = np.zeros((n, 2, _BLOCK, _COLS))
+        self._ring = ring
+        self._est = np.zeros((n, 2, ring, 3))  # own pose estimates, [tick % ring]
+        self._delays = np.array([side.delay_ticks for side in self._sides])
+        self._other = np.array([1, 0])
+        self._exact_sides = [i for i, side in enumerate(self._sides) if side.exact]
         self._obs_tick = np.full(n, -1, dtype=np.int64)
         self._rows = np.zeros((n, 256, WIDTH)) if keep_traces else np.zeros((n, 0, WIDTH))
         self._row = np.zeros((n, WIDTH))
@@ -485,51 +495,44 @@ class TrialBatch:
         )
 
     def _observe(self, stale: np.ndarray) -> None:
-        """Sense every slot at its tick (free slots' rows are junk); the ``stale`` slots
-        (active, not sensed at this tick yet) draw their next block where one begins."""
+        """Sense every slot at its tick, both sides at once (free slots' rows are junk);
+        the ``stale`` slots (active, not sensed at this tick yet) draw their next block
+        where one begins, as ``Sensor.localise`` does."""
         ticks = self.tick
         j = ticks % _BLOCK
         st = self.state
         n = self.n
-        rows_n = np.arange(n)
-        est = []
-        starts = np.flatnonzero(stale & (j == 0)).tolist()
-        for side_i, sense in enumerate(self._sides):
-            for slot in starts:
-                sense.draw(slot)
-            own = st[:, 3 * side_i : 3 * side_i + 3]
-            if sense.exact:
-                e = own.copy()
-            else:
-                nz = sense.blocks[rows_n, j]
-                a = own[:, 2] + nz[:, 9]
-                e = np.empty((n, 3))
-                e[:, 0] = own[:, 0] + nz[:, 7]
-                e[:, 1] = own[:, 1] + nz[:, 8]
-                e[:, 2] = np.where((a > -_PI) & (a <= _PI), a, wrap(a))
-            sense.est[rows_n, ticks % sense.ring] = e
-            est.append(e)
-        kicked = ~np.isnan(self.contact_t)
-        t = ticks * self.dt
-        for side_i, sense in enumerate(self._sides):
+        rows_n = self._rows_n
+        blocks = self._blocks
+        for slot in np.flatnonzero(stale & (j == 0)).tolist():
+            for side_i, sense in enumerate(self._sides):
+                blocks[slot, side_i] = sense.draw(slot)
+        own = st[:, :6].reshape(n, 2, 3)  # each side's true pose
+        nz = blocks[rows_n, :, j]  # (n, 2, 10): this tick's noise of each side
+        e = np.empty((n, 2, 3))
+        e[:, :, :2] = own[:, :, :2] + nz[:, :, 7:9]
+        a = own[:, :, 2] + nz[:, :, 9]
+        e[:, :, 2] = np.where((a > -_PI) & (a <= _PI), a, wrap(a))
+        exact = self._exact_sides
+        for side_i in exact:
+            e[:, side_i] = own[:, side_i]
+        self._est[rows_n, :, ticks % self._ring] = e
+        k = np.maximum(ticks[:, None] - self._delays, 0) % self._ring
+        opp = self._est[rows_n[:, None], self._other, k]  # (n, 2, 3): the other's estimate
+        obs = self._obs2
+        obs[:, :, 0:3] = e
+        obs[:, :, 3:5] = opp[:, :, :2] + nz[:, :, 0:2]
+        a = np.fmod(opp[:, :, 2] + nz[:, :, 2] + _PI, _TWO_PI)
+        obs[:, :, 5] = np.where(a <= 0.0, a + _TWO_PI, a) - _PI
+        obs[:, :, 6:10] = st[:, None, 6:10] + nz[:, :, 3:7]
+        for side_i in exact:
             other = 1 - side_i
-            rows = self.obs[side_i]
-            if sense.exact:
-                rows[:, 0:3] = st[:, 3 * side_i : 3 * side_i + 3]
-                rows[:, 3:6] = st[:, 3 * other : 3 * other + 3]
-                rows[:, 6:10] = st[:, 6:10]
-            else:
-                nz = sense.blocks[rows_n, j]
-                rows[:, 0:3] = est[side_i]
-                k = np.maximum(ticks - sense.delay_ticks, 0) % self._sides[other].ring
-                opp = self._sides[other].est[rows_n, k]
-                rows[:, 3:5] = opp[:, 0:2] + nz[:, 0:2]
-                a = np.fmod(opp[:, 2] + nz[:, 2] + _PI, _TWO_PI)
-                rows[:, 5] = np.where(a <= 0.0, a + _TWO_PI, a) - _PI
-                rows[:, 6:10] = st[:, 6:10] + nz[:, 3:7]
-            rows[:, 10] = kicked
-            rows[:, 11] = self.dived if side_i == 0 else False
-            rows[:, 12] = t
+            obs[:, side_i, 0:3] = own[:, side_i]
+            obs[:, side_i, 3:6] = own[:, other]
+            obs[:, side_i, 6:10] = st[:, 6:10]
+        obs[:, :, 10] = (~np.isnan(self.contact_t))[:, None]
+        obs[:, 0, 11] = self.dived
+        obs[:, :, 12] = (ticks * self.dt)[:, None]
         self._obs_tick = np.where(self.active, ticks, self._obs_tick)
 
     # --- stepping -----------------------------------------------------------------------
@@ -745,31 +748,29 @@ class TrialBatch:
         Returns the field-frame velocities x and y, the turn rates and where the turn
         rate is written (as ``Walk.drive`` writes it), each (n, 2)."""
         dx, dy, dth = a[:, :, 0], a[:, :, 1], a[:, :, 2]
-        tx = dx * np.where(dx >= 0.0, self._fwd, self._back)
-        ty = dy * self._side
-        tw = dth * self._turn
+        scale = self._scale
+        scale[:, :, 0] = np.where(dx >= 0.0, self._fwd, self._back)
+        target = a[:, :, :3] * scale  # dx * (forward or backward), dy * sideways, dth * turn
         n = dx * dx + dy * dy + dth * dth
         big = n > 1.0
         if big.any():
             rr = 1.0 / np.sqrt(np.where(big, n, 1.0))
-            tx = np.where(big, tx * rr, tx)
-            ty = np.where(big, ty * rr, ty)
-            tw = np.where(big, tw * rr, tw)
+            target = np.where(big[:, :, None], target * rr[:, :, None], target)
         walk = self.walk
-        vx = _approach(walk[:, :, 0], tx, self._dv)
-        vy = _approach(walk[:, :, 1], ty, self._dv)
-        w = _approach(walk[:, :, 2], tw, self._dw)
+        up = walk + self._accel
+        down = walk - self._accel
+        v = np.where(
+            walk < target, np.where(up > target, target, up), np.where(down < target, target, down)
+        )
         frozen = self.frozen
         if frozen.any():
-            vx[frozen] = 0.0
-            vy[frozen] = 0.0
-            w[frozen] = 0.0
+            v[frozen] = 0.0
+        w = v[:, :, 2]
         set_w = (w != walk[:, :, 2]) | (w != 0.0)
-        walk[:, :, 0] = vx
-        walk[:, :, 1] = vy
-        walk[:, :, 2] = w
+        walk[:] = v
+        vx, vy = v[:, :, 0], v[:, :, 1]
         c, s = cos(heading), sin(heading)
-        return c * vx - s * vy, s * vx + c * vy, w, set_w
+        return c * vx - s * vy, s * vx + c * vy, w.copy(), set_w
 
     def _write_rows(
         self,
@@ -920,15 +921,6 @@ class TrialBatch:
                 {"speed": speed, "heading": wrap_angle(heading)},
             )
         )
-
-
-def _approach(v: np.ndarray, target: np.ndarray, step: float) -> np.ndarray:
-    """One acceleration step of each axis towards its target (robots.Walk.drive)."""
-    up = v + step
-    down = v - step
-    return np.where(
-        v < target, np.where(up > target, target, up), np.where(down < target, target, down)
-    )
 
 
 def _pose_of(h: object) -> tuple[float, float, float]:
@@ -1082,7 +1074,7 @@ def play_sets(
             for slot in slot_list:
                 a = sanitize_action(p.act(batch.observation(slot, side)))
                 out[slot] = (a[0], a[1], a[2], 1.0 if a[3] else 0.0, float(a[4]))
-        if keep_annotations:
+        if keep_annotations and job.capacity == 1:  # a scalar player's (batched ones have none)
             for slot in slot_list:
                 for side, p in enumerate((job.striker, job.keeper)):
                     if is_batched(p):
