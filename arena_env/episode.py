@@ -68,6 +68,13 @@ def trial_config(
     )
 
 
+def render_fps(config: TrialConfig, ticks_per_step: int) -> float:
+    """Frames a second of a recording with one frame a step: the control rate over
+    ``ticks_per_step`` (an int when it is a whole number, as gymnasium's wrappers expect)."""
+    fps = 1.0 / (config.control_dt * ticks_per_step)
+    return round(fps) if abs(fps - round(fps)) < 1e-9 else fps
+
+
 class Episode:
     """The trial of the current episode and where it stands in its set."""
 

@@ -19,7 +19,7 @@ from pettingzoo import ParallelEnv
 from agents.policy import OBS_HIGH, OBS_LOW, action_from_vector, observation_vector
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.types import Role, TrialConfig
-from arena_env.episode import Episode, trial_config
+from arena_env.episode import Episode, render_fps, trial_config
 from arena_env.render import TopView, ViserView
 
 AGENTS = ("striker", "keeper")
@@ -59,7 +59,7 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         cfg = trial_config(config, full_visibility, time_limit_s)
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / cfg.control_dt)}
+        self.metadata = {**self.metadata, "render_fps": render_fps(cfg, ticks_per_step)}
         self.episode = Episode(cfg, geometry, shaping, ticks_per_step)
         self._spaces = {a: (observation_space(), action_space()) for a in AGENTS}
         self._top: TopView | None = None

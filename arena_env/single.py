@@ -23,7 +23,7 @@ from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.rollout import agent_seed
 from arena_core.tick import needs_of
 from arena_core.types import Role, TrialConfig
-from arena_env.episode import Episode, trial_config
+from arena_env.episode import Episode, render_fps, trial_config
 from arena_env.parallel import RENDER_MODES, action_space, observation_space
 from arena_env.render import TopView, ViserView
 
@@ -55,6 +55,8 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         }
         cfg = trial_config(config, full, time_limit_s)
         self.episode = Episode(cfg, geometry, shaping, ticks_per_step)
+        # one frame a step: a recording plays at the speed of the game
+        self.metadata = {**self.metadata, "render_fps": render_fps(cfg, ticks_per_step)}
         self.observation_space = observation_space()
         self.action_space = action_space()
         self._sign = 1.0 if self.role is Role.STRIKER else -1.0
