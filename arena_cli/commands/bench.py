@@ -138,6 +138,12 @@ def batched_s(
 
 def run(args: argparse.Namespace) -> int:
     config = TrialConfig()
+    if args.batch is not None:
+        from agents.batched import batched
+
+        for spec, role in ((args.striker, Role.STRIKER), (args.keeper, Role.KEEPER)):
+            if batched(agent_for(spec, role)) is None:
+                raise UsageError(f"--batch: {spec!r} has no batched form (agents.batched)")
     best: dict[str, float] = {}
     ticks = 0
     sim_s = 0.0
