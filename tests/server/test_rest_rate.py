@@ -8,6 +8,7 @@ from typing import Any
 
 import httpx
 from pytest import approx
+from starlette.types import Message
 
 from server.access import BYTES_A_REQUEST, MAX_EXTRA_REQUESTS, RequestRate
 from server.admission import ReconnectGuard
@@ -37,12 +38,12 @@ def _body_app(size: int) -> Any:
 
 
 def _request(rate: RequestRate, host: str) -> int:
-    sent: list[dict[str, Any]] = []
+    sent: list[Message] = []
 
     async def receive() -> dict[str, Any]:
         return {"type": "http.request", "body": b"", "more_body": False}
 
-    async def send(message: dict[str, Any]) -> None:
+    async def send(message: Message) -> None:
         sent.append(message)
 
     scope = {"type": "http", "method": "GET", "path": "/", "client": (host, 1), "headers": []}
