@@ -87,13 +87,16 @@ class RemoteResult:
 
 def ws_url(url: str) -> str:
     """The ws:// URL of the match a URL names (``agents.match_url``): its ws:// URL, or its
-    http(s)://.../api/matches/ID address; ValueError for one that names no match."""
-    return parse_match_url(url).ws_url()
+    http(s)://.../api/matches/ID address; ``ClientError`` with the reason for a bad one."""
+    try:
+        return parse_match_url(url).ws_url()
+    except ValueError as e:
+        raise ClientError(str(e)) from None
 
 
 def claim_seat(url: str, role: Role) -> str:
     """Claim an open seat over REST (``POST /api/matches/{id}/seats/{role}``); its token."""
-    address = parse_match_url(url)
+    address = parse_match_url(ws_url(url))
     api = address.api_url(f"/api/matches/{address.match_id}/seats/{role.value}")
     r = httpx.post(api, headers=admin_headers(), timeout=10.0)
     if r.status_code == 401:

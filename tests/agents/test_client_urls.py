@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from agents.client import ClientError
 from agents.client import ws_url as agent_ws_url
 from agents.match_url import MatchAddress, parse_match_url
 from web.spectator import ws_url as spectator_ws_url
@@ -61,3 +62,10 @@ def test_a_server_base_url_names_no_match_and_may_have_a_path() -> None:
 def test_bad_urls_say_why(url: str, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         parse_match_url(url)
+
+
+def test_the_agent_client_says_a_bad_url_as_its_error() -> None:
+    with pytest.raises(ClientError, match="not a server URL"):
+        agent_ws_url("localhost:8000/api/matches/m_1")
+    with pytest.raises(ClientError, match="names no match"):
+        agent_ws_url("http://localhost:8000")
