@@ -140,8 +140,12 @@ def main() -> int:
     args = ap.parse_args()
 
     tmp = Path(tempfile.mkdtemp(prefix="arena_fuzz_"))
+    # the watched match waits for its human seat all run long: past the default hour of
+    # waiting_expiry_s it ended, and every later probe was answered match_not_found
     server = serve_process.start(
-        tmp / "arena.sqlite3", tmp / "serve.log", serve_process.wide_args()
+        tmp / "arena.sqlite3",
+        tmp / "serve.log",
+        serve_process.wide_args(("--limit", "waiting_expiry_s=10000000")),
     )
     print(f"arena serve at {server.url} (log {server.log})", flush=True)
     try:
