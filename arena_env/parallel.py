@@ -59,8 +59,8 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         cfg = trial_config(config, full_visibility, time_limit_s)
+        self.episode = Episode(cfg, geometry, shaping, ticks_per_step)  # checks ticks_per_step
         self.metadata = {**self.metadata, "render_fps": render_fps(cfg, ticks_per_step)}
-        self.episode = Episode(cfg, geometry, shaping, ticks_per_step)
         self._spaces = {a: (observation_space(), action_space()) for a in AGENTS}
         self._top: TopView | None = None
         self._viser: ViserView | None = None
