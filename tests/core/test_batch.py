@@ -236,3 +236,13 @@ def test_bad_use_is_refused() -> None:
         play_sets([_batched_set("feint", "hag", -1, 0)], 2)
     with pytest.raises(ValueError):
         TrialBatch(2, dataclasses.replace(TrialConfig(), control_dt=0.0))
+
+
+def test_the_chipmunk_calls_path_plays_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without the probed body layout the batch reads and writes through chipmunk's calls."""
+    import arena_core.batch as batch_module
+
+    monkeypatch.setattr(batch_module, "BODY_LAYOUT", None)
+    ref = list(iter_set(make_agent("feint", Role.STRIKER), make_agent("hag", Role.KEEPER), 8, 6))
+    got = play_sets([_batched_set("feint", "hag", 8, 6)], 4)[0]
+    _same(ref, got)
