@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
+from itertools import chain
 from typing import NamedTuple
 
 import numpy as np
@@ -788,7 +789,8 @@ class ShapingModel:
         """
         lens = np.array([len(q) for q in cands])
         flat = [s for q in cands for s in q]
-        steps = np.array(flat, dtype=np.int64).reshape(-1, 3)  # tactic, prev, nxt
+        # tactic, prev, nxt (from a flat iterator: far cheaper than from the tuples)
+        steps = np.fromiter(chain.from_iterable(flat), np.int64, 3 * len(flat)).reshape(-1, 3)
         m, width = len(cands), int(lens.max())
         ends = np.cumsum(lens)
         row = np.repeat(np.arange(m), lens)
