@@ -21,7 +21,7 @@ Physics: one pymunk space per trial, as ``PenaltyTrial`` builds it (``field.py``
 stepped one after the other. Many fields in one space is cheaper to step, but a
 field moved away from the origin computes in other floating-point numbers, and
 fields on top of each other make every shape a candidate pair of every other
-field's; neither is exact (docs/core.md, "Batched trials").
+field's; neither is exact (docs/game.md, "Batched trials").
 
 Exactness: numpy's ``sin``, ``cos``, ``tan`` and ``arctan2`` are the C library's on
 this build and equal ``math``'s; this module checks that once on import

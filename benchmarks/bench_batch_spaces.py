@@ -1,6 +1,6 @@
 """Physics of N fields: one pymunk space per field, or all N fields in one space.
 
-The arrangement question of arena_core.batch (docs/core.md, "Batched trials"). Both
+The arrangement question of arena_core.batch (docs/game.md, "Batched trials"). Both
 step the same scene: N copies of the trial's field, the robots walking (each its own
 velocity, changed every half second) and the ball rolling. In one space the fields lie
 side by side, 20 m apart, so that no shape of one meets a shape of another. Prints the

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/calibration.py [--trials 200] [--seed 0]
 
-Prints the markdown table that docs/core.md's "Calibration" section shows. The
+Prints the markdown table that docs/game.md's "Calibration" section shows. The
 game must need deception: a straight corner shot has to score clearly less
 than a feint.
 """
