@@ -37,12 +37,16 @@ screenshots: $(STAMP)
 schema: $(STAMP)
 	$(BIN)/python -m arena_core.protocol_schema
 
-# pytest lists its 25 slowest tests: CI (.ci/run runs this) must stay well under 20 min
+# pytest lists its 25 slowest tests: CI (.ci/run runs this) must stay well under 20 min.
+# TEST_WORKERS pytest processes (pytest-xdist) share the test files, a file to one worker
+# (its module fixtures: one server, one Chromium); most tests wait on real time (realtime
+# matches, pages), so two can overlap on two cores. TEST_WORKERS=0: one process, as before.
+TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/pytest --durations=25
+	$(BIN)/pytest -n $(TEST_WORKERS) --dist loadfile --durations=25
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix .
