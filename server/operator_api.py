@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Path, Request
 from pydantic import BaseModel, ConfigDict, Field
 
-from arena_core.protocol import MatchStatus, SeatKind
+from arena_core.protocol import ApiError, MatchStatus, SeatKind
 from arena_core.types import Role
 from server.access import require_admin
 from server.hub import MatchHub
@@ -40,6 +40,16 @@ if TYPE_CHECKING:
     from server.study_sessions import StudySessions
 
 router = APIRouter(prefix="/api/operator", dependencies=[Depends(require_admin)])
+
+# The refusals each route gives, declared so the OpenAPI document holds them (tests/fuzz).
+_MATCH_STEP: dict[int | str, dict[str, Any]] = {
+    404: {"model": ApiError, "description": "no running match of that id"},
+    409: {"model": ApiError, "description": "not running (pause), or not paused (resume)"},
+}
+_SESSION_STEP: dict[int | str, dict[str, Any]] = {
+    404: {"model": ApiError, "description": "no study protocol served, or no such session"},
+    409: {"model": ApiError, "description": "the session (or its match) is not in a state for it"},
+}
 Id = Annotated[str, Path(max_length=64)]
 TrialIndex = Annotated[int, Path(ge=0, le=100_000)]
 NOTE = "operator_note"
@@ -137,12 +147,12 @@ def _resume(m: Match) -> dict[str, Any]:
     return _match_view(m)
 
 
-@router.post("/matches/{match_id}/pause")
+@router.post("/matches/{match_id}/pause", responses=_MATCH_STEP)
 async def pause_match(match_id: Id, hub: Hub, body: PauseBody | None = None) -> dict[str, Any]:
     return _pause(_running(hub, match_id), body.note if body else "")
 
 
-@router.post("/matches/{match_id}/resume")
+@router.post("/matches/{match_id}/resume", responses=_MATCH_STEP)
 async def resume_match(match_id: Id, hub: Hub) -> dict[str, Any]:
     return _resume(_running(hub, match_id))
 
@@ -168,7 +178,7 @@ async def _session_call(studies: StudySessions, session_id: str, what: str) -> d
         raise HTTPException(e.status, str(e)) from None
 
 
-@router.post("/sessions/{session_id}/pause")
+@router.post("/sessions/{session_id}/pause", responses=_SESSION_STEP)
 async def pause_session(session_id: Id, hub: Hub, body: PauseBody | None = None) -> dict[str, Any]:
     """Hold the participant's live match where it stands; with none, pause the session."""
     studies = _need_studies(hub)
@@ -178,7 +188,7 @@ async def pause_session(session_id: Id, hub: Hub, body: PauseBody | None = None)
     return {"match": None, "session": await _session_call(studies, session_id, "paused")}
 
 
-@router.post("/sessions/{session_id}/resume")
+@router.post("/sessions/{session_id}/resume", responses=_SESSION_STEP)
 async def resume_session(session_id: Id, hub: Hub) -> dict[str, Any]:
     studies = _need_studies(hub)
     m = studies.live_match(session_id)
@@ -195,13 +205,13 @@ async def resume_session(session_id: Id, hub: Hub) -> dict[str, Any]:
     return {"match": None, "session": await _session_call(studies, session_id, "active")}
 
 
-@router.post("/sessions/{session_id}/skip-block")
+@router.post("/sessions/{session_id}/skip-block", responses=_SESSION_STEP)
 async def skip_block(session_id: Id, hub: Hub) -> dict[str, Any]:
     """The current block is left (its recorded trials stay); the next one is current."""
     return await _session_call(_need_studies(hub), session_id, "skip")
 
 
-@router.post("/sessions/{session_id}/end")
+@router.post("/sessions/{session_id}/end", responses=_SESSION_STEP)
 async def end_session(session_id: Id, hub: Hub) -> dict[str, Any]:
     """The participant's session is over: its live match ends, no further block starts."""
     return await _session_call(_need_studies(hub), session_id, "ended")

@@ -140,9 +140,9 @@ def test_46_the_benchmark_prints_its_figures() -> None:
 
 def test_the_python_snippet_runs() -> None:
     text = README.read_text()
-    section = text[text.index("### For learning researchers") :]
+    section = text[text.index("**Learning research**") :]  # the README's flow for researchers
     snippet = section[section.index("```python\n") + 10 : section.index("```\n", 10)]
     out = run([sys.executable, "-c", snippet])
     outcome, reward = out.split()
     assert outcome in ("goal", "saved", "missed") and float(reward) in (-1.0, 1.0)
-    assert readme_example(56)  # the section's examples are numbered from 40
+    assert readme_example(56)  # docs/examples.md's researchers' section goes on from 55
