@@ -141,6 +141,10 @@ class WorkerMatch(Match):
         self._finished = asyncio.Event()
         self._view = TrialView()
         self._gave_up: asyncio.TimerHandle | None = None
+        # A pause or resume sent to the worker and not yet seen in its views: views sent
+        # before the worker read the command still carry the old value, which must not undo
+        # the mirror's (a second pause would then be accepted).
+        self._pending_paused: bool | None = None
 
     # --- lifecycle ----------------------------------------------------------------------
 
@@ -232,6 +236,7 @@ class WorkerMatch(Match):
                 rules.end_reason = reason
             rules.trial_index = trial_index
             rules.stopping = True
+            self._pending_paused = None
             self._finished.set()
 
     def _saw(self, msg: tuple[Any, ...]) -> None:
@@ -239,7 +244,9 @@ class WorkerMatch(Match):
         rules, view = self.rules, self._view
         rules.status = MatchStatus(status)
         rules.trial_index = trial_index
-        rules.paused = paused
+        if self._pending_paused is None or self._pending_paused == paused:
+            self._pending_paused = None
+            rules.paused = paused
         view.tick, view.t, view.done = tick, t, done
         if rules.trial is None and tick >= 0:
             rules.trial = cast("PenaltyTrial", view)
@@ -276,6 +283,7 @@ class WorkerMatch(Match):
         why = self.rules.pause(time.monotonic(), note)
         self.rules.effects()  # the worker's rules broadcast and record it
         if why is None and self._process is not None:
+            self._pending_paused = True
             self._process.send(("pause", self.id, note))
         return why
 
@@ -283,6 +291,7 @@ class WorkerMatch(Match):
         why = self.rules.resume(time.monotonic())
         self.rules.effects()
         if why is None and self._process is not None:
+            self._pending_paused = False
             self._process.send(("resume", self.id))
         return why
 
