@@ -1,11 +1,11 @@
-"""The agent interface: one object plays in-process and over the network.
+"""The agents' base class: one object plays in-process and over the network.
 
-Lifecycle, the same in both places:
-  ``reset(geometry, role, seed)`` at the start of a set (an agent forgets what
-  it learned), then per trial ``start_trial(index)``, ``act(obs)`` once per
-  control tick, ``end_trial(outcome)``. ``annotation()`` may return the agent's
-  current beliefs (a JSON-able dict) after ``act``; the runner stores it in the
-  trace and the server forwards it to spectators.
+``Agent`` implements ``arena_core.tick.Player``, the player interface (stated there
+once), with defaults: ``reset(geometry, role, seed)`` at the start of a set (an agent
+forgets what it learned; a role it cannot play is a ValueError), then per trial
+``start_trial(index)``, ``act(obs)`` once per control tick, ``end_trial(outcome)``.
+``annotation()`` may return the agent's current beliefs (a JSON-able dict) after
+``act``; the runner stores it in the trace and the server forwards it to spectators.
 Agents see the world only through ``Observation`` and the ``FieldGeometry``.
 """
 
@@ -14,21 +14,16 @@ from __future__ import annotations
 import numpy as np
 
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from arena_core.tick import NO_NEEDS, SeatNeeds
+from arena_core.tick import NO_NEEDS, Player, SeatNeeds
 from arena_core.types import NEUTRAL, Action, Observation, Outcome, Role
 
 
-class Agent:
+class Agent(Player):
     name: str = "agent"
     roles: tuple[Role, ...] = (Role.STRIKER, Role.KEEPER)
     # What the agent asks of its seat (exact sensing, say), declared once here on its
     # class; every runner reads it with arena_core.tick.needs_of or registry.seat_needs.
     seat_needs: SeatNeeds = NO_NEEDS
-
-    @property
-    def wants_full_visibility(self) -> bool:
-        """The older spelling of ``seat_needs.full_visibility``, read-only."""
-        return self.seat_needs.full_visibility
 
     def __init__(self) -> None:
         self.geometry: FieldGeometry = DEFAULT_GEOMETRY

@@ -5,40 +5,21 @@ keeps what it learns across the trials of a set) and plays the trials with
 seeds derived from the set's seed, so a set is a function of its seed and the
 agents. ``play_trial`` is the single-trial loop: ``arena_core.tick.play_tick`` until
 the referee gives the outcome; the server plays the same ticks, one at a time.
+The players are ``arena_core.tick.Player`` (the interface, stated once there).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
-from arena_core.tick import play_tick
+from arena_core.tick import Player, play_tick
 from arena_core.trace import Trace
 from arena_core.trial import PenaltyTrial
-from arena_core.types import (
-    Action,
-    Observation,
-    Outcome,
-    Role,
-    TrialConfig,
-    TrialResult,
-)
-
-
-class Player(Protocol):
-    """The agent interface as the core sees it (``agents.base.Agent`` implements it)."""
-
-    name: str
-
-    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None: ...
-    def start_trial(self, index: int) -> None: ...
-    def act(self, obs: Observation) -> Action: ...
-    def end_trial(self, outcome: Outcome) -> None: ...
-    def annotation(self) -> dict[str, object] | None: ...
+from arena_core.types import Role, TrialConfig, TrialResult
 
 
 def trial_seed(set_seed: int, index: int) -> int:

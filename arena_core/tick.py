@@ -31,11 +31,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
+from arena_core.geometry import FieldGeometry
 from arena_core.trial import PenaltyTrial
 from arena_core.types import (
     Action,
     Event,
     Observation,
+    Outcome,
+    Role,
     SensingConfig,
     TrialConfig,
     plain_annotation,
@@ -46,14 +49,26 @@ Note = tuple[int, str, dict[str, object]]  # (tick, role, data): an annotation i
 Received = Sequence[tuple[int, dict[str, object]]]  # a side's annotations from before this tick
 
 
-class Actor(Protocol):
-    """What a tick needs of a player: its action, and what it believes after acting."""
+class Player(Protocol):
+    """The player interface, stated once: what every runner asks of a player.
 
+    ``reset(geometry, role, seed)`` at the start of a set, then per trial
+    ``start_trial(index)``, ``act(obs)`` once per control tick (a tick asks only ``act``
+    and then ``annotation``), ``end_trial(outcome)``. A player may also declare
+    ``seat_needs`` on its class (read with ``needs_of``). ``agents.base.Agent`` is the
+    base class that implements it.
+    """
+
+    name: str
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None: ...
+    def start_trial(self, index: int) -> None: ...
     def act(self, obs: Observation) -> Action: ...
+    def end_trial(self, outcome: Outcome) -> None: ...
     def annotation(self) -> dict[str, object] | None: ...
 
 
-Side = Actor | Action  # a player that acts this tick, or the action already decided
+Side = Player | Action  # a player that acts this tick, or the action already decided
 
 
 class Tick(NamedTuple):
@@ -83,8 +98,8 @@ def play_tick(
     tick = trial.tick
     so, ko = trial.observations()
     # A side that is a tuple is an Action already; a player acts on its observation.
-    sp: Actor | None
-    kp: Actor | None
+    sp: Player | None
+    kp: Player | None
     sa, sp = (striker, None) if isinstance(striker, tuple) else (striker.act(so), striker)
     ka, kp = (keeper, None) if isinstance(keeper, tuple) else (keeper.act(ko), keeper)
     notes: tuple[Note, ...] = ()
@@ -133,14 +148,18 @@ NO_NEEDS = SeatNeeds()
 def needs_of(player: object) -> SeatNeeds:
     """The needs ``player`` (an agent, or its class) declares as ``seat_needs``.
 
-    A player that only says ``wants_full_visibility = True`` (the older spelling,
-    kept for agents written against it) asks for exact sensing too.
+    Raises TypeError for a ``seat_needs`` that is not a ``SeatNeeds``, and for a player
+    that still says ``wants_full_visibility`` (a spelling that is gone: it would
+    otherwise be played with the noisy sensing it did not ask for).
     """
     needs = getattr(player, "seat_needs", NO_NEEDS)
     if not isinstance(needs, SeatNeeds):
         raise TypeError(f"{player!r}: seat_needs must be a SeatNeeds, not {type(needs).__name__}")
-    if getattr(player, "wants_full_visibility", False) is True and not needs.full_visibility:
-        return dataclasses.replace(needs, full_visibility=True)
+    if hasattr(player, "wants_full_visibility"):
+        raise TypeError(
+            f"{player!r}: wants_full_visibility is no longer read; declare "
+            "seat_needs = SeatNeeds(full_visibility=True) on the class"
+        )
     return needs
 
 

@@ -42,7 +42,7 @@ def test_trial_config_gives_exact_sensing_to_the_side_that_needs_it() -> None:
 
 
 class OldSpelling(FeintStriker):
-    wants_full_visibility = True
+    wants_full_visibility = True  # the spelling that is gone
 
 
 class Wrong(FeintStriker):
@@ -53,11 +53,16 @@ def test_needs_of_reads_the_class_declaration() -> None:
     assert needs_of(StrategicGoalkeeper()) == EXACT
     assert needs_of(StrategicGoalkeeper) == EXACT  # from the class, nothing built
     assert needs_of(FeintStriker()) == NO_NEEDS and needs_of(FeintStriker) == NO_NEEDS
-    assert needs_of(OldSpelling()) == EXACT  # the older attribute still counts
-    assert StrategicGoalkeeper().wants_full_visibility  # and reads the declaration
     assert needs_of(object()) == NO_NEEDS
     with pytest.raises(TypeError, match="seat_needs must be a SeatNeeds"):
         needs_of(Wrong())
+
+
+def test_the_old_spelling_is_an_error_not_noisy_sensing() -> None:
+    assert not hasattr(StrategicGoalkeeper(), "wants_full_visibility")
+    for player in (OldSpelling(), OldSpelling):
+        with pytest.raises(TypeError, match=r"declare seat_needs = SeatNeeds\(full_visibility"):
+            needs_of(player)
 
 
 def test_the_registry_says_what_each_agent_declares() -> None:

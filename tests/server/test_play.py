@@ -250,7 +250,7 @@ def test_seeds_in_welcome(live: LiveServer) -> None:
 
 
 def test_sensing_exact_for_an_agent_that_asks_and_explicit_settings_kept() -> None:
-    """The strategic keeper declares wants_full_visibility; its seat senses exactly."""
+    """The strategic keeper declares exact sensing (seat_needs); its seat senses exactly."""
     for kind in ("agent", "remote_agent"):
         spec = MatchCreate(
             striker={"kind": "remote_agent", "agent": "feint"},  # type: ignore[arg-type]

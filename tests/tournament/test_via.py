@@ -15,6 +15,7 @@ from agents import registry
 from agents.registry import make_agent
 from agents.strikers_baseline import FeintStriker
 from arena_cli import main as cli
+from arena_core.tick import SeatNeeds
 from arena_core.types import TrialConfig
 from tournament.markdown import write_tournament_report
 from tournament.plan import TournamentSpec, set_seed, tasks_of
@@ -91,7 +92,7 @@ class ExactFeint(FeintStriker):
     """Registered in this process only: to the server its name is a mere label."""
 
     name = "exact-feint"
-    wants_full_visibility = True
+    seat_needs = SeatNeeds(full_visibility=True)
 
 
 @pytest.fixture
