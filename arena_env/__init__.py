@@ -12,19 +12,37 @@ from __future__ import annotations
 
 import gymnasium
 
+from arena_env.episode import max_episode_steps, trial_config
 from arena_env.parallel import PenaltyParallelEnv, parallel_env
 from arena_env.vector import async_vector_env
 
 STRIKER_ID = "ShapingArena/Striker-v0"
 KEEPER_ID = "ShapingArena/Keeper-v0"
 
-for _id, _entry, _vector_entry in (
-    (STRIKER_ID, "arena_env.single:StrikerEnv", "arena_env.vector:striker_vector_env"),
-    (KEEPER_ID, "arena_env.single:KeeperEnv", "arena_env.vector:keeper_vector_env"),
+# The default trial's bound (time limit, kick wind-up, settle limit) at one tick a step;
+# a make with another time_limit_s or ticks_per_step passes its own (docs/envs.md)
+MAX_EPISODE_STEPS = max_episode_steps(trial_config())
+
+for _id, _entry, _vector_entry, _opponent in (
+    (STRIKER_ID, "arena_env.single:StrikerEnv", "arena_env.vector:striker_vector_env", "hag"),
+    (KEEPER_ID, "arena_env.single:KeeperEnv", "arena_env.vector:keeper_vector_env", "feint"),
 ):
     if _id not in gymnasium.registry:
         # gym.make_vec(id, n) without a vectorization_mode, or with "vector_entry_point":
         # async_vector_env (docs/envs.md, "Vector environments")
-        gymnasium.register(_id, entry_point=_entry, vector_entry_point=_vector_entry)
+        gymnasium.register(
+            _id,
+            entry_point=_entry,
+            vector_entry_point=_vector_entry,
+            max_episode_steps=MAX_EPISODE_STEPS,
+            kwargs={"opponent": _opponent},  # spec.kwargs shows whom the learner plays
+        )
 
-__all__ = ["KEEPER_ID", "STRIKER_ID", "PenaltyParallelEnv", "async_vector_env", "parallel_env"]
+__all__ = [
+    "KEEPER_ID",
+    "MAX_EPISODE_STEPS",
+    "STRIKER_ID",
+    "PenaltyParallelEnv",
+    "async_vector_env",
+    "parallel_env",
+]

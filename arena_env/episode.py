@@ -68,6 +68,20 @@ def trial_config(
     )
 
 
+def max_episode_steps(config: TrialConfig, ticks_per_step: int = 1) -> int:
+    """The most steps an episode of ``config`` can last, for ``spec.max_episode_steps``.
+
+    A trial ends at its outcome, and the latest outcome comes after a kick commanded
+    just before the time limit: the wind-up, then the ball rolling to the settle limit
+    (``arena_core/referee.py``). Two ticks more cover the tick the referee needs to see
+    it and the rounding of the times to ticks. So a ``TimeLimit`` of this many steps
+    never cuts an episode the trial would still have ended itself.
+    """
+    span = config.time_limit_s + config.kick.windup_s + config.settle_limit_s
+    ticks = math.ceil(span / config.control_dt) + 2
+    return -(-ticks // ticks_per_step)
+
+
 def render_fps(config: TrialConfig, ticks_per_step: int) -> float:
     """Frames a second of a recording with one frame a step: the control rate over
     ``ticks_per_step`` (an int when it is a whole number, as gymnasium's wrappers expect)."""
