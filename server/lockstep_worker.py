@@ -69,7 +69,7 @@ from server.match_effects import (
     error_reason,
 )
 from server.matches import Match
-from server.records import PackedTrace
+from server.record_types import PackedTrace
 
 if TYPE_CHECKING:
     from agents.bis.templates import Templates

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from arena_core.types import Role, TrialResult
-from server.records import TrialRow
+from server.record_types import TrialRow
 
 SET_COMPLETE = "set complete"
 SERVER_STOPPED = "server stopped"

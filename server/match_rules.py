@@ -61,7 +61,7 @@ from server.match_effects import (
     empty_timer,
     grace_timer,
 )
-from server.records import TrialRow
+from server.record_types import TrialRow
 from server.seat_rules import SeatRules
 from server.seats import Seat
 from server.settings import ServerSettings

@@ -19,16 +19,14 @@ import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
 from arena_core.packed_trace import pack_trace, unpack_trace
-from arena_core.trace import Trace
-from arena_core.types import TrialResult
+from server.record_types import PackedTrace, TrialRow  # the rows, pure: the rules make them
 
 SCHEMA_VERSION = 1
-SERVER_STOPPED = "server stopped"  # as server/match_effects.py says it (it imports this module)
+SERVER_STOPPED = "server stopped"  # as server/match_effects.py says it
 T = TypeVar("T")
 
 SCHEMA = """
@@ -168,30 +166,6 @@ def successful_by_default(role: str, outcome: str) -> bool:
     """A striker's demonstration succeeds with a goal, a keeper's with anything else but a
     conceded trial (given up by either player: nobody's success)."""
     return outcome == "goal" if role == "striker" else outcome not in ("goal", "conceded")
-
-
-@dataclass(frozen=True, slots=True)
-class PackedTrace:
-    """A trace packed where it was played (server/lockstep_worker.py): what its row needs."""
-
-    blob: bytes | None  # pack_trace's bytes; None when traces are not kept
-    ticks: int
-    annotations: int
-
-    @classmethod
-    def of(cls, trace: Trace, keep: bool) -> PackedTrace:
-        return cls(pack_trace(trace) if keep else None, trace.ticks, len(trace.annotations))
-
-
-@dataclass(frozen=True, slots=True)
-class TrialRow:
-    match_id: str
-    result: TrialResult
-    trace: Trace | PackedTrace
-    misses: dict[str, int]
-    human_roles: tuple[str, ...]
-    keep_trace: bool
-    seat_held: bool = True  # every human seat held for the whole trial; else no demonstration
 
 
 def _advance_session(
