@@ -17,7 +17,7 @@ import os
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, model_validator
 
 PROTOCOL_VERSION = 1
 MAX_MESSAGE_BYTES = 64 * 1024
@@ -376,6 +376,17 @@ class Join(Strict):
     token: Annotated[str, Field(max_length=200)] | None = None
     client: Annotated[str, Field(max_length=100)] = ""
     with_state: bool = False  # a player that also wants the true state (for a display)
+    # False: a player that draws and answers from the state frames (a browser page) and
+    # gets no observation frames; needs ``with_state``. Agents and teleop keep the default.
+    observations: bool = True
+
+    @model_validator(mode="after")
+    def _frames_to_answer(self) -> Join:
+        if not self.observations and not self.with_state and self.role != "spectator":
+            raise ValueError(
+                "observations=false needs with_state=true: a player must get one kind of frame"
+            )
+        return self
 
 
 class Input(Strict):

@@ -228,6 +228,7 @@ class Connection:
             match.watch(self.out)  # its welcome first
             return True
         role = Role(msg.role)
+        self.out.observations = msg.observations  # set before the join sends any frame
         got = match.join_seat(role, msg.token, self.out, msg.client, msg.with_state)
         if isinstance(got, Refusal):
             self.fail(got.code, got.message, got.close)

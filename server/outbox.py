@@ -9,6 +9,10 @@ frame per kind. Events are never dropped and keep their order relative to
 frames: an event first pushes the pending frames into the ordered queue. When
 the ordered queue passes its bound the client is not reading at all; it is
 closed (4011) rather than let it hold memory.
+
+A player whose join said ``observations: false`` (a browser page, which draws and answers
+from the state frames) has ``observations`` False here: its observation frames are dropped
+before they are queued, so the connection sends one frame a tick, not two.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ class Outbox:
         self._wake = asyncio.Event()
         self._close: tuple[int, str] | None = None
         self._task: asyncio.Task[None] | None = None
+        self.observations = True  # False: the join opted out of observation frames
 
     def start(self) -> None:
         self._task = asyncio.get_running_loop().create_task(self._send_loop())
@@ -62,6 +67,8 @@ class Outbox:
 
     def frame(self, text: str, kind: str) -> None:
         """Latest-wins per ``kind``: replaces the unsent frame of that kind only."""
+        if kind == "observation" and not self.observations:
+            return
         if self.open:
             frames = self._frames
             frames.pop(kind, None)  # re-inserted last: frames go out in arrival order
