@@ -6,14 +6,23 @@ A trained policy sees exactly what the environments of ``arena_env`` give it:
 trained in ``ShapingArena/Keeper-v0`` plays unchanged in ``arena play``, in a
 tournament and as a network client (``arena agent``).
 
-Spec rule (``policy_spec``): the agent registry's names (``bis``, ``human-model:7``)
+Spec rule (``is_policy_spec``): the agent registry's names (``bis``, ``human-model:7``)
 never hold a dot or a slash, so a spec whose part before the last colon does is
 a Python callable: ``package.module:function`` (imported as uvicorn imports
 ``module:app``: the current directory first on ``sys.path``) or
-``path/to/file.py:function``. The callable is the policy; it is called once
-per control tick with the observation vector and keeps whatever state it needs.
-Only the command line loads policies: a server never imports code because a
-request named it (``agents.registry.make_agent(..., policies=False)``).
+``path/to/file.py:function``. A top-level module, ``mypol:act``, reads like an
+agent and its variant, so ``agents.registry.make_agent`` tries it as a policy only
+when no agent of the registry has the name before the colon (``is_module_spec``).
+The callable is the policy; it is called with the observation vector and keeps
+whatever state it needs. Only the command line loads policies: a server never
+imports code because a request named it (``make_agent(..., policies=False)``).
+
+Decision rate: ``SPEC@K`` (``mypol:act@5``) calls the policy at ticks 0, K, 2K, ...
+of each trial and holds its action for the K ticks between, as an env with
+``ticks_per_step=K`` holds a learner's action: a policy trained at K ticks a step
+plays in a seat as it was trained (the kick, an edge of the command, is pressed
+once either way). Without ``@K`` it is called every control tick. The count is of
+``act`` calls since ``start_trial``: a tick each in-process and in lockstep matches.
 
 Observation vector (field frame, metres, seconds, radians; the robot's own
 ``Observation`` with its sensing noise and delay):
@@ -32,6 +41,7 @@ import importlib
 import importlib.util
 import math
 import os
+import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -45,6 +55,8 @@ from arena_core.types import Action, Observation, Role
 OBS_SIZE = 13
 ACT_SIZE = 4
 COMMAND_THRESHOLD = 0.5
+MAX_EVERY = 1000  # as an env's ticks_per_step
+_MODULE_SPEC = re.compile(r"[A-Za-z_][A-Za-z0-9_]*:[A-Za-z_][A-Za-z0-9_.]*(@[^@]*)?")
 OBS_FIELDS = (
     *("own_x", "own_y", "own_theta", "opp_x", "opp_y", "opp_theta"),
     *("ball_x", "ball_y", "ball_vx", "ball_vy", "kicked", "opponent_dived", "t"),
@@ -127,16 +139,61 @@ class PolicyAgent(Agent):
         return action_from_vector(self.policy(observation_vector(obs)), self.role)
 
 
+class HeldPolicyAgent(PolicyAgent):
+    """A ``PolicyAgent`` that decides every ``every`` ticks and holds its action between.
+
+    A class of its own: the batched forms (``agents/batched.py``) take the exact
+    ``PolicyAgent`` only, so a held policy plays one trial at a time inside a batch.
+    """
+
+    def __init__(self, name: str, policy: Policy, every: int) -> None:
+        super().__init__(name, policy)
+        self.every = every
+        self._calls = 0
+        self._held: Action | None = None
+
+    def start_trial(self, index: int) -> None:
+        self._calls = 0
+        self._held = None
+
+    def act(self, obs: Observation) -> Action:
+        if self._held is None or self._calls % self.every == 0:
+            self._held = action_from_vector(self.policy(observation_vector(obs)), self.role)
+        self._calls += 1
+        return self._held
+
+
+def split_rate(spec: str) -> tuple[str, int]:
+    """``SPEC@K`` as (SPEC, K); (spec, 1) without ``@``. ValueError for a bad K."""
+    base, at, every = spec.rpartition("@")
+    if not at:
+        return spec, 1
+    if not every.isdigit() or not 1 <= int(every) <= MAX_EVERY:
+        raise ValueError(
+            f"{spec!r}: the decision rate @K is a whole number of ticks in 1..{MAX_EVERY}"
+        )
+    return base, int(every)
+
+
 def is_policy_spec(spec: str) -> bool:
-    """Whether ``spec`` names a Python callable rather than an agent of the registry."""
+    """Whether ``spec`` names a Python callable by a dotted module or a file path
+    (rather than an agent of the registry); ``@K`` aside."""
     target, sep, attr = spec.rpartition(":")
     return bool(sep and attr and ("." in target or "/" in target or os.sep in target))
 
 
+def is_module_spec(spec: str) -> bool:
+    """Whether ``spec`` could be ``module:function`` of a top-level module (``mypol:act``)."""
+    return _MODULE_SPEC.fullmatch(spec) is not None
+
+
 def load_callable(spec: str) -> Any:
-    """The object named by ``module.path:attr`` or ``file.py:attr``; ValueError if missing."""
-    if not is_policy_spec(spec):
-        raise ValueError(f"not a policy spec (module.path:function or file.py:function): {spec!r}")
+    """The object named by ``module:attr`` or ``file.py:attr``; ValueError if missing.
+
+    ``spec`` without ``@K``. A top-level module is imported too (``mypol:act``).
+    """
+    if not (is_policy_spec(spec) or is_module_spec(spec)):
+        raise ValueError(f"not a policy spec (module:function or file.py:function): {spec!r}")
     target, _, attr = spec.rpartition(":")
     if target.endswith(".py") or "/" in target or os.sep in target:
         module = _import_file(Path(target))
@@ -178,5 +235,8 @@ def _import_file(path: Path) -> Any:
 
 
 def policy_agent(spec: str) -> PolicyAgent:
-    """The ``PolicyAgent`` of ``spec``; ValueError with a one-line reason."""
-    return PolicyAgent(spec, load_callable(spec))
+    """The ``PolicyAgent`` of ``spec`` (``SPEC@K``: a ``HeldPolicyAgent``); ValueError
+    with a one-line reason."""
+    base, every = split_rate(spec)
+    policy = load_callable(base)
+    return PolicyAgent(spec, policy) if every == 1 else HeldPolicyAgent(spec, policy, every)

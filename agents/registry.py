@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from agents.base import Agent
 from agents.goalkeeper_heuristic import HeuristicGoalkeeper
-from agents.policy import is_policy_spec, policy_agent
+from agents.policy import is_module_spec, is_policy_spec, policy_agent
 from agents.strikers_baseline import CornerStriker, FeintStriker, RandomStriker
 from arena_core.tick import NO_NEEDS, SeatNeeds, needs_of
 from arena_core.types import Role
@@ -136,9 +136,11 @@ def make_agent(
 
     ``templates``: for an agent that uses them (``uses_templates``), play from
     these instead of the shipped ones; other agents do not take any.
-    ``policies`` (the command line only): a Python callable ``module.path:function``
-    or ``file.py:function`` plays as a policy in the seat (``agents/policy.py``); a
-    server never imports code because a request named it.
+    ``policies`` (the command line only): a Python callable ``module.path:function``,
+    ``file.py:function`` or, when no agent has the name, ``module:function`` of a
+    top-level module plays as a policy in the seat, ``@K`` after it for a decision
+    every K ticks (``agents/policy.py``); a server never imports code because a
+    request named it.
     """
     if is_policy_spec(spec):
         if not policies:
@@ -146,9 +148,17 @@ def make_agent(
         return policy_agent(spec)
     _load_optional()
     name, _, variant = spec.partition(":")
-    factory = _REGISTRY.get(name)
+    factory = _REGISTRY.get(name.partition("@")[0])
+    if factory is not None and "@" in spec:
+        raise ValueError(
+            f"{spec!r}: a decision rate @K is for policies (module:function@K); "
+            f"agent {name.partition('@')[0]!r} decides every tick"
+        )
     if factory is None:
-        raise ValueError(f"unknown agent {spec!r}; known: {', '.join(sorted(_REGISTRY))}")
+        known = ", ".join(sorted(_REGISTRY))
+        if policies and is_module_spec(spec):  # mypol:act, as uvicorn's module:app
+            return _top_level_policy(spec, known)
+        raise ValueError(f"unknown agent {spec!r}; known: {known}")
     agent: Agent
     if templates is not None and name in _TEMPLATED:
         agent = _TEMPLATED[name](variant or None, templates)
@@ -157,3 +167,18 @@ def make_agent(
     if role is not None and role not in agent.roles:
         raise ValueError(f"agent {name!r} cannot play {role.value}")
     return agent
+
+
+def _top_level_policy(spec: str, known: str) -> Agent:
+    """``module:function[@K]`` of a top-level module: not an agent, so a policy, or an
+    error that says it is neither."""
+    module = spec.partition(":")[0]
+    try:
+        return policy_agent(spec)
+    except ValueError as e:
+        if f"no module {module!r}" in str(e):
+            raise ValueError(
+                f"unknown agent {spec!r}: no agent {module!r} (known: {known}) and no "
+                f"module {module!r} to import a policy from"
+            ) from None
+        raise

@@ -26,3 +26,12 @@ def track_ball(obs: np.ndarray) -> list[float]:
 
 def wrong_size(obs: np.ndarray) -> list[float]:
     return [0.0, 0.0]
+
+
+SEEN: list[float] = []  # the observation times record_t was called with
+
+
+def record_t(obs: np.ndarray) -> list[float]:
+    """``track_ball``, noting when it is asked (the observation's t)."""
+    SEEN.append(float(obs[12]))
+    return track_ball(obs)
