@@ -19,10 +19,10 @@ order, and so the trace, depends only on the seed and the number of ticks.
 from __future__ import annotations
 
 import math
+from itertools import accumulate
 from typing import Any
 
 import numpy as np
-from scipy.signal import lfilter
 
 from arena_core.geometry import wrap_angle
 from arena_core.types import Observation, Pose, SensingConfig, Vec2
@@ -38,6 +38,27 @@ _new: Any = tuple.__new__
 wrap = wrap_angle
 _WHITE = 7  # opponent x, y, theta; ball x, y; ball vx, vy
 _COLS = _WHITE + 3  # then the own pose's AR(1) error: x, y, theta
+
+
+def ar1_filter(drive: np.ndarray, a: float, state: np.ndarray) -> np.ndarray:
+    """The AR(1) recursion ``e[i] = drive[i] + a * e[i-1]`` down each column, ``e[-1] = state``.
+
+    Bit for bit what ``scipy.signal.lfilter([1.0], [1.0, -a], drive, axis=0,
+    zi=a * state)`` gives (its direct form II transposed computes the same sum in
+    the same order for a first-order filter; tests/core/test_sensing_filter.py
+    checks them equal on random blocks), without importing ``scipy.signal``: that
+    import took 1-2 s of every process that senses (it pulls in ``scipy.stats``),
+    and for 64 rows this loop costs a few tenths of a microsecond a tick more.
+    """
+
+    def step(prev: float, x: float) -> float:
+        return x + a * prev
+
+    columns = [
+        list(accumulate(col, step, initial=s))[1:]
+        for col, s in zip(drive.T.tolist(), state.tolist(), strict=True)
+    ]
+    return np.array(columns, dtype=float).reshape(len(columns), drive.shape[0]).T
 
 
 class Sensor:
@@ -74,11 +95,11 @@ class Sensor:
         if self._state is None:  # start in the stationary distribution
             self._state = n[0, _WHITE:] * self._sigma
             drive = n[1:, _WHITE:] * (b * self._sigma)
-            tail, _ = lfilter([1.0], [1.0, -a], drive, axis=0, zi=(a * self._state)[None, :])
+            tail = ar1_filter(drive, a, self._state)
             err = np.vstack([self._state[None, :], tail])
         else:
             drive = n[:, _WHITE:] * (b * self._sigma)
-            err, _ = lfilter([1.0], [1.0, -a], drive, axis=0, zi=(a * self._state)[None, :])
+            err = ar1_filter(drive, a, self._state)
         self._state = err[-1]
         self._block = np.hstack([white, err]).ravel().tolist()
 
