@@ -9,6 +9,17 @@ trial i-1 ended plus ``TRIAL_GAP_S``, so the trials of a match follow each other
 on one time axis; every message of ours also carries its ``trial``, ``tick`` and
 ``t`` (seconds since the trial's start). The ``/foxglove/*`` topics repeat the true
 poses in Foxglove's own ``foxglove.PoseInFrame`` schema, for its 3D panel.
+
+A trial's messages are written in time order (rows, events and annotations merged;
+at one time, the row's first), so the chunks of the file follow each other in time
+and never overlap. An action is the environments' action vector
+(``agents/policy.py``: dx, dy, dtheta, command), the command being the one that
+gives the applied action: 1 or 0 for the striker's kick, +1, 0 or -1 for the
+keeper's dive (the traces store the applied action, not a policy's value before
+its threshold). An observation has the 13 numbers of the environments'
+observation vector but t: its ``kicked`` and ``opponent_dived`` flags are read
+from the trace's events, as the core sets them (the ball struck, the keeper's dive
+commanded, at a tick before the row's).
 """
 
 from __future__ import annotations
@@ -55,11 +66,13 @@ def _schema(title: str, description: str, fields: dict[str, Any]) -> dict[str, A
 
 
 NUM = {"type": "number"}
+BOOL = {"type": "boolean"}
 POSE = {"x": NUM, "y": NUM, "theta": NUM}
 OBS_FIELDS = (
     *("own_x", "own_y", "own_theta", "opp_x", "opp_y", "opp_theta"),
     *("ball_x", "ball_y", "ball_vx", "ball_vy"),
 )
+OBS_FLAGS = ("kicked", "opponent_dived")
 SCHEMAS: dict[str, dict[str, Any]] = {
     "arena.Pose2D": _schema("arena.Pose2D", "true pose, field frame (m, rad)", POSE),
     "arena.Ball": _schema(
@@ -69,19 +82,16 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     ),
     "arena.Action": _schema(
         "arena.Action",
-        "the action applied at this tick: [-1, 1] fractions of the maximum speeds",
-        {
-            "dx": NUM,
-            "dy": NUM,
-            "dtheta": NUM,
-            "kick": {"type": "boolean"},
-            "dive": {"type": "integer", "enum": [-1, 0, 1]},
-        },
+        "the action applied at this tick as the environments' action vector: dx, dy, "
+        "dtheta in [-1, 1] (fractions of the maximum speeds), command (the striker: 1 "
+        "kick pressed, 0 not; the keeper: +1 dive to its left, -1 to its right, 0 none)",
+        {"dx": NUM, "dy": NUM, "dtheta": NUM, "command": NUM},
     ),
     "arena.Observation": _schema(
         "arena.Observation",
-        "what the robot sensed at this tick (noisy, the opponent delayed)",
-        dict.fromkeys(OBS_FIELDS, NUM),
+        "what the robot sensed at this tick (noisy, the opponent delayed); kicked: the "
+        "ball struck; opponent_dived: the keeper's dive (the striker's observation only)",
+        {**dict.fromkeys(OBS_FIELDS, NUM), **dict.fromkeys(OBS_FLAGS, BOOL)},
     ),
     "arena.DStar": _schema(
         "arena.DStar",
@@ -173,15 +183,34 @@ class _Out:
             for topic, schema in TOPICS.items()
         }
         self.counts = dict.fromkeys(TOPICS, 0)
+        self._queue: list[tuple[int, str, dict[str, Any]]] = []
 
     def put(self, topic: str, at_s: float, msg: dict[str, Any]) -> None:
-        ns = _ns(at_s)
-        seq = self.counts[topic]
-        self.counts[topic] = seq + 1
-        data = json.dumps(msg, separators=(",", ":")).encode()
-        self.w.add_message(
-            self.channels[topic], log_time=ns, data=data, publish_time=ns, sequence=seq
-        )
+        """Queue a message; ``flush`` writes the queue in time order."""
+        self._queue.append((_ns(at_s), topic, msg))
+
+    def flush(self) -> None:
+        self._queue.sort(key=lambda m: m[0])  # stable: at one time, in the order put
+        for ns, topic, msg in self._queue:
+            seq = self.counts[topic]
+            self.counts[topic] = seq + 1
+            data = json.dumps(msg, separators=(",", ":")).encode()
+            self.w.add_message(
+                self.channels[topic], log_time=ns, data=data, publish_time=ns, sequence=seq
+            )
+        self._queue.clear()
+
+
+def flag_ticks(events: list[dict[str, Any]]) -> tuple[float, float]:
+    """The ticks of a trial's ball strike and dive (inf if none): an observation at row
+    tick k has ``kicked`` when k is after the first, the striker's ``opponent_dived``
+    when after the second (``arena_core.trial``: events carry the tick they happen in)."""
+    first = {"ball_struck": math.inf, "dive": math.inf}
+    for ev in events:
+        kind = ev["kind"]
+        if kind in first and first[kind] == math.inf:
+            first[kind] = int(ev["tick"])
+    return first["ball_struck"], first["dive"]
 
 
 def _pose_in_frame(
@@ -205,23 +234,34 @@ def _trial_messages(out: _Out, index: int, start_s: float, trace: dict[str, Any]
     put = out.put
     it, ib, kx = col["t"], col["ball_x"], col["keeper_x"]
     ball_z = 0.0325  # the ball's radius: it rolls on the carpet
+    struck, dived = flag_ticks(trace["events"])
     roles = []
     for role in ("striker", "keeper"):
         pose = [col[f"{role}_{c}"] for c in ("x", "y", "theta")]
         act = [col[f"{role}_action_{c}"] for c in ("dx", "dy", "dtheta", "kick", "dive")]
         obs = [(f, col[f"{role}_obs_{f}"]) for f in OBS_FIELDS]
-        roles.append((f"/{role}/pose", f"/{role}/action", f"/{role}/observation", pose, act, obs))
+        # the keeper's observation never has its opponent dived (the striker does not dive)
+        dive_tick = dived if role == "striker" else math.inf
+        is_striker = role == "striker"
+        roles.append(
+            (f"/{role}/pose", f"/{role}/action", f"/{role}/observation", pose, act, obs,
+             dive_tick, is_striker)
+        )  # fmt: skip
     for row in rows:
         t = float(row[it])
         at = start_s + t
-        stamp = {"trial": index, "tick": int(row[col["tick"]]), "t": t}
-        for pose_topic, act_topic, obs_topic, pose, act, obs in roles:
+        tick = int(row[col["tick"]])
+        stamp = {"trial": index, "tick": tick, "t": t}
+        kicked = tick > struck
+        for pose_topic, act_topic, obs_topic, pose, act, obs, dive_tick, is_striker in roles:
             x, y, theta = (row[i] for i in pose)
             put(pose_topic, at, {**stamp, "x": x, "y": y, "theta": theta})
             dx, dy, dtheta, kick, dive = (row[i] for i in act)
-            action = {"dx": dx, "dy": dy, "dtheta": dtheta, "kick": bool(kick), "dive": int(dive)}
-            put(act_topic, at, {**stamp, **action})
-            put(obs_topic, at, {**stamp, **{f: row[i] for f, i in obs}})
+            command = (1.0 if kick else 0.0) if is_striker else float(dive)
+            put(act_topic, at, {**stamp, "dx": dx, "dy": dy, "dtheta": dtheta, "command": command})
+            sensed = {f: row[i] for f, i in obs}
+            flags = {"kicked": kicked, "opponent_dived": tick > dive_tick}
+            put(obs_topic, at, {**stamp, **sensed, **flags})
         bx, by, bvx, bvy = row[ib : ib + 4]
         put("/ball", at, {**stamp, "x": bx, "y": by, "vx": bvx, "vy": bvy})
         ns = _ns(at)
@@ -275,6 +315,7 @@ def write_match(out: IO[bytes], conn: sqlite3.Connection, match_id: str) -> dict
             "final_d_star_m": t["final_d_star_m"],
         }
         w.put("/trials", end, result)
+        w.flush()
         start = end + TRIAL_GAP_S
     w.w.finish()
     return w.counts

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import subprocess
@@ -16,8 +17,14 @@ import httpx
 import pytest
 from mcap.reader import make_reader
 
-from server.mcap_export import ROW_TOPICS, TOPICS
+from agents.base import Agent
+from agents.registry import make_agent
+from arena_core.rollout import iter_set
+from arena_core.types import Action, Observation
+from server.mcap_export import ROW_TOPICS, TOPICS, flag_ticks
 from tests.loopback import REPO, start_serve_process
+
+STAMP = ("trial", "tick", "t")
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +51,16 @@ def ended_match(url: str, body: dict[str, Any]) -> str:
 
 
 def read_mcap(data: bytes) -> tuple[dict[str, list[dict[str, Any]]], dict[str, str], list[Any]]:
+    """Messages by topic, the match's metadata, (topic, log time) in the file's order; and
+    checks the file is in time order: its messages, and its chunks one after another."""
     import io
 
     reader = make_reader(io.BytesIO(data))
+    summary = reader.get_summary()
+    assert summary is not None
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    for a, b in itertools.pairwise(chunks):
+        assert a.message_end_time <= b.message_start_time  # chunks never overlap in time
     by_topic: dict[str, list[dict[str, Any]]] = {t: [] for t in TOPICS}
     times = []
     for schema, channel, message in reader.iter_messages(log_time_order=False):
@@ -56,6 +70,8 @@ def read_mcap(data: bytes) -> tuple[dict[str, list[dict[str, Any]]], dict[str, s
         by_topic[channel.topic].append(json.loads(message.data))
         times.append((channel.topic, message.log_time))
     meta = {m.name: m.metadata for m in reader.iter_metadata()}
+    stamps = [ns for _, ns in times]
+    assert stamps == sorted(stamps)  # written in time order
     return by_topic, meta["match"], times
 
 
@@ -115,8 +131,20 @@ def test_export_matches_the_traces(served: tuple[str, Path], tmp_path: Path) -> 
             q = p["orientation"]
             assert math.atan2(q["z"], q["w"]) * 2 == pytest.approx(mine["theta"], abs=1e-9)
             assert foxglove["frame_id"] == "field"
-    last = by_topic["/striker/action"][-1]
-    assert last["kick"] == bool(rows[-1][cols.index("striker_action_kick")])
+    for role, flag in (("striker", "kick"), ("keeper", "dive")):  # the env's action vector
+        commands = [m["command"] for m in by_topic[f"/{role}/action"]]
+        assert commands == [float(r[cols.index(f"{role}_action_{flag}")]) for r in rows]
+        assert set(by_topic[f"/{role}/action"][0]) == {*STAMP, "dx", "dy", "dtheta", "command"}
+    assert 1.0 in [m["command"] for m in by_topic["/striker/action"]]  # BIS kicked
+    # the flags of the observation: after the tick of the ball's strike and of the dive
+    for i, trace in enumerate(traces):
+        struck, dived = flag_ticks(trace["trace"]["events"])
+        assert struck < math.inf
+        for role in ("striker", "keeper"):
+            msgs = [m for m in by_topic[f"/{role}/observation"] if m["trial"] == i]
+            assert [m["kicked"] for m in msgs] == [m["tick"] > struck for m in msgs]
+            want = [role == "striker" and m["tick"] > dived for m in msgs]
+            assert [m["opponent_dived"] for m in msgs] == want
 
 
 def test_time_is_simulated_and_trials_follow_each_other(
@@ -163,3 +191,38 @@ def test_bad_exports_are_refused(served: tuple[str, Path], tmp_path: Path) -> No
     )  # fmt: skip
     assert done.returncode == 2 and "no records at" in done.stderr
     assert not missing.exists()  # the export never creates a database
+
+
+class Watching(Agent):
+    """An agent that notes the flags of every observation it is given."""
+
+    def __init__(self, inner: Agent) -> None:
+        super().__init__()
+        self.inner, self.roles, self.seen = inner, inner.roles, []
+
+    def reset(self, geometry: Any, role: Any, seed: int) -> None:
+        super().reset(geometry, role, seed)
+        self.inner.reset(geometry, role, seed)
+
+    def start_trial(self, index: int) -> None:
+        self.inner.start_trial(index)
+
+    def end_trial(self, outcome: Any) -> None:
+        self.inner.end_trial(outcome)
+
+    def act(self, obs: Observation) -> Action:
+        self.seen.append((obs.kicked, obs.opponent_dived))
+        return self.inner.act(obs)
+
+
+def test_the_observation_flags_from_the_events_are_the_cores() -> None:
+    """Against the core's own observations: flag_ticks reads them back from a trace."""
+    for seed in (1, 4):
+        striker, keeper = Watching(make_agent("feint")), Watching(make_agent("hag"))
+        (played,) = iter_set(striker, keeper, 1, seed)
+        trace = played.trace.to_json()
+        struck, dived = flag_ticks(trace["events"])  # type: ignore[arg-type]
+        ticks = [int(r[0]) for r in trace["rows"]]  # type: ignore[attr-defined]
+        assert struck < math.inf and dived < math.inf  # both flags flip in these trials
+        assert striker.seen == [(k > struck, k > dived) for k in ticks]
+        assert keeper.seen == [(k > struck, False) for k in ticks]
