@@ -25,13 +25,16 @@ export function wsUrl(matchId, loc = window.location) {
 }
 
 export class MatchConnection extends EventTarget {
-  constructor({ matchId, role, token = null, client = "arena-web/1", withState = true }) {
+  // observations: false (a page that draws and answers from the state frames) asks the
+  // server for the state frames only: one frame a tick instead of two (docs/protocol.md).
+  constructor({ matchId, role, token = null, client = "arena-web/1", withState = true, observations = true }) {
     super();
     this.matchId = matchId;
     this.role = role;
     this.token = token;
     this.client = client;
     this.withState = withState;
+    this.observations = observations;
     this.ws = null;
     this.state = "idle";
     this.attempt = 0;
@@ -67,6 +70,7 @@ export class MatchConnection extends EventTarget {
       if (this.role !== "spectator") {
         join.token = this.token;
         join.with_state = this.withState;
+        if (this.withState && !this.observations) join.observations = false;
       }
       ws.send(JSON.stringify(join));
       this.startPings();

@@ -1,8 +1,10 @@
 // A match as seen (and played) in the browser: connection, input, field view, HUD.
 //
 // The page is a thin client. The server owns the game; this module draws the
-// server's state frames and answers each observation with one input, so
-// inputs go out at the server's control rate (50 Hz) and never between trials.
+// server's state frames and answers each one with one input, so inputs go out at
+// the server's control rate (50 Hz) and never between trials. It joins with
+// `observations: false`: the state frame is all it reads, so the server sends it
+// no observation frames (half the frames a tick).
 // Each server message is read as the Python clients' core reads it
 // (agents/client_core.py): the same event names, from client_events.js, generated from
 // that module, so a page and an agent call the same message the same thing.
@@ -68,7 +70,7 @@ export class Game extends EventTarget {
     this.endReason = null;
     this.nextMatch = null;
     this.input = this.player ? new InputController(role, { deadZonePsi: deadZone }) : null;
-    this.conn = new MatchConnection({ matchId, role, token });
+    this.conn = new MatchConnection({ matchId, role, token, observations: false });
     this.conn.addEventListener("status", (e) => this.onStatus(e.detail));
     this.conn.addEventListener("message", (e) => this.onMessage(e.detail));
     this.hudTimer = null;
@@ -220,8 +222,9 @@ export class Game extends EventTarget {
   }
 
   /**
-   * One input per tick of a trial, in answer to that tick's frame (observation or
-   * state: frames are latest-wins, so either may be the one that arrives).
+   * One input per tick of a trial, in answer to that tick's frame (the state frame; an
+   * observation frame too for a connection that asks for them, and frames are
+   * latest-wins, so either may be the one that arrives).
    */
   answer(trial, tick) {
     if (!this.input || this.ended) return;
