@@ -35,7 +35,7 @@ from server.admission import Bucket, DecayingCount
 from server.hub import MatchHub
 from server.matches import Match
 from server.outbox import ConnState, Outbox
-from server.seat_rules import Refusal
+from server.roster import Refusal
 from server.settings import ServerSettings
 from server.tick_stats import ClientFaults
 
@@ -106,8 +106,7 @@ class Connection:
         self.seat_bytes: Bucket | None = None  # a seat holder's byte budget, from its seat
         self.match: Match | None = None
         self.role: Role | None = None  # the seat this connection joined, if it did
-        self._pings = s.max_pings_per_s
-        self._ping_at = now
+        self._pings = Bucket(s.max_pings_per_s, s.max_pings_per_s, now)  # pings a second
         self.left: str | None = None  # why a player gave its seat up on purpose, if it did
 
     def error(self, err: ErrorMsg, close: int | None = None) -> None:
@@ -268,15 +267,10 @@ class Connection:
         return None
 
     def _pong(self, match: Match, msg: Ping) -> None:
-        now = time.monotonic()
-        rate = self.settings.max_pings_per_s
-        self._pings = min(rate, self._pings + (now - self._ping_at) * rate)
-        self._ping_at = now
-        if self._pings < 1.0:
+        if not self._pings.take(1.0, time.monotonic()):
             return self.error(
                 ErrorMsg(code=ErrorCode.RATE_LIMITED, message="too many pings", ref="ping")
             )
-        self._pings -= 1.0
         pong = Pong(
             id=msg.id,
             client_time=msg.client_time,

@@ -21,10 +21,10 @@ from arena_core.types import Role
 from server.lockstep_worker import AgentSeat, LockstepWorker, WorkerMatch, offloaded
 from server.match_effects import ERROR_PREFIX, SERVER_STOPPED, SET_COMPLETE
 from server.match_rules import ROLES
-from server.matches import Match
+from server.matches import Match, new_token
 from server.metronome import Metronome
 from server.records import Records
-from server.seats import Seat, new_token
+from server.seats import Seat
 from server.settings import ServerSettings
 from server.templates_library import TemplateLibrary, ref_of
 from server.tick_stats import TickStats

@@ -68,7 +68,7 @@ from server.match_effects import (
     Send,
     error_reason,
 )
-from server.matches import Match
+from server.matches import Match, make_rules
 from server.record_types import PackedTrace
 
 if TYPE_CHECKING:
@@ -156,7 +156,7 @@ class WorkerMatch(Match):
             self._process = self._worker.open(self, create, self._agents)
         except Exception as e:  # no worker process: the match ends at once
             log.exception("match %s: the lockstep worker could not start", self.id)
-            rules.end_reason = error_reason(e)
+            rules.end(error_reason(e))
             self._finished.set()
         super().start()
 
@@ -165,7 +165,7 @@ class WorkerMatch(Match):
             await self._finished.wait()
         except Exception as e:
             log.exception("match %s failed", self.id)
-            self.rules.end_reason = self.rules.end_reason or error_reason(e)
+            self.rules.end(error_reason(e))  # the first reason stays
         finally:
             if self._gave_up is not None:
                 self._gave_up.cancel()
@@ -186,13 +186,13 @@ class WorkerMatch(Match):
     def lost(self) -> None:
         """The worker died: the match ends as crashed."""
         if not self._finished.is_set():
-            self.rules.end_reason = LOST
+            self.rules.end(LOST)
             self._finished.set()
 
     def _welcome_joining(self) -> None:
         """Spectators whose welcome the worker did not send get the mirror's (no trial)."""
         rules = self.rules
-        rules.trial = None
+        rules.trial = None  # the mirror's welcome: no trial in it
         for peer in list(self._joining):
             self._joining.discard(peer)
             rules.add_spectator(peer)
@@ -219,7 +219,8 @@ class WorkerMatch(Match):
         elif kind == "view":
             self._saw(msg)
         elif kind == "start":
-            self.rules.status = MatchStatus.RUNNING
+            r = self.rules
+            r.mirror(MatchStatus.RUNNING, r.trial_index, r.paused, r.trial)
             self.records.start_match(self.id)
         elif kind == "event":
             _, _, trial, tick, what, detail = msg
@@ -232,24 +233,23 @@ class WorkerMatch(Match):
         elif kind == "finished":
             _, _, reason, trial_index = msg
             rules = self.rules
-            if reason is not None:
-                rules.end_reason = reason
-            rules.trial_index = trial_index
-            rules.stopping = True
+            rules.mirror(rules.status, trial_index, False, rules.trial)
+            rules.end(reason or "ended")  # the first reason stays (an operator's end, say)
             self._pending_paused = None
             self._finished.set()
 
     def _saw(self, msg: tuple[Any, ...]) -> None:
         _, _, status, trial_index, paused, tick, t, done = msg
         rules, view = self.rules, self._view
-        rules.status = MatchStatus(status)
-        rules.trial_index = trial_index
         if self._pending_paused is None or self._pending_paused == paused:
             self._pending_paused = None
-            rules.paused = paused
+        else:
+            paused = rules.paused
         view.tick, view.t, view.done = tick, t, done
-        if rules.trial is None and tick >= 0:
-            rules.trial = cast("PenaltyTrial", view)
+        trial = rules.trial
+        if trial is None and tick >= 0:
+            trial = cast("PenaltyTrial", view)
+        rules.mirror(MatchStatus(status), trial_index, paused, trial)
 
     # --- what connections and the operator call -----------------------------------------
 
@@ -484,8 +484,6 @@ class Played:
 
     def __init__(self, cmd: tuple[Any, ...], settings: ServerSettings, worker: Worker) -> None:
         from agents import registry
-        from server.match_config import trial_config_for
-        from server.match_rules import MatchRules
         from server.seats import Seat
 
         _, match_id, spec, keep_traces, created_at, agents = cmd
@@ -496,8 +494,8 @@ class Played:
             agent = registry.make_agent(name, role, templates)
             seats[role] = Seat(role, SeatKind.AGENT, name, agent=agent)
         self.id: str = match_id
-        self.rules: MatchRules = MatchRules(
-            match_id, spec, seats, settings, trial_config_for(spec), created_at, keep_traces
+        self.rules: MatchRules = make_rules(
+            match_id, spec, seats, settings, created_at, keep_traces
         )
         self.peers: dict[int, RemotePeer] = {}
         self.out = worker.out

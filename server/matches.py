@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import secrets
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -58,13 +59,44 @@ from server.match_effects import (
 from server.match_rules import MatchRules
 from server.metronome import Metronome
 from server.records import Records
-from server.seat_rules import Refusal
+from server.roster import Refusal
 from server.seats import Seat
 from server.settings import ServerSettings
 from server.tick_stats import TickStats
 
 log = logging.getLogger("arena.match")
 MAX_BEHIND_TICKS = 5  # realtime: further behind than this, re-base the schedule
+
+
+def new_token() -> str:
+    """A seat token, the rules' token source: 128 random bits in hex, never starting with
+    "-", so ``--token T`` parses on any command line (a urlsafe token began with "-" one
+    time in 64, and argparse took it for an option)."""
+    return secrets.token_hex(16)
+
+
+def make_rules(
+    match_id: str,
+    spec: MatchCreate,
+    seats: dict[Role, Seat],
+    settings: ServerSettings,
+    created_at: float,
+    keep_traces: bool,
+) -> MatchRules:
+    """A match's rules on the server's clock and token source (the server's and the
+    lockstep worker's: server/lockstep_worker.py)."""
+    config = trial_config_for(spec)
+    return MatchRules(
+        match_id,
+        spec,
+        seats,
+        settings,
+        config,
+        created_at,
+        clock=time.monotonic,
+        new_token=new_token,
+        keep_traces=keep_traces,
+    )
 
 
 class Match:
@@ -83,9 +115,7 @@ class Match:
         self.records = records
         self.stats = stats
         self.metronome = metronome or Metronome()  # not started: asyncio.sleep's precision
-        self.rules = MatchRules(
-            match_id, spec, seats, settings, trial_config_for(spec), time.time(), keep_traces
-        )
+        self.rules = make_rules(match_id, spec, seats, settings, time.time(), keep_traces)
         self.next_match: Callable[[], str | None] | None = None
         self.overruns = 0
         self._end = asyncio.Event()
@@ -122,7 +152,7 @@ class Match:
         return frozenset(self.rules.spectators)
 
     def clients(self) -> list[Peer]:
-        return self.rules.clients()
+        return self.rules.roster.clients()
 
     def config_dict(self) -> dict[str, object]:
         return match_views.config_dict(self.rules)
@@ -200,18 +230,18 @@ class Match:
         return got
 
     def holds_seat(self, role: Role, peer: Peer) -> bool:
-        return self.rules.holds_seat(role, peer)
+        return self.rules.roster.holds_seat(role, peer)
 
     def seat_budget(self, role: Role) -> tuple[Bucket, DecayingCount]:
         """The seat holder's byte budget and error count, kept across its connections."""
-        return self.rules.seats[role].budget(self.rules.settings)
+        return self.rules.seat_budget(role)
 
     @property
     def current_tick(self) -> int:
         return self.rules.current_tick
 
     def spectators_full(self) -> str | None:
-        return self.rules.spectators_full()
+        return self.rules.roster.spectators_full()
 
     def watch(self, peer: Peer) -> None:
         """Add a spectator (admitted by the caller): its welcome is queued."""
@@ -293,8 +323,7 @@ class Match:
             await self._play_set()
         except Exception as e:
             log.exception("match %s failed", self.id)
-            rules = self.rules
-            rules.end_reason = rules.end_reason or error_reason(e)
+            self.rules.end(error_reason(e))  # the first reason stays
         finally:
             await self._finish()
 

@@ -26,8 +26,6 @@ shorter than a tick is not lost.
 from __future__ import annotations
 
 import math
-import secrets
-import time
 from dataclasses import dataclass, field
 
 import msgspec
@@ -48,12 +46,6 @@ from server.match_effects import Peer
 from server.settings import ServerSettings
 
 STALE_BURST = 100  # stale inputs dropped at once: 2 s of a 50 Hz client's queued inputs
-
-
-def new_token() -> str:
-    """128 random bits in hex: never starts with "-", so ``--token T`` parses on any command
-    line (a urlsafe token began with "-" one time in 64, and argparse took it for an option)."""
-    return secrets.token_hex(16)
 
 
 def _error(code: ErrorCode, message: str, ref: str) -> ErrorMsg:
@@ -125,17 +117,18 @@ class Seat:
             templates=self.templates,
         )
 
-    def budget(self, s: ServerSettings) -> tuple[Bucket, DecayingCount]:
+    def budget(self, s: ServerSettings, now: float) -> tuple[Bucket, DecayingCount]:
+        """The holder's byte budget and error count, made at ``now`` on the first call."""
         if self._budget is None:
-            now = time.monotonic()
             self._budget = (
                 Bucket(s.seat_bytes_per_s, s.seat_byte_burst, now),
                 DecayingCount(s.errors_decay_per_s, now),
             )
         return self._budget
 
-    def claim(self) -> str:
-        self.token = new_token()
+    def claim(self, token: str) -> str:
+        """The seat is claimed with ``token`` (new, from the rules' token source)."""
+        self.token = token
         self.issued_tokens.append(self.token)
         self.claimed = True
         return self.token

@@ -84,12 +84,10 @@ def test_no_two_modules_share_a_file_name() -> None:
 # the caller and do no I/O, so they import none of these, nor (inside server/) a module that
 # does. Modules of server/ that are pure, by the rule above.
 NOT_PURE = frozenset({"asyncio", "time", "secrets", "sqlite3", "socket"})
-PURE_SERVER = ("match_rules", "seat_rules", "seats", "match_effects", "record_types")
-# What they still import today, to be gone by issue 25 item 2 (one match state machine:
+PURE_SERVER = ("match_rules", "roster", "seats", "match_effects", "record_types")
+# What they still import, to be gone: nothing since issue 25 item 2 (one match state machine:
 # the clock and the token source injected, the effects free of server.records).
-KNOWN_IMPURE = {
-    "server/seats.py": {"secrets", "time"},
-}
+KNOWN_IMPURE: dict[str, set[str]] = {}
 
 
 def stdlib_and_server_imports(source: str) -> tuple[set[str], set[str]]:

@@ -1,6 +1,6 @@
 """Abandonment, seat_held, conceding and pausing, on the match rules alone: each event
 with the ``now`` the test chooses, the effects read back (server/match_rules.py,
-server/seat_rules.py). No socket, loop or clock."""
+server/roster.py). No socket, loop or clock."""
 
 from __future__ import annotations
 

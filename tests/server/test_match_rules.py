@@ -3,6 +3,7 @@ the test chooses, and the test reads the effects the rules ask for (server/match
 
 from __future__ import annotations
 
+import itertools
 import json
 from typing import Any
 
@@ -40,7 +41,7 @@ from server.match_effects import (
     grace_timer,
 )
 from server.match_rules import MatchRules
-from server.seat_rules import Refusal
+from server.roster import Refusal
 from server.seats import Seat
 from server.settings import ServerSettings
 
@@ -106,7 +107,17 @@ def rules(
     body = MatchCreate(striker=striker, keeper=keeper, **spec)
     seats = {S: seat(S, striker, "tok-s"), K: seat(K, keeper, "tok-k")}
     s = settings or ServerSettings(static_dir=None, grace_s=10.0)
-    return MatchRules("m_test", body, seats, s, trial_config_for(body), created_at=1000.0)
+    tokens = (f"tok-{i}" for i in itertools.count())
+    return MatchRules(
+        "m_test",
+        body,
+        seats,
+        s,
+        trial_config_for(body),
+        created_at=1000.0,
+        clock=lambda: 0.0,
+        new_token=lambda: next(tokens),
+    )
 
 
 def inp(seq: int, tick: int, dx: float = 0.0) -> Input:
@@ -150,9 +161,9 @@ def test_a_second_connection_takes_the_seat_over_and_the_first_is_closed() -> No
     assert old.got[-1]["type"] == "error" and old.got[-1]["code"] == "replaced"
     assert old.closed == CloseCode.REPLACED
     assert new.kinds() == ["welcome", "event:seat_resumed"]
-    assert m.holds_seat(S, new) and not m.holds_seat(S, old)
+    assert m.roster.holds_seat(S, new) and not m.roster.holds_seat(S, old)
     m.leave_seat(S, old, 5.0)  # the old connection's drop arrives late: nothing happens
-    assert m.effects() == [] and m.holds_seat(S, new)
+    assert m.effects() == [] and m.roster.holds_seat(S, new)
 
 
 def test_a_dropped_seat_is_kept_for_the_grace_period_then_freed() -> None:
@@ -293,14 +304,14 @@ def test_inputs_beyond_the_rate_limit_are_refused() -> None:
 def test_the_spectator_limit_and_a_spectators_frames() -> None:
     m = rules(settings=ServerSettings(static_dir=None, max_connections_per_match=2))
     w1, w2 = Client("1"), Client("2")
-    assert m.spectators_full() is None
+    assert m.roster.spectators_full() is None
     m.add_spectator(w1)
     m.add_spectator(w2)
     deliver(m.effects())
-    assert m.spectators_full() == "this match has 2 spectators (limit)"
+    assert m.roster.spectators_full() == "this match has 2 spectators (limit)"
     assert w2.got[0]["type"] == "welcome" and w2.got[0]["match"]["spectators"] == 2
     m.remove_spectator(w1)
-    assert m.spectators_full() is None
+    assert m.roster.spectators_full() is None
     a = Client("a")
     m.join_seat(S, "tok-s", a, "a", False)
     m.join_seat(K, "tok-k", Client("b"), "b", False)
@@ -361,6 +372,6 @@ def test_a_claim_mints_a_new_token_for_a_free_open_seat_only() -> None:
     assert m.claim_seat(S) == (409, "the striker seat is taken")
     m.release_seat(S, a, "left")
     token = m.claim_seat(S)
-    assert isinstance(token, str) and token != "tok-s" and len(token) == 32
+    assert token == "tok-0"  # the injected token source's first
     assert m.claim_seat(S) == (409, "the striker seat is taken")  # claimed, not yet joined
     assert m.join_seat(S, token, Client("b"), "b", False) is False

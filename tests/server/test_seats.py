@@ -94,7 +94,7 @@ def test_annotations_are_kept_for_the_trace() -> None:
 def test_seat_tokens_are_safe_to_pass_as_command_line_arguments() -> None:
     import argparse
 
-    from server.seats import new_token
+    from server.matches import new_token
 
     parser = argparse.ArgumentParser(exit_on_error=False)
     parser.add_argument("--token")
