@@ -137,9 +137,16 @@ class Strict(BaseModel):
 
 
 class Body(BaseModel):
-    """REST request bodies: FastAPI validates the decoded JSON, so enums arrive as strings."""
+    """REST request bodies, held to JSON's types as the OpenAPI document states them.
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    Strict: a number is never a boolean or a string, an integer never ``2.0``, a
+    boolean never ``1`` or ``"yes"`` (pydantic's lax mode took ``false`` as ``0.0``:
+    Schemathesis found it); an integer is a number, as in JSON. FastAPI validates the
+    decoded JSON, so an enum arrives as its string: an enum field is ``strict=False``
+    (its value's string or the member, nothing else).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class Loose(BaseModel):
@@ -205,7 +212,7 @@ class TrialResultMsg(Loose):
 
 
 class SeatSpec(Body):
-    kind: SeatKind
+    kind: Annotated[SeatKind, Field(strict=False)]
     agent: Annotated[str, Field(min_length=1, max_length=64)] | None = Field(
         default=None, description="agent name for 'agent' (required) and 'remote_agent' (a label)"
     )
@@ -254,7 +261,7 @@ class MatchCreate(Body):
     """Body of ``POST /api/matches``."""
 
     trials: Annotated[int, Field(ge=1, le=1000)] = 5
-    clock: Clock = Clock.REALTIME
+    clock: Annotated[Clock, Field(strict=False)] = Clock.REALTIME
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
     time_limit_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] = 60.0
     sensing: SensingSpec = SensingSpec()

@@ -63,7 +63,7 @@ class PauseBody(BaseModel):
 class NoteBody(BaseModel):
     """An operator's note on a trial; ``successful`` also marks its human seats' demonstration."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # a boolean is never 1 or "yes"
     text: Annotated[str, Field(max_length=2000)] = ""
     successful: bool | None = None
 

@@ -27,10 +27,8 @@ EXAMPLES = 10  # per operation and phase: about 15 s of CI for ~40 operations
 
 # Failures found and not mended yet, each with its defect: the test fails if one of them
 # goes away (remove it here then), as it does for any other failure.
-KNOWN: dict[tuple[str, str], str] = {
-    ("POST /api/matches", "ST201"): "MatchCreate's numbers take JSON booleans (false as 0.0): "
-    "arena_core/protocol.py's Body models validate in pydantic's lax mode",
-}
+# (None now: MatchCreate's numbers took JSON booleans until the REST bodies were made strict.)
+KNOWN: dict[tuple[str, str], str] = {}
 # The server-log lines of those known failures (the rest of the log must hold no traceback).
 KNOWN_LOG: tuple[str, ...] = ()
 _HEADING = re.compile(r"^_{3,} ((?:GET|POST|PATCH|PUT|DELETE|OPTIONS|HEAD) \S+) _{3,}$")
