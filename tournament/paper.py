@@ -178,9 +178,12 @@ def run_experiments(
     only: Sequence[str] | None = None,
     plan: Sequence[Experiment] | None = None,
     templates: tuple[str, str] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[Outcome]:
     """``templates``: (path, sha256) of the file the BIS strikers play from (arena report
-    --templates); its experiments are stored under names of their own."""
+    --templates); its experiments are stored under names of their own. ``backend``,
+    ``address``: as ``run_tournament``'s (the same sets whichever plays them)."""
     outcomes = []
     for e in experiments(quick) if plan is None else plan:
         if only is not None and e.key not in only:
@@ -205,7 +208,16 @@ def run_experiments(
         if templates is not None:
             name += f"-templates-{templates[1]}"
         try:
-            run_tournament(name, spec, records, workers=workers, resume=reuse, progress=progress)
+            run_tournament(
+                name,
+                spec,
+                records,
+                workers=workers,
+                backend=backend,
+                address=address,
+                resume=reuse,
+                progress=progress,
+            )
         except Exception as err:  # an agent that fails must not sink the whole report
             first = str(err).splitlines()[0] if str(err) else ""
             outcomes.append(

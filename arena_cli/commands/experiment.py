@@ -3,7 +3,9 @@
 Every variant V is played as ``bis:V`` and ``bis:V+no-update`` against every
 keeper in one tournament (``tournament.learning``); the records go to
 ``--db`` under a name derived from the spec, so running the same command again
-reads the finished sets back (``--fresh`` plays them again).
+reads the finished sets back (``--fresh`` plays them again). ``--backend ray`` plays
+the sets on Ray as ``arena tournament`` does, with the same records
+(``arena_cli/commands/backend_option.py``); ``--diagnostics`` replays on local processes.
 """
 
 from __future__ import annotations
@@ -12,10 +14,11 @@ import argparse
 import sys
 from pathlib import Path
 
+from arena_cli.commands.backend_option import add_backend_options, backend_from
 from arena_cli.commands.common import non_negative_int, positive_int, write_json
 from arena_cli.errors import UsageError
 from tournament import learning
-from tournament.plan import SpecError
+from tournament.plan import BackendError, SpecError
 from tournament.runner import SetFailed, default_workers, run_tournament
 from tournament.store import DEFAULT_DB, RecordError, Records
 
@@ -60,6 +63,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     q.add_argument("--out", metavar="DIR", help="write learning.md and the figures to DIR")
     q.add_argument("--json", metavar="PATH", help="write the results as JSON to PATH ('-': stdout)")
     q.add_argument("--workers", type=positive_int, default=None, help="default: one per core")
+    add_backend_options(q)
     q.add_argument("--db", default=DEFAULT_DB, metavar="PATH", help=f"default: {DEFAULT_DB}")
     q.add_argument("--fresh", action="store_true", help="play every set again")
     q.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -86,6 +90,7 @@ def run_learning(args: argparse.Namespace) -> int:
     if args.diagnostics > args.sets:
         raise UsageError(f"--diagnostics {args.diagnostics} is more than --sets {args.sets}")
     workers = args.workers or default_workers()
+    session = backend_from(args, workers)
     try:
         records = Records(args.db)
     except RecordError as e:
@@ -93,15 +98,18 @@ def run_learning(args: argparse.Namespace) -> int:
     name = spec.default_name()  # the same spec is the same tournament: its sets are reused
     with records:
         try:
-            run_tournament(
-                name,
-                spec,
-                records,
-                workers=workers,
-                resume=not args.fresh,
-                progress=not args.no_progress,
-            )
-        except RecordError as e:
+            with session:
+                run_tournament(
+                    name,
+                    spec,
+                    records,
+                    workers=workers,
+                    backend=args.backend,
+                    address=args.address,
+                    resume=not args.fresh,
+                    progress=not args.no_progress,
+                )
+        except (RecordError, BackendError) as e:
             raise UsageError(str(e)) from None
         except SetFailed as e:
             print(f"arena: error: {e}; experiment {name} in {args.db}", file=sys.stderr)

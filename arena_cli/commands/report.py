@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 
+from arena_cli.commands.backend_option import add_backend_options, backend_from
 from arena_cli.commands.common import positive_int
 from arena_cli.commands.templates_option import add_templates_option, templates_from
 from arena_cli.errors import UsageError
 from tournament.paper import experiments, run_experiments
 from tournament.paper_report import write_paper_report
+from tournament.plan import BackendError
 from tournament.runner import default_workers
 from tournament.store import DEFAULT_DB, RecordError, Records
 
@@ -39,6 +41,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "--db", default=DEFAULT_DB, metavar="PATH", help=f"database (default: {DEFAULT_DB})"
     )
     p.add_argument("--workers", type=positive_int, default=None, help="default: one per core")
+    add_backend_options(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_templates_option(p)
     p.set_defaults(func=run)
@@ -54,20 +57,27 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError(f"unknown experiment {bad[0]!r}; known: {', '.join(sorted(known))}")
     f = templates_from(args.templates)
     templates = None if f is None else (str(f.path.resolve()), f.digest)
+    workers = args.workers or default_workers()
+    session = backend_from(args, workers)
     try:
         records = Records(args.db)
     except RecordError as e:
         raise UsageError(str(e)) from None
-    with records:
-        outcomes = run_experiments(
-            records,
-            quick=args.quick,
-            reuse=args.reuse,
-            workers=args.workers or default_workers(),
-            progress=not args.no_progress,
-            only=only,
-            templates=templates,
-        )
+    try:
+        with records, session:  # one Ray for every experiment of the report
+            outcomes = run_experiments(
+                records,
+                quick=args.quick,
+                reuse=args.reuse,
+                workers=workers,
+                progress=not args.no_progress,
+                only=only,
+                templates=templates,
+                backend=args.backend,
+                address=args.address,
+            )
+    except BackendError as e:
+        raise UsageError(str(e)) from None
     path = write_paper_report(args.out, outcomes, args.quick)
     for o in outcomes:
         if o.skipped:
