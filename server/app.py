@@ -97,7 +97,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 await feed.stop()
             await hub.shutdown()
             for m in list(hub.matches.values()):
-                for c in m.clients():
+                for c in m.rules.roster.clients():
                     c.close(CloseCode.GOING_AWAY, "server shutting down")
             records.close()
 

@@ -234,7 +234,7 @@ class Connection:
             return False
         self.out.state = ConnState.JOINED
         self.match, self.role = match, role
-        self.seat_bytes, self.errors = match.seat_budget(role)
+        self.seat_bytes, self.errors = match.rules.seat_budget(role)
         return True
 
     def _dispatch(self, msg: object) -> None:
@@ -249,7 +249,7 @@ class Connection:
         if isinstance(msg, Leave):
             return self._leave_now(match)
         role = self.role
-        if role is None or not match.holds_seat(role, self.out):
+        if role is None or not match.rules.roster.holds_seat(role, self.out):
             kind = msg.type if isinstance(msg, Input | ClientAnnotation | Concede) else "input"
             return self.error(
                 ErrorMsg(code=ErrorCode.WRONG_ROLE, message="spectators only watch", ref=kind)
@@ -275,7 +275,7 @@ class Connection:
             id=msg.id,
             client_time=msg.client_time,
             server_time=time.time(),
-            tick=match.current_tick,
+            tick=match.rules.current_tick,
         )
         self.out.event(encode(pong))
         return None

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 from agents import registry
 from arena_core.protocol import Clock, MatchCreate, MatchStatus, SeatKind, SeatSpec
 from arena_core.types import Role
+from server import match_views
 from server.lockstep_worker import AgentSeat, LockstepWorker, WorkerMatch, offloaded
 from server.match_effects import ERROR_PREFIX, SERVER_STOPPED, SET_COMPLETE
 from server.match_rules import ROLES
@@ -145,7 +146,7 @@ class MatchHub:
                 "keeper_kind": spec.keeper.kind.value,
                 "keeper_agent": spec.keeper.agent,
                 "config_json": spec.model_dump_json(exclude={"study"}),
-                "trial_config_json": json.dumps(match.config_dict()),
+                "trial_config_json": json.dumps(match_views.config_dict(match.rules)),
                 "study_json": None if study is None else study.model_dump_json(),
                 "participant": None if study is None else study.participant,
                 "keep_traces": int(keep_traces),
@@ -288,7 +289,7 @@ class MatchHub:
             self._exhibition_retry.cancel()
             self._exhibition_retry = None
         live = [m for m in self.matches.values() if not m.ended]
-        clients = [c for m in live for c in m.clients()]
+        clients = [c for m in live for c in m.rules.roster.clients()]
         for m in live:
             m.next_match = None
             m.end(SERVER_STOPPED)

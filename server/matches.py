@@ -3,9 +3,11 @@
 ``Match`` does the I/O the rules ask for as data: it queues their messages to
 the connections' outboxes, keeps their timers on the loop (``call_later``),
 hands finished trials to the record writer and, once a row is committed, tells
-the rules so (``trial_recorded``). It also owns the order in time: waiting for
-the seats, the agents' resets off the loop, the intermissions, and each tick's
-wake-up:
+the rules so (``trial_recorded``). It gives the rules their clock
+(``time.monotonic``) and token source (``new_token``). It takes the rules' steps in
+the order they check (``MatchRules``' phases: a step out of turn raises) and owns
+their timing: waiting for the seats, the agents' resets off the loop, the
+intermissions, and each tick's wake-up:
 
 - realtime: an absolute schedule on the metronome (``server/metronome.py``),
   whose phase slot spreads matches over the control period;
@@ -38,7 +40,6 @@ from arena_core.protocol import (
 )
 from arena_core.types import Role, TrialResult
 from server import match_views
-from server.admission import Bucket, DecayingCount
 from server.lockstep_pacing import LockstepPacer
 from server.match_config import trial_config_for
 from server.match_effects import (
@@ -130,6 +131,9 @@ class Match:
         self._pacer = LockstepPacer(self.metronome, dt) if self.rules.lockstep else None
 
     # --- the rules' state, read-only -------------------------------------------------------
+    # Read ``self.rules`` (``rules.roster`` for who is connected). These few stay for the
+    # REST and operator pages (server/api.py, operator_api.py, study_sessions.py,
+    # match_listing.py) until they read ``match.rules`` too.
 
     @property
     def seats(self) -> dict[Role, Seat]:
@@ -146,16 +150,6 @@ class Match:
     @property
     def end_reason(self) -> str | None:
         return self.rules.end_reason
-
-    @property
-    def spectators(self) -> frozenset[Peer]:
-        return frozenset(self.rules.spectators)
-
-    def clients(self) -> list[Peer]:
-        return self.rules.roster.clients()
-
-    def config_dict(self) -> dict[str, object]:
-        return match_views.config_dict(self.rules)
 
     def info(self, with_tokens: bool = False) -> MatchInfo:
         return match_views.info(self.rules, with_tokens)
@@ -229,18 +223,8 @@ class Match:
             self._seats_changed.set()
         return got
 
-    def holds_seat(self, role: Role, peer: Peer) -> bool:
-        return self.rules.roster.holds_seat(role, peer)
-
-    def seat_budget(self, role: Role) -> tuple[Bucket, DecayingCount]:
-        """The seat holder's byte budget and error count, kept across its connections."""
-        return self.rules.seat_budget(role)
-
-    @property
-    def current_tick(self) -> int:
-        return self.rules.current_tick
-
     def spectators_full(self) -> str | None:
+        """Why one more spectator cannot watch (the worker's match counts its joining too)."""
         return self.rules.roster.spectators_full()
 
     def watch(self, peer: Peer) -> None:

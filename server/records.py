@@ -126,7 +126,7 @@ ADDED_COLUMNS = (
     ("matches", "study_block_trials", "INTEGER"),
     ("matches", "study_practice", "INTEGER"),
     ("matches", "protocol_digest", "TEXT"),
-    # 1: every human seat held by its player for the whole trial (server/seat_rules.py)
+    # 1: every human seat held by its player for the whole trial (server/match_rules.py)
     ("trials", "seat_held", "INTEGER"),
 )
 

@@ -171,10 +171,10 @@ def test_a_spectator_that_stops_reading_is_released(server: LiveServer, backgrou
     match = server.hub.matches[background]
     s = rawclient.open_ws(server.port, f"/ws/matches/{background}", rcvbuf=4096)
     s.sendall(rawclient.frame(rawclient.OP_TEXT, b'{"type": "join", "role": "spectator"}'))
-    wait_for(lambda: len(match.spectators) == 1, 5.0, "the spectator joined")
+    wait_for(lambda: len(match.rules.spectators) == 1, 5.0, "the spectator joined")
     # it reads nothing from now on: the server's writes back up, and the write timeout
     # aborts the connection, which frees its slot
-    wait_for(lambda: len(match.spectators) == 0, 30.0, "the stalled spectator released")
+    wait_for(lambda: len(match.rules.spectators) == 0, 30.0, "the stalled spectator released")
     wait_for(lambda: server.app.state.watchers.total == 0, 5.0, "its slot given back")
     s.close()
     _run(assert_still_ticking(server, background))

@@ -280,7 +280,7 @@ def test_ctrl_c_leaves_and_the_seat_is_released(
     assert not seat["connected"]
     # The player left on purpose: the seat was freed at once (its token no longer
     # works), and a person's seat nobody took again within the grace period ends
-    # the match as abandoned (server/seat_rules.py).
+    # the match as abandoned (server/match_rules.py).
     deadline = time.monotonic() + 10
     while (m := get(live_server, f"/api/matches/{mid}"))["status"] != "ended":
         assert time.monotonic() < deadline, m
