@@ -378,6 +378,21 @@ class ApiError(Loose):
 
 
 class Join(Strict):
+    # the document says what ``_frames_to_answer`` refuses (a client generated from the
+    # schema would send it; make fuzz found the gap): a player's observations=false needs
+    # with_state=true
+    model_config = ConfigDict(
+        json_schema_extra={
+            "if": {
+                "properties": {
+                    "observations": {"const": False},
+                    "role": {"enum": ["striker", "keeper"]},
+                },
+                "required": ["observations"],
+            },
+            "then": {"properties": {"with_state": {"const": True}}, "required": ["with_state"]},
+        }
+    )
     type: Literal["join"]
     role: Literal["striker", "keeper", "spectator"]
     token: Annotated[str, Field(max_length=200)] | None = None
