@@ -2,7 +2,9 @@
 //
 // The page is a thin client. The server owns the game; this module draws the
 // server's state frames and answers each one with one input, so inputs go out at
-// the server's control rate (50 Hz) and never between trials. It joins with
+// the server's control rate (50 Hz) and never between trials; in a realtime match an
+// action unchanged since the last input is sent again only every few ticks, within
+// the server's hold (`unchanged`). It joins with
 // `observations: false`: the state frame is all it reads, so the server sends it
 // no observation frames (half the frames a tick).
 // Each server message is read as the Python clients' core reads it
@@ -26,6 +28,11 @@ export function el(tag, attrs = {}, text = "") {
   for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
   if (text) e.textContent = text;
   return e;
+}
+
+/** An action's identity, to tell an unchanged one (the five protocol fields). */
+export function actionKey(a) {
+  return `${a.dx}|${a.dy}|${a.dtheta}|${a.kick ? 1 : 0}|${a.dive || 0}`;
 }
 
 export function keyHelpTable(role) {
@@ -232,10 +239,27 @@ export class Game extends EventTarget {
     this.answered = { trial, tick };
     const action = this.input.read();
     if (this.input.concedePressed()) this.concede(); // the pad's B, read at the input rate
+    if (this.unchanged(trial, tick, action)) return;
     if (this.conn.sendInput(tick, action)) {
       this.inputsSent += 1;
       this.lastAction = action;
+      this.lastSent = { trial, tick, key: actionKey(action) };
     }
+  }
+
+  /**
+   * Realtime only: the server holds a seat's newest input for `hold_s` (0.25 s), so an
+   * action the same as the one sent within the last third of that is not sent again
+   * (a held key or a still stick: one input every few ticks instead of every tick; a
+   * change goes out at once, a kick or a dive every time). Lockstep needs one a tick.
+   */
+  unchanged(trial, tick, action) {
+    const m = this.match;
+    const last = this.lastSent;
+    if (!m || m.clock !== "realtime" || !last || last.trial !== trial) return false;
+    if (action.kick || action.dive) return false; // one-shot commands: each read goes out
+    const every = Math.max(1, Math.floor(m.hold_s / m.control_dt / 3));
+    return tick - last.tick < every && tick >= last.tick && actionKey(action) === last.key;
   }
 
   startCountdown(seconds) {
