@@ -240,7 +240,7 @@ def test_bad_use_is_refused() -> None:
 
 def test_the_chipmunk_calls_path_plays_the_same(monkeypatch: pytest.MonkeyPatch) -> None:
     """Without the probed body layout the batch reads and writes through chipmunk's calls."""
-    import arena_core.batch as batch_module
+    import arena_core.batch.batch_physics as batch_module
 
     monkeypatch.setattr(batch_module, "BODY_LAYOUT", None)
     ref = list(iter_set(make_agent("feint", Role.STRIKER), make_agent("hag", Role.KEEPER), 8, 6))
