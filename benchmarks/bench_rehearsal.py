@@ -56,7 +56,9 @@ def baseline(
             cpu0 = cpu_seconds(proc.pid)
             time.sleep(seconds)
             stats: dict[str, float] = http.get("/api/stats").json()
-            stats["server_cores"] = (cpu_seconds(proc.pid) - cpu0) / seconds
+            cpu = cpu_seconds(proc.pid) - cpu0
+            stats["server_cores"] = cpu / seconds
+            stats["server_us_per_tick"] = 1e6 * cpu / stats["ticks"] if stats.get("ticks") else 0.0
             return stats
     finally:
         stop_server(proc)
@@ -112,11 +114,18 @@ def main() -> None:
     late = result["tick_lateness"]
     print(f"without pages ({args.browsers} agent matches, {args.baseline_s:.0f} s):")
     print(lateness(base))
-    print(f"    server CPU {base.get('server_cores', float('nan')):.3f} cores")
+    base_us = base.get("server_us_per_tick", float("nan"))
+    cores = base.get("server_cores", float("nan"))
+    print(f"    server CPU {cores:.3f} cores, {base_us:.0f} us a tick")
     print(f"    load average {load0[0]:.2f} before, {load1[0]:.2f} after")
     print(f"rehearsal: {line}")
     print(lateness(late))
     print(f"    server CPU {result['server_cpu_s'] / result['wall_s']:.3f} cores (whole run)")
+    page_us = result.get("server_us_per_tick")
+    if page_us is not None:
+        # a page's match against the same pairing in-process: what the page adds (its
+        # websocket and REST) less its model's act, which the baseline's server ran itself
+        print(f"    server CPU {page_us} us a tick ({page_us - base_us:+.0f} us a page-tick)")
     print(f"    load average after (1, 5, 15 min): {', '.join(f'{v:.2f}' for v in load2)}")
     if "p99_ms" in base and "p99_ms" in late:
         d = late["p99_ms"] - base["p99_ms"]

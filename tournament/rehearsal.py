@@ -242,6 +242,7 @@ def rehearse(
     started = time.monotonic()
     try:
         httpx.post(f"{url}/api/stats/reset", timeout=10)
+        cpu0 = cpu_seconds(proc.pid)  # the server's start-up, not the study's
         deadlines = {
             p.code: 120.0 + sum(b.trials * (b.time_limit_s + 15.0) for b in proto.plan_for(p.code))
             for p in people
@@ -269,6 +270,11 @@ def rehearse(
         "wall_s": round(wall, 1),
         "server_cpu_s": round(server_cpu, 1),
         "server_cpus": sorted(server_cpus) if server_cpus is not None else None,
+        # the server's CPU from the stats' reset to the end, per realtime tick it played
+        # (each rehearsal match has one page seat: the page's cost with its match's)
+        "server_us_per_tick": (
+            round(1e6 * (server_cpu - cpu0) / stats["ticks"]) if stats.get("ticks") else None
+        ),
         "protocol_digest": proto.digest,
         "expected_data_trials": check.expected,
         "stored_data_trials": check.stored,

@@ -31,6 +31,8 @@ def test_two_participant_rehearsal(tmp_path: Path) -> None:
     assert "4/4 data trials stored (0 missing, 0 twice)" in done.stdout
     summary = json.loads((out / "rehearsal.json").read_text())
     assert summary["exact"] and summary["expected_data_trials"] == 4
+    # the server's CPU per realtime tick it played, from the stats' reset (not its start-up)
+    assert isinstance(summary["server_us_per_tick"], int) and summary["server_us_per_tick"] > 0
     pages = {p["code"]: p for p in summary["pages"]}
     assert set(pages) == {"P01", "K01"} and not any(p["failures"] for p in pages.values())
     assert pages["P01"]["trials"] == 3 and pages["K01"]["trials"] == 2  # practice included
