@@ -293,7 +293,8 @@ class MatchRules:
     def needs_inputs(self, now: float) -> bool:
         """Lockstep: whether the current tick waits for inputs; if so a ``TickDue`` follows
         (when the last input arrives, a seat drops, the match ends or the deadline passes)."""
-        self._step("needs_inputs")
+        if self.phase is not P.IN_TRIAL:  # STEPS["needs_inputs"], without a hash a tick
+            self._step("needs_inputs")
         trial = self.trial
         if trial is None or not self._awaited(trial.tick):
             return False
@@ -317,7 +318,8 @@ class MatchRules:
 
     def tick(self, trial: PenaltyTrial, now: float) -> None:
         """Play one tick of ``trial`` at ``now``; then ``trial_over`` once ``trial.done``."""
-        self._step("tick")
+        if self.phase is not P.IN_TRIAL:  # STEPS["tick"], without a hash a tick
+            self._step("tick")
         if trial is not self.trial:
             self._step("tick", "not the trial in play")
         if trial.done or self.paused:  # a tick that fell due as the operator paused: not played
