@@ -13,6 +13,7 @@ from server.match_effects import (
     SERVER_STOPPED,
     SET_COMPLETE,
     CancelTimer,
+    Effect,
     RecordTrial,
     StopMatch,
     empty_timer,
@@ -226,7 +227,7 @@ def test_a_step_in_its_phase_but_out_of_turn_raises_too() -> None:
 # --- the one way to end ------------------------------------------------------------------
 
 
-def ended_by(reason: str) -> tuple[MatchRules, Client, list[object]]:
+def ended_by(reason: str) -> tuple[MatchRules, Client, list[Effect]]:
     """A running human-vs-agent match in trial 0, with a spectator, ended by ``reason``."""
     m = rules(keeper=HAG, settings=ServerSettings(static_dir=None, grace_s=3.0))
     a, w = Client("a"), Client("w")

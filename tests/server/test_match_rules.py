@@ -20,7 +20,7 @@ from arena_core.protocol import (
     SeatSpec,
 )
 from arena_core.rollout import iter_set
-from arena_core.trace import COLUMNS
+from arena_core.trace import COLUMNS, Trace
 from arena_core.types import Role
 from server.match_config import trial_config_for
 from server.match_effects import (
@@ -351,6 +351,7 @@ def test_a_set_of_agents_plays_the_in_process_trials_and_ends() -> None:
     )
     for row, played in zip(rows, expected, strict=True):
         assert row.result == played.result
+        assert isinstance(row.row.trace, Trace)  # packed only in the lockstep worker
         assert row.row.trace.flat == played.trace.flat
     m.trial_recorded(rows[0].result, rows[0].misses)
     assert m.finish(ended_at=2000.0) == SET_COMPLETE and m.status is MatchStatus.ENDED
