@@ -337,3 +337,19 @@ def test_a_seat_budget_is_made_on_the_injected_clock() -> None:
     assert bucket.at == 42.0 and errors.at == 42.0
     again = m.seat_budget(S)  # at 99.0, by another connection of the seat: the same budget
     assert again[0] is bucket and again[1] is errors and bucket.at == 42.0
+
+
+def test_a_mirror_takes_the_worker_s_view_and_ends_by_the_same_path() -> None:
+    """The lockstep worker's match, as the server mirrors it (server/lockstep_worker.py)."""
+    m = agents()
+    m.mirror(MatchStatus.RUNNING, 0, False, None)
+    assert (m.phase, m.status) == (P.BETWEEN_TRIALS, MatchStatus.RUNNING)
+    assert m.pause(now=1.0) is None and m.paused  # the operator's pause, on the mirror
+    m.mirror(MatchStatus.RUNNING, 2, True, None)
+    assert m.trial_index == 2 and m.paused
+    m.end("ended by operator")
+    m.mirror(MatchStatus.RUNNING, 2, True, None)  # a view sent before the worker ended
+    assert not m.paused and m.stopping
+    assert m.finish(ended_at=1.0) == "ended by operator" and m.ended
+    m.mirror(MatchStatus.RUNNING, 2, False, None)
+    assert m.phase is P.FINISHED  # an ended match stays ended
