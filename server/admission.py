@@ -3,9 +3,12 @@
 - ``parse``: a websocket message nested deeper than ``MAX_JSON_DEPTH`` is refused
   (``invalid``) before any decoder sees it: msgspec and pydantic decode by recursion,
   and a 50 KB frame of ``{"a":{"a":...}}`` raised ``RecursionError`` in msgspec. The
-  check counts brackets (a few microseconds); only a message with more than
-  ``MAX_JSON_DEPTH`` of them is scanned for its depth outside strings (numpy, about
-  0.3 ms for 50 KB). Then the message is decoded by msgspec (microseconds, in C);
+  check (``too_deep``) is C passes over the bytes: a short message's brackets counted,
+  a long one's first ``HEAD_CHARS`` looked at first, ``MAX_JSON_DEPTH + 1`` opening
+  brackets in a row outside strings found by a search, and only then one cumulative
+  sum (numpy). The 60 KB floods are refused in tens of microseconds (they cost 1-2 ms
+  before, at load 15: benchmarks/bench_admission.py); a frame made to pass every
+  shortcut costs the whole scan. Then the message is decoded by msgspec (in C);
   only a message of the expected shape goes on to pydantic's full validation.
   Validation errors are what cost (about 15 ms to refuse 48 KiB of unknown keys),
   so every message but an annotation is held to ``SMALL_MESSAGE_BYTES`` (a large
@@ -68,11 +71,43 @@ _head = msgspec.json.Decoder(_Head)
 _annotation_head = msgspec.json.Decoder(_AnnotationHead)
 
 
+# Structure bytes as the scan reads them: an opening bracket 0x01 (+1 as int8), a closing
+# one 0xFF (-1), a quote itself; every other byte is deleted by the same translate.
 _STRUCTURE = b'[]{}"'
 _NOT_STRUCTURE = bytes(b for b in range(256) if b not in _STRUCTURE)
-_DELTA = np.zeros(256, np.int8)
-_DELTA[list(b"[{")] = 1
-_DELTA[list(b"]}")] = -1
+_LEVELS = bytes.maketrans(b"[{]}", b"\x01\x01\xff\xff")
+_QUOTE = 34
+# more opening brackets than the bound in a row, outside strings: too deep, found in C
+_RUN = b"\x01" * (MAX_JSON_DEPTH + 1)
+# a long message's first characters are looked at on their own first: the floods nest
+# from the first byte, and are refused without the rest being read
+HEAD_CHARS = 1024
+
+
+def _levels(data: str | bytes) -> bytes:
+    """The brackets and quotes that matter, as ``_LEVELS`` bytes (all in C).
+
+    Escaped backslashes and quotes are dropped (they are inside strings), every byte
+    but brackets and quotes deleted, and then adjacent quotes too: a string with no
+    bracket in it, the usual case, leaves none, and dropping two neighbouring quotes
+    keeps whether each other byte is inside a string or not.
+    """
+    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
+    if b"\\" in raw:
+        raw = raw.replace(b"\\\\", b"").replace(b'\\"', b"")
+    kept = raw.translate(_LEVELS, _NOT_STRUCTURE)
+    return kept.replace(b'""', b"") if b'"' in kept else kept
+
+
+def _depth(kept: bytes) -> int:
+    if not kept:
+        return 0
+    levels = np.frombuffer(kept, np.int8)
+    if b'"' in kept:  # a bracket in a string: after an odd number of quotes, inside one
+        quote = levels == _QUOTE
+        inside = np.cumsum(quote, dtype=np.uint8) & 1
+        levels = np.where(quote | inside.view(bool), 0, levels).astype(np.int8)
+    return max(0, int(np.cumsum(levels, dtype=np.int32).max()))
 
 
 def json_depth(data: str | bytes) -> int:
@@ -81,27 +116,34 @@ def json_depth(data: str | bytes) -> int:
     A scan of the bytes, never a decode: text that is not JSON gets a depth too (an
     unclosed bracket counts), so this bounds what a decoder would recurse into.
     """
-    raw = data.encode("utf-8", "surrogatepass") if isinstance(data, str) else data
-    if b"\\" in raw:  # escaped backslashes and quotes are inside strings: drop them
-        raw = raw.replace(b"\\\\", b"").replace(b'\\"', b"")
-    kept = raw.translate(None, _NOT_STRUCTURE)
-    if not kept:
-        return 0
-    a = np.frombuffer(kept, np.uint8)
-    delta = _DELTA.take(a)
-    if b'"' in kept:  # after an odd number of quotes: inside a string
-        inside = np.cumsum(a == 34, dtype=np.uint8) & 1
-        delta[inside.view(bool)] = 0
-    return max(0, int(np.cumsum(delta, dtype=np.int32).max()))
+    return _depth(_levels(data))
+
+
+def _over(kept: bytes) -> bool:
+    if b'"' not in kept and _RUN in kept:
+        return True
+    return _depth(kept) > MAX_JSON_DEPTH
 
 
 def too_deep(data: str | bytes) -> bool:
-    """Nested more than ``MAX_JSON_DEPTH``; a bracket count first, the scan only past it."""
-    if isinstance(data, str):
-        opens = data.count("[") + data.count("{")
-    else:
-        opens = data.count(b"[") + data.count(b"{")
-    return opens > MAX_JSON_DEPTH and json_depth(data) > MAX_JSON_DEPTH
+    """Nested more than ``MAX_JSON_DEPTH``.
+
+    A short message: a bracket count first, the scan only past it. A long one: its
+    first ``HEAD_CHARS`` first (a prefix nests no deeper than the whole), then the
+    whole. ``MAX_JSON_DEPTH + 1`` opening brackets in a row with no string about is
+    too deep, found in C (the floods: ``{"a":{"a":...``); else one cumulative sum
+    (numpy) says.
+    """
+    if len(data) <= HEAD_CHARS:
+        if isinstance(data, str):
+            opens = data.count("[") + data.count("{")
+        else:
+            opens = data.count(b"[") + data.count(b"{")
+        return opens > MAX_JSON_DEPTH and _over(_levels(data))
+    head = _levels(data[:HEAD_CHARS])
+    if b'"' not in head and _RUN in head:
+        return True
+    return _over(_levels(data))
 
 
 def _size(data: str | bytes) -> int:
