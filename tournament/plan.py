@@ -156,6 +156,24 @@ def batches(tasks: list[SetTask], workers: int, per_worker: int = 4) -> list[lis
     return [tasks[i : i + size] for i in range(0, len(tasks), size)]
 
 
+def trial_batches(tasks: list[SetTask], trials: int = 256) -> list[list[SetTask]]:
+    """Cut the work, in order, into batches of at least ``trials`` trials (the last may
+    have fewer), never splitting a set: the batches of one process that plays each in
+    a ``TrialBatch`` (``tournament.batched_sets``), stored as each ends."""
+    out: list[list[SetTask]] = []
+    current: list[SetTask] = []
+    count = 0
+    for t in tasks:
+        current.append(t)
+        count += t.trials
+        if count >= trials:
+            out.append(current)
+            current, count = [], 0
+    if current:
+        out.append(current)
+    return out
+
+
 def _names(value: object, key: str, where: str) -> tuple[str, ...]:
     if isinstance(value, str):
         items = [v.strip() for v in value.split(",")]

@@ -16,6 +16,11 @@ Backends:
     both agents playing from this process over the protocol
     (``tournament.via``).
 
+By default (``batch=True``, ``arena tournament`` without ``--no-batch``) a worker
+plays the sets of its batch whose agents both have a batched form together, in one
+``arena_core.batch.TrialBatch`` (``tournament.batched_sets``); the records are the
+scalar path's but for ``elapsed_s``. ``batch=False`` plays every set on its own.
+
 An agent that raises ends the run: the sets finished by then are stored (in a
 process pool, the batches already running finish and are stored too; Ray's
 unfinished tasks are cancelled), nothing more is started, and ``SetFailed``
@@ -34,7 +39,15 @@ from typing import Any
 
 from tqdm import tqdm
 
-from tournament.plan import BackendError, SetTask, TournamentSpec, batches, tasks_of
+from tournament.batched_sets import play_batch_batched
+from tournament.plan import (
+    BackendError,
+    SetTask,
+    TournamentSpec,
+    batches,
+    tasks_of,
+    trial_batches,
+)
 from tournament.sets import BatchResult, SetFailure, SetRecord, play_batch
 from tournament.store import Records
 
@@ -61,17 +74,24 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-def _sequential(work: list[list[SetTask]]) -> Generator[BatchResult, None, None]:
+Work = Callable[[list[SetTask]], BatchResult]
+
+
+def _sequential(
+    work: list[list[SetTask]], play: Work = play_batch
+) -> Generator[BatchResult, None, None]:
     for batch in work:
-        result = play_batch(batch)
+        result = play(batch)
         yield result
         if result.failure is not None:
             return
 
 
-def _process_pool(work: list[list[SetTask]], workers: int) -> Generator[BatchResult, None, None]:
+def _process_pool(
+    work: list[list[SetTask]], workers: int, play: Work = play_batch
+) -> Generator[BatchResult, None, None]:
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        pending = {pool.submit(play_batch, b) for b in work}
+        pending = {pool.submit(play, b) for b in work}
         try:
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -90,7 +110,7 @@ def _process_pool(work: list[list[SetTask]], workers: int) -> Generator[BatchRes
 
 
 def _ray(
-    work: list[list[SetTask]], workers: int, address: str | None
+    work: list[list[SetTask]], workers: int, address: str | None, play: Work = play_batch
 ) -> Generator[BatchResult, None, None]:
     try:
         import ray
@@ -105,7 +125,7 @@ def _ray(
                 ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, RuntimeError, ValueError) as e:
             raise BackendError(f"cannot start or reach Ray: {str(e).splitlines()[0]}") from None
-    remote: Any = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=True)(play_batch)
+    remote: Any = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=True)(play)
     try:
         pending = [remote.remote(b) for b in work]
         while pending:
@@ -134,6 +154,7 @@ def run_tournament(
     on_batch: Callable[[list[SetRecord]], None] | None = None,
     via: str | None = None,
     admin_token: str | None = None,
+    batch: bool = True,
 ) -> RunStats:
     """Play the sets of ``spec`` not yet stored under ``name``; ``resume=False`` starts over.
 
@@ -180,12 +201,16 @@ def run_tournament(
         if via is not None:
             through.play_all(todo, via, workers, take, admin_token)
         else:
+            play: Work = play_batch_batched if batch else play_batch
             if backend == "ray":
-                stream = _ray(batches(todo, workers), workers, address)
+                stream = _ray(batches(todo, workers), workers, address, play)
             elif workers > 1 and len(todo) > 1:
-                stream = _process_pool(batches(todo, workers), workers)
+                stream = _process_pool(batches(todo, workers), workers, play)
+            elif batch:
+                # In this process: batches of a few hundred trials, stored as each ends.
+                stream = _sequential(trial_batches(todo), play)
             else:
-                # In this process a batch buys nothing: store (and show) each set as it ends.
+                # Scalar, in this process: store (and show) each set as it ends.
                 stream = _sequential([[t] for t in todo])
             with contextlib.closing(stream):
                 for result in stream:

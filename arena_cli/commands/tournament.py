@@ -95,6 +95,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         help="keep the sets already stored under this name and play only the rest",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-batch",
+        action="store_true",
+        help="play every set on its own (by default the sets whose agents both have a "
+        "batched form play together in arena_core.batch; the same results)",
+    )
     add_templates_option(p)
     p.set_defaults(func=run)
 
@@ -189,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
                 progress=not args.no_progress,
                 via=args.via,
                 admin_token=args.admin_token,
+                batch=not args.no_batch,
             )
         except (RecordError, BackendError) as e:  # BackendError: also --via's
             raise UsageError(str(e)) from None
