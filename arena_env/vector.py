@@ -8,17 +8,20 @@ is the work around the pipes, and this sets up what is ours to set:
 - the step goes through shared memory and semaphores, not the pipes
   (``arena_env.fast_step.FastStepAsyncVectorEnv``; everything else keeps
   gymnasium's pipe protocol);
-- each worker process is pinned to its own core (``os.sched_setaffinity``, round
-  robin over the cores this process may use), so the scheduler does not stack two
-  workers woken by the same process on one core while the other idles;
+- with ``pin_workers=True``, each worker process is pinned to its own core
+  (``os.sched_setaffinity``, round robin over the cores this process may use), so the
+  scheduler does not stack two workers woken by the same process on one core while the
+  other idles; off by default, since on a machine busy with other work a pinned worker
+  waits for its one core (issue 24: 0.96x for two workers against one, pinned, 1.48x
+  unpinned, on a busy 2-core machine);
 - each env gets its action as four Python floats, not a numpy row;
 - ``copy=False``: the batch of observations is the shared-memory array itself, not
   a deep copy a step (read it before the next ``step``, or copy it yourself);
 - observations come back through shared memory (gymnasium's default).
 
 ``fast_step=False`` gives gymnasium's pipes back (with ``PlainActionsAsyncVectorEnv``
-for the plain actions); ``fast_step=False, pin_workers=False, plain_actions=False,
-copy=True`` gives gymnasium's own behaviour.
+for the plain actions); ``fast_step=False, plain_actions=False, copy=True`` gives
+gymnasium's own behaviour.
 """
 
 from __future__ import annotations
@@ -69,7 +72,7 @@ def async_vector_env(
     num_envs: int,
     *,
     fast_step: bool = True,
-    pin_workers: bool = True,
+    pin_workers: bool = False,
     plain_actions: bool = True,
     copy: bool = False,
     context: str | None = None,

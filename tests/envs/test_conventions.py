@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import warnings
 
 import gymnasium as gym
@@ -111,3 +112,14 @@ def test_the_state_is_the_true_world_in_the_field_frame() -> None:
     # the keeper's observation of the striker is noisy; the state is not
     obs = par._observe()["keeper"]
     assert obs[3:5].tolist() != s[0:2].tolist()
+
+
+def test_vector_workers_are_left_to_the_scheduler_by_default() -> None:
+    cpus = os.sched_getaffinity(0)
+    envs = arena_env.async_vector_env(arena_env.KEEPER_ID, 2, time_limit_s=1.0)
+    try:
+        assert [os.sched_getaffinity(p.pid or 0) for p in envs.processes] == [cpus, cpus]
+        envs.reset(seed=0)
+        envs.step(np.zeros((2, 4)))
+    finally:
+        envs.close()

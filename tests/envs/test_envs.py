@@ -160,7 +160,9 @@ def test_vector_envs_step(mode: str) -> None:
 def test_async_vector_env_steps_as_the_sync_one_with_its_workers_pinned(fast_step: bool) -> None:
     kwargs: dict[str, Any] = {"opponent": "feint", "time_limit_s": 1.0}
     cpus = os.sched_getaffinity(0)
-    fast = arena_env.async_vector_env(arena_env.KEEPER_ID, 3, fast_step=fast_step, **kwargs)
+    fast = arena_env.async_vector_env(
+        arena_env.KEEPER_ID, 3, fast_step=fast_step, pin_workers=True, **kwargs
+    )
     assert isinstance(fast, FastStepAsyncVectorEnv) == fast_step
     sync = gym.make_vec(arena_env.KEEPER_ID, num_envs=3, vectorization_mode="sync", **kwargs)
     try:
