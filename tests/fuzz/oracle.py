@@ -61,9 +61,39 @@ _STRICT_INTEGERS = Draft202012Validator.TYPE_CHECKER.redefine(
 _Validator = validators.extend(Draft202012Validator, type_checker=_STRICT_INTEGERS)
 
 
+def type_validators(root: dict[str, Any], cls: Any = Draft202012Validator) -> dict[str, Any]:
+    """A validator for each ``type`` of a schema that is a ``oneOf`` with a ``type``
+    discriminator (docs/schema/client_message.json, server_message.json).
+
+    The same answer as the whole schema's for an object of that ``type`` (each branch has
+    its own ``const``, so only one can hold), without trying every branch: the whole
+    schema's ``oneOf`` cost milliseconds a message, most of a fuzzing run's time.
+    """
+    defs = root["$defs"]
+    mapping = root["discriminator"]["mapping"]
+    assert {b["$ref"] for b in root["oneOf"]} == set(mapping.values()), "a branch not mapped"
+    return {
+        kind: cls({"$defs": defs, **defs[ref.removeprefix("#/$defs/")]})
+        for kind, ref in mapping.items()
+    }
+
+
+def schema_valid(obj: Any, validators: dict[str, Any]) -> bool:
+    """``obj`` against the validators of ``type_validators``: an object of a known type."""
+    kind = obj.get("type") if isinstance(obj, dict) else None
+    v = validators.get(kind) if isinstance(kind, str) else None
+    return v is not None and bool(v.is_valid(obj))
+
+
 @cache
 def _validator() -> Any:
+    """The whole client schema (``_validators`` answers as it does, faster)."""
     return _Validator(client_schema())
+
+
+@cache
+def _validators() -> dict[str, Any]:
+    return type_validators(client_schema(), _Validator)
 
 
 def depth(text: str) -> int:
@@ -119,14 +149,15 @@ def verdict(payload: bytes) -> str:
         return NOT_UTF8
     if len(payload) > MAX_MESSAGE_BYTES:
         return TOO_LARGE
-    d = depth(text)
+    # no deeper than its opening brackets: counted first (the scan is Python, and slow)
+    d = depth(text) if text.count("[") + text.count("{") > DEPTH_TAKEN else 0
     if d > DEPTH_REFUSED:
         return INVALID
     try:
         obj = json.loads(text, parse_constant=_refuse)
     except (ValueError, RecursionError):
         return INVALID
-    if not _unicode_and_finite(obj) or not _validator().is_valid(obj):
+    if not _unicode_and_finite(obj) or not schema_valid(obj, _validators()):
         return INVALID
     if d > DEPTH_TAKEN:
         return EITHER

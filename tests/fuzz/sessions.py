@@ -42,8 +42,14 @@ class Misfit(AssertionError):
 
 
 @cache
-def _server_validator() -> Draft202012Validator:
-    return Draft202012Validator(json.loads(SERVER_SCHEMA.read_text()))
+def _server_schema() -> dict[str, Any]:
+    schema: dict[str, Any] = json.loads(SERVER_SCHEMA.read_text())
+    return schema
+
+
+@cache
+def _server_validators() -> dict[str, Any]:
+    return oracle.type_validators(_server_schema())
 
 
 def documented_error(code: str) -> bool:
@@ -81,10 +87,11 @@ class Seen:
 def _valid_server_message(m: Any, p: Probe) -> dict[str, Any]:
     if not isinstance(m, dict):
         raise Misfit(f"not a JSON object from the server: {m!r:.300} for {p.describe()}")
-    errors = sorted(_server_validator().iter_errors(m), key=str)
-    if errors:
-        raise Misfit(f"server message against its schema: {errors[0].message:.300}: {m!r:.300}")
-    return m
+    if oracle.schema_valid(m, _server_validators()):
+        return m
+    errors = sorted(Draft202012Validator(_server_schema()).iter_errors(m), key=str)
+    why = errors[0].message if errors else "no branch of the schema holds"
+    raise Misfit(f"server message against its schema: {why:.300}: {m!r:.300}")
 
 
 def check(p: Probe, kind: str, seen: Seen, where: str) -> None:
@@ -114,8 +121,9 @@ def check(p: Probe, kind: str, seen: Seen, where: str) -> None:
 # --- the three places ----------------------------------------------------------------------
 
 
-def first(port: int, match_id: str, p: Probe) -> None:
-    """``p`` as the first message of a new websocket to ``match_id`` (a waiting match)."""
+def first(port: int, match_id: str, p: Probe, kind: str | None = None) -> None:
+    """``p`` as the first message of a new websocket to ``match_id`` (a waiting match);
+    ``kind``: ``kind_of(p)`` if the caller has it already."""
     c = WireClient(port, f"/ws/matches/{match_id}", timeout=10)
     try:
         c.send_raw(wire_bytes(p))
@@ -127,7 +135,7 @@ def first(port: int, match_id: str, p: Probe) -> None:
         seen.close = c.closed
     finally:
         c.close()
-    kind = kind_of(p)
+    kind = kind_of(p) if kind is None else kind
     check(p, kind, seen, "first message")
     types = [m["type"] for m in seen.messages]
     if kind in (oracle.VALID, oracle.EITHER) and types == ["welcome"]:
@@ -164,7 +172,7 @@ class Spectator:
             self.connections += 1
         return self.client
 
-    def send(self, p: Probe) -> None:
+    def send(self, p: Probe, kind: str | None = None) -> None:
         c = self._open()
         c.send_raw(wire_bytes(p))
         seen = Seen()
@@ -172,7 +180,7 @@ class Spectator:
         if m is not None:
             seen.messages.append(_valid_server_message(m, p))
         seen.close = c.closed
-        kind = kind_of(p)
+        kind = kind_of(p) if kind is None else kind
         check(p, kind, seen, "spectator")
         if seen.close is None and not seen.messages:
             raise Misfit(f"spectator: no answer to {p.describe()}")
@@ -196,11 +204,21 @@ class Player:
 
     def __init__(self, url: str, port: int) -> None:
         self.url, self.port = url, port
+        self._http: httpx.Client | None = None
         self.client: WireClient | None = None
         self.match_id: str | None = None
         self.token: str | None = None
         self.sync = SYNC_ID_BASE
         self.matches = 0
+
+    @property
+    def http(self) -> httpx.Client:
+        """One HTTP client for the seat's claims and matches, until ``close`` (``httpx.post``
+        builds a client, an SSL context included, per call: 0.3 s each at load 25, a sixth
+        of a fuzz run)."""
+        if self._http is None:
+            self._http = httpx.Client(base_url=self.url, timeout=10)
+        return self._http
 
     def _open(self) -> WireClient:
         """The seat's connection: resumed with its token after a drop (1007), taken back
@@ -233,15 +251,15 @@ class Player:
     def _claim(self) -> str | None:
         if self.match_id is None:
             return None
-        r = httpx.post(f"{self.url}/api/matches/{self.match_id}/seats/striker", timeout=10)
+        r = self.http.post(f"/api/matches/{self.match_id}/seats/striker")
         if r.status_code != 200:
             return None
         token: str = r.json()["token"]
         return token
 
     def _new_match(self) -> str:
-        m = httpx.post(
-            f"{self.url}/api/matches",
+        m = self.http.post(
+            "/api/matches",
             json={
                 "clock": "lockstep",
                 "trials": 1000,
@@ -263,10 +281,10 @@ class Player:
             self.client.close()
             self.client = None
         if self.match_id is not None:
-            httpx.post(f"{self.url}/api/matches/{self.match_id}/end", timeout=10)
+            self.http.post(f"/api/matches/{self.match_id}/end")
             self.match_id = self.token = None
 
-    def send(self, p: Probe) -> None:
+    def send(self, p: Probe, kind: str | None = None) -> None:
         c = self._open()
         self.sync += 1
         c.send_raw(wire_bytes(p))
@@ -279,7 +297,7 @@ class Player:
             if m["type"] in ("error", "pong"):
                 seen.messages.append(m)
         seen.close = c.closed
-        kind = kind_of(p)
+        kind = kind_of(p) if kind is None else kind
         check(p, kind, seen, "player")
         if seen.close is not None and seen.close != 1007:
             obj = json.loads(p.payload)  # only a leave (1000) ends a seat's connection here
@@ -287,3 +305,6 @@ class Player:
 
     def close(self) -> None:
         self._end_match()
+        if self._http is not None:
+            self._http.close()
+            self._http = None

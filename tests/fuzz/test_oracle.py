@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-import pytest
+import json
 
+import pytest
+from hypothesis import HealthCheck, given, settings
+from jsonschema import Draft202012Validator
+
+from arena_core.protocol import ErrorCode, ErrorMsg, Pong
 from tests.fuzz import oracle
-from tests.fuzz.messages import Probe
-from tests.fuzz.sessions import Misfit, Seen, check, kind_of
+from tests.fuzz.messages import Probe, probe
+from tests.fuzz.sessions import Misfit, Seen, _server_schema, _server_validators, check, kind_of
 
 
 def _probe(payload: bytes, binary: bool = False) -> Probe:
@@ -71,3 +76,46 @@ def test_documented_answers_pass() -> None:
 def test_undocumented_answers_are_caught(probe: Probe, seen: Seen) -> None:
     with pytest.raises(Misfit):
         check(probe, kind_of(probe), seen, "t")
+
+
+@settings(
+    max_examples=300, deadline=None, database=None, derandomize=True,
+    suppress_health_check=list(HealthCheck),
+)  # fmt: skip
+@given(probe())
+def test_the_validator_of_each_type_answers_as_the_whole_client_schema(p: Probe) -> None:
+    """``type_validators`` (the fuzz runs' speed) against the schema's own ``oneOf``."""
+    try:
+        obj = json.loads(p.payload)
+    except (ValueError, RecursionError):  # not JSON, or nested past Python's decoder
+        return
+    assert oracle.schema_valid(obj, oracle._validators()) == oracle._validator().is_valid(obj)
+
+
+@pytest.mark.parametrize(
+    "message",
+    [
+        Pong(id=1, client_time=None, server_time=1.5, tick=3).model_dump(mode="json"),
+        {**Pong(id=1, client_time=None, server_time=1.5, tick=3).model_dump(mode="json"), "x": 1},
+        {
+            **Pong(id=1, client_time=None, server_time=1.5, tick=3).model_dump(mode="json"),
+            "id": "1",
+        },
+        ErrorMsg(code=ErrorCode.INVALID, message="m").model_dump(mode="json"),
+        {**ErrorMsg(code=ErrorCode.INVALID, message="m").model_dump(mode="json"), "code": "nope"},
+        {**ErrorMsg(code=ErrorCode.INVALID, message="m").model_dump(mode="json"), "type": "pong"},
+        {"type": "no_such_type"},
+        {"type": 5},
+        ["pong"],
+    ],
+)
+def test_the_validator_of_each_type_answers_as_the_whole_server_schema(message: object) -> None:
+    whole = Draft202012Validator(_server_schema()).is_valid(message)
+    assert oracle.schema_valid(message, _server_validators()) == whole
+    assert whole == (message in VALID_SERVER_MESSAGES)
+
+
+VALID_SERVER_MESSAGES = [
+    Pong(id=1, client_time=None, server_time=1.5, tick=3).model_dump(mode="json"),
+    ErrorMsg(code=ErrorCode.INVALID, message="m").model_dump(mode="json"),
+]
