@@ -123,4 +123,3 @@ def test_a_held_policy_plays_as_the_env_it_was_trained_in(k: int) -> None:
     assert trial.trace.flat == played.trace.flat
     assert trial.result() == played.result
     env.close()
-
