@@ -276,6 +276,38 @@ class BatchedPolicy(BatchedAgent):
         return out
 
 
+class PerSet:
+    """One set's view of a batched agent that many sets share (``play_sets`` asks the
+    shared agent to act once a tick for all their slots, ``BatchPlayer``).
+
+    A batched agent draws only in ``start_trial`` (its per-trial draws), so a set's own
+    generator, seeded by the set's ``reset`` and put in the shared agent before each of
+    the set's ``start_trial`` calls, gives the set's draws in the set's trial order: the
+    scalar set's.
+    """
+
+    batched = True
+
+    def __init__(self, shared: BatchedAgent) -> None:
+        self.shared = shared
+        self.name = shared.name
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, geometry: FieldGeometry, role: Role, seed: int) -> None:
+        self.shared.reset(geometry, role, seed)
+        self.rng = np.random.default_rng(seed)
+
+    def start_trial(self, slot: int, index: int) -> None:
+        self.shared.rng = self.rng
+        self.shared.start_trial(slot, index)
+
+    def act(self, obs: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        return self.shared.act(obs, slots)
+
+    def end_trial(self, slot: int, outcome: Outcome) -> None:
+        self.shared.end_trial(slot, outcome)
+
+
 def batched(agent: Agent) -> BatchedAgent | None:
     """The batched form of ``agent`` (reset by the batch like any player), or None.
 
@@ -301,5 +333,6 @@ __all__ = [
     "BatchedFeint",
     "BatchedHAG",
     "BatchedPolicy",
+    "PerSet",
     "batched",
 ]

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 
-from agents.batched import BatchedAgent, batched
+from agents.batched import BatchedAgent, PerSet, batched
 from agents.registry import make_agent
 from arena_core.batch import SetJob, play_sets
 from arena_core.rollout import PlayedTrial
@@ -78,7 +78,13 @@ def _play_group(
     tasks: list[SetTask], pairs: list[tuple[BatchedAgent, BatchedAgent]], cfg: TrialConfig
 ) -> list[SetRecord]:
     start = time.perf_counter()
-    jobs = [SetJob(s, k, t.trials, t.seed) for t, (s, k) in zip(tasks, pairs, strict=True)]
+    # the sets of one pairing share its two agents (each set its own generators): one
+    # act a tick for all their slots instead of one a set
+    shared: dict[tuple[str, str], tuple[BatchedAgent, BatchedAgent]] = {}
+    jobs = []
+    for t, (s, k) in zip(tasks, pairs, strict=True):
+        ss, kk = shared.setdefault((t.striker, t.keeper), (s, k))
+        jobs.append(SetJob(PerSet(ss), PerSet(kk), t.trials, t.seed))
     traces = any(t.d_star_every_s is not None for t in tasks)
     played = play_sets(jobs, SLOTS, cfg, keep_traces=traces, keep_annotations=False)
     elapsed = time.perf_counter() - start

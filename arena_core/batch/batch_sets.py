@@ -27,6 +27,9 @@ class BatchPlayer(Protocol):
     ``start_trial(slot, index)`` is called in the set's trial order; ``act(obs, slots)``
     gets the (m, 13) observations of the slots it plays this tick and answers (m, 5)
     actions; ``end_trial(slot, outcome)`` as each trial ends (in the order they end).
+    A player with a ``shared`` player (``agents.batched.PerSet``: one set's generator
+    over an agent many sets share) does not act itself: the shared one acts once a
+    tick for the slots of every set that shares it.
     """
 
     name: str
@@ -111,11 +114,18 @@ def play_sets(
                 running[slot] = i
                 owner[slot] = job
 
+    shared_slots: dict[tuple[int, int], tuple[Any, int, list[int]]] = {}
+
     def act(job: SetJob, slot_list: list[int], obs: tuple[np.ndarray, np.ndarray]) -> None:
         arr = np.array(slot_list)
         notes: list[Any] = []
         for side, (p, out) in enumerate(((job.striker, sa), (job.keeper, ka))):
             if is_batched(p):
+                shared = getattr(p, "shared", None)
+                if shared is not None:  # acts once a tick for every set that shares it
+                    group = shared_slots.setdefault((side, id(shared)), (shared, side, []))
+                    group[2].extend(slot_list)
+                    continue
                 out[arr] = p.act(obs[side][arr], arr)
                 continue
             for slot in slot_list:
@@ -137,10 +147,14 @@ def play_sets(
     fill()
     while batch.active.any():
         obs = batch.observations()
+        shared_slots.clear()
         for job in jobs:
             assert job._running is not None
             if job._running:
                 act(job, list(job._running), obs)
+        for shared, side, slot_list in shared_slots.values():
+            arr = np.array(slot_list)
+            (sa if side == 0 else ka)[arr] = shared.act(obs[side][arr], arr)
         for played in batch.step(sa, ka):
             job_ = owner[played.slot]
             assert job_ is not None and job_._running is not None and job_.played is not None
