@@ -10,6 +10,7 @@ not asserted here.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import time
 from collections.abc import Iterator
 from dataclasses import replace
@@ -61,32 +62,54 @@ def test_the_listing_builds_an_ended_match_once(live: LiveServer) -> None:
     assert httpx.get(f"{live.http}/api/matches?limit=0", timeout=10).status_code == 422
 
 
-def test_rest_requests_per_address_get_429_with_retry_after(live: LiveServer) -> None:
-    """127.0.0.2 stands for another machine; the server's own (127.0.0.1) is exempt."""
-    s = live.hub.settings
-    burst = int(s.rest_burst)
+RATE, BURST = 2.0, 10.0  # the rate server's budget: a client outpaces it at any load
+
+
+@pytest.fixture(scope="module")
+def rate_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """A budget of 2 requests a second: at 20 (the default) a client at load 38 was slower
+    than the budget, got no 429, and the test failed on the machine's speed."""
+    settings = replace(TEST_SETTINGS, rest_requests_per_s=RATE, rest_burst=BURST)
+    s = start_server(tmp_path_factory.mktemp("rate") / "arena.sqlite3", settings)
+    yield s
+    s.stop()
+
+
+def test_rest_requests_per_address_get_429_with_retry_after(rate_server: LiveServer) -> None:
+    """127.0.0.2 stands for another machine; the server's own (127.0.0.1) is exempt.
+
+    Whatever the machine's speed: the first ``BURST`` requests are served; no more are
+    served than the budget allows in the time taken (a token bucket: ``BURST`` plus
+    ``RATE`` a second); a refusal is answered only once the budget has the next
+    request's token (the next one is served, never two 429s in a row: a client polling
+    flat out is paced, not spinning on refusals).
+    """
+    url = f"{rate_server.http}/api/health"
     other = httpx.Client(transport=httpx.HTTPTransport(local_address="127.0.0.2"), timeout=10)
+    codes: list[int] = []
     with other:
         t0 = time.monotonic()
-        codes = [other.get(f"{live.http}/api/health").status_code for _ in range(burst + 20)]
-        took = time.monotonic() - t0
-        assert codes[: burst - 5].count(200) == burst - 5, codes
+        while codes.count(429) < 3:
+            r = other.get(url)
+            codes.append(r.status_code)
+            served = codes.count(200)
+            allowed = BURST + RATE * (time.monotonic() - t0) + 1
+            assert served <= allowed, (served, allowed, codes)
+            assert len(codes) < 1000, codes  # a request takes more than 1 / RATE s?
+            if r.status_code == 429:
+                assert int(r.headers["retry-after"]) >= 1
+                assert "requests a second from this address" in r.json()["detail"]
+        assert codes[: int(BURST)] == [200] * int(BURST), codes
+        assert set(codes) == {200, 429}, codes
         refused = [i for i, c in enumerate(codes) if c == 429]
-        assert refused and min(refused) >= burst - 5, codes
-        r = other.get(f"{live.http}/api/matches")
-        while r.status_code != 429:
-            r = other.get(f"{live.http}/api/matches")
-        assert int(r.headers["retry-after"]) >= 1
-        assert "requests a second from this address" in r.json()["detail"]
-        # a refusal is answered after the wait: a client polling flat out is paced
-        assert took >= len(refused) / s.rest_requests_per_s * 0.5, (took, len(refused))
-        time.sleep(2.0)
-        assert other.get(f"{live.http}/api/health").status_code == 200  # budget back
+        assert all(b - a > 1 for a, b in itertools.pairwise(refused)), codes
+        time.sleep(1.5 / RATE)  # a token back
+        assert other.get(url).status_code == 200
     with httpx.Client(timeout=10) as local:  # this machine is never limited (the tests poll)
-        for _ in range(burst + 20):
-            assert local.get(f"{live.http}/api/health").status_code == 200
-    stats = httpx.get(f"{live.http}/api/stats", timeout=10).json()
-    assert stats["fault_http_rate_limited"] >= len(refused)
+        for _ in range(int(BURST) + 20):
+            assert local.get(url).status_code == 200
+    stats = httpx.get(f"{rate_server.http}/api/stats", timeout=10).json()
+    assert stats["fault_http_rate_limited"] == codes.count(429)
 
 
 def test_the_lobby_socket_pushes_changes(live: LiveServer) -> None:
