@@ -1,6 +1,6 @@
 """What the viewer draws at one instant, read from the wire or from a stored trace.
 
-A ``Frame`` is the true world at one control tick (field frame of
+A ``ViewFrame`` is the true world at one control tick (field frame of
 ``arena_core/geometry.py``: metres, radians). Live frames come from the
 server's spectator ``state`` messages (``WorldState`` fields as JSON), replay
 frames from ``Trace.to_json()``. Both readers accept poses as ``{"x", "y",
@@ -21,7 +21,7 @@ from arena_core.types import Pose, Vec2
 
 
 @dataclass(frozen=True, slots=True)
-class Frame:
+class ViewFrame:
     tick: int
     t: float
     striker: Pose
@@ -64,7 +64,7 @@ def _optional_number(value: object, what: str) -> float | None:
     return None if value is None else _number(value, what)
 
 
-def frame_from_state(state: Mapping[str, Any]) -> Frame:
+def frame_from_state(state: Mapping[str, Any]) -> ViewFrame:
     """A frame from a ``WorldState``-like dict that holds its own ``tick`` and ``t``."""
     if not isinstance(state, Mapping):
         raise ValueError(f"state is not an object: {state!r}")
@@ -73,14 +73,14 @@ def frame_from_state(state: Mapping[str, Any]) -> Frame:
     )
 
 
-def frame_from_state_message(msg: Mapping[str, Any]) -> Frame:
+def frame_from_state_message(msg: Mapping[str, Any]) -> ViewFrame:
     """A frame from the server's spectator ``state`` message (docs/protocol.md, 3.2)."""
     state = msg.get("state") if isinstance(msg, Mapping) else None
     if not isinstance(state, Mapping):
         raise ValueError("a state message needs a 'state' object")
     try:
         dive = int(_number(state.get("keeper_dive", 0), "keeper_dive"))
-        return Frame(
+        return ViewFrame(
             tick=int(_number(msg["tick"], "tick")),
             t=_number(msg["t"], "t"),
             striker=read_pose(state["striker"], "striker"),
@@ -126,7 +126,7 @@ class Note:
 class TraceFrames:
     """A stored trial as frames, with its events and annotations, for scrubbing."""
 
-    frames: tuple[Frame, ...]
+    frames: tuple[ViewFrame, ...]
     events: tuple[Mapping[str, Any], ...] = ()
     notes: tuple[Note, ...] = ()
     _note_ticks: tuple[int, ...] = field(default=(), repr=False)
@@ -221,7 +221,7 @@ def frames_from_trace(trace: Mapping[str, Any]) -> TraceFrames:
 
         d = r[col["d_star"]]
         frames.append(
-            Frame(
+            ViewFrame(
                 tick=tick,
                 t=float(r[col["t"]]),
                 striker=pose("striker"),

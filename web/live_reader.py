@@ -1,6 +1,6 @@
 """What a live match's feed says to one viewer session, read by the client core.
 
-A viewer session (``web.session.Session``) follows a live match through its feed
+A viewer session (``web.session.ViewerSession``) follows a live match through its feed
 (``web.feeds``), which hands it the server's messages as decoded JSON, plus the
 spectator's ``connection`` pseudo-messages. ``LiveReader.take`` reads each with an
 ``agents.client_core.ClientCore`` of its own (the one reader of the server every client

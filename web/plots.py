@@ -18,7 +18,7 @@ import numpy as np
 import viser
 import viser.uplot
 
-from web.frames import Actions, Frame
+from web.frames import Actions, ViewFrame
 
 MAX_POINTS = 600
 REDRAW_EVERY_S = 0.2  # live: the plots are sent at most this often
@@ -102,7 +102,7 @@ class TrialPlots:
 
     def draw(
         self,
-        frames: Sequence[Frame],
+        frames: Sequence[ViewFrame],
         actions: Sequence[Actions],
         estimates: Sequence[tuple[float, float] | None],
         cursor: int | None,

@@ -21,7 +21,7 @@ import viser
 from arena_core.geometry import FieldGeometry
 from arena_core.metrics import blocking_point
 from web.camera import place_camera
-from web.frames import Frame
+from web.frames import ViewFrame
 from web.overlays import BisOverlay, Ellipse, RegionShape
 
 RGB = tuple[int, int, int]
@@ -137,7 +137,7 @@ class FieldScene:
     def __init__(self, server: Target, geometry: FieldGeometry) -> None:
         self.server = server
         self.g = geometry
-        self.frame: Frame | None = None
+        self.frame: ViewFrame | None = None
         self.blocking_visible = True
         self.overlay_parts: set[str] = set(OVERLAY_PARTS)
         self.overlay = BisOverlay()
@@ -278,7 +278,7 @@ class FieldScene:
 
     # --- per frame ----------------------------------------------------------------
 
-    def show(self, f: Frame) -> None:
+    def show(self, f: ViewFrame) -> None:
         """Move everything to frame ``f``."""
         g = self.g
         self.frame = f
@@ -303,7 +303,7 @@ class FieldScene:
             with self.server.atomic():
                 self._show_blocking(self.frame)
 
-    def show_trails(self, frames: Sequence[Frame] | None) -> None:
+    def show_trails(self, frames: Sequence[ViewFrame] | None) -> None:
         """Paths of both robots and the ball over ``frames``; None (or empty) clears them."""
         frames = frames or ()
         step = max(1, len(frames) // TRAIL_POINTS)
@@ -321,7 +321,7 @@ class FieldScene:
                     pts = np.array([(getattr(f, name).x, getattr(f, name).y) for f in picked])
                 line.set([polyline(pts, 0.01)])
 
-    def _show_blocking(self, f: Frame) -> None:
+    def _show_blocking(self, f: ViewFrame) -> None:
         """Figure 8(a): the striker's heading meets the keeper's line at the optimal point."""
         g = self.g
         p = blocking_point(f.striker, g.keeper_line_x)

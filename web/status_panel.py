@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from web.session import Session
+    from web.session import ViewerSession
 
 
 @dataclass
@@ -60,24 +60,24 @@ def end_reason_words(reason: str | None) -> str:
     return r
 
 
-def status_markdown(s: Session) -> str:
-    st = s.status
+def status_markdown(s: ViewerSession) -> str:
+    st, pb = s.status, s.playback
     goals = sum(1 for r in st.results if r.get("outcome") == "goal")
     name = st.match_id or "no match"
     if st.label:
         name += f" · {st.label[:40]}"
-    state = "playing" if s.playing else "paused"
-    pin = " · pinned" if s.pinned else ""
-    lines = [f"**{name}** · {s.mode} · {state} · speed {s.speed:g}x{pin}"]
-    n = len(s.timeline.frames)
-    if s.mode == "replay" and n:
+    state = "playing" if pb.playing else "paused"
+    pin = " · pinned" if pb.pinned else ""
+    lines = [f"**{name}** · {pb.mode} · {state} · speed {pb.speed:g}x{pin}"]
+    n = len(pb.timeline.frames)
+    if pb.mode == "replay" and n:
         lines.append(
-            f"trial {st.trial + 1} of {st.trials or '?'} · t = {s.timeline.frames[s.index].t:.2f}"
-            f" / {s.timeline.duration_s:.2f} s · tick {s.timeline.frames[s.index].tick}"
+            f"trial {st.trial + 1} of {st.trials or '?'} · t = {pb.timeline.frames[pb.index].t:.2f}"
+            f" / {pb.timeline.duration_s:.2f} s · tick {pb.timeline.frames[pb.index].tick}"
         )
-    elif s.mode == "live":
+    elif pb.mode == "live":
         left = "-" if st.time_left_s is None else f"{float(st.time_left_s):.1f} s"
-        shown = f" · t = {s.timeline.frames[s.index].t:.2f} s" if n else ""
+        shown = f" · t = {pb.timeline.frames[pb.index].t:.2f} s" if n else ""
         lines.append(
             f"trial {st.trial + 1} of {st.trials or '?'}{shown} · time left {left} · "
             f"{goals} {'goal' if goals == 1 else 'goals'} in {len(st.results)}"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import bisect
 from dataclasses import dataclass, field
 
-from web.frames import NO_ACTIONS, Actions, Frame, TraceFrames
+from web.frames import NO_ACTIONS, Actions, TraceFrames, ViewFrame
 
 # a live trial's frames kept for stepping and the plots: the last two minutes at 50 Hz
 # (a trial may last an hour); past it the oldest tenth goes
@@ -16,7 +16,7 @@ MAX_LIVE_FRAMES = 6000
 class Timeline:
     """One trial's frames (live: as they arrive; replay: the whole trace) and the plots' signals."""
 
-    frames: list[Frame] = field(default_factory=list)
+    frames: list[ViewFrame] = field(default_factory=list)
     actions: list[Actions] = field(default_factory=list)
     estimates: list[tuple[float, float] | None] = field(default_factory=list)
     notes: TraceFrames | None = None  # a replay's annotations, by tick
@@ -30,7 +30,7 @@ class Timeline:
         )
         return cls(list(tf.frames), acts, ests, tf)
 
-    def add(self, f: Frame, actions: Actions, keep: int = MAX_LIVE_FRAMES) -> int:
+    def add(self, f: ViewFrame, actions: Actions, keep: int = MAX_LIVE_FRAMES) -> int:
         """Appends a frame; the number of oldest frames dropped to keep at most ``keep``."""
         self.frames.append(f)
         self.actions.append(actions)

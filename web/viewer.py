@@ -1,7 +1,7 @@
 """The viser match viewer: a spectator of the match server, and a replay scrubber.
 
 ``Viewer(base_url, port=8080).start()`` serves a viser page. Every browser that
-opens it gets a ``Session`` (web/session.py) of its own: its own match, time,
+opens it gets a ``ViewerSession`` (web/session.py) of its own: its own match, time,
 speed, scene, plots and GUI, built with viser's per-client handles. The viewer
 itself holds what they share: the REST archive, the match list (polled every
 ``POLL_S``), the playback thread, and the spectators (``web/feeds.py``): one
@@ -31,7 +31,7 @@ from web.archive import Archive, ArchiveError
 from web.camera import place_camera
 from web.feeds import Feed, Message, Subscription
 from web.overlays import bis_region_table
-from web.session import Session
+from web.session import ViewerSession
 
 PLAYBACK_DT = 0.02
 POLL_S = 2.0
@@ -60,7 +60,7 @@ class Viewer:
         self.geometry = DEFAULT_GEOMETRY
         self.requested_match = match_id
         self.regions = bis_region_table()
-        self.sessions: dict[int, Session] = {}
+        self.sessions: dict[int, ViewerSession] = {}
         self.feeds: dict[str, Feed] = {}  # the live one of each match (the loop's)
         self.playback_ticks = 0  # rounds of the playback thread (tests wait on it)
         self._lock = threading.RLock()
@@ -122,7 +122,7 @@ class Viewer:
     # --- browsers -----------------------------------------------------------------
 
     def _connected(self, client: viser.ClientHandle) -> None:
-        session = Session(self, client)
+        session = ViewerSession(self, client)
         with self._lock:
             if self._stop.is_set():
                 return
@@ -140,7 +140,7 @@ class Viewer:
         if session is not None:
             session.close()
 
-    def session_list(self) -> list[Session]:
+    def session_list(self) -> list[ViewerSession]:
         with self._lock:
             return list(self.sessions.values())
 
@@ -217,7 +217,7 @@ class Viewer:
             matches = self.archive.matches()
         except ArchiveError as e:
             for s in self.session_list():
-                s._set_detail(str(e))
+                s.set_detail(str(e))
             return
         exhibition = self.archive.exhibition()
         with self._lock:
@@ -230,9 +230,9 @@ class Viewer:
             self.refresh()
             matches, target = self.match_list(), self.live_target()
             for s in self.session_list():
-                s.update_matches(matches)
-                idle = s.mode == "idle" or s.live_over
-                if not s.pinned and idle and target and target != s.status.match_id:
+                s.controls.update_matches(matches)
+                idle = s.playback.mode == "idle" or s.live_over
+                if not s.playback.pinned and idle and target and target != s.status.match_id:
                     s.follow(target)
 
     def _playback(self) -> None:

@@ -16,7 +16,7 @@ from arena_core.types import Pose, Vec2
 from tests.waiting import wait_for
 from tests.web.live import LiveServer
 from web.feeds import MAX_NOTE_BYTES, MAX_NOTE_KEYS, TRIAL_KEYS, Notes, Subscription
-from web.frames import NO_ACTIONS, Frame
+from web.frames import NO_ACTIONS, ViewFrame
 from web.timeline import MAX_LIVE_FRAMES, Timeline
 from web.viewer import Viewer
 
@@ -51,8 +51,8 @@ def test_notes_refuse_other_roles_and_forget_the_trials_keys() -> None:
     assert notes.bytes == len("targets") + len("[4]")
 
 
-def frame(tick: int) -> Frame:
-    return Frame(tick, tick * 0.02, Pose(3.0, 0.0, 0.0), Pose(4.36, 0.0, math.pi), Vec2(3.2, 0))
+def frame(tick: int) -> ViewFrame:
+    return ViewFrame(tick, tick * 0.02, Pose(3.0, 0.0, 0.0), Pose(4.36, 0.0, math.pi), Vec2(3.2, 0))
 
 
 def test_a_live_timeline_keeps_its_last_frames() -> None:

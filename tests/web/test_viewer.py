@@ -17,11 +17,11 @@ from arena_core.types import Pose, Vec2
 from tests.waiting import wait_for
 from tests.web.live import LiveServer, screenshot
 from web.camera import TOP_HEIGHT, place_camera
-from web.frames import Frame
+from web.frames import ViewFrame
 from web.overlays import read_bis_annotation
 from web.plots import MAX_POINTS, thinned
 from web.scene import FieldScene
-from web.session import Session
+from web.session import ViewerSession
 from web.viewer import Viewer
 
 
@@ -42,14 +42,14 @@ def viser_server() -> Iterator[viser.ViserServer]:
     s.stop()
 
 
-def frame(tick: int, sx: float, ky: float, bx: float) -> Frame:
-    return Frame(tick, tick * 0.02, Pose(sx, 0.0, 0.0), Pose(4.36, ky, math.pi), Vec2(bx, 0.0))
+def frame(tick: int, sx: float, ky: float, bx: float) -> ViewFrame:
+    return ViewFrame(tick, tick * 0.02, Pose(sx, 0.0, 0.0), Pose(4.36, ky, math.pi), Vec2(bx, 0.0))
 
 
 def test_scene_places_robots_ball_and_the_blocking_point(viser_server: viser.ViserServer) -> None:
     scene = FieldScene(viser_server, DEFAULT_GEOMETRY)
     striker = Pose(3.0, 0.1, math.atan(0.2))
-    f = Frame(
+    f = ViewFrame(
         10, 0.2, striker, Pose(4.36, -0.3, math.pi), Vec2(3.2, 0.05), keeper_dive=1, d_star=0.6
     )
     scene.show(f)
@@ -70,7 +70,7 @@ def test_scene_places_robots_ball_and_the_blocking_point(viser_server: viser.Vis
     scene.set_blocking_visible(True)
     assert scene.block_point.visible
     # Facing away from the goal: no blocking point, no d* drawn.
-    scene.show(Frame(11, 0.22, Pose(3.0, 0.0, math.pi), f.keeper, f.ball))
+    scene.show(ViewFrame(11, 0.22, Pose(3.0, 0.0, math.pi), f.keeper, f.ball))
     assert not scene.block_point.visible and not scene.d_label.visible
 
 
@@ -156,7 +156,7 @@ def open_viewer(browser: Browser, viewer: Viewer, size: tuple[int, int] = (1280,
     return page
 
 
-def session_of(viewer: Viewer, known: set[int]) -> Session:
+def session_of(viewer: Viewer, known: set[int]) -> ViewerSession:
     """The session of the browser that connected after those in ``known``."""
     wait_for(lambda: set(viewer.sessions) - known, what="the browser's session")
     (cid,) = set(viewer.sessions) - known
@@ -200,11 +200,14 @@ def test_viewer_follows_a_live_match_and_then_the_next_one(
         page = open_viewer(browser, viewer)
         s = session_of(viewer, set())
         wait_for(lambda: s.status.match_id == first and s.states_received > 25, what="frames")
-        assert s.mode == "live" and not s.pinned
+        assert s.playback.mode == "live" and not s.playback.pinned
         # The scene follows the match: the keeper node sits where the last frame put it.
         k = s.scene.robots["keeper"]["root"].position
         assert k[0] == pytest.approx(DEFAULT_GEOMETRY.keeper_line_x, abs=0.3)
-        assert len(s.timeline.frames) > 10 and s.index == len(s.timeline.frames) - 1
+        assert (
+            len(s.playback.timeline.frames) > 10
+            and s.playback.index == len(s.playback.timeline.frames) - 1
+        )
         frames_drawn(page)
         screenshot(page, "viewer-live.png")
         # A second browser pins the first match: it stays on it after the end.
@@ -215,8 +218,12 @@ def test_viewer_follows_a_live_match_and_then_the_next_one(
         second = agents_match(live, trials=5, limit_s=20)
         live.wait_trials(first, 3, timeout_s=90)
         wait_for(lambda: s.status.match_id == second, what="following the second match")
-        wait_for(lambda: len(s.timeline.frames) > 5, what="frames of the second match")
-        assert s.mode == "live" and s.status.connection == "connected" and not s.pinned
+        wait_for(lambda: len(s.playback.timeline.frames) > 5, what="frames of the second match")
+        assert (
+            s.playback.mode == "live"
+            and s.status.connection == "connected"
+            and not s.playback.pinned
+        )
         wait_text(page, f"{second}")  # the status says so
         wait_for(lambda: pinned.live_over, what="the pinned match's end")
         assert pinned.status.match_id == first and pinned.status.end_reason == "set complete"
@@ -236,14 +243,14 @@ def test_browsers_on_one_match_are_one_spectator_of_the_server(
     viewer = Viewer(live.http, port=0).start()
     try:
         pages: list[Page] = []
-        sessions: list[Session] = []
+        sessions: list[ViewerSession] = []
         for _ in range(3):
             pages.append(open_viewer(browser, viewer))
             sessions.append(session_of(viewer, _ids(viewer, sessions)))
         for s in sessions:
             seen = s.states_received
             wait_for(lambda: s.states_received > seen + 5, what="each browser's frames")  # noqa: B023
-            assert s.status.match_id == mid and s.mode == "live"
+            assert s.status.match_id == mid and s.playback.mode == "live"
         assert live.get(f"/api/matches/{mid}")["spectators"] == 1
         assert viewer.feed_count() == 1
         for p in pages:
@@ -254,7 +261,7 @@ def test_browsers_on_one_match_are_one_spectator_of_the_server(
         live.end(mid)
 
 
-def _ids(viewer: Viewer, sessions: list[Session]) -> set[int]:
+def _ids(viewer: Viewer, sessions: list[ViewerSession]) -> set[int]:
     return {cid for cid, x in viewer.sessions.items() if x in sessions}
 
 
@@ -273,29 +280,31 @@ def test_two_browsers_step_seek_and_play_at_their_own_speeds(
         b = session_of(viewer, {id_ for id_, x in viewer.sessions.items() if x is a})
         for s in (a, b):
             s.load_replay(mid, 0)
-            assert s.mode == "replay" and s.index == 0 and not s.playing
+            assert s.playback.mode == "replay" and s.playback.index == 0 and not s.playback.playing
         # Keyboard: "5" is speed 4 in this browser only.
         unfocus(page_a)
         page_a.keyboard.press("5")
-        wait_for(lambda: a.speed == 4.0, what="speed 4 in browser A")
+        wait_for(lambda: a.playback.speed == 4.0, what="speed 4 in browser A")
         wait_text(page_a, "speed 4x")
-        assert b.speed == 1.0
+        assert b.playback.speed == 1.0
         wait_text(page_b, "speed 1x")
         # One tick forward in B: the shown time moves by one control tick; A stays at 0.
         dt = trace["rows"][1][1] - trace["rows"][0][1]
         unfocus(page_b)
         page_b.keyboard.press("ArrowRight")
-        wait_for(lambda: b.index == 1, what="one tick forward")
-        assert b.timeline.frames[b.index].t - b.timeline.frames[0].t == pytest.approx(dt)
+        wait_for(lambda: b.playback.index == 1, what="one tick forward")
+        assert b.playback.timeline.frames[b.playback.index].t - b.playback.timeline.frames[
+            0
+        ].t == pytest.approx(dt)
         assert dt == pytest.approx(0.02)
         wait_text(page_b, f"t = {dt:.2f} /")
         page_b.keyboard.press("ArrowLeft")
-        wait_for(lambda: b.index == 0, what="one tick back")
-        assert a.index == 0
+        wait_for(lambda: b.playback.index == 0, what="one tick back")
+        assert a.playback.index == 0
         # Typing a time seeks, and the status matches the scene.
         page_a.get_by_label("Go to (s)").fill("1.5")
         page_a.get_by_label("Go to (s)").press("Enter")
-        wait_for(lambda: a.index == 75, what="the typed time")
+        wait_for(lambda: a.playback.index == 75, what="the typed time")
         wait_text(page_a, "t = 1.50 /")
         col = trace["columns"]
         row = trace["rows"][75]
@@ -303,18 +312,18 @@ def test_two_browsers_step_seek_and_play_at_their_own_speeds(
             a.scene.robots["striker"]["root"].position[:2],
             (row[col.index("striker_x")], row[col.index("striker_y")]),
         )
-        assert b.index == 0
+        assert b.playback.index == 0
         assert a.plots.cursor_t == pytest.approx(1.5)
         # Space plays A at speed 4; pausing stops it while the playback thread runs on.
         unfocus(page_a)
         page_a.keyboard.press("Space")
-        wait_for(lambda: a.replay_t > 2.5, what="A playing at speed 4")
-        assert b.index == 0 and not b.playing
+        wait_for(lambda: a.playback.replay_t > 2.5, what="A playing at speed 4")
+        assert b.playback.index == 0 and not b.playback.playing
         page_a.keyboard.press("Space")
-        wait_for(lambda: not a.playing)
-        shown, ticks = a.index, viewer.playback_ticks
+        wait_for(lambda: not a.playback.playing)
+        shown, ticks = a.playback.index, viewer.playback_ticks
         wait_for(lambda: viewer.playback_ticks > ticks + 10, what="playback rounds")
-        assert a.index == shown
+        assert a.playback.index == shown
         page_a.context.close()
         page_b.context.close()
     finally:
@@ -337,14 +346,16 @@ def test_viewer_replays_bis_with_its_overlays_and_plots(live: LiveServer, browse
         page = open_viewer(browser, viewer)
         s = session_of(viewer, set())
         s.load_replay(m["id"], 0)
-        s.seek(0.6 * s.timeline.duration_s)
-        t = s.timeline.frames[s.index].t
+        s.seek(0.6 * s.playback.timeline.duration_s)
+        t = s.playback.timeline.frames[s.playback.index].t
         # The striker's annotations at that tick: its region drawn, its label short enough.
         assert s.scene.current_lines.count > 0 and s.scene.bis_label.visible
         assert len(s.scene.bis_label.text) <= 48
         assert s.plots.cursor_t == pytest.approx(t)
         # The replay has the striker's estimate of the keeper for the third plot.
-        assert sum(e is not None for e in s.timeline.estimates) > 0.9 * len(s.timeline.frames)
+        assert sum(e is not None for e in s.playback.timeline.estimates) > 0.9 * len(
+            s.playback.timeline.frames
+        )
         wait_text(page, f"t = {t:.2f} /")
         wait_text(page, f"last: trial 1: {trial['outcome']}"[:24])
         frames_drawn(page)
