@@ -12,7 +12,7 @@ is that work's too).
 
 - the abuse benchmark's nested flood (benchmarks/bench_server_abuse.py
   ``nested``): ``{"a":`` 10 000 deep, 60 KB;
-- arrays nested 60 000 deep, and an annotation nested 5 000 deep (issue 23);
+- arrays nested 30 000 deep, and an annotation nested 5 000 deep (issue 23);
 - the scan's worst case: a bracket in a string, then 60 KB of brackets that nest
   31 deep and past the bound only at the end, within the annotation's item
   bound: the whole text is read and its quotes counted;
@@ -58,7 +58,7 @@ def frames() -> dict[str, str]:
     }
     return {
         "nested objects 10 000 deep": '{"a":' * 10_000 + "1" + "}" * 10_000,
-        "nested arrays 60 000 deep": "[" * 30_000 + "]" * 30_000,
+        "nested arrays 30 000 deep": "[" * 30_000 + "]" * 30_000,
         "annotation nested 5 000 deep": deep_annotation,
         "worst case: deep at the end": worst,
         "annotation, BIS-sized": json.dumps(bis),
