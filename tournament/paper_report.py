@@ -10,7 +10,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from tournament.learning import Cell, plot_block_intervals, rate_pct
+from tournament.learning import Cell
+from tournament.learning_report import plot_block_intervals, rate_pct
 from tournament.markdown import plot_learning_curves, save
 from tournament.paper import DIVE_REACH_M, Outcome, d_star_histogram, experiments
 from tournament.ratings import wilson_interval

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from tournament.learning import cells, pool_main, pooled_sets
+from arena_cli import main as cli
+from tournament.learning import cells, pooled_sets
 from tournament.plan import TournamentSpec
 from tournament.sets import SetRecord
 from tournament.store import Records
@@ -76,10 +77,27 @@ def test_pool_command_writes_the_harness_json(
         ("bis:u3+no-update", 0, "ggss"), ("bis:u3+no-update", 1, "gggs"),
     ])  # fmt: skip
     out = tmp_path / "pool.json"
-    args = [str(a), "--variants", "u3", "--keepers", "hag", "--sets", "2", "--trials", "4"]
-    assert pool_main([*args, "--seed", "7", "--json", str(out)]) == 0
+    pool = ["experiment", "learning-pool", str(a), "--variants", "u3", "--keepers", "hag"]
+    args = [*pool, "--sets", "2", "--trials", "4"]
+    assert cli.main([*args, "--seed", "7", "--json", str(out), "--out", str(tmp_path / "md")]) == 0
     (cell,) = json.loads(out.read_text())["cells"]
     assert cell["strikers"] == ["bis:u3", "bis:u3+no-update"] and cell["sets"] == 2
     assert cell["effect"]["mean"] == pytest.approx(0.25)
     assert "u3 vs hag: 2 sets, learning 87.5%" in capsys.readouterr().out
-    assert pool_main([*args, "--seed", "8"]) == 0  # no sets of that seed: no cells, no error
+    assert "| u3 | hag |" in (tmp_path / "md" / "learning.md").read_text()
+    assert cli.main([*args, "--seed", "8"]) == 0  # no sets of that seed: no cells, no error
+    assert "vs hag" not in capsys.readouterr().out
+
+
+def test_pool_command_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a, b = tmp_path / "a.sqlite3", tmp_path / "b.sqlite3"
+    spec = TournamentSpec(("bis:no-update",), ("hag",), 1, 4, 7)
+    _store(a, "t-1", spec, [("bis:no-update", 0, "ggss")])
+    _store(b, "t-2", spec, [("bis:no-update", 0, "gggs")])
+    pool = ["experiment", "learning-pool", "--variants", "u3", "--sets", "1", "--trials", "4"]
+    with pytest.raises(SystemExit) as e:
+        cli.main([*pool, str(tmp_path / "none.sqlite3")])
+    assert e.value.code == 2 and "no such database" in capsys.readouterr().err
+    assert cli.main([*pool, "--seed", "7", str(a), str(b)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("arena: error: bis:no-update vs hag, set 0: stored twice with")
