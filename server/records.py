@@ -433,6 +433,14 @@ class Records:
                 (match_id,),
             ).fetchall()
 
+    def trial_row(self, match_id: str, index: int) -> sqlite3.Row | None:
+        """Trial ``index`` of ``match_id`` with its packed trace (``trace_gz``), or None."""
+        with self.reading() as c:
+            row: sqlite3.Row | None = c.execute(
+                "SELECT * FROM trials WHERE match_id = ? AND idx = ?", (match_id, index)
+            ).fetchone()
+            return row
+
     def demonstration_rows(self, match_id: str | None = None) -> list[sqlite3.Row]:
         sql = (
             "SELECT d.*, t.outcome, m.participant FROM demonstrations d"
