@@ -49,7 +49,7 @@ from arena_core.batch.batch_math import (
     wrap,
 )
 from arena_core.batch.batch_physics import BODY_LAYOUT
-from arena_core.batch.batch_sensing import noise_block
+from arena_core.batch.batch_sensing import noise_block, sense_ended
 from arena_core.batch.batch_sets import BatchPlayer, SetJob, is_batched, play_sets
 from arena_core.batch.batch_trial import BatchPlayed, TrialBatch
 
@@ -70,6 +70,7 @@ __all__ = [
     "noise_block",
     "play_sets",
     "sanitize_actions",
+    "sense_ended",
     "sin",
     "tan",
     "wrap",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -109,3 +110,30 @@ def judge(
         s.events.append(Event(int(tb.tick[slot]), tt, "outcome", detail))
         ended.append(tb._finish(slot, s, tt))
     return ended
+
+
+def keeper_touch(tb: TrialBatch, slot: int) -> Callable[..., None]:
+    def on_touch(arbiter: object, space: object, data: object) -> None:
+        s = tb.slots[slot]
+        if s is None:
+            return
+        r = s.referee
+        if r.contact_t is not None and not r.keeper_touched:
+            r.keeper_touched = True
+            tick = int(tb.tick[slot])
+            s.events.append(Event(tick, tick * tb.dt, "keeper_touch", {}))
+
+    return on_touch
+
+
+def post_hit(tb: TrialBatch, slot: int) -> Callable[..., None]:
+    def on_post(arbiter: object, space: object, data: object) -> None:
+        s = tb.slots[slot]
+        if s is None:
+            return
+        if not s.referee.post_hit:
+            s.referee.post_hit = True
+            tick = int(tb.tick[slot])
+            s.events.append(Event(tick, tick * tb.dt, "post", {}))
+
+    return on_post

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -136,3 +137,15 @@ def observe(tb: TrialBatch, stale: np.ndarray) -> None:
     obs[:, 0, 11] = tb.dived
     obs[:, :, 12] = (ticks * tb.dt)[:, None]
     tb._obs_tick = np.where(tb.active, ticks, tb._obs_tick)
+
+
+def sense_ended(tb: TrialBatch, slots: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Both sides' observations of trials that ended this tick, at their last tick (as
+    ``PenaltyTrial.observations()`` after the outcome), before their slots start again:
+    the rows ``slots`` of the arrays ``observations()`` returns (the other rows are those
+    of ``observations()`` for the active slots)."""
+    tb.observations()
+    stale = np.zeros(tb.n, dtype=bool)
+    stale[list(slots)] = True
+    observe(tb, stale)
+    return tb.obs

@@ -20,7 +20,15 @@ from arena_core.batch.batch_physics import (
     pose_of,
     walk_drive,
 )
-from arena_core.batch.batch_referee import d_star, d_star1, judge, trace_of, write_rows
+from arena_core.batch.batch_referee import (
+    d_star,
+    d_star1,
+    judge,
+    keeper_touch,
+    post_hit,
+    trace_of,
+    write_rows,
+)
 from arena_core.batch.batch_sensing import _Side, observation_of, observe
 from arena_core.field import (
     CT_BALL,
@@ -185,8 +193,8 @@ class TrialBatch:
         )
         s.ptr = bodies.space._space if _step_c is not None else None
         s.ms, s.mk, s.mb = (_body_memory(b) for b in (bodies.striker, bodies.keeper, bodies.ball))
-        bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=self._keeper_touch(slot))
-        bodies.space.on_collision(CT_BALL, CT_POST, begin=self._post(slot))
+        bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=keeper_touch(self, slot))
+        bodies.space.on_collision(CT_BALL, CT_POST, begin=post_hit(self, slot))
         self.slots[slot] = s
         self._sides[0].start(slot, np.random.default_rng(striker_ss))
         self._sides[1].start(slot, np.random.default_rng(keeper_ss))
@@ -205,31 +213,6 @@ class TrialBatch:
         self.dived[slot] = False
         self.timed[slot] = False
         self._obs_tick[slot] = -1
-
-    def _keeper_touch(self, slot: int) -> Callable[..., None]:
-        def on_touch(arbiter: object, space: object, data: object) -> None:
-            s = self.slots[slot]
-            if s is None:
-                return
-            r = s.referee
-            if r.contact_t is not None and not r.keeper_touched:
-                r.keeper_touched = True
-                tick = int(self.tick[slot])
-                s.events.append(Event(tick, tick * self.dt, "keeper_touch", {}))
-
-        return on_touch
-
-    def _post(self, slot: int) -> Callable[..., None]:
-        def on_post(arbiter: object, space: object, data: object) -> None:
-            s = self.slots[slot]
-            if s is None:
-                return
-            if not s.referee.post_hit:
-                s.referee.post_hit = True
-                tick = int(self.tick[slot])
-                s.events.append(Event(tick, tick * self.dt, "post", {}))
-
-        return on_post
 
     def annotate(self, slot: int, notes: Sequence[tuple[int, str, dict[str, object]]]) -> None:
         """Record annotations in ``slot``'s trace (as ``play_tick`` does for a player's)."""
@@ -322,11 +305,17 @@ class TrialBatch:
         outcome = s.referee.outcome
         assert outcome is not None
         result = TrialResult(s.index, s.seed, outcome, t, s.referee.kick_command_t, final)
-        s.ms = s.mk = s.mb = None  # views of memory that release_field lets go
-        release_field(s.bodies)
+        self.discard(slot)
+        return BatchPlayed(slot, result, trace)
+
+    def discard(self, slot: int) -> None:
+        """Free ``slot`` (its trial, if one is playing, is dropped without a result)."""
+        s = self.slots[slot]
+        if s is not None:
+            s.ms = s.mk = s.mb = None  # views of memory that release_field lets go
+            release_field(s.bodies)
         self.slots[slot] = None
         self.active[slot] = False
-        return BatchPlayed(slot, result, trace)
 
     # --- the rare paths: the scalar core's code, per slot -----------------------------------
 
