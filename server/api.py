@@ -8,7 +8,6 @@ its thread pool, off the event loop that ticks the matches.
 from __future__ import annotations
 
 import json
-import sqlite3
 import tempfile
 from collections.abc import Iterator
 from typing import Annotated, Literal
@@ -27,21 +26,16 @@ from arena_core.protocol import (
     Health,
     MatchCreate,
     MatchInfo,
-    MatchStatus,
-    SeatInfo,
-    SeatKind,
     SeatToken,
-    SensingSpec,
     TemplateSet,
-    TemplatesRef,
     TrialRecord,
-    TrialResultMsg,
 )
 from arena_core.types import Role
-from server import mcap_export
+from server import jsonl_export, mcap_export
 from server.access import holds_token, is_admin, require_admin, unauthorized
 from server.hub import MatchHub, SeatError, TooManyWaiting
 from server.match_listing import listing_of
+from server.record_models import demonstrations_of, info_from_row, result_of, trial_records
 from server.trace_stream import trace_json
 
 RoleName = Literal["striker", "keeper"]
@@ -205,18 +199,11 @@ async def claim_seat(match_id: MatchId, role: RoleName, request: Request, hub: H
 def list_trials(match_id: str, hub: Hub) -> Response:
     """As JSON made here, in the worker thread (up to 1000 trials: not on the tick loop)."""
     _match_or_404(hub, match_id)
-    return Response(_TRIALS.dump_json(trial_records(hub, match_id)), media_type="application/json")
+    records = trial_records(hub.records, match_id)
+    return Response(_TRIALS.dump_json(records), media_type="application/json")
 
 
 _TRIALS = TypeAdapter(list[TrialRecord])
-
-
-def _trial_row(hub: MatchHub, match_id: str, index: int) -> sqlite3.Row | None:
-    with hub.records.reading() as c:
-        row: sqlite3.Row | None = c.execute(
-            "SELECT * FROM trials WHERE match_id = ? AND idx = ?", (match_id, index)
-        ).fetchone()
-    return row
 
 
 @router.get(
@@ -226,13 +213,13 @@ def _trial_row(hub: MatchHub, match_id: str, index: int) -> sqlite3.Row | None:
 )
 def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> StreamingResponse:
     """``{"match_id", "index", "result", "trace"}``, the trace sent in bounded pieces."""
-    row = _trial_row(hub, match_id, index)
+    row = hub.records.trial_row(match_id, index)
     if row is None:
         raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
     blob = row["trace_gz"]
     if blob is None:
         raise HTTPException(404, "this match keeps results only, not traces (an exhibition)")
-    head = {"match_id": match_id, "index": index, "result": _result(row).model_dump()}
+    head = {"match_id": match_id, "index": index, "result": result_of(row).model_dump()}
 
     def body() -> Iterator[bytes]:
         yield json.dumps(head, separators=(",", ":")).encode()[:-1] + b',"trace":'
@@ -250,35 +237,9 @@ def get_trace(match_id: MatchId, index: TrialIndex, hub: Hub) -> StreamingRespon
 )
 def export_match(match_id: MatchId, hub: Hub) -> StreamingResponse:
     info = _match_or_404(hub, match_id)
-    row = hub.records.match_row(match_id)
-    study = None if row is None or row["study_json"] is None else json.loads(row["study_json"])
-
-    def lines() -> Iterator[str | bytes]:
-        yield _line({"kind": "match", "match": info.model_dump(mode="json"), "study": study})
-        for rec in trial_records(hub, match_id):
-            trow = _trial_row(hub, match_id, rec.index)
-            blob = None if trow is None else trow["trace_gz"]
-            line = {"kind": "trial", "record": rec.model_dump(mode="json")}
-            yield _line(line)[:-2] + ',"trace":'  # the line without its "}\n"
-            if blob is None:
-                yield "null"
-            else:
-                yield from trace_json(blob)
-            yield "}\n"
-        for ev in hub.records.event_rows(match_id):
-            yield _line(
-                {
-                    "kind": "event",
-                    "event": ev["kind"],
-                    "trial": ev["trial"],
-                    "tick": ev["tick"],
-                    "at": ev["at"],
-                    "detail": json.loads(ev["detail_json"]),
-                }
-            )
-
+    lines = jsonl_export.match_lines(hub.records, info, match_id)  # server/jsonl_export.py
     headers = {"Content-Disposition": f'attachment; filename="{match_id}.jsonl"'}
-    return StreamingResponse(lines(), media_type="application/x-ndjson", headers=headers)
+    return StreamingResponse(lines, media_type="application/x-ndjson", headers=headers)
 
 
 @router.get(
@@ -328,7 +289,7 @@ def patch_annotation(
     admin = is_admin(request)
     if not admin and bearer_free(request):
         raise unauthorized("admin or the seat's token: 'Authorization: Bearer <token>'")
-    recs = [r for r in trial_records(hub, match_id) if r.index == index]
+    recs = [r for r in trial_records(hub.records, match_id) if r.index == index]
     if not recs:
         raise HTTPException(404, f"no recorded trial {index} of {match_id!r}")
     humans = recs[0].human_roles
@@ -342,7 +303,7 @@ def patch_annotation(
     if not admin and not _holds_seat(request, hub, match_id, role):
         raise HTTPException(403, f"this token is not the {role} seat's of {match_id}")
     hub.records.set_successful(match_id, index, role, body.successful).result(timeout=30)
-    return next(r for r in trial_records(hub, match_id) if r.index == index)
+    return next(r for r in trial_records(hub.records, match_id) if r.index == index)
 
 
 @router.get("/demonstrations", dependencies=[Admin])
@@ -352,27 +313,7 @@ def demonstrations(
     successful: bool | None = None,
     role: RoleName | None = None,
 ) -> list[Demonstration]:
-    out = []
-    for d in hub.records.demonstration_rows():
-        if participant is not None and d["participant"] != participant:
-            continue
-        if successful is not None and bool(d["successful"]) != successful:
-            continue
-        if role is not None and d["role"] != role:
-            continue
-        out.append(
-            Demonstration(
-                match_id=d["match_id"],
-                trial=d["trial"],
-                role=d["role"],
-                outcome=d["outcome"],
-                successful=bool(d["successful"]),
-                source=d["source"],
-                participant=d["participant"],
-                trace_url=f"/api/matches/{d['match_id']}/trials/{d['trial']}/trace",
-            )
-        )
-    return out
+    return demonstrations_of(hub.records, participant, successful, role)
 
 
 @router.get("/templates")
@@ -400,103 +341,3 @@ def _holds_seat(request: Request, hub: MatchHub, match_id: str, role: str) -> bo
     if match is None:
         return False  # the match is gone from memory: admin only
     return any(holds_token(request, t) for t in match.seats[Role(role)].issued_tokens)
-
-
-# --- records to models ------------------------------------------------------------------
-
-
-def _line(obj: object) -> str:
-    return json.dumps(obj, separators=(",", ":")) + "\n"
-
-
-def _result(row: sqlite3.Row) -> TrialResultMsg:
-    return TrialResultMsg(
-        index=row["idx"],
-        seed=row["seed"],
-        outcome=row["outcome"],
-        duration_s=row["duration_s"],
-        kick_time_s=row["kick_time_s"],
-        final_d_star_m=row["final_d_star_m"],
-    )
-
-
-def templates_of(row: sqlite3.Row) -> dict[str, TemplatesRef]:
-    """The match row's ``templates_json``: the templates of its in-process BIS seats."""
-    text = row["templates_json"]
-    if text is None:
-        return {}
-    return {role: TemplatesRef.model_validate(ref) for role, ref in json.loads(text).items()}
-
-
-def trial_records(hub: MatchHub, match_id: str) -> list[TrialRecord]:
-    demos: dict[int, dict[str, bool]] = {}
-    for d in hub.records.demonstration_rows(match_id):
-        demos.setdefault(d["trial"], {})[d["role"]] = bool(d["successful"])
-    out = []
-    for r in hub.records.trial_rows(match_id):
-        humans = [
-            role for role in ("striker", "keeper") if r[f"{role}_kind"] == SeatKind.HUMAN.value
-        ]
-        out.append(
-            TrialRecord(
-                match_id=match_id,
-                index=r["idx"],
-                seed=r["seed"],
-                outcome=r["outcome"],
-                duration_s=r["duration_s"],
-                kick_time_s=r["kick_time_s"],
-                final_d_star_m=r["final_d_star_m"],
-                misses={"striker": r["striker_misses"], "keeper": r["keeper_misses"]},
-                human_roles=humans,  # type: ignore[arg-type]
-                successful=demos.get(r["idx"], {}),  # type: ignore[arg-type]
-                recorded_at=r["recorded_at"],
-                templates=templates_of(r),  # type: ignore[arg-type]
-                seat_held=None if r["seat_held"] is None else bool(r["seat_held"]),
-            )
-        )
-    return out
-
-
-def info_from_row(hub: MatchHub, row: sqlite3.Row) -> MatchInfo:
-    spec = MatchCreate.model_validate_json(row["config_json"])
-    cfg = json.loads(row["trial_config_json"])
-    trials = hub.records.trial_rows(row["id"])
-    refs = templates_of(row)
-
-    def seat(role: str) -> SeatInfo:
-        return SeatInfo(
-            kind=row[f"{role}_kind"],
-            agent=row[f"{role}_agent"],
-            claimed=False,
-            connected=False,
-            templates=refs.get(role),
-        )
-
-    return MatchInfo(
-        id=row["id"],
-        label=row["label"],
-        # 'interrupted' (records.py: running when the server stopped) is over for a client
-        status=MatchStatus.ENDED if row["status"] == "interrupted" else MatchStatus(row["status"]),
-        clock=spec.clock,
-        trials=spec.trials,
-        seed=spec.seed,
-        time_limit_s=spec.time_limit_s,
-        control_dt=cfg["control_dt"],
-        sensing=SensingSpec.model_validate(spec.sensing.model_dump()),
-        seats={"striker": seat("striker"), "keeper": seat("keeper")},
-        trial=len(trials),
-        results=[_result(t) for t in trials],
-        lockstep_deadline_s=spec.lockstep_deadline_s,
-        intermission_s=spec.intermission_s if spec.intermission_s is not None else 0.0,
-        hold_s=hub.settings.hold_s,
-        grace_s=hub.settings.grace_s,
-        created_at=row["created_at"],
-        ended_at=row["ended_at"],
-        end_reason=row["end_reason"],
-        misses={
-            "striker": sum(t["striker_misses"] for t in trials),
-            "keeper": sum(t["keeper_misses"] for t in trials),
-        },
-        has_study=row["study_json"] is not None,
-        ws_path=f"/ws/matches/{row['id']}",
-    )

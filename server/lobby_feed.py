@@ -22,11 +22,11 @@ from starlette.concurrency import run_in_threadpool
 
 from arena_core.protocol import CloseCode, ErrorCode, ErrorMsg, encode
 from server.access import origin_allowed
-from server.api import info_from_row
 from server.connections import Watchers
 from server.hub import MatchHub
 from server.match_listing import MatchListing, listing_of
 from server.outbox import Outbox
+from server.record_models import info_from_row
 
 LOBBY_ROWS = 40  # the lobby shows the newest 40
 CHECK_EVERY_S = 1.0
