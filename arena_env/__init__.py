@@ -24,12 +24,13 @@ KEEPER_ID = "ShapingArena/Keeper-v0"
 MAX_EPISODE_STEPS = max_episode_steps(trial_config())
 
 for _id, _entry, _vector_entry, _opponent in (
-    (STRIKER_ID, "arena_env.single:StrikerEnv", "arena_env.vector:striker_vector_env", "hag"),
-    (KEEPER_ID, "arena_env.single:KeeperEnv", "arena_env.vector:keeper_vector_env", "feint"),
+    (STRIKER_ID, "arena_env.single:StrikerEnv", "arena_env.batch_vector:striker_batch_env", "hag"),
+    (KEEPER_ID, "arena_env.single:KeeperEnv", "arena_env.batch_vector:keeper_batch_env", "feint"),
 ):
     if _id not in gymnasium.registry:
         # gym.make_vec(id, n) without a vectorization_mode, or with "vector_entry_point":
-        # async_vector_env (docs/envs.md, "Vector environments")
+        # the native BatchVectorEnv, n fields in one process (docs/envs.md, "Vector
+        # environments"); "sync" and "async" are gymnasium's own
         gymnasium.register(
             _id,
             entry_point=_entry,

@@ -361,11 +361,11 @@ def test_bad_actions_and_arguments_are_refused() -> None:
         FastStepAsyncVectorEnv([keeper], worker=lambda *a: None)
 
 
-def test_make_vec_gives_it() -> None:
-    envs = gym.make_vec(arena_env.KEEPER_ID, num_envs=2, opponent="feint")
+def test_async_vector_env_gives_it() -> None:
+    # gym.make_vec(id, n) is the native BatchVectorEnv now (tests/envs/test_batch_vector.py)
+    envs = arena_env.async_vector_env(arena_env.KEEPER_ID, 2, opponent="feint")
     try:
         assert isinstance(envs, FastStepAsyncVectorEnv)
-        assert envs.spec is not None and envs.spec.id == arena_env.KEEPER_ID
         envs.reset(seed=0)
         envs.step(np.zeros((2, 4)))
     finally:
