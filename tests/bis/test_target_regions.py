@@ -20,7 +20,8 @@ import math
 import numpy as np
 import pytest
 
-from agents.bis.shaping import RegionGaussians, ShapingModel, ShapingParams
+from agents.bis.region_gaussians import RegionGaussians
+from agents.bis.shaping import ShapingModel, ShapingParams
 from agents.bis.striker import BisStriker
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.types import Role
