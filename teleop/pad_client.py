@@ -9,7 +9,8 @@ which set the last recorded trial's ``successful`` annotation over REST. A
 dropped connection is joined again with the seat token within the server's
 grace period (``agents.session_client``); Ctrl-C (``stop``) closes the websocket
 normally. The client is a shell: ``agents.client_core.ClientCore`` reads the server's
-messages and writes the inputs, ``agents.match_url`` reads the URL.
+messages and writes the inputs, ``agents.match_url`` reads the URL, ``teleop.claim``
+gets the seat.
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ import asyncio
 import contextlib
 import time
 from dataclasses import dataclass
-from typing import Literal
 
 import httpx
 from websockets.asyncio.client import ClientConnection
@@ -44,16 +44,12 @@ from arena_core.protocol import (
     PROTOCOL_VERSION,
     AnnotationPatch,
     Clock,
-    MatchCreate,
-    MatchInfo,
-    SeatKind,
-    SeatSpec,
-    SeatToken,
     TrialRecord,
     Welcome,
     admin_headers,
 )
 from arena_core.types import Role
+from teleop.claim import TeleopError, detail, take_seat
 from teleop.config import DEFAULT_CONFIG, TeleopConfig
 from teleop.mapping import Command, PadMapper
 from teleop.pad import Pad
@@ -62,13 +58,6 @@ from teleop.status import StatusLine
 __all__ = ["ClientOptions", "MatchAddress", "TeleopClient", "TeleopError", "parse_match_url"]
 
 CLIENT_NAME = "arena-teleop/1"
-# The opponent of a match the client creates, by the person's own role: a striker
-# plays against HAG, a keeper against the BIS striker (the paper's two studies).
-DEFAULT_OPPONENT = {Role.STRIKER: "hag", Role.KEEPER: "bis"}
-
-
-class TeleopError(Exception):
-    """The client cannot go on: a one-line reason for the player."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,14 +70,6 @@ class ClientOptions:
     opponent: str | None = None  # likewise: the agent seat's agent
     linger_s: float = 30.0  # after the match ends, time left to mark the last trial
     ping_interval_s: float = 1.0
-
-
-def _detail(r: httpx.Response) -> str:
-    try:
-        body = r.json()
-    except ValueError:
-        return r.text[:200]
-    return str(body.get("detail", body)) if isinstance(body, dict) else str(body)[:200]
 
 
 class TeleopClient:
@@ -121,9 +102,6 @@ class TeleopClient:
         self._pending_mark: bool | None = None
         self._tasks: set[asyncio.Task[None]] = set()
         self._attempt = 0  # reconnection attempts since the last drop
-        self._role_key: Literal["striker", "keeper"] = (
-            "striker" if options.role is Role.STRIKER else "keeper"
-        )
 
     @property
     def match_over(self) -> bool:
@@ -133,28 +111,11 @@ class TeleopClient:
 
     async def _seat(self, http: httpx.AsyncClient) -> None:
         """Get a match and a token: the given ones, a claimed seat, or a new match."""
-        role = self.role.value
-        if self.match_id is None:
-            human = SeatSpec(kind=SeatKind.HUMAN)
-            agent = SeatSpec(
-                kind=SeatKind.AGENT,
-                agent=self.options.opponent or DEFAULT_OPPONENT[self.role],
-            )
-            striker, keeper = (human, agent) if self.role is Role.STRIKER else (agent, human)
-            body = MatchCreate(trials=self.options.trials, striker=striker, keeper=keeper)
-            r = await http.post("/api/matches", json=body.model_dump(mode="json"))
-            if r.status_code != 201:
-                raise TeleopError(f"cannot create a match: HTTP {r.status_code}: {_detail(r)}")
-            info = MatchInfo.model_validate(r.json())
-            self.match_id, self.token = info.id, info.seats[self._role_key].token
-            self.status.say(f"created match {info.id} ({info.trials} trials)")
-        elif self.token is None:
-            r = await http.post(f"/api/matches/{self.match_id}/seats/{role}")
-            if r.status_code != 200:
-                why = {409: "is claimed already; pass its --token", 400: "is an agent seat"}
-                reason = why.get(r.status_code, f"cannot be claimed: {_detail(r)}")
-                raise TeleopError(f"the {role} seat of {self.match_id} {reason}")
-            self.token = SeatToken.model_validate(r.json()).token
+        o = self.options
+        taken = await take_seat(http, self.role, self.match_id, self.token, o.trials, o.opponent)
+        self.match_id, self.token = taken.match_id, taken.token
+        if taken.created is not None:
+            self.status.say(f"created match {taken.created.id} ({taken.created.trials} trials)")
 
     # --- the connection ------------------------------------------------------------------
 
@@ -365,7 +326,7 @@ class TeleopClient:
             self.status.say(f"could not mark trial {index + 1}: {e}")
             return
         if r.status_code != 200:
-            self.status.say(f"could not mark trial {index + 1}: HTTP {r.status_code}: {_detail(r)}")
+            self.status.say(f"could not mark trial {index + 1}: HTTP {r.status_code}: {detail(r)}")
             return
         stored = TrialRecord.model_validate(r.json()).successful.get(self.role.value)
         self.marks.append((index, bool(stored)))
