@@ -34,7 +34,7 @@ from gymnasium.vector.utils import batch_space
 
 from agents.base import Agent
 from agents.batched import BatchedAgent, batched
-from agents.policy import OBS_HIGH, OBS_LOW, action_from_vector
+from agents.policy import COMMAND_THRESHOLD, OBS_HIGH, OBS_LOW
 from agents.registry import make_agent
 from arena_core.batch import TrialBatch, sense_ended
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
@@ -157,6 +157,45 @@ class BatchVectorEnv(gym.vector.VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             info["outcome"] = outcome.value
         return info
 
+    def _decode(self, actions: np.ndarray) -> np.ndarray:
+        """``action_from_vector`` of every row, as the batch's (n, 5) rows (the batch
+        sanitises them as the core sanitises an ``Action``)."""
+        rows = np.zeros((self.num_envs, 5))
+        rows[:, :3] = actions[:, :3]
+        command = actions[:, 3]
+        if self.role is Role.STRIKER:
+            rows[:, 3] = command > COMMAND_THRESHOLD
+        else:
+            rows[:, 4] = np.where(
+                command > COMMAND_THRESHOLD, 1.0, np.where(command < -COMMAND_THRESHOLD, -1.0, 0.0)
+            )
+        return rows
+
+    def _infos(self) -> dict[str, Any]:
+        """Every env's ``_info`` as ``_add_info`` stacks them in env order, at once: the
+        keys of env 0 (all envs have them), then ``outcome`` for the envs with one."""
+        n = self.num_envs
+        tick = self.batch.tick.astype(int)
+        infos: dict[str, Any] = {
+            "tick": tick,
+            "_tick": np.ones(n, dtype=bool),
+            "t": tick * self.config.control_dt,
+            "_t": np.ones(n, dtype=bool),
+            "trial": np.array(self.index, dtype=int),
+            "_trial": np.ones(n, dtype=bool),
+            "d_star": self.batch.last_d_star.copy(),
+            "_d_star": np.ones(n, dtype=bool),
+        }
+        done = [i for i, o in enumerate(self._outcomes) if o is not None]
+        if done:
+            outcome = np.full(n, None, dtype=object)
+            mask = np.zeros(n, dtype=bool)
+            for i in done:
+                outcome[i] = self._outcomes[i].value  # type: ignore[union-attr]
+                mask[i] = True
+            infos["outcome"], infos["_outcome"] = outcome, mask
+        return infos
+
     def _observe(self, slots: list[int]) -> None:
         obs = self.batch.observations()[self._mine]
         if slots:
@@ -213,10 +252,7 @@ class BatchVectorEnv(gym.vector.VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         expected = ~resetting if resetting is not None else np.ones(n, dtype=bool)
         if (expected & ~stepping).any():
             raise RuntimeError("step() before reset()")
-        mine = np.zeros((n, 5))
-        for i in np.flatnonzero(stepping).tolist():
-            a = action_from_vector(actions[i], self.role)
-            mine[i] = (a[0], a[1], a[2], 1.0 if a[3] else 0.0, float(a[4]))
+        mine = self._decode(actions)
         theirs = np.zeros((n, 5))
         rewards = np.zeros(n)
         ended: list[int] = []
@@ -262,26 +298,30 @@ class BatchVectorEnv(gym.vector.VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             self._obs[ended] = np.clip(batch.obs[self._mine][ended], OBS_LOW, OBS_HIGH)
         gone = set(ended)
         self._observe([i for i in np.flatnonzero(stepping).tolist() if i not in gone])
-        step_infos = {i: self._info(i) for i in np.flatnonzero(stepping).tolist()}
         done = terminated | truncated
+        same_step = self.autoreset_mode is AutoresetMode.SAME_STEP and bool(done.any())
+        # the infos one by one only for SAME_STEP's final ones (else _infos, all at once)
+        step_infos: dict[int, Any] = (
+            {i: self._info(i) for i in np.flatnonzero(stepping).tolist()} if same_step else {}
+        )
         infos: dict[str, Any] = {}
         if resetting is not None:  # NEXT_STEP: the envs done last step start their next trial
             again = np.flatnonzero(resetting).tolist()
             for i in again:
                 self._begin(i, None)
             self._observe(again)
-            for i in again:
-                step_infos[i] = self._info(i)
-                rewards[i] = 0.0
+            rewards[again] = 0.0
             self._autoreset = done
         elif self.autoreset_mode is AutoresetMode.SAME_STEP:
             for i in np.flatnonzero(done).tolist():
                 final = {"final_obs": self._obs[i].copy(), "final_info": step_infos[i]}
                 self._begin(i, None)
                 self._observe([i])
-                step_infos[i] = (final, self._info(i))  # type: ignore[assignment]
+                step_infos[i] = (final, self._info(i))
         else:
             self._autoreset = done
+        if not any(isinstance(v, tuple) for v in step_infos.values()):
+            return self._obs.copy(), rewards, terminated, truncated, self._infos()
         for i in range(n):
             info = step_infos.get(i)
             if isinstance(info, tuple):
