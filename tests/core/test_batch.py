@@ -156,6 +156,20 @@ def test_a_batch_mixes_sets_and_scalar_agents() -> None:
     assert {Outcome.GOAL, Outcome.SAVED, Outcome.TIMEOUT} <= outcomes
 
 
+def test_sets_that_share_their_agents_play_as_their_own() -> None:
+    """Four feint-HAG sets on one shared pair of batched agents (``PerSet``: each set its
+    own generator, one act a tick for all): each set's traces are its scalar set's."""
+    from agents.batched import PerSet
+
+    s, k = batched(make_agent("feint")), batched(make_agent("hag"))
+    assert s is not None and k is not None
+    seeds = [3, 8, 21, 40]
+    jobs = [SetJob(PerSet(s), PerSet(k), 6, seed) for seed in seeds]
+    got = play_sets(jobs, 16)
+    for seed, played in zip(seeds, got, strict=True):
+        _same(list(iter_set(make_agent("feint"), make_agent("hag"), 6, seed)), played)
+
+
 def test_results_without_traces_are_the_same() -> None:
     job = _batched_set("feint", "hag", 24, 5)
     with_traces = play_sets([job], 8)[0]
