@@ -228,7 +228,9 @@ class Connection:
             return True
         role = Role(msg.role)
         self.out.observations = msg.observations  # set before the join sends any frame
-        got = match.join_seat(role, msg.token, self.out, msg.client, msg.with_state)
+        got = match.join_seat(
+            role, msg.token, self.out, msg.client, msg.with_state, msg.observations
+        )
         if isinstance(got, Refusal):
             self.fail(got.code, got.message, got.close)
             return False

@@ -450,7 +450,13 @@ class MatchRules:
     # --- the players' and the operator's commands ------------------------------------------
 
     def join_seat(
-        self, role: Role, token: str | None, peer: Peer, name: str, with_state: bool
+        self,
+        role: Role,
+        token: str | None,
+        peer: Peer,
+        name: str,
+        with_state: bool,
+        observations: bool = True,
     ) -> Refusal | bool:
         """Give the seat to ``peer`` if ``token`` is its token (taking it over from an older
         connection): whether it resumed, or why not.
@@ -458,7 +464,7 @@ class MatchRules:
         The welcome is queued before the seat's peer is attached, so it is always the
         first message the client gets; its own ``seat_joined`` / ``seat_resumed`` follows.
         """
-        resumed = self.roster.admit(role, token, peer, name, with_state)
+        resumed = self.roster.admit(role, token, peer, name, with_state, observations)
         if isinstance(resumed, Refusal):
             return resumed
         self._out.append(Send((peer,), match_views.welcome_text(self, role, resumed, with_state)))
@@ -585,14 +591,15 @@ class MatchRules:
             c = seat.client
             if c is None:
                 continue
-            obs = trial.observation(role)
-            out.append(
-                Frame(
-                    c,
-                    encoding.observation_frame(self.trial_index, obs, left, seat.ack_seq),
-                    "observation",
+            if seat.observations:  # a page that opted out is not sensed for nor sent one
+                obs = trial.observation(role)
+                out.append(
+                    Frame(
+                        c,
+                        encoding.observation_frame(self.trial_index, obs, left, seat.ack_seq),
+                        "observation",
+                    )
                 )
-            )
             if seat.with_state:
                 state_text = state_text or self._state_text(trial, left)
                 out.append(Frame(c, state_text, "state"))

@@ -214,10 +214,16 @@ class Match:
     # --- what connections call (server/connections.py) --------------------------------
 
     def join_seat(
-        self, role: Role, token: str | None, peer: Peer, name: str, with_state: bool
+        self,
+        role: Role,
+        token: str | None,
+        peer: Peer,
+        name: str,
+        with_state: bool,
+        observations: bool = True,
     ) -> Refusal | bool:
         """Seat ``peer`` as ``role`` if ``token`` is right: resumed, or why not (nothing sent)."""
-        got = self.rules.join_seat(role, token, peer, name, with_state)
+        got = self.rules.join_seat(role, token, peer, name, with_state, observations)
         self._apply()
         if not isinstance(got, Refusal):
             self._seats_changed.set()

@@ -78,7 +78,13 @@ class Roster:
     # --- joining and leaving -------------------------------------------------------------
 
     def admit(
-        self, role: Role, token: str | None, peer: Peer, name: str, with_state: bool
+        self,
+        role: Role,
+        token: str | None,
+        peer: Peer,
+        name: str,
+        with_state: bool,
+        observations: bool = True,
     ) -> Refusal | bool:
         """Let ``peer`` take ``role`` if ``token`` is its token (an older connection of the
         seat is told it was replaced and closed; the seat's timers are cancelled): whether
@@ -108,6 +114,7 @@ class Roster:
             out.append(CancelTimer(empty_timer(role)))
         seat.client_name = name
         seat.with_state = with_state
+        seat.observations = observations
         seat.ever_joined = True
         return resumed
 

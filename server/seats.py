@@ -64,6 +64,7 @@ class Seat:
     client: Peer | None = None  # the connection holding the seat (server/outbox.py)
     client_name: str = ""
     with_state: bool = False
+    observations: bool = True  # False: the join opted out of observation frames (a page)
     ever_joined: bool = False
     in_grace: bool = False  # dropped: its grace timer runs (server/match_rules.py)
     last_seq: int | None = None

@@ -376,3 +376,20 @@ def test_a_claim_mints_a_new_token_for_a_free_open_seat_only() -> None:
     assert token == "tok-0"  # the injected token source's first
     assert m.claim_seat(S) == (409, "the striker seat is taken")  # claimed, not yet joined
     assert m.join_seat(S, token, Client("b"), "b", False) is False
+
+
+def test_a_seat_that_opted_out_of_observations_gets_state_frames_only() -> None:
+    # A page joins with observations: false (and with_state): the rules make it no
+    # observation frame at all (not one to be dropped later), the other seat keeps its own.
+    m = rules(clock="lockstep")
+    page, bot = Client("page"), Client("bot")
+    m.join_seat(S, "tok-s", page, "page", True, False)
+    m.join_seat(K, "tok-k", bot, "bot", False)
+    m.begin()
+    m.next_trial()
+    m.start_trial(0)
+    effects = m.effects()
+    kinds = [(e.peer, e.kind) for e in effects if isinstance(e, Frame)]
+    assert kinds == [(page, "state"), (bot, "observation")]  # the roles' order: striker first
+    deliver(effects)
+    assert [k for k, _ in page.frames] == ["state"] and page.frames[0][1]["tick"] == 0
