@@ -58,7 +58,24 @@ def documented_closes() -> frozenset[int]:
 _STRICT_INTEGERS = Draft202012Validator.TYPE_CHECKER.redefine(
     "integer", lambda _checker, v: isinstance(v, int) and not isinstance(v, bool)
 )
-_Validator = validators.extend(Draft202012Validator, type_checker=_STRICT_INTEGERS)
+
+
+def _double(_checker: Any, v: Any) -> bool:
+    """A number the server can read as a double: an integer written with 400 digits is a
+    number for JSON Schema, and for the server (a float field) infinite, `out_of_range`
+    (make fuzz found it: 13 pings' `client_time` in 100 000 messages, 2026-12-23)."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    if isinstance(v, int):
+        try:
+            float(v)
+        except OverflowError:
+            return False
+    return True
+
+
+_TYPES = _STRICT_INTEGERS.redefine("number", _double)
+_Validator = validators.extend(Draft202012Validator, type_checker=_TYPES)
 
 
 def type_validators(root: dict[str, Any], cls: Any = Draft202012Validator) -> dict[str, Any]:

@@ -42,6 +42,10 @@ def _error(code: str) -> Seen:
         (b" " * 3000 + b'{"type":"leave"}', oracle.TOO_LARGE),
         (b'{"type":"ping","id":1,"x":"\xff"}', oracle.NOT_UTF8),
         (b"x" * (65 * 1024), oracle.TOO_LARGE),
+        # a number beyond a double, written as an integer: infinite for the server
+        (b'{"type":"ping","id":1,"client_time":1' + b"0" * 400 + b"}", oracle.INVALID),
+        (b'{"type":"ping","id":1,"client_time":1' + b"0" * 300 + b"}", oracle.VALID),
+        (b'{"type":"annotation","tick":0,"data":{"a":1' + b"0" * 400 + b"}}", oracle.VALID),
     ],
 )
 def test_verdicts(payload: bytes, kind: str) -> None:
