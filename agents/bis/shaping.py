@@ -60,6 +60,7 @@ from scipy.special import ndtr
 
 from agents.bis.region_gaussians import RegionGaussians
 from agents.bis.regions import to_region_coords
+from agents.bis.sampling import PassSampler
 from agents.bis.shot import ShotModel, ShotParams, ShotTerms
 from agents.bis.tactics import keeper_change, segment_count
 from agents.bis.templates import Templates
@@ -232,6 +233,7 @@ class ShapingModel:
         self._tactic_sq = self.gauss.striker_sq(self._target_striker_wrapped())
         self._build_caches()
         self.hops = self._hops_to_target()
+        self._sampler = PassSampler(self, Step)
 
     # --- equation 3 -----------------------------------------------------------------
 
@@ -399,7 +401,20 @@ class ShapingModel:
         them (vectorised) instead of once per predicted tactic. ``start``
         overrides the current region (the agent passes the nearest shaping
         region when it stands in a target region it may not kick from yet).
+
+        The passes run in ``agents.bis.sampling.PassSampler`` when it supports
+        the model (the same sequences, bit for bit, in fewer numpy calls: issue
+        21's latency); ``sample_plain`` is the general code it stands in for.
         """
+        if self._sampler.supports:
+            first = self.locate(z)[0] if start is None else start
+            return self._sampler.sample(z, rng, first)
+        return self.sample_plain(z, rng, start)
+
+    def sample_plain(
+        self, z: np.ndarray, rng: np.random.Generator, start: int | None = None
+    ) -> list[tuple[Step, ...]]:
+        """``sample`` by the general code (any model; tests/bis/test_fast_paths.py)."""
         p = self.params
         n = p.n_s
         u_tactic = rng.random((p.l_s, n))
