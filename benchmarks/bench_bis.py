@@ -4,14 +4,20 @@ Decision = Algorithm 1 sampling + equations 7-12 selection, with the shipped
 templates and the paper's parameters (N_S = 20, L_S = 10), from joint states
 the BIS striker really meets (recorded while it plays HAG). Run on one core:
 
-    taskset -c 0 .venv/bin/python benchmarks/bench_bis.py
+    taskset -c 0 .venv/bin/python benchmarks/bench_bis.py [--ab]
 
 Target: p99 under 2 ms. Also printed: the agent's per-tick target test
-(``ShapingModel.locate``: eq. 4 and the open-shot case, issue 21).
+(``ShapingModel.locate``: eq. 4 and the open-shot case, issue 21), and what the
+slowest 1% of decisions have in common (how many passes of Algorithm 1 they
+ran, how many steps they sampled). ``--ab``: the decision with the pass sampler
+(``sample``, agents/bis/sampling.py) and with the general code
+(``sample_plain``), interleaved decision by decision in random order, in thread
+CPU time (less disturbed by other processes than wall time).
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
@@ -48,12 +54,18 @@ def main() -> None:
     states = states_met()
     for z in states[:50]:  # warm-up
         model.select(model.sample(z, rng))
-    lat, cpu = [], []
+    if "--ab" in sys.argv:
+        ab(model, np.resize(states, (2000, 6)))
+        return
+    lat, cpu, passes, steps = [], [], [], []
     for z in np.resize(states, (2000, 6)):
         c0, t0 = time.thread_time(), time.perf_counter()
-        model.select(model.sample(z, rng))
+        seqs = model.sample(z, rng)
+        model.select(seqs)
         lat.append(time.perf_counter() - t0)
         cpu.append(time.thread_time() - c0)
+        passes.append(max((len(q) for q in seqs), default=0))
+        steps.append(sum(len(q) for q in seqs))
     ms = np.array(lat) * 1000.0
     cpu_ms = np.array(cpu) * 1000.0
     region = []
@@ -81,10 +93,34 @@ def main() -> None:
     # Thread CPU time: less disturbed than wall time when other processes share the core.
     print(f"  its thread CPU time: p50 {np.percentile(cpu_ms, 50):.3f} ms  "
           f"p99 {np.percentile(cpu_ms, 99):.3f} ms  mean {cpu_ms.mean():.3f} ms")  # fmt: skip
+    slow = cpu_ms >= np.percentile(cpu_ms, 99)
+    n_p, n_s = np.array(passes), np.array(steps)
+    print(f"  the slowest 1% ({slow.sum()}): {n_p[slow].mean():.1f} passes, {n_s[slow].mean():.0f} "
+          f"steps; all: {n_p.mean():.1f} passes, {n_s.mean():.0f} steps, "
+          f"{(n_p == model.params.l_s).mean():.0%} of decisions run all L_S passes")  # fmt: skip
     print(f"current region (eq 4): p50 {np.percentile(region, 50) * 1e6:.1f} us")
     print(f"target test per tick (locate, issue 21): p50 {np.percentile(target, 50) * 1e6:.1f} us")
     print(f"template learning from the shipped demonstrations: "
           f"median {np.median(learn_s) * 1000:.1f} ms over {len(learn_s)} runs")  # fmt: skip
+
+
+def ab(model: ShapingModel, states: np.ndarray) -> None:
+    """Thread CPU time a decision: ``sample`` (A) and ``sample_plain`` (B), interleaved."""
+    order = np.random.default_rng(1).random(len(states)) < 0.5
+    cpu: dict[bool, list[float]] = {True: [], False: []}
+    for i, z in enumerate(states):
+        for fast in (True, False) if order[i] else (False, True):
+            draw = model.sample if fast else model.sample_plain
+            g = np.random.default_rng(i)  # the same draws for both
+            c0 = time.thread_time_ns()
+            model.select(draw(z, g))
+            cpu[fast].append((time.thread_time_ns() - c0) / 1e6)
+    for fast, name in ((True, "pass sampler"), (False, "general code")):
+        x = np.array(cpu[fast])
+        print(f"decision, {name}: thread CPU p50 {np.percentile(x, 50):.3f} ms  "
+              f"p99 {np.percentile(x, 99):.3f} ms  mean {x.mean():.3f} ms")  # fmt: skip
+    ratio = np.array(cpu[True]) / np.array(cpu[False])
+    print(f"  paired ratio (pass sampler / general): median {np.median(ratio):.3f}")
 
 
 if __name__ == "__main__":
