@@ -131,10 +131,10 @@ class ViserView:
         print(f"arena_env: the trial in 3D at http://127.0.0.1:{self.server.get_port()}")
 
     def show(self, state: WorldState) -> None:
-        from web.frames import Frame
+        from web.frames import ViewFrame
 
         self.scene.show(
-            Frame(
+            ViewFrame(
                 state.tick,
                 state.t,
                 state.striker,
