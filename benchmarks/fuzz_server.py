@@ -1,7 +1,7 @@
 """The long fuzzing run: many fuzzed messages against ``arena serve``, and its REST API.
 
     .venv/bin/python benchmarks/fuzz_server.py [--messages 100000] [--seed 1]
-        [--workers 4] [--batch 25] [--rest-examples 100] [--no-rest]
+        [--workers 4] [--batch 25] [--rest-examples 100] [--rest-timeout 3600] [--no-rest]
         [--report-every 5000] [--max-seconds S]
 
 (``make fuzz`` runs it at the default size.) The server runs in its own process,
@@ -227,6 +227,9 @@ def main() -> int:
     ap.add_argument("--batch", type=int, default=25, help="probes per hypothesis example")
     ap.add_argument("--rest-examples", type=int, default=100)
     ap.add_argument("--no-rest", action="store_true")
+    ap.add_argument(
+        "--rest-timeout", type=float, default=3600.0, help="seconds for the Schemathesis step"
+    )
     ap.add_argument("--report-every", type=int, default=5000)
     ap.add_argument("--max-seconds", type=float, default=None)
     args = ap.parse_args()
@@ -345,7 +348,9 @@ def main() -> int:
         if not args.no_rest:
             t = time.monotonic()
             try:
-                rest = schemathesis(server.url, args.rest_examples, args.seed, tmp / "junit.xml")
+                rest = schemathesis(
+                    server.url, args.rest_examples, args.seed, tmp / "junit.xml", args.rest_timeout
+                )
             except subprocess.TimeoutExpired as e:
                 print(f"REST (Schemathesis): no result in {e.timeout:.0f} s", flush=True)
                 return 1

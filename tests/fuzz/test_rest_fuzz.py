@@ -36,7 +36,7 @@ _FAILURE = re.compile(r"^- (ST\d+) ")
 
 
 def schemathesis(
-    url: str, examples: int, seed: int, report: Path
+    url: str, examples: int, seed: int, report: Path, timeout_s: float = 600.0
 ) -> subprocess.CompletedProcess[str]:
     """One Schemathesis run over every operation of ``url``'s document (exit code 0: no failure)."""
     exe = Path(sys.executable).with_name("schemathesis")
@@ -69,7 +69,7 @@ def schemathesis(
         "--report-junit-path",
         str(report),
     ]
-    return subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=timeout_s)
 
 
 def failures(report: str) -> set[tuple[str, str]]:
