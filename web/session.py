@@ -97,21 +97,28 @@ class ViewerSession:
     def step(self, ticks: int) -> None:
         """Pause and move ``ticks`` control ticks (one frame each) back or forward."""
         with self.lock:
-            self._show_at(self.playback.step(ticks))
+            shown = self.playback.step(ticks)
+            if shown is None:  # no frames yet
+                return
+            self._show(*shown)
         self.draw_status(force=True)
 
     def seek(self, t: float) -> None:
         """Show the frame at time ``t`` (s) of the trial on screen."""
         with self.lock:
-            self._show_at(self.playback.seek(t))
+            shown = self.playback.seek(t)
+            if shown is None:  # no frames yet
+                return
+            self._show(*shown)
         self.draw_status(force=True)
 
     def advance(self, dt: float) -> None:
         """The playback thread's tick: a playing replay moves on by ``dt`` times the speed."""
         with self.lock:
-            if self.playback.mode != "replay":
+            pb = self.playback
+            if pb.mode != "replay" or not pb.playing or not pb.timeline.frames:
                 return
-            self._show_at(self.playback.advance(dt))
+            self._show_at(pb.advance(dt))
         self.draw_status()
 
     def _show_at(self, shown: tuple[int, float | None] | None) -> None:
