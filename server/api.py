@@ -31,7 +31,7 @@ from arena_core.protocol import (
     TrialRecord,
 )
 from arena_core.types import Role
-from server import jsonl_export, mcap_export
+from server import jsonl_export, match_views, mcap_export
 from server.access import holds_token, is_admin, require_admin, unauthorized
 from server.hub import MatchHub, SeatError, TooManyWaiting
 from server.match_listing import listing_of
@@ -97,7 +97,7 @@ async def stats(hub: Hub, request: Request) -> dict[str, float]:
     out["running"] = hub.running
     out["overruns"] = sum(m.overruns for m in list(hub.matches.values()))
     out["stale_inputs"] = sum(  # late inputs of a burst, dropped: server/seats.py
-        s.stale_inputs for m in list(hub.matches.values()) for s in m.seats.values()
+        s.stale_inputs for m in list(hub.matches.values()) for s in m.rules.seats.values()
     )
     out.update(request.app.state.faults.summary())  # fault_<reason>: server/tick_stats.py
     return out
@@ -130,7 +130,7 @@ async def create_match(spec: MatchCreate, hub: Hub) -> MatchInfo:
         raise HTTPException(429, str(e)) from None
     except ValueError as e:
         raise HTTPException(422, str(e)) from None
-    return match.info(with_tokens=True)
+    return match_views.info(match.rules, with_tokens=True)
 
 
 @router.get("/matches", response_model=list[MatchInfo])
@@ -149,7 +149,7 @@ async def list_matches(
 def _match_or_404(hub: MatchHub, match_id: str) -> MatchInfo:
     m = hub.get(match_id)
     if m is not None:
-        return m.info()
+        return match_views.info(m.rules)
     row = hub.records.match_row(match_id)
     if row is None:
         raise HTTPException(404, f"no match {match_id!r}")
@@ -160,7 +160,7 @@ def _match_or_404(hub: MatchHub, match_id: str) -> MatchInfo:
 async def get_match(match_id: str, hub: Hub) -> MatchInfo:
     m = hub.get(match_id)
     if m is not None:
-        return m.info()
+        return match_views.info(m.rules)
     return await run_in_threadpool(_match_or_404, hub, match_id)  # from SQLite
 
 
@@ -172,7 +172,7 @@ async def end_match(match_id: str, hub: Hub) -> MatchInfo:
     m.next_match = None
     m.end("ended by admin")
     await m.wait_done()
-    return m.info()
+    return match_views.info(m.rules)
 
 
 @router.post(
@@ -327,7 +327,7 @@ def templates(hub: Hub) -> list[TemplateSet]:
 )
 def exhibition(hub: Hub) -> dict[str, str]:
     mid = hub.exhibition_id
-    if mid is None or (m := hub.get(mid)) is None or m.ended:
+    if mid is None or (m := hub.get(mid)) is None or m.rules.ended:
         raise HTTPException(404, "no exhibition match is running")
     return {"match_id": mid}
 
@@ -340,4 +340,4 @@ def _holds_seat(request: Request, hub: MatchHub, match_id: str, role: str) -> bo
     match = hub.get(match_id)
     if match is None:
         return False  # the match is gone from memory: admin only
-    return any(holds_token(request, t) for t in match.seats[Role(role)].issued_tokens)
+    return any(holds_token(request, t) for t in match.rules.seats[Role(role)].issued_tokens)

@@ -161,7 +161,7 @@ class Connection:
         if not origin_allowed(self.ws.headers, self.settings.allowed_origins):
             return self.fail(ErrorCode.BAD_ORIGIN, "origin not allowed", CloseCode.BAD_ORIGIN)
         match = self.hub.get(match_id)
-        if match is None or match.ended:
+        if match is None or match.rules.ended:
             return self.fail(
                 ErrorCode.MATCH_NOT_FOUND,
                 f"no running match {match_id!r}",

@@ -182,7 +182,7 @@ class MatchHub:
         return out
 
     def _check_waiting(self) -> None:
-        waiting = sum(1 for m in self.matches.values() if m.status is MatchStatus.WAITING)
+        waiting = sum(1 for m in self.matches.values() if m.rules.status is MatchStatus.WAITING)
         if waiting >= self.settings.max_waiting_matches:
             raise TooManyWaiting(
                 f"{waiting} matches are waiting for their players already; "
@@ -190,7 +190,7 @@ class MatchHub:
             )
 
     def _expire(self, match: Match) -> None:
-        if match.status is MatchStatus.WAITING:
+        if match.rules.status is MatchStatus.WAITING:
             match.end(f"expired: not all seats joined in {self.settings.waiting_expiry_s:g} s")
 
     async def _reap(self, match: Match) -> None:
@@ -212,7 +212,7 @@ class MatchHub:
 
     def claim(self, match_id: str, role: str) -> str:
         match = self.matches.get(match_id)
-        if match is None or match.ended:
+        if match is None or match.rules.ended:
             raise SeatError(404, f"no running match {match_id!r}")
         got = match.rules.claim_seat(Role(role))
         if isinstance(got, tuple):
@@ -252,7 +252,7 @@ class MatchHub:
         striker that crashes every set cannot spin the server, and there is
         soon something to watch again.
         """
-        reason = match.end_reason or ""
+        reason = match.rules.end_reason or ""
         if reason == SET_COMPLETE:
             self.exhibition_failures = 0
             return
@@ -288,7 +288,7 @@ class MatchHub:
         if self._exhibition_retry is not None:
             self._exhibition_retry.cancel()
             self._exhibition_retry = None
-        live = [m for m in self.matches.values() if not m.ended]
+        live = [m for m in self.matches.values() if not m.rules.ended]
         clients = [c for m in live for c in m.rules.roster.clients()]
         for m in live:
             m.next_match = None
@@ -306,4 +306,4 @@ class MatchHub:
 
     @property
     def running(self) -> int:
-        return sum(1 for m in self.matches.values() if not m.ended)
+        return sum(1 for m in self.matches.values() if not m.rules.ended)

@@ -37,6 +37,7 @@ from collections import OrderedDict
 from collections.abc import Callable
 
 from arena_core.protocol import MatchInfo
+from server import match_views
 from server.hub import MatchHub
 from server.matches import Match
 
@@ -102,7 +103,7 @@ class MatchListing:
                 key = _live_key(m)
                 got = self._live.get(m.id)
                 if got is None or got[0] != key:
-                    info = m.info()
+                    info = match_views.info(m.rules)
                     got = self._live[m.id] = (key, info.created_at, _encode(info))
                 out[m.id] = (got[1], got[2])
             for gone in self._live.keys() - out.keys():

@@ -35,11 +35,8 @@ from arena_core.protocol import (
     ErrorMsg,
     Input,
     MatchCreate,
-    MatchInfo,
-    MatchStatus,
 )
 from arena_core.types import Role, TrialResult
-from server import match_views
 from server.lockstep_pacing import LockstepPacer
 from server.match_config import trial_config_for
 from server.match_effects import (
@@ -129,30 +126,6 @@ class Match:
         self._task: asyncio.Task[None] | None = None
         dt = self.rules.config.control_dt
         self._pacer = LockstepPacer(self.metronome, dt) if self.rules.lockstep else None
-
-    # --- the rules' state, read-only -------------------------------------------------------
-    # Read ``self.rules`` (``rules.roster`` for who is connected). These few stay for the
-    # REST and operator pages (server/api.py, operator_api.py, study_sessions.py,
-    # match_listing.py) until they read ``match.rules`` too.
-
-    @property
-    def seats(self) -> dict[Role, Seat]:
-        return self.rules.seats
-
-    @property
-    def status(self) -> MatchStatus:
-        return self.rules.status
-
-    @property
-    def ended(self) -> bool:
-        return self.rules.ended
-
-    @property
-    def end_reason(self) -> str | None:
-        return self.rules.end_reason
-
-    def info(self, with_tokens: bool = False) -> MatchInfo:
-        return match_views.info(self.rules, with_tokens)
 
     # --- doing what the rules ask --------------------------------------------------------
 

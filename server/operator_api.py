@@ -86,7 +86,7 @@ def _match_view(m: Match) -> dict[str, Any]:
     trial = rules.trial
     seats = {}
     for role in (Role.STRIKER, Role.KEEPER):
-        s = m.seats[role]
+        s = m.rules.seats[role]
         seats[role.value] = {
             "kind": s.kind.value,
             "agent": s.agent_name,
@@ -96,7 +96,7 @@ def _match_view(m: Match) -> dict[str, Any]:
     return {
         "id": m.id,
         "label": rules.spec.label,
-        "status": m.status.value,
+        "status": m.rules.status.value,
         "paused": m.paused,
         "trials": rules.spec.trials,
         "trial": rules.trial_index,
@@ -105,7 +105,7 @@ def _match_view(m: Match) -> dict[str, Any]:
         "seats": seats,
         "outcomes": [r.outcome.value for r in rules.results],
         "participant": None if rules.spec.study is None else rules.spec.study.participant,
-        "end_reason": m.end_reason,
+        "end_reason": m.rules.end_reason,
     }
 
 
@@ -122,13 +122,13 @@ async def live(hub: Hub) -> dict[str, Any]:
         for s in sessions:
             m = studies.live_match(s["id"])
             s["live_match"] = None if m is None else _match_view(m)
-    matches = [_match_view(m) for m in list(hub.matches.values()) if not m.ended]
+    matches = [_match_view(m) for m in list(hub.matches.values()) if not m.rules.ended]
     return {"protocol": studies is not None, "sessions": sessions, "matches": matches}
 
 
 def _running(hub: MatchHub, match_id: str) -> Match:
     m = hub.get(match_id)
-    if m is None or m.ended:
+    if m is None or m.rules.ended:
         raise HTTPException(404, f"no running match {match_id!r}")
     return m
 
@@ -183,7 +183,7 @@ async def pause_session(session_id: Id, hub: Hub, body: PauseBody | None = None)
     """Hold the participant's live match where it stands; with none, pause the session."""
     studies = _need_studies(hub)
     m = studies.live_match(session_id)
-    if m is not None and m.status is MatchStatus.RUNNING:
+    if m is not None and m.rules.status is MatchStatus.RUNNING:
         return {"match": _pause(m, body.note if body else ""), "session": None}
     return {"match": None, "session": await _session_call(studies, session_id, "paused")}
 

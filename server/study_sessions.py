@@ -112,7 +112,7 @@ class StudySessions:
         if not any(live.match_id == match_id for live in self.live.values()):
             return
         m = self.hub.get(match_id)
-        if m is not None and not m.ended:
+        if m is not None and not m.rules.ended:
             m.end(NOT_HELD_REASON)
 
     def _lock(self, session_id: str) -> asyncio.Lock:
@@ -134,7 +134,7 @@ class StudySessions:
         if live is None:
             return None
         m = self.hub.get(live.match_id)
-        return None if m is None or m.ended else m
+        return None if m is None or m.rules.ended else m
 
     async def view(self, session_id: str) -> dict[str, Any]:
         return await asyncio.to_thread(self.view_sync, session_id)
@@ -201,10 +201,10 @@ class StudySessions:
         if live is not None and m is not None:
             match = {
                 "id": live.match_id,
-                "running": not m.ended,
+                "running": not m.rules.ended,
                 "block": live.block,
                 "first_trial": live.first_trial,
-                "seat_connected": m.seats[Role(plan[live.block].role)].connected,
+                "seat_connected": m.rules.seats[Role(plan[live.block].role)].connected,
             }
         return {
             "id": row["id"],
@@ -270,9 +270,9 @@ class StudySessions:
                 raise StudyError(409, "the participant has not consented yet")
             live = self.live.get(session_id)
             old = None if live is None else self.hub.get(live.match_id)
-            if live is not None and old is not None and not old.ended:
+            if live is not None and old is not None and not old.rules.ended:
                 if live.block == row["position_block"] and row["state"] == ACTIVE:
-                    seat = old.seats[Role(self.plan_of(row)[live.block].role)]
+                    seat = old.rules.seats[Role(self.plan_of(row)[live.block].role)]
                     if seat.token != live.token:  # freed (a normal close): claim it again
                         try:
                             live.token = self.hub.claim(live.match_id, seat.role.value)
@@ -358,7 +358,7 @@ class StudySessions:
         except ValueError as e:
             raise StudyError(422, f"cannot start block {b.name!r}: {e}") from None
         match.rules.first_trial = first  # the block's trials (and seeds) from its trial first
-        token = match.seats[Role(b.role)].token
+        token = match.rules.seats[Role(b.role)].token
         assert token is not None
         return LiveBlock(match.id, token, block, first)
 
@@ -382,7 +382,7 @@ class StudySessions:
         live = self.live.pop(session_id, None)
         m = None if live is None else self.hub.get(live.match_id)
         if m is not None:
-            if not m.ended:
+            if not m.rules.ended:
                 m.end(reason)
             await m.wait_done()
 

@@ -394,7 +394,7 @@ def test_big_bodies_get_413(server: LiveServer) -> None:
 
 def test_waiting_matches_are_capped_and_expire(server: LiveServer) -> None:
     hub = server.hub
-    waiting = [m for m in hub.matches.values() if m.status.value == "waiting"]
+    waiting = [m for m in hub.matches.values() if m.rules.status.value == "waiting"]
     for m in waiting:
         m.end("test: clear")
     made = [_player_match(server) for _ in range(LIMITS.max_waiting_matches)]
