@@ -18,7 +18,7 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
-from jsonschema import Draft202012Validator, validators
+from jsonschema import Draft202012Validator, ValidationError, validators
 
 from tests.fuzz.messages import client_schema
 
@@ -60,22 +60,27 @@ _STRICT_INTEGERS = Draft202012Validator.TYPE_CHECKER.redefine(
 )
 
 
-def _double(_checker: Any, v: Any) -> bool:
-    """A number the server can read as a double: an integer written with 400 digits is a
-    number for JSON Schema, and for the server (a float field) infinite, `out_of_range`
-    (make fuzz found it: 13 pings' `client_time` in 100 000 messages, 2026-12-23)."""
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        return False
-    if isinstance(v, int):
+_TYPE = Draft202012Validator.VALIDATORS["type"]
+
+
+def _type(validator: Any, types: Any, instance: Any, schema: Any) -> Any:
+    """JSON Schema's ``type``, and a ``number`` the server can read as a double: an integer
+    written with 400 digits is a number for JSON Schema, and for the server (a float
+    field) infinite, `out_of_range` (make fuzz found it: 13 pings' `client_time` in
+    100 000 messages, 2026-12-23). An ``integer`` field keeps it (and its bounds apply:
+    redefining the ``number`` type instead turned ``maximum`` off for it)."""
+    yield from _TYPE(validator, types, instance, schema)
+    kinds = [types] if isinstance(types, str) else list(types)
+    if "number" in kinds and "integer" not in kinds and type(instance) is int:
         try:
-            float(v)
+            float(instance)
         except OverflowError:
-            return False
-    return True
+            yield ValidationError(f"{str(instance)[:20]}... is beyond a double")
 
 
-_TYPES = _STRICT_INTEGERS.redefine("number", _double)
-_Validator = validators.extend(Draft202012Validator, type_checker=_TYPES)
+_Validator = validators.extend(
+    Draft202012Validator, validators={"type": _type}, type_checker=_STRICT_INTEGERS
+)
 
 
 def type_validators(root: dict[str, Any], cls: Any = Draft202012Validator) -> dict[str, Any]:

@@ -46,6 +46,9 @@ def _error(code: str) -> Seen:
         (b'{"type":"ping","id":1,"client_time":1' + b"0" * 400 + b"}", oracle.INVALID),
         (b'{"type":"ping","id":1,"client_time":1' + b"0" * 300 + b"}", oracle.VALID),
         (b'{"type":"annotation","tick":0,"data":{"a":1' + b"0" * 400 + b"}}", oracle.VALID),
+        # ... and in an integer field, its bounds apply (seq is at most 2**53)
+        (b'{"type":"input","seq":1' + b"0" * 400 + b',"tick":0,"action":{}}', oracle.INVALID),
+        (b'{"type":"input","seq":1,"tick":1' + b"0" * 400 + b',"action":{}}', oracle.VALID),
     ],
 )
 def test_verdicts(payload: bytes, kind: str) -> None:
