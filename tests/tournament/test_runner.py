@@ -104,9 +104,11 @@ def test_sigkill_mid_tournament_then_resume(tmp_path: Path) -> None:
     db = tmp_path / "arena.sqlite3"
     args = [
         "tournament", "--striker", "feint,corner", "--keeper", "hag", "--sets", "6",
-        "--trials", "2", "--seed", "9", "--time-limit", "15", "--workers", "1",
+        "--trials", "2", "--seed", "9", "--time-limit", "15", "--workers", "1", "--no-batch",
         "--db", str(db), "--name", "killme", "--no-progress",
     ]  # fmt: skip
+    # --no-batch: one set stored at a time. Batched (the default), a process stores a
+    # batch of >= 256 trials as it ends, and these 24 trials are one batch.
     proc = subprocess.Popen(
         [sys.executable, "-m", "arena_cli.main", *args],
         cwd=REPO,
