@@ -170,10 +170,10 @@ class RemoteSeat:
             if self._handle(event):
                 return True
         if self.lockstep:
-            return await self._lockstep_session(link.ws)
-        return await self._realtime_session(link.ws)
+            return await self._play_lockstep(link.ws)
+        return await self._play_realtime(link.ws)
 
-    async def _lockstep_session(self, ws: ClientConnection) -> bool:
+    async def _play_lockstep(self, ws: ClientConnection) -> bool:
         core = self.core
         while True:
             for event in core.receive(await ws.recv()):
@@ -183,7 +183,7 @@ class RemoteSeat:
                 elif self._handle(event):
                     return True
 
-    async def _realtime_session(self, ws: ClientConnection) -> bool:
+    async def _play_realtime(self, ws: ClientConnection) -> bool:
         """Realtime: of the observations that arrived together, act on the newest only."""
         inbox: asyncio.Queue[str | bytes | None] = asyncio.Queue()
         reader = asyncio.create_task(_read_into(ws, inbox))
