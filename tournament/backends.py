@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from tournament.plan import BackendError
+from tournament.ray_start import start_ray
 from tournament.runner import BACKENDS
 
 
@@ -33,20 +34,11 @@ def backend_session(backend: str, address: str | None, workers: int) -> Iterator
     if backend != "ray":
         yield
         return
-    try:
-        import ray
-    except ImportError:
-        raise BackendError("the ray backend needs Ray: pip install 'shaping-arena[ray]'") from None
-    if ray.is_initialized():
+    if not start_ray(address, workers):
         yield
         return
-    try:
-        if address:
-            ray.init(address=address, log_to_driver=False)
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    except (ConnectionError, RuntimeError, ValueError) as e:
-        raise BackendError(f"cannot start or reach Ray: {str(e).splitlines()[0]}") from None
+    import ray
+
     try:
         yield
     finally:

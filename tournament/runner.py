@@ -48,6 +48,7 @@ from tournament.plan import (
     tasks_of,
     trial_batches,
 )
+from tournament.ray_start import start_ray
 from tournament.sets import BatchResult, SetFailure, SetRecord, play_batch
 from tournament.store import Records
 
@@ -112,19 +113,9 @@ def _process_pool(
 def _ray(
     work: list[list[SetTask]], workers: int, address: str | None, play: Work = play_batch
 ) -> Generator[BatchResult, None, None]:
-    try:
-        import ray
-    except ImportError:
-        raise BackendError("the ray backend needs Ray: pip install 'shaping-arena[ray]'") from None
-    started_here = not ray.is_initialized()
-    if started_here:
-        try:
-            if address:
-                ray.init(address=address, log_to_driver=False)
-            else:
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-        except (ConnectionError, RuntimeError, ValueError) as e:
-            raise BackendError(f"cannot start or reach Ray: {str(e).splitlines()[0]}") from None
+    started_here = start_ray(address, workers)
+    import ray
+
     remote: Any = ray.remote(max_retries=RAY_RETRIES, retry_exceptions=True)(play)
     try:
         pending = [remote.remote(b) for b in work]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import socket
 from pathlib import Path
 
 import pytest
@@ -12,6 +13,7 @@ import pytest
 from arena_cli.main import main
 from tournament.backends import backend_session
 from tournament.plan import BackendError
+from tournament.ray_start import head_endpoint, probe_head
 from tournament.store import Records
 
 
@@ -87,3 +89,53 @@ def test_local_and_ray_give_the_same_records_and_outputs(
     assert local_sets == ray_sets and len(local_sets) == 2
     png = "figure7_learning.png"
     assert (tmp_path / "local/rep" / png).read_bytes() == (tmp_path / "ray/rep" / png).read_bytes()
+
+
+def closed_port() -> int:
+    """A loopback port nobody listens on (bound, then closed)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.parametrize(
+    ("address", "endpoint"),
+    [
+        ("10.0.0.1:6379", ("10.0.0.1", 6379)),
+        ("ray://head.lab:10001", ("head.lab", 10001)),
+        ("[::1]:6379", ("::1", 6379)),
+        ("auto", None),
+        ("local", None),
+    ],
+)
+def test_head_endpoint(address: str, endpoint: tuple[str, int] | None) -> None:
+    assert head_endpoint(address) == endpoint
+
+
+@pytest.mark.parametrize("address", ["10.0.0.1", "head:", ":6379", "head:port", "head:70000"])
+def test_a_malformed_address_is_one_line(address: str) -> None:
+    with pytest.raises(BackendError, match="give the Ray head as HOST:PORT"):
+        head_endpoint(address)
+
+
+@pytest.mark.timeout(120)  # Ray's own retries took minutes
+def test_an_unreachable_head_is_refused_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Was: ray.init retried 127.0.0.1:1 for minutes. Now the probe refuses it before Ray
+    starts, through the command a lab types, and nothing is played or stored."""
+    ray = pytest.importorskip("ray")
+    address = f"127.0.0.1:{closed_port()}"
+    db = tmp_path / "learning.sqlite3"
+    status, out, err = arena(capsys, *learning(db, "ray"), "--address", address)
+    assert status == 2 and out == ""
+    assert f"cannot reach the Ray head at {address}" in err and "Traceback" not in err
+    assert not ray.is_initialized()
+    assert not db.exists() or stored(db) == {}
+
+
+def test_a_listening_head_passes_the_probe() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        probe_head(f"127.0.0.1:{s.getsockname()[1]}", timeout_s=2.0)
