@@ -13,19 +13,19 @@ scalar path's, naming the agent and the set (``SetFailure``).
 from __future__ import annotations
 
 import time
+from functools import partial
 
 from agents.batched import BatchedAgent, PerSet, batched
 from agents.registry import make_agent
 from arena_core.batch import SetJob, play_sets
-from arena_core.rollout import PlayedTrial
 from arena_core.types import Role, TrialConfig
 from tournament.plan import SetTask
 from tournament.sets import (
     BatchResult,
     SetFailure,
     SetRecord,
-    d_star_series,
     play_set,
+    record_of,
     set_config,
 )
 
@@ -49,31 +49,6 @@ def batched_pair(task: SetTask) -> tuple[BatchedAgent, BatchedAgent, TrialConfig
     return s, k, set_config(task, striker, keeper)
 
 
-def record_of(task: SetTask, played: list[PlayedTrial], elapsed_s: float) -> SetRecord:
-    """A set's record from its played trials, as ``play_set`` builds it."""
-    series = []
-    if task.d_star_every_s is not None:
-        for p in played:
-            tr, r = p.trace, p.result
-            series.append(
-                d_star_series(
-                    tr.column("t"), tr.column("d_star"), task.d_star_every_s, r.kick_time_s
-                )
-            )
-    return SetRecord(
-        task.tournament,
-        task.pairing,
-        task.striker,
-        task.keeper,
-        task.set_index,
-        task.seed,
-        tuple(p.result.outcome.value for p in played),
-        tuple(p.result.to_json() for p in played),
-        tuple(series) if task.d_star_every_s is not None else None,
-        elapsed_s,
-    )
-
-
 def _play_group(
     tasks: list[SetTask], pairs: list[tuple[BatchedAgent, BatchedAgent]], cfg: TrialConfig
 ) -> list[SetRecord]:
@@ -89,7 +64,10 @@ def _play_group(
     played = play_sets(jobs, SLOTS, cfg, keep_traces=traces, keep_annotations=False)
     elapsed = time.perf_counter() - start
     total = max(1, sum(t.trials for t in tasks))
-    return [record_of(t, p, elapsed * t.trials / total) for t, p in zip(tasks, played, strict=True)]
+    return [
+        record_of(t, p, partial(float, elapsed * t.trials / total))
+        for t, p in zip(tasks, played, strict=True)
+    ]
 
 
 def play_batch_batched(tasks: list[SetTask]) -> BatchResult:

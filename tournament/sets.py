@@ -11,13 +11,14 @@ line instead of a traceback from a worker.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from agents.base import Agent
 from agents.bis.templates import TemplateError, Templates, load_file
 from agents.registry import make_agent
 from arena_core.geometry import FieldGeometry
-from arena_core.rollout import iter_set
+from arena_core.rollout import PlayedTrial, iter_set
 from arena_core.tick import needs_of, trial_config
 from arena_core.types import Action, Observation, Outcome, Role, TrialConfig
 from tournament.plan import SetTask
@@ -205,21 +206,20 @@ def d_star_series(
     return tuple(out)
 
 
-def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
-    """Play one set in this process; an agent that raises gives ``AgentCrash``."""
-    start = time.perf_counter()
-    striker = guarded(task.striker, Role.STRIKER, templates_for(task))
-    keeper = guarded(task.keeper, Role.KEEPER)
-    cfg = set_config(task, striker.agent, keeper.agent, base)
+def record_of(
+    task: SetTask, played: Iterable[PlayedTrial], elapsed_s: Callable[[], float]
+) -> SetRecord:
+    """A set's record from its played trials (taken one at a time, so that a scalar set
+    holds one trace at once); ``elapsed_s`` is read once they are all played."""
     outcomes: list[str] = []
     results: list[dict[str, object]] = []
     series: list[tuple[tuple[float, float], ...]] = []
-    for played in iter_set(striker, keeper, task.trials, task.seed, cfg, keep_annotations=False):
-        r = played.result
+    for p in played:
+        r = p.result
         outcomes.append(r.outcome.value)
         results.append(r.to_json())
         if task.d_star_every_s is not None:
-            tr = played.trace
+            tr = p.trace
             series.append(
                 d_star_series(
                     tr.column("t"), tr.column("d_star"), task.d_star_every_s, r.kick_time_s
@@ -235,8 +235,18 @@ def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
         tuple(outcomes),
         tuple(results),
         tuple(series) if task.d_star_every_s is not None else None,
-        time.perf_counter() - start,
+        elapsed_s(),
     )
+
+
+def play_set(task: SetTask, base: TrialConfig | None = None) -> SetRecord:
+    """Play one set in this process; an agent that raises gives ``AgentCrash``."""
+    start = time.perf_counter()
+    striker = guarded(task.striker, Role.STRIKER, templates_for(task))
+    keeper = guarded(task.keeper, Role.KEEPER)
+    cfg = set_config(task, striker.agent, keeper.agent, base)
+    played = iter_set(striker, keeper, task.trials, task.seed, cfg, keep_annotations=False)
+    return record_of(task, played, lambda: time.perf_counter() - start)
 
 
 @dataclass(frozen=True, slots=True)
