@@ -9,10 +9,12 @@ the BIS striker really meets (recorded while it plays HAG). Run on one core:
 Target: p99 under 2 ms. Also printed: the agent's per-tick target test
 (``ShapingModel.locate``: eq. 4 and the open-shot case, issue 21), and what the
 slowest 1% of decisions have in common (how many passes of Algorithm 1 they
-ran, how many steps they sampled). ``--ab``: the decision with the pass sampler
-(``sample``, agents/bis/sampling.py) and with the general code
-(``sample_plain``), interleaved decision by decision in random order, in thread
-CPU time (less disturbed by other processes than wall time).
+ran, how many steps they sampled), and whether the passes ran compiled
+(agents/bis/compiled.py: numba; ``ARENA_BIS_KERNEL=python`` turns it off).
+``--ab``: the decision with the compiled passes, with the pass sampler's numpy
+passes (agents/bis/sampling.py) and with the general code (``sample_plain``),
+interleaved decision by decision in random order, in thread CPU time (less
+disturbed by other processes than wall time).
 """
 
 from __future__ import annotations
@@ -85,6 +87,7 @@ def main() -> None:
         learn(demos)
         learn_s.append(time.perf_counter() - t0)
     s = templates.summary()
+    print(f"passes compiled (agents/bis/compiled.py): {model._sampler.compiled}")
     print(f"templates: {s['demonstrations']} demonstrations, {s['tactics']} tactics, "
           f"{s['regions']} regions, {s['target_regions']} target regions")  # fmt: skip
     print(f"decision (Algorithm 1 + eqs 7-12), {len(ms)} decisions: "
@@ -105,22 +108,33 @@ def main() -> None:
 
 
 def ab(model: ShapingModel, states: np.ndarray) -> None:
-    """Thread CPU time a decision: ``sample`` (A) and ``sample_plain`` (B), interleaved."""
-    order = np.random.default_rng(1).random(len(states)) < 0.5
-    cpu: dict[bool, list[float]] = {True: [], False: []}
+    """Thread CPU time a decision: compiled passes, numpy passes, general code, interleaved."""
+    sampler = model._sampler
+    ways = (
+        ["compiled", "numpy passes", "general code"]
+        if sampler.compiled
+        else ["numpy passes", "general code"]
+    )
+    order = np.random.default_rng(1)
+    cpu: dict[str, list[float]] = {w: [] for w in ways}
     for i, z in enumerate(states):
-        for fast in (True, False) if order[i] else (False, True):
-            draw = model.sample if fast else model.sample_plain
-            g = np.random.default_rng(i)  # the same draws for both
+        for way in order.permutation(ways).tolist():
+            sampler.compiled = way == "compiled"
+            draw = model.sample_plain if way == "general code" else model.sample
+            g = np.random.default_rng(i)  # the same draws for each
             c0 = time.thread_time_ns()
             model.select(draw(z, g))
-            cpu[fast].append((time.thread_time_ns() - c0) / 1e6)
-    for fast, name in ((True, "pass sampler"), (False, "general code")):
-        x = np.array(cpu[fast])
-        print(f"decision, {name}: thread CPU p50 {np.percentile(x, 50):.3f} ms  "
+            cpu[way].append((time.thread_time_ns() - c0) / 1e6)
+    sampler.compiled = "compiled" in ways
+    for way in ways:
+        x = np.array(cpu[way])
+        print(f"decision, {way}: thread CPU p50 {np.percentile(x, 50):.3f} ms  "
               f"p99 {np.percentile(x, 99):.3f} ms  mean {x.mean():.3f} ms")  # fmt: skip
-    ratio = np.array(cpu[True]) / np.array(cpu[False])
-    print(f"  paired ratio (pass sampler / general): median {np.median(ratio):.3f}")
+    base = np.array(cpu["numpy passes"])
+    for way in ways:
+        if way != "numpy passes":
+            ratio = np.array(cpu[way]) / base
+            print(f"  paired ratio ({way} / numpy passes): median {np.median(ratio):.3f}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,10 @@ call count, not the arithmetic, is its time. What is fused:
   tactics' lined-up mask folded into the bounds (a tactic not lined up has
   bounds -inf and +inf, so its probability is 0 or NaN, never >= p_goal);
 - the sequences built once from the stacked passes, not pass by pass.
+
+Where numba is installed, every pass runs in one compiled call instead
+(``agents.bis.compiled.run_passes``: the same numbers; ``compiled`` says
+whether this sampler uses it).
 """
 
 from __future__ import annotations
@@ -80,6 +84,31 @@ class PassSampler:
         self.sign4 = np.array([[-1.0], [1.0], [-1.0], [1.0]])
         self._gain = math.nan
         self._shot = np.zeros((10, 0))
+        # The compiled passes (agents/bis/compiled.py), when numba is there and its
+        # products equal numpy's here (imported only then: numba loads in ~0.5 s).
+        self.compiled = False
+        if self.supports:
+            from agents.bis import compiled
+
+            if compiled.enabled():
+                self.compiled = compiled.kernel_agrees(
+                    self.w_t, model._seg_weight, model._resp_pad, model.params.n_s
+                )
+            if self.compiled:
+                self._run = compiled.run_passes
+                self._ndtr = compiled.NDTR
+                self._b = np.ascontiguousarray(b)
+                self._os_lo = int(os_at.start) if isinstance(os_at, slice) else 0
+                self._os_flat = [
+                    np.ascontiguousarray(a, dtype=float)
+                    for a in (g._os_side, g._os_floor_eps, g._os_mu, g._os_ww)
+                ]
+                self._side = np.ascontiguousarray(g.side, dtype=float)
+                self._floor_eps = np.ascontiguousarray(g.floor_eps, dtype=float)
+                self._flat = [
+                    np.ascontiguousarray(a[:, 0])
+                    for a in (self.log_norm, self.no_tactics, self.target_only)
+                ]
 
     def _shot_table(self) -> np.ndarray:
         """(10, tactics): y_s, sd_e, w, -w, w, -w, top, bottom, top, bottom of each tactic.
@@ -104,10 +133,13 @@ class PassSampler:
         m = self.m
         p = m.params
         n = p.n_s
-        u_tactic = rng.random((p.l_s, n))[:, :, None]
+        u_t = rng.random((p.l_s, n))
         u_resp = rng.random((p.l_s, n, m._max_segments))
         if not m._extendable[first]:
             return [() for _ in range(n)]
+        if self.compiled:
+            return self._sample_compiled(z, first, u_t, u_resp)
+        u_tactic = u_t[:, :, None]
         rho = np.full(n, first, dtype=np.int64)
         keeper = np.empty((n, 3))
         keeper[:] = np.asarray(z, dtype=float)[3:]
@@ -203,6 +235,42 @@ class PassSampler:
                 break
             stays.append(active)
         return self._sequences(taus, prevs, nxts, stays, n)
+
+    def _sample_compiled(
+        self, z: np.ndarray, first: int, u_t: np.ndarray, u_resp: np.ndarray
+    ) -> list[tuple[Any, ...]]:
+        """``sample``'s passes in one call of ``compiled.run_passes`` (the same sequences)."""
+        m = self.m
+        l_s, n = u_t.shape
+        taus = np.empty((l_s, n), dtype=np.int64)
+        prevs = np.empty((l_s, n), dtype=np.int64)
+        nxts = np.empty((l_s, n), dtype=np.int64)
+        lens = np.empty(n, dtype=np.int64)
+        k_ = 4 if m.dive_belief < 1.0 else 2
+        reach = (self.reach4 if k_ == 4 else self.reach2)[:, 0].copy()
+        sign = (self.sign4 if k_ == 4 else self.sign2)[:, 0].copy()
+        os_side, os_floor_eps, os_mu, os_ww = self._os_flat
+        log_norm, no_tactics, target_only = self._flat
+        keeper0 = np.ascontiguousarray(np.asarray(z, dtype=float)[3:6])
+        self._run(
+            self._ndtr, int(first), keeper0, u_t, u_resp,
+            m._tactic_cdf, m._tactic_ids, m._resp_count, m._resp_pad, m._seg_weight,
+            bool(m._all_responded), self.striker, self.w_t, self._b, 3 * self.r,
+            self._os_lo, os_side, os_floor_eps, os_mu, os_ww,
+            log_norm, no_tactics, target_only, self._side, self._floor_eps,
+            m.is_target, m._extendable, self._shot_table(), k_, reach, sign,
+            float(m.dive_belief), float(m.params.shot.p_goal), bool(m.params.one_sided),
+            bool(m._open), bool(self.has_os), taus, prevs, nxts, lens,
+        )  # fmt: skip
+        done = int(lens.max())
+        t_l = taus[:done].T.tolist()
+        a_l = prevs[:done].T.tolist()
+        b_l = nxts[:done].T.tolist()
+        make = partial(tuple.__new__, self.step)
+        return [
+            tuple(map(make, zip(t_l[i][:k], a_l[i][:k], b_l[i][:k], strict=True)))
+            for i, k in enumerate(lens.tolist())
+        ]
 
     def _sequences(
         self,
