@@ -24,7 +24,10 @@ frame. So, per connection:
 - new websockets per address (``admission.ReconnectGuard``): a budget a second,
   and a back-off after a connection of the address was cut for abuse (the
   control-frame budget, the pong cap, 1007, 1009, 4008); a websocket refused by
-  either is answered 429 with ``Retry-After`` before the app sees it;
+  either is answered 429 with ``Retry-After`` before the app sees it, once its wait
+  is over (at most ``REFUSAL_DELAY_MAX_S``): a client that reconnects as soon as it
+  is refused is paced to one handshake a second a connection, where it was refused
+  tens of times a second (each refusal an accept, a parse, a send and a close);
 - the kernel's send buffer of a connection is ``socket_send_buffer_bytes``, not
   autotuned to megabytes, so a stalled reader backs the writes up within
   seconds (at a spectator's 20 KB/s) and the write timeout can start;
@@ -59,6 +62,9 @@ from server.settings import ServerSettings
 from server.tick_stats import ClientFaults
 
 FAILED_CLOSE_WAIT_S = 5.0
+# a refused websocket handshake is answered 429 after its wait, at most this long (as a
+# REST request over its rate: server/access.py)
+REFUSAL_DELAY_MAX_S = 1.0
 PARSE_PIECE_BYTES = 8192
 # closes the app sends that count as abuse for the reconnect back-off
 ABUSE_CLOSES = frozenset({int(CloseCode.TOO_MANY_ERRORS)})
@@ -326,7 +332,8 @@ class GuardedHTTP(H11Protocol):
         self._body_timer: asyncio.TimerHandle | None = None
         self._timed_cycle: object = None
         self._host: str | None = None
-        self._discarding = False  # a 408 was sent: what the peer still sends is dropped
+        self._discarding = False  # a 408 sent or a 429 held: what the peer still sends is dropped
+        self._refusal: asyncio.TimerHandle | None = None  # a held 429 (a websocket refused)
         self.logger = _ClientWarnings(  # type: ignore[assignment]
             self.logger,
             lambda msg: self.limits.faults.report(self._host or "?", "invalid_http", msg),
@@ -353,6 +360,9 @@ class GuardedHTTP(H11Protocol):
 
     def connection_lost(self, exc: Exception | None) -> None:
         """uvicorn's; the timers stop and the address's count goes down."""
+        if self._refusal is not None:  # the peer left before its 429
+            self._refusal.cancel()
+            self._refusal = None
         if self._host is None:
             return  # refused in connection_made
         self._disarm()
@@ -424,14 +434,25 @@ class GuardedHTTP(H11Protocol):
         wait = self.limits.guard.admit(self._host or "?", self.loop.time())
         if wait > 0:  # answered here: the websocket protocol and the app never run
             self.limits.faults.report(self._host or "?", "websocket_refused", "429", logging.INFO)
-            # one write: each is a send(2), most of what a refusal costs on loopback
-            self.transport.write(_too_many(wait))
-            self.transport.close()
+            # held for the wait (at most REFUSAL_DELAY_MAX_S), then answered: a client
+            # that comes straight back after each 429 makes one a second, not dozens
+            self._discarding = True  # what the peer sends meanwhile is dropped unread
+            self._refusal = self.loop.call_later(
+                min(wait, REFUSAL_DELAY_MAX_S), self._refuse, _too_many(wait)
+            )
             return
         if self._host is not None:
             self.limits.book.release(self._host)  # the websocket protocol counts it from now on
             self._host = None
         super().handle_websocket_upgrade(event)
+
+    def _refuse(self, answer: bytes) -> None:
+        """The held 429: one write (each is a send(2), most of what a refusal costs on
+        loopback), then the connection is closed."""
+        self._refusal = None
+        if not self.transport.is_closing():
+            self.transport.write(answer)
+            self.transport.close()
 
     def pause_writing(self) -> None:
         """uvicorn's; the peer stopped reading, so the write timeout starts."""

@@ -42,6 +42,7 @@ BACKOFF = replace(
     websockets_per_s=100.0,  # the back-off, not the budget, is what these tests see
     websocket_burst=100.0,
     errors_decay_per_s=0.0,
+    grace_s=5.0,  # a seat cut for its errors outlives its held 429 (up to 1 s), then rejoins
 )
 
 
