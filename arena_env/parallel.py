@@ -37,7 +37,7 @@ from agents.policy import OBS_HIGH, OBS_LOW, action_from_vector, observation_vec
 from arena_core.geometry import DEFAULT_GEOMETRY, FieldGeometry
 from arena_core.types import Role, TrialConfig, WorldState
 from arena_env.episode import Episode, max_episode_steps, render_fps, trial_config
-from arena_env.render import TopView, ViserView
+from arena_env.render import Renderer
 
 AGENTS = ("striker", "keeper")
 RENDER_MODES = ["rgb_array", "human"]
@@ -103,8 +103,7 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         self._cycles = 0
         self._spaces = {a: (observation_space(), action_space()) for a in AGENTS}
         self.state_space = spaces.Box(STATE_LOW, STATE_HIGH, dtype=np.float64)
-        self._top: TopView | None = None
-        self._viser: ViserView | None = None
+        self._renderer = Renderer(render_mode)
 
     # The same space object at every call (PettingZoo's checker asks: seeding works on it).
     def observation_space(self, agent: str) -> spaces.Box:
@@ -176,22 +175,10 @@ class PenaltyParallelEnv(ParallelEnv[str, np.ndarray, np.ndarray]):
         )
 
     def render(self) -> np.ndarray | None:
-        trial = self.episode.trial
-        if trial is None or self.render_mode is None:
-            return None
-        if self.render_mode == "rgb_array":
-            if self._top is None:
-                self._top = TopView(self.episode.geometry)
-            return self._top.draw(trial.state())
-        if self._viser is None:
-            self._viser = ViserView(self.episode.geometry, 1.0 / self.episode.config.control_dt)
-        self._viser.show(trial.state())
-        return None
+        return self._renderer.render(self.episode)
 
     def close(self) -> None:
-        if self._viser is not None:
-            self._viser.close()
-            self._viser = None
+        self._renderer.close()
 
     @property
     def trial(self) -> Any:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 
@@ -153,6 +154,35 @@ class ViserView:
 
     def close(self) -> None:
         self.server.stop()
+
+
+class Renderer:
+    """``render()`` and ``close()`` of the single-agent and parallel environments: the
+    top view (``rgb_array``) or the viser scene (``human``), each made at first use."""
+
+    def __init__(self, mode: str | None) -> None:
+        self.mode = mode
+        self._top: TopView | None = None
+        self._viser: ViserView | None = None
+
+    def render(self, episode: Any) -> np.ndarray | None:
+        """The episode's trial as ``mode`` asks (an image, or None once shown)."""
+        trial = episode.trial
+        if trial is None or self.mode is None:
+            return None
+        if self.mode == "rgb_array":
+            if self._top is None:
+                self._top = TopView(episode.geometry)
+            return self._top.draw(trial.state())
+        if self._viser is None:
+            self._viser = ViserView(episode.geometry, 1.0 / episode.config.control_dt)
+        self._viser.show(trial.state())
+        return None
+
+    def close(self) -> None:
+        if self._viser is not None:
+            self._viser.close()
+            self._viser = None
 
 
 def _free_port() -> int:

@@ -25,7 +25,7 @@ from arena_core.tick import needs_of
 from arena_core.types import Role, TrialConfig
 from arena_env.episode import Episode, render_fps, trial_config
 from arena_env.parallel import RENDER_MODES, action_space, observation_space
-from arena_env.render import TopView, ViserView
+from arena_env.render import Renderer
 
 
 class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -61,8 +61,7 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = action_space()
         self._sign = 1.0 if self.role is Role.STRIKER else -1.0
         self._mine = 0 if self.role is Role.STRIKER else 1
-        self._top: TopView | None = None
-        self._viser: ViserView | None = None
+        self._renderer = Renderer(render_mode)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -101,22 +100,10 @@ class PenaltyEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, self._sign * r, terminated, truncated, ep.info()
 
     def render(self) -> np.ndarray | None:
-        trial = self.episode.trial
-        if trial is None or self.render_mode is None:
-            return None
-        if self.render_mode == "rgb_array":
-            if self._top is None:
-                self._top = TopView(self.episode.geometry)
-            return self._top.draw(trial.state())
-        if self._viser is None:
-            self._viser = ViserView(self.episode.geometry, 1.0 / self.episode.config.control_dt)
-        self._viser.show(trial.state())
-        return None
+        return self._renderer.render(self.episode)
 
     def close(self) -> None:
-        if self._viser is not None:
-            self._viser.close()
-            self._viser = None
+        self._renderer.close()
 
     @property
     def trial(self) -> Any:

@@ -193,7 +193,7 @@ def test_rgb_array_top_view() -> None:
     env.reset(seed=0)
     img = env.render()
     assert isinstance(img, np.ndarray) and img.dtype == np.uint8
-    view = env.unwrapped._top  # type: ignore[attr-defined]
+    view = env.unwrapped._renderer._top  # type: ignore[attr-defined]
     s = env.unwrapped.trial.state()  # type: ignore[attr-defined]
     assert img.shape == (view.h, view.w, 3)
     for pose, rgb in ((s.striker, (38, 110, 224)), (s.keeper, (226, 74, 42))):
@@ -235,7 +235,7 @@ def test_ticks_per_step_holds_the_action() -> None:
 def test_human_render_serves_the_viser_viewer() -> None:
     env = PenaltyParallelEnv(render_mode="human")
     env.reset(seed=0)
-    view = env._viser
+    view = env._renderer._viser
     assert view is not None
     port = view.server.get_port()
     page = httpx.get(f"http://127.0.0.1:{port}/", timeout=10)
@@ -248,7 +248,7 @@ def test_human_render_serves_the_viser_viewer() -> None:
     s = env.trial.state()
     assert tuple(robot.position[:2]) == pytest.approx((s.striker.x, s.striker.y))
     env.close()
-    assert env._viser is None
+    assert env._renderer._viser is None
 
 
 def test_observations_outside_the_box_are_clipped_into_it() -> None:
