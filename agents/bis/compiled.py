@@ -136,6 +136,24 @@ if HAVE_NUMBA:
         return out
 
     @njit(cache=True)
+    def striker_chain(w_t: np.ndarray, striker: np.ndarray) -> np.ndarray:
+        """(tactics, K): the first three steps of ``gemm_fma``'s chain per tactic target pose.
+
+        In Algorithm 1 the striker part of a state is its tactic's target pose,
+        so the chain's first three steps (w0 s0, then two FMAs) are the same
+        numbers in every pass: computed once, the pass continues from them.
+        """
+        n_t = striker.shape[1]
+        k_n = w_t.shape[0]
+        out = np.empty((n_t, k_n))
+        for t in range(n_t):
+            for c in range(k_n):
+                acc = w_t[c, 0] * striker[0, t]
+                acc = _fma(w_t[c, 1], striker[1, t], acc)
+                out[t, c] = _fma(w_t[c, 2], striker[2, t], acc)
+        return out
+
+    @njit(cache=True)
     def vecmat(w: np.ndarray, r: np.ndarray) -> np.ndarray:
         """Row t: w[t] (S,) @ r[t] (S, 3) as the kernel computes it (left to right)."""
         n_t, n_s, n_d = r.shape
@@ -162,6 +180,7 @@ if HAVE_NUMBA:
         seg_weight: np.ndarray,
         all_responded: bool,
         striker: np.ndarray,
+        chain: np.ndarray,
         w_t: np.ndarray,
         b: np.ndarray,
         n_sq: int,
@@ -245,15 +264,12 @@ if HAVE_NUMBA:
                     m = 0.0
                 kh = m - _PI
                 # Equation 4 given the striker share.
-                s[0] = striker[0, tau]
-                s[1] = striker[1, tau]
-                s[2] = striker[2, tau]
                 s[3] = kx
                 s[4] = ky
                 s[5] = kh
                 for c in range(k_n):
-                    acc = w_t[c, 0] * s[0]
-                    for e in range(1, 6):
+                    acc = chain[tau, c]  # the striker's three terms of the chain
+                    for e in range(3, 6):
                         acc = _fma(w_t[c, e], s[e], acc)
                     o = acc - b[c]
                     if c < n_sq:

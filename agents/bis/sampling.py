@@ -98,6 +98,7 @@ class PassSampler:
                 self._run = compiled.run_passes
                 self._ndtr = compiled.NDTR
                 self._b = np.ascontiguousarray(b)
+                self._chain = compiled.striker_chain(self.w_t, self.striker)
                 self._os_lo = int(os_at.start) if isinstance(os_at, slice) else 0
                 self._os_flat = [
                     np.ascontiguousarray(a, dtype=float)
@@ -255,7 +256,7 @@ class PassSampler:
         self._run(
             self._ndtr, int(first), keeper0, u_t, u_resp,
             m._tactic_cdf, m._tactic_ids, m._resp_count, m._resp_pad, m._seg_weight,
-            bool(m._all_responded), self.striker, self.w_t, self._b, 3 * self.r,
+            bool(m._all_responded), self.striker, self._chain, self.w_t, self._b, 3 * self.r,
             self._os_lo, os_side, os_floor_eps, os_mu, os_ww,
             log_norm, no_tactics, target_only, self._side, self._floor_eps,
             m.is_target, m._extendable, self._shot_table(), k_, reach, sign,

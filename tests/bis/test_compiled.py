@@ -18,7 +18,9 @@ from agents.bis import compiled
 from agents.bis.shaping import ShapingModel, ShapingParams, Step
 from agents.bis.templates import load_default
 
-needs_numba = pytest.mark.skipif(not compiled.HAVE_NUMBA, reason="numba is not installed")
+needs_numba = pytest.mark.skipif(
+    not compiled.enabled(), reason="numba is not installed, or ARENA_BIS_KERNEL=python"
+)
 
 
 def _states(m: ShapingModel, rng: np.random.Generator, n: int) -> np.ndarray:
