@@ -111,6 +111,23 @@ class PassSampler:
                     for a in (self.log_norm, self.no_tactics, self.target_only)
                 ]
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Picklable (a model is copied and sent to workers): without the ctypes pointer."""
+        state = self.__dict__.copy()
+        state.pop("_run", None)
+        state.pop("_ndtr", None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.compiled:  # the compiled passes again, if this process can run them
+            from agents.bis import compiled
+
+            self.compiled = compiled.enabled() and compiled.NDTR is not None
+            if self.compiled:
+                self._run = compiled.run_passes
+                self._ndtr = compiled.NDTR
+
     def _shot_table(self) -> np.ndarray:
         """(10, tactics): y_s, sd_e, w, -w, w, -w, top, bottom, top, bottom of each tactic.
 

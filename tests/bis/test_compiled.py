@@ -11,6 +11,9 @@ construction (``kernel_agrees``); a test shows that check can say no.
 
 from __future__ import annotations
 
+import copy
+import pickle
+
 import numpy as np
 import pytest
 
@@ -149,3 +152,16 @@ def test_the_compiled_products_by_hand() -> None:
     w = np.array([[1.0, 1.0 + e]])
     r = np.array([[[-1.0, 0.0, 0.0], [1.0 - e, 0.0, 0.0]]])
     assert compiled.vecmat(w, r)[0, 0] == 0.0  # the product rounded to 1 first
+
+
+@needs_numba
+def test_a_model_with_compiled_passes_pickles_and_copies() -> None:
+    """The ctypes pointer is not pickled; the copy runs the compiled passes again."""
+    m = ShapingModel(load_default())
+    zs = _states(m, np.random.default_rng(8), 10)
+    for other in (pickle.loads(pickle.dumps(m)), copy.deepcopy(m)):
+        assert other._sampler.compiled and other._sampler.m is other
+        for i, z in enumerate(zs):
+            assert other.sample(z, np.random.default_rng(i)) == m.sample(
+                z, np.random.default_rng(i)
+            )
