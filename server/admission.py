@@ -135,15 +135,19 @@ def too_deep(data: str | bytes) -> bool:
     (numpy) says.
     """
     if len(data) <= HEAD_CHARS:
-        if isinstance(data, str):
-            opens = data.count("[") + data.count("{")
-        else:
-            opens = data.count(b"[") + data.count(b"{")
-        return opens > MAX_JSON_DEPTH and _over(_levels(data))
+        return _opening_brackets(data) > MAX_JSON_DEPTH and _over(_levels(data))
     head = _levels(data[:HEAD_CHARS])
     if b'"' not in head and _RUN in head:
         return True
+    if _opening_brackets(data) <= MAX_JSON_DEPTH:  # no deeper than its brackets: a count
+        return False
     return _over(_levels(data))
+
+
+def _opening_brackets(data: str | bytes) -> int:
+    if isinstance(data, str):
+        return data.count("[") + data.count("{")
+    return data.count(b"[") + data.count(b"{")
 
 
 def _size(data: str | bytes) -> int:
@@ -163,7 +167,19 @@ def parse(data: str | bytes, size: int | None = None) -> ClientMsg | ErrorMsg:
         )
     if size <= SMALL_MESSAGE_BYTES:
         return _parse_small(data)
-    try:  # a large message: only an annotation may be; read its type alone
+    return _parse_large(data, size)
+
+
+def _parse_large(data: str | bytes, size: int) -> ClientMsg | ErrorMsg:
+    """Only an annotation may be large. Its three fields are read first (one pass that
+    skips ``data`` unbuilt), which for an annotation of the right shape is the whole
+    pre-check; anything else is read again for its ``type`` alone, to say what it is."""
+    try:
+        if _annotation_head.decode(data).type == "annotation":
+            return _annotation(data)
+    except msgspec.DecodeError:  # ValidationError included: not an annotation's shape
+        pass
+    try:
         kind = _head.decode(data).type
     except msgspec.DecodeError:
         return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
@@ -173,6 +189,19 @@ def parse(data: str | bytes, size: int | None = None) -> ClientMsg | ErrorMsg:
             message=f"message of {size} bytes > {SMALL_MESSAGE_BYTES} (only an annotation may be)",
             ref=kind if isinstance(kind, str) and len(kind) < 20 else None,
         )
+    refused = _too_many_items(data)
+    if refused is not None:
+        return refused
+    try:
+        _annotation_head.decode(data)
+    except msgspec.ValidationError as e:
+        return ErrorMsg(code=ErrorCode.INVALID, message=str(e)[:300], ref="annotation")
+    except msgspec.DecodeError:
+        return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
+    return parse_client_message(data)
+
+
+def _too_many_items(data: str | bytes) -> ErrorMsg | None:
     if isinstance(data, str):
         items = data.count(",") + data.count(":")
     else:
@@ -183,13 +212,13 @@ def parse(data: str | bytes, size: int | None = None) -> ClientMsg | ErrorMsg:
             message=f"an annotation of more than {MAX_ANNOTATION_ITEMS} keys and items",
             ref="annotation",
         )
-    try:
-        _annotation_head.decode(data)
-    except msgspec.ValidationError as e:
-        return ErrorMsg(code=ErrorCode.INVALID, message=str(e)[:300], ref="annotation")
-    except msgspec.DecodeError:
-        return ErrorMsg(code=ErrorCode.BAD_JSON, message="not valid JSON (NaN is not JSON)")
-    return parse_client_message(data)
+    return None
+
+
+def _annotation(data: str | bytes) -> ClientMsg | ErrorMsg:
+    """A large annotation whose three fields were read: its items counted, then pydantic."""
+    refused = _too_many_items(data)
+    return refused if refused is not None else parse_client_message(data)
 
 
 def _parse_small(data: str | bytes) -> ClientMsg | ErrorMsg:
