@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_server_abuse.py [--matches 8] [--seconds 8]
         [--attacks cost,malformed,pings,stalled,lockstep,annotations,nested,utf8,rest]
         [--stalled-seconds 40] [--recorded 400]
-        [--rounds 1] [--attacker-address 127.0.0.2] [-- arena serve flags]
+        [--rounds 1] [--quiet-seconds S] [--pin] [--attacker-address 127.0.0.2]
+        [-- arena serve flags]
 
 The server runs in its own process (``arena serve``, default limits) with
 ``--matches`` realtime agent matches (feint vs HAG, 50 Hz) and a spectator of
@@ -43,11 +44,25 @@ The attacks, from this process:
   CPU too), and this says how much.
 
 Printed per phase: tick lateness p50/p99/p99.9/max, the server process's CPU
-(a share of one core: what the attack costs it, whatever the machine's load),
-the server's RSS at the phase's end and its growth since the start, and what the attacker saw; then
-the median p99 of each kind of phase. ``--rounds N`` repeats the attacks, each
+(a share of one core: what the attack costs it, whatever the machine's load)
+and the same a realtime tick (``us/tk``: all its threads' CPU over its ticks),
+this process's own CPU (``mine``: the attackers' and spectators' share of the
+same 2 cores), the server's RSS at the phase's end and its growth since the
+start, and what the attacker saw; then the median p99 of each kind of phase
+against the median of the quiet phases. ``--rounds N`` repeats the attacks, each
 after a quiet phase of its own, so that the shared machine's bursts of load
-fall on quiet and attacked phases alike.
+fall on quiet and attacked phases alike; with more than one round it also prints
+the paired figures: each attacked phase less the mean of the two quiet phases
+beside it (the load drifts over a run), the median of those, for the p99 and for
+the server's CPU a tick. ``--quiet-seconds`` shortens the quiet phases, so that
+more rounds are cheap.
+
+``--pin``: the server (its threads and its lockstep worker) on the first CPU,
+this process (attackers, spectators, the burner) on the others. The attackers
+are Python on the server's 2 cores, competing with it for CPU as an attacker on
+another machine does not (the spectators too: in a lab each is its own
+machine). Pinned, what is left is the server's own cost and the kernel's (the
+loopback's softirqs run where they are raised). Report both.
 Targets: attacked p99 at most 1 ms above the quiet p99 (issue 23; it was 2 ms);
 RSS growth over all phases under 64 MB.
 """
@@ -522,10 +537,13 @@ async def phase(srv: Target, seconds: float, attack: str | None) -> dict[str, An
         await asyncio.sleep(0.5)  # the attack under way before the figures start
     async with httpx.AsyncClient() as c:
         await c.post(f"{srv.http}/api/stats/reset")
-        cpu0, t0 = cpu_s(srv.proc.pid), time.monotonic()
+        cpu0, me0, t0 = cpu_s(srv.proc.pid), time.process_time(), time.monotonic()
         await asyncio.sleep(seconds)
         stats: dict[str, Any] = (await c.get(f"{srv.http}/api/stats", timeout=30)).json()
-        stats["cpu"] = (cpu_s(srv.proc.pid) - cpu0) / (time.monotonic() - t0)
+        wall = time.monotonic() - t0
+        stats["cpu"] = (cpu_s(srv.proc.pid) - cpu0) / wall
+        stats["attacker_cpu"] = (time.process_time() - me0) / wall
+        stats["wall"] = wall
     stop.set()
     if task is not None:
         try:
@@ -537,9 +555,47 @@ async def phase(srv: Target, seconds: float, attack: str | None) -> dict[str, An
     return stats
 
 
+def start_server(args: argparse.Namespace) -> ServerProcess:
+    """``arena serve``; with ``--pin``, on the first CPU (its threads and its lockstep
+    worker inherit it) and this process (the attackers, the spectators, the burner) on
+    the others, as an attacker on another machine would be."""
+    if not args.pin:
+        return ServerProcess(args.serve)
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        raise SystemExit("--pin needs two CPUs at least")
+    os.sched_setaffinity(0, {cpus[0]})  # the server inherits it at its fork
+    try:
+        process = ServerProcess(args.serve)
+    finally:
+        os.sched_setaffinity(0, set(cpus[1:]))
+    print(f"pinned: the server on CPU {cpus[0]}, the attackers and spectators on {cpus[1:]}")
+    return process
+
+
+def paired(results: list[tuple[str, dict[str, Any]]], i: int, key: str) -> float:
+    """Phase ``i``'s ``key`` less the mean of the quiet phases on either side of it (the
+    nearest before and after): the machine's load drifts over a run, a neighbour less."""
+    nearest = []
+    for step in (-1, 1):
+        j = i + step
+        while 0 <= j < len(results) and results[j][0] != "quiet":
+            j += step
+        if 0 <= j < len(results):
+            nearest.append(results[j][1][key])
+    value: float = results[i][1][key]
+    return value - statistics.fmean(nearest) if nearest else float("nan")
+
+
+def us_a_tick(s: dict[str, Any]) -> float:
+    """The server process's CPU a realtime tick (all its threads), in microseconds."""
+    ticks = s.get("ticks", 0)
+    return 1e6 * s["cpu"] * s["wall"] / ticks if ticks else float("nan")
+
+
 async def main(args: argparse.Namespace) -> None:
     load0 = os.getloadavg()[0]
-    process = ServerProcess(args.serve)
+    process = start_server(args)
     srv = Target(process)
     stop = asyncio.Event()
     try:
@@ -567,7 +623,8 @@ async def main(args: argparse.Namespace) -> None:
         )
         print(
             f"  {'phase':12s} {'p50 ms':>7s} {'p99 ms':>7s} {'p99.9 ms':>8s} {'max ms':>7s} "
-            f"{'ticks':>6s} {'cpu':>5s} {'RSS MB':>7s} {'growth':>7s}   attacker"
+            f"{'ticks':>6s} {'cpu':>5s} {'us/tk':>6s} {'mine':>5s} {'RSS MB':>7s} "
+            f"{'growth':>7s}   attacker"
         )
         results = []
         attacks = args.attacks.split(",")
@@ -580,30 +637,56 @@ async def main(args: argparse.Namespace) -> None:
         order.append("quiet")
         for name in order:
             seconds = args.stalled_seconds if name == "stalled" else args.seconds
+            if name == "quiet" and args.quiet_seconds is not None:
+                seconds = args.quiet_seconds
             s = await phase(srv, seconds, None if name == "quiet" else name)
             results.append((name, s))
             seen = ", ".join(f"{k} {v}" for k, v in s["counts"].items())
             nan = float("nan")
             p50, p99 = s.get("p50_ms", nan), s.get("p99_ms", nan)
             p999, top = s.get("p999_ms", nan), s.get("max_ms", nan)
+            us_tick = us_a_tick(s)
             print(
                 f"  {name:12s} {p50:7.3f} {p99:7.3f} {p999:8.3f} {top:7.2f} "
-                f"{s.get('ticks', 0):6.0f} {s['cpu']:5.2f} {s['rss_mb']:7.1f} "
+                f"{s.get('ticks', 0):6.0f} {s['cpu']:5.2f} {us_tick:6.0f} "
+                f"{s['attacker_cpu']:5.2f} {s['rss_mb']:7.1f} "
                 f"{s['rss_mb'] - rss0:+7.1f}   {seen}",
                 flush=True,
             )
 
-        def median_p99(name: str) -> float:
-            return statistics.median(s["p99_ms"] for n, s in results if n == name)
+        for s in (s for _, s in results):
+            s["us_tick"] = us_a_tick(s)
 
-        quiet = median_p99("quiet")
-        print(f"  median p99: quiet {quiet:.2f} ms", end="")
+        def median_of(name: str, key: str = "p99_ms") -> float:
+            return statistics.median(s[key] for n, s in results if n == name)
+
+        def median_paired(name: str, key: str) -> float:
+            return statistics.median(
+                paired(results, i, key) for i, (n, _) in enumerate(results) if n == name
+            )
+
+        quiet = median_of("quiet")
+        quiets = [s["p99_ms"] for n, s in results if n == "quiet"]
+        print(
+            f"  median p99: quiet {quiet:.2f} ms ({len(quiets)} phases, "
+            f"{min(quiets):.2f}-{max(quiets):.2f})",
+            end="",
+        )
         for name in attacks:
-            print(f"; {name} {median_p99(name):.2f} ({median_p99(name) - quiet:+.2f})", end="")
+            print(f"; {name} {median_of(name):.2f} ({median_of(name) - quiet:+.2f})", end="")
+        print(" ms (target <= +1 ms)")
+        if len(quiets) > 2:  # each attacked phase against the quiet phases beside it
+            print(
+                "  paired (each phase less the mean of the quiet phases either side, median): "
+                + "; ".join(f"{n} {median_paired(n, 'p99_ms'):+.2f}" for n in attacks)
+                + " ms p99; server CPU a tick "
+                + "; ".join(f"{n} {median_paired(n, 'us_tick'):+.0f}" for n in attacks)
+                + " us"
+            )
         growth = max(s["rss_mb"] for _, s in results) - rss0
         print(
-            f" ms (target <= +1 ms); RSS growth {growth:.1f} MB (target < 64 MB); "
-            f"load average {load0:.2f} before, {os.getloadavg()[0]:.2f} after"
+            f"  RSS growth {growth:.1f} MB (target < 64 MB); load average {load0:.2f} "
+            f"before, {os.getloadavg()[0]:.2f} after; pinned: {args.pin}"
         )
         stop.set()
         await asyncio.gather(*watchers, return_exceptions=True)
@@ -628,6 +711,18 @@ if __name__ == "__main__":
         default=ATTACKER["address"],
         help="the first attack's source address, the next attack's one up (127.0.0.1, "
         "exempt from the reconnect limits, for all)",
+    )
+    ap.add_argument(
+        "--quiet-seconds",
+        type=float,
+        default=None,
+        help="the quiet phases' length (default: --seconds); shorter makes more rounds cheap",
+    )
+    ap.add_argument(
+        "--pin",
+        action="store_true",
+        help="the server on the first CPU, this process (attackers, spectators) on the "
+        "others, as an attacker on another machine would be",
     )
     ap.add_argument("serve", nargs="*", help="extra arena serve flags (after --)")
     a = ap.parse_args()
