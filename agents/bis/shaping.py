@@ -99,6 +99,13 @@ class ShapingParams:
     mobility_prior: float = 3.0
     # The keeper's dive: the templates' keeper counts as this many dives at a shot.
     dive_prior: float = 2.0
+    # Issue 21, learning against an adaptive keeper (docs/report/bis-log.md):
+    # a save counts as a dive (the keeper reached the shot; not diving at a shot
+    # it blocked standing is no evidence that it would not dive), and
+    # ``forget``: after each trial the learned keeper statistics of mobility,
+    # reaction and dive (not their priors) are multiplied by this (1: no forgetting).
+    save_is_dive: bool = False
+    forget: float = 1.0
 
     def __post_init__(self) -> None:
         if self.n_s < 1 or self.l_s < 1 or self.u < 1:
@@ -107,6 +114,8 @@ class ShapingParams:
             raise ValueError("min_bound and keeper_sd must be >= 0")
         if self.mobility_prior <= 0 or self.dive_prior <= 0:
             raise ValueError("mobility_prior and dive_prior must be > 0")
+        if not 0.0 < self.forget <= 1.0:
+            raise ValueError(f"forget must be in (0, 1], got {self.forget}")
         if self.eq6_duration not in ("template", "executed"):
             raise ValueError("eq6_duration must be 'template' or 'executed'")
         if not (0.0 < self.beta <= 1.0 and 0.0 < self.gamma <= 1.0 and 0.0 < self.w < 1.0):
@@ -217,6 +226,7 @@ class ShapingModel:
         )
         self._follow_xy = prior  # sum of expected x observed lateral change, with the prior's
         self._follow_xx = prior  # sum of expected^2, with the prior's
+        self._follow_prior = prior
         self.mobility = 1.0
         # Whether the keeper dives at a shot in its reach: the templates' keeper
         # (HAG) did, counted as ``dive_prior`` dives; learned per kick (update_dive).
@@ -727,10 +737,15 @@ class ShapingModel:
             self._learn_mobility(tau, float(change[1]), span)
         self._refresh_responses(tau)
 
-    def update_dive(self, dived: bool) -> None:
-        """After a shot that passed within the keeper's reach: did it dive? (issue 21)"""
+    def update_dive(self, dived: bool, saved: bool = False) -> None:
+        """After a shot that passed within the keeper's reach: did it dive? (issue 21)
+
+        With ``save_is_dive`` a save counts as a dive: the keeper reached the shot.
+        """
         if not self.params.learn:
             return
+        if self.params.save_is_dive:
+            dived = dived or saved
         self._dives += float(dived)
         self._dive_trials += 1.0
         self.dive_belief = self._dives / self._dive_trials
@@ -742,6 +757,28 @@ class ShapingModel:
         self._reaction_sum += min(2.0, max(-1.0, gain))
         self._reaction_n += 1.0
         self.reaction = min(2.0, max(0.0, self._reaction_sum / self._reaction_n))
+
+    def forget_trial(self) -> None:
+        """After a trial: the learned keeper statistics times ``forget``, the priors kept.
+
+        Exponential forgetting for a keeper that adapts: with f = ``forget``, each
+        sum S = prior + data becomes prior + f * data, so a trial k trials ago
+        weighs f^k. mobility, reaction and dive_belief are recomputed from the
+        sums as their updates do. f = 1 changes nothing (not even a bit).
+        """
+        f = self.params.forget
+        if not self.params.learn or f >= 1.0:
+            return
+        mp, dp = self._follow_prior, self.params.dive_prior
+        self._follow_xy = mp + f * (self._follow_xy - mp)
+        self._follow_xx = mp + f * (self._follow_xx - mp)
+        self.mobility = min(2.0, max(0.0, self._follow_xy / self._follow_xx))
+        self._reaction_sum = dp + f * (self._reaction_sum - dp)
+        self._reaction_n = dp + f * (self._reaction_n - dp)
+        self.reaction = min(2.0, max(0.0, self._reaction_sum / self._reaction_n))
+        self._dives = dp + f * (self._dives - dp)
+        self._dive_trials = dp + f * (self._dive_trials - dp)
+        self.dive_belief = self._dives / self._dive_trials
 
     def _learn_mobility(self, tau: int, lateral: float, span: float) -> None:
         """How far the keeper follows, against the templates' keeper (issue 21).

@@ -137,10 +137,12 @@ class BisStriker(Agent):
     def end_trial(self, outcome: Outcome) -> None:
         self.running = None
         if self.model is not None and self._shot_in_reach:
-            self.model.update_dive(self._saw_dive)
+            self.model.update_dive(self._saw_dive, outcome == Outcome.SAVED)
         if self.model is not None and self._shot is not None and self._saw_kicked:
             _, side, walk, y0, y1 = self._shot
             self.model.update_reaction(side * (y1 - y0) / walk)
+        if self.model is not None:
+            self.model.forget_trial()
         self.diagnostics.append(dict(self._diag))
 
     # --- acting ------------------------------------------------------------------------
@@ -283,6 +285,8 @@ class BisStriker(Agent):
                 )
             else:
                 self.choice = m.select(seqs)
+                if self.execution.selection == "sample" and self.choice is not None:
+                    self.choice = self._sampled(seqs, self.choice)
                 if self.execution.descend and (self.choice is None or self.choice.fallback):
                     rho = m.locate(z)[0] if start is None else start
                     step = m.descend(rho)
@@ -298,6 +302,27 @@ class BisStriker(Agent):
         a = m.templates.tactics[step.tactic].action
         waiting = bool(np.all(np.abs(a) <= self.execution.psi))
         self.running = Running(step, obs.t, [self._keeper_est.copy()], [obs.t], waiting)
+
+    def _sampled(self, seqs: list[tuple[Step, ...]], choice: Choice) -> Choice:
+        """Eq. 12 as a mixed strategy: a sequence drawn with its posterior probability.
+
+        Only when some sequence reaches a target (the fallback stays as it is);
+        one uniform draw of the striker's generator per decision.
+        """
+        if choice.fallback or not choice.posteriors:
+            return choice
+        cands = [q for q in seqs if q]
+        cdf = np.cumsum(choice.posteriors)
+        draw = self.rng.random() * cdf[-1]
+        i = min(int(np.searchsorted(cdf, draw, side="right")), len(cands) - 1)
+        assert self.model is not None
+        return Choice(
+            cands[i],
+            choice.posteriors[i],
+            bool(self.model.is_target[cands[i][-1].nxt]),
+            False,
+            choice.posteriors,
+        )
 
     def _observe_keeper(self, obs: Observation) -> None:
         r = self.running

@@ -23,7 +23,8 @@ from agents.registry import register
 class ExecutionParams:
     execution: str = "target"  # "target" (drive to the tactic's target pose) or "mean"
     psi: float = 0.4
-    selection: str = "bayes"  # "bayes" (equation 12) or "random" (ablation)
+    # "bayes" (equation 12), "sample" (a draw from eq. 12's posterior) or "random" (ablation)
+    selection: str = "bayes"
     # (The keeper part of a target region is ShapingParams.keeper_sd, one test for all.)
     # Bring the keeper's delayed pose forward to now (see BisStriker._keeper_now).
     predict_keeper: bool = True
@@ -84,10 +85,25 @@ VARIANTS: dict[str, Variant] = {
     "u3": Variant("a new sequence every 3 tactics (u = 3)", {"u": 3}, {}),
     "fine": Variant("regions at the paper's granularity: delta 1.0, 133 regions", {}, {}, 1.0),
     "full-dt": Variant("every moving tactic runs its whole dt", {}, {"end_early": False}),
+    "save-dive": Variant(
+        "a save counts as a dive in the dive belief (the keeper reached the shot)",
+        {"save_is_dive": True},
+        {},
+    ),
+    "forget": Variant(
+        "the learned mobility, reaction and dive statistics decay by 0.7 per trial",
+        {"forget": 0.7},
+        {},
+    ),
+    "sample": Variant(
+        "eq. 12 sampled: a sequence drawn from the posterior, not its argmax",
+        {},
+        {"selection": "sample"},
+    ),
 }
 DEFAULT_VARIANT: tuple[str, ...] = ()
 # Parts that change only the belief updates: with no-update they change nothing.
-LEARNING_ONLY = frozenset({"m8", "exec-dt"})
+LEARNING_ONLY = frozenset({"m8", "exec-dt", "save-dive", "forget"})
 
 _RELEARNED: dict[float, Templates] = {}
 
