@@ -20,7 +20,7 @@ import time
 
 from arena_cli.commands.common import UsageError, agent_for, non_negative_int, positive_int
 from arena_core import chipmunk
-from arena_core.batch import SetJob, play_sets
+from arena_core.batch import SetJob, play_sets, prepare_loop
 from arena_core.field import build_field
 from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.robots import Walk
@@ -123,6 +123,7 @@ def batched_s(
     if s is None or k is None:
         which = striker if s is None else keeper
         raise UsageError(f"--batch: {which!r} has no batched form (agents.batched)")
+    prepare_loop()  # the compiled loop is built or loaded before the clock starts
     t0 = time.perf_counter()
     played = play_sets([SetJob(s, k, trials, seed)], slots)[0]
     elapsed = time.perf_counter() - t0

@@ -32,9 +32,13 @@ The package's modules, along the tick's seams: ``batch_math`` (the exact array
 arithmetic), ``batch_sensing`` (noise blocks and observations), ``batch_physics`` (the
 bodies' memory and the per-space stepping), ``batch_referee`` (d*, the judgement, the
 trace rows), ``batch_trial`` (``TrialBatch``: slots, the tick's order, the rare per-slot
-paths) and ``batch_sets`` (``play_sets``: whole sets with batched and scalar players).
+paths), ``batch_sets`` (``play_sets``: whole sets with batched and scalar players),
+``batch_loop`` (which loop over the spaces runs: ``ARENA_BATCH_LOOP``) and ``batch_jit``
+(that loop compiled with numba, when numba is installed: ``pip install
+'shaping-arena[fast]'``; without it the same loop runs in Python, bit for bit alike).
 """
 
+from arena_core.batch.batch_loop import loop_kind, prepare_loop
 from arena_core.batch.batch_math import (
     ACTION_WIDTH,
     NUMPY_TRIG_EXACT,
@@ -67,8 +71,10 @@ __all__ = [
     "cos",
     "hypot",
     "is_batched",
+    "loop_kind",
     "noise_block",
     "play_sets",
+    "prepare_loop",
     "sanitize_actions",
     "sense_ended",
     "sin",

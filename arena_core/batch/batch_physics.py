@@ -106,6 +106,8 @@ def physics_memory(
     decel = tb._decel
     step_c = _step_c
     slots = tb.slots
+    dirty = tb.dirty
+    was_dirty = dirty.tolist()
     for slot in idx.tolist():
         s = slots[slot]
         assert s is not None
@@ -125,12 +127,12 @@ def physics_memory(
             for k in range(nsub):
                 tb._timed_commands(slot, s, start + k * h)
                 step(h)
-            s.dirty = True
-        elif s.dirty:
+            dirty[slot] = True
+        elif was_dirty[slot]:
             step = s.step
             for _ in range(nsub):
                 step(h)
-            s.dirty = False
+            dirty[slot] = False
         else:
             ptr = s.ptr
             for _ in range(nsub):
@@ -163,6 +165,78 @@ def physics_memory(
         )
 
 
+def physics_rows(
+    tb: TrialBatch,
+    idx: np.ndarray,
+    rows: np.ndarray,
+    vel_x: np.ndarray,
+    vel_y: np.ndarray,
+    w: np.ndarray,
+    set_w: np.ndarray,
+    t0: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """``physics_memory`` for the rows ``rows`` of ``idx`` (the slots the compiled loop
+    leaves to Python: a timed command due, a step through pymunk) into ``out``; the
+    next tick goes through pymunk again if the space says so (a leg added)."""
+    from arena_core.batch.batch_loop import needs_pymunk
+
+    assert BODY_LAYOUT is not None
+    V, A, W, P = BODY_LAYOUT
+    V1, P1 = V + 1, P + 1
+    h = tb._h
+    nsub = tb._substeps
+    decel = tb._decel
+    dirty = tb.dirty
+    for r in rows.tolist():
+        slot = int(idx[r])
+        s = tb.slots[slot]
+        assert s is not None
+        ms, mk, mb = s.ms, s.mk, s.mb
+        if set_w[slot, 0]:
+            ms[W] = float(w[slot, 0])
+        ms[V] = float(vel_x[slot, 0])
+        ms[V1] = float(vel_y[slot, 0])
+        if set_w[slot, 1]:
+            mk[W] = float(w[slot, 1])
+        mk[V] = float(vel_x[slot, 1])
+        mk[V1] = float(vel_y[slot, 1])
+        step = s.step
+        if tb.timed[slot]:
+            start = float(t0[slot])
+            for k in range(nsub):
+                tb._timed_commands(slot, s, start + k * h)
+                step(h)
+        else:
+            for _ in range(nsub):
+                step(h)
+        dirty[slot] = needs_pymunk(s.bodies.space)  # a leg added in the last substep
+        bvx = mb[V]
+        bvy = mb[V1]
+        sp = _hypot(bvx, bvy)
+        if sp > 0.0:
+            f = max(0.0, sp - decel) / sp
+            bvx, bvy, sp = bvx * f, bvy * f, sp * f
+            mb[V] = bvx
+            mb[V1] = bvy
+            mb[W] = 0.0
+        a = ms[A]
+        b = mk[A]
+        out[r] = (
+            ms[P],
+            ms[P1],
+            a if -_PI < a <= _PI else wrap_angle(a),
+            mk[P],
+            mk[P1],
+            b if -_PI < b <= _PI else wrap_angle(b),
+            mb[P],
+            mb[P1],
+            bvx,
+            bvy,
+            sp,
+        )
+
+
 def physics_calls(
     tb: TrialBatch,
     idx: np.ndarray,
@@ -181,6 +255,8 @@ def physics_calls(
     decel = tb._decel
     step_c = _step_c
     slots = tb.slots
+    dirty = tb.dirty
+    was_dirty = dirty.tolist()
     for slot in idx.tolist():
         s = slots[slot]
         assert s is not None
@@ -198,12 +274,12 @@ def physics_calls(
             for k in range(nsub):
                 tb._timed_commands(slot, s, start + k * h)
                 step(h)
-            s.dirty = True  # a leg may have been added: next tick through pymunk again
-        elif s.dirty or step_c is None:
+            dirty[slot] = True  # a leg may have been added: next tick through pymunk again
+        elif was_dirty[slot] or step_c is None:
             step = s.step
             for _ in range(nsub):
                 step(h)
-            s.dirty = False
+            dirty[slot] = False
         else:
             ptr = s.ptr
             for _ in range(nsub):

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from arena_core import chipmunk
-from arena_core.batch import batch_physics
+from arena_core.batch import batch_loop, batch_physics
 from arena_core.batch.batch_math import _BLOCK, _COLS, OBS_WIDTH, sanitize_actions
 from arena_core.batch.batch_physics import (
     _body_memory,
@@ -75,7 +75,6 @@ class _Slot:
     ms: Any = None  # the bodies' memory (striker, keeper, ball), with BODY_LAYOUT
     mk: Any = None
     mb: Any = None
-    dirty: bool = True  # step through pymunk (bodies to check after the set-up, a leg added)
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,6 +164,13 @@ class TrialBatch:
         self._obs_tick = np.full(n, -1, dtype=np.int64)
         self._rows = np.zeros((n, 256, WIDTH)) if keep_traces else np.zeros((n, 0, WIDTH))
         self._row = np.zeros((n, WIDTH))
+        # the loop over the slots: compiled (batch_loop) or Python's
+        self.dirty = np.ones(n, dtype=bool)  # step through pymunk (after the set-up, a leg)
+        layout = batch_physics.BODY_LAYOUT
+        self.compiled = batch_loop.compiled(layout)
+        self._space_at = np.zeros(n, dtype=np.int64)  # the C addresses, for the compiled loop
+        self._body_at = np.zeros((n, 3), dtype=np.int64)
+        self._byte_layout = np.array([8 * i for i in layout or (0, 0, 0, 0)], dtype=np.int64)
 
     # --- slots ------------------------------------------------------------------------
 
@@ -193,9 +199,12 @@ class TrialBatch:
         )
         s.ptr = bodies.space._space if _step_c is not None else None
         s.ms, s.mk, s.mb = (_body_memory(b) for b in (bodies.striker, bodies.keeper, bodies.ball))
+        self.dirty[slot] = True
         bodies.space.on_collision(CT_BALL, CT_KEEPER, begin=keeper_touch(self, slot))
         bodies.space.on_collision(CT_BALL, CT_POST, begin=post_hit(self, slot))
         self.slots[slot] = s
+        if self.compiled:
+            batch_loop.addresses(self, slot)
         self._sides[0].start(slot, np.random.default_rng(striker_ss))
         self._sides[1].start(slot, np.random.default_rng(keeper_ss))
         sp, kp = pose_of(s.hs), pose_of(s.hk)
@@ -275,15 +284,18 @@ class TrialBatch:
         st = self.state.copy()
         vel_x, vel_y, w, set_w = walk_drive(self, st[:, 2::3][:, :2], np.stack((sa, ka), axis=1))
         # physics, per slot: the velocities, the substeps, the ball's rolling friction
-        timed = self.timed.tolist()
-        out: list[float] = []
-        extend = out.extend
-        vxl, vyl, wl, swl = vel_x.tolist(), vel_y.tolist(), w.tolist(), set_w.tolist()
-        if batch_physics.BODY_LAYOUT is not None:
-            physics_memory(self, idx, vxl, vyl, wl, swl, timed, t0, extend)
+        if self.compiled:
+            new = batch_loop.physics_compiled(self, idx, vel_x, vel_y, w, set_w, t0)
         else:
-            physics_calls(self, idx, vxl, vyl, wl, swl, timed, t0, extend)
-        new = np.array(out).reshape(m, 11)
+            timed = self.timed.tolist()
+            out: list[float] = []
+            extend = out.extend
+            vxl, vyl, wl, swl = vel_x.tolist(), vel_y.tolist(), w.tolist(), set_w.tolist()
+            if batch_physics.BODY_LAYOUT is not None:
+                physics_memory(self, idx, vxl, vyl, wl, swl, timed, t0, extend)
+            else:
+                physics_calls(self, idx, vxl, vyl, wl, swl, timed, t0, extend)
+            new = np.array(out).reshape(m, 11)
         # the trace row: the state the actions were applied to
         if self.keep_traces:
             write_rows(self, idx, sel, ticks, t0, st, sa, ka)
@@ -313,6 +325,8 @@ class TrialBatch:
         s = self.slots[slot]
         if s is not None:
             s.ms = s.mk = s.mb = None  # views of memory that release_field lets go
+            self._space_at[slot] = 0
+            self._body_at[slot] = 0
             release_field(s.bodies)
         self.slots[slot] = None
         self.active[slot] = False

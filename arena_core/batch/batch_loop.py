@@ -1,0 +1,246 @@
+"""Which loop over the slots the batch runs: numba's compiled one or Python's.
+
+``ARENA_BATCH_LOOP`` chooses, read when a ``TrialBatch`` is built: ``auto`` (the
+default: compiled when numba imports, the checks below pass and the bodies' layout was
+probed; Python otherwise), ``python`` (the Python loop always) or ``numba`` (compiled,
+or an error saying why not). The compiled loop is built once a process, on first use
+(numba caches the machine code in ``__pycache__``, so later processes load it), and
+checked before it is used: its ``hypot`` must give ``math.hypot``'s value for every one
+of a few thousand pairs (ball speeds, wide exponents, zeros, subnormals, infinities,
+NaN). Both loops give the same traces bit for bit (tests/core/test_batch.py runs the
+batch tests with each).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from arena_core import chipmunk
+from arena_core.geometry import wrap_angle
+
+if TYPE_CHECKING:
+    from arena_core.batch.batch_trial import TrialBatch, _Slot
+
+ENV = "ARENA_BATCH_LOOP"
+MODES = ("auto", "python", "numba")
+
+
+class _Built:
+    """The compiled loop of this process, once tried."""
+
+    tried = False
+    kernel: Any = None
+    step_fn = 0
+    why_not = ""  # why there is no compiled loop
+    build_s = math.nan  # import, compile (or cache load) and check, seconds
+    calls = 0  # compiled calls made (tests check the path is taken)
+
+
+def wanted() -> str:
+    """The loop ``ARENA_BATCH_LOOP`` asks for (``auto`` when unset)."""
+    mode = os.environ.get(ENV, "auto").strip().lower() or "auto"
+    if mode not in MODES:
+        raise ValueError(f"{ENV} is one of {', '.join(MODES)}, not {mode!r}")
+    return mode
+
+
+def _check_pairs() -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(24)
+    k = 4096
+    x = np.concatenate(
+        (
+            rng.uniform(-30.0, 30.0, k),
+            rng.uniform(-1.0, 1.0, k) * 10.0 ** rng.uniform(-320.0, 308.0, k),
+            rng.uniform(-1e-6, 1e-6, k),
+            [0.0, -0.0, 5e-324, 1e-310, math.inf, -math.inf, math.nan, 3.0, 1.7976931348623157e308],
+        )
+    )
+    y = np.concatenate(
+        (
+            rng.uniform(-30.0, 30.0, k),
+            rng.uniform(-1.0, 1.0, k) * 10.0 ** rng.uniform(-320.0, 308.0, k),
+            rng.uniform(-30.0, 30.0, k),
+            [0.0, 0.0, 5e-324, 2e-308, math.nan, 2.0, 1.0, 4.0, 1.7976931348623157e308],
+        )
+    )
+    return x, y
+
+
+def _build() -> None:
+    _Built.tried = True
+    t = time.perf_counter()
+    try:
+        from arena_core.batch import batch_jit
+    except ImportError as e:
+        _Built.why_not = f"numba is not installed ({e})"
+        return
+    from pymunk._chipmunk import ffi, lib
+
+    x, y = _check_pairs()
+    got = np.empty_like(x)
+    batch_jit.hypot_many(x, y, got)
+    want = [math.hypot(a, b) for a, b in zip(x.tolist(), y.tolist(), strict=True)]
+    if [repr(v) for v in got.tolist()] != [repr(v) for v in want]:
+        _Built.why_not = "the compiled hypot differs from math.hypot on this Python"
+        return
+    a = np.concatenate((x * 0.7, [math.pi, -math.pi, 3 * math.pi, -1e-17, 1e-300, 7.0]))
+    a = a[np.isfinite(a)]  # math.fmod refuses infinities (an angle never is one)
+    wrapped = np.empty_like(a)
+    batch_jit.wrap_many(a, wrapped)
+    want = [v if -math.pi < v <= math.pi else wrap_angle(v) for v in a.tolist()]
+    if [repr(v) for v in wrapped.tolist()] != [repr(v) for v in want]:
+        _Built.why_not = "the compiled wrap_angle differs from geometry.wrap_angle"
+        return
+    _Built.step_fn = int(ffi.cast("uintptr_t", ffi.addressof(lib, "cpSpaceStep")))
+    _Built.kernel = batch_jit.slots_loop
+    _run_empty()
+    _Built.build_s = time.perf_counter() - t
+
+
+def _run_empty() -> None:
+    """Compile (or load) the loop's one signature with no slot to step."""
+    z = np.zeros((1, 2))
+    _Built.kernel(
+        _Built.step_fn,
+        np.zeros(1, dtype=np.int64),
+        np.zeros(1, dtype=np.bool_),
+        np.zeros(1, dtype=np.int64),
+        np.zeros((1, 3), dtype=np.int64),
+        z,
+        z,
+        z,
+        np.zeros((1, 2), dtype=np.bool_),
+        2,
+        0.01,
+        0.0,
+        np.zeros(4, dtype=np.int64),
+        np.zeros((1, 11)),
+    )
+
+
+def compiled(body_layout: tuple[int, int, int, int] | None) -> bool:
+    """Whether a batch built now runs the compiled loop (building it on first use)."""
+    mode = wanted()
+    if mode == "python":
+        return False
+    if body_layout is None or not chipmunk.FAST:
+        why = "pymunk's cffi binding or its bodies' layout was not found"
+    else:
+        if not _Built.tried:
+            _build()
+        if _Built.kernel is not None:
+            return True
+        why = _Built.why_not
+    if mode == "numba":
+        raise RuntimeError(f"{ENV}=numba, but there is no compiled loop: {why}")
+    return False
+
+
+def prepare_loop() -> str:
+    """Build (or load) the compiled loop now, as the first ``TrialBatch`` would, and say
+    which loop a batch built now runs: ``"numba"`` or ``"python"``."""
+    from arena_core.batch.batch_physics import BODY_LAYOUT
+
+    return "numba" if compiled(BODY_LAYOUT) else "python"
+
+
+def loop_kind() -> dict[str, object]:
+    """What this process's compiled loop is: built or not, why not, its build time (s:
+    numba's import, the compile or the cache's load, the check) and the calls made."""
+    return {
+        "tried": _Built.tried,
+        "compiled": _Built.kernel is not None,
+        "why_not": _Built.why_not,
+        "build_s": _Built.build_s,
+        "calls": _Built.calls,
+    }
+
+
+def needs_pymunk(space: Any) -> bool:
+    """Whether ``space``'s next step must be pymunk's ``Space.step`` (``chipmunk.stepper``'s
+    test: bodies to check, additions or removals deferred, post-step callbacks)."""
+    return bool(
+        space._bodies_to_check
+        or space._add_later
+        or space._remove_later
+        or space._removed_shapes
+        or space._post_step_callbacks
+    )
+
+
+def addresses(tb: TrialBatch, slot: int) -> None:
+    """Record ``slot``'s space and bodies by address, for the compiled loop."""
+    from pymunk._chipmunk import ffi
+
+    s = tb.slots[slot]
+    assert s is not None
+    b = s.bodies
+    tb._space_at[slot] = int(ffi.cast("uintptr_t", b.space._space))
+    for i, body in enumerate((b.striker, b.keeper, b.ball)):
+        tb._body_at[slot, i] = int(ffi.cast("uintptr_t", body._body))
+
+
+def _due(s: _Slot, last: float) -> bool:
+    """Whether ``TrialBatch._timed_commands`` acts at a substep time up to ``last`` (the
+    tick's substep times ``start + k * h`` only grow with k)."""
+    kick_t = s.kick_contact_t
+    if kick_t is not None and s.referee.contact_t is None and last >= kick_t:
+        return True
+    land = s.dive_land_t
+    if land is not None and last >= land:
+        return True
+    free = s.striker_unfreeze_t
+    return free is not None and last >= free
+
+
+def physics_compiled(
+    tb: TrialBatch,
+    idx: np.ndarray,
+    vel_x: np.ndarray,
+    vel_y: np.ndarray,
+    w: np.ndarray,
+    set_w: np.ndarray,
+    t0: np.ndarray,
+) -> np.ndarray:
+    """The new (m, 11) state of the slots ``idx``: the compiled loop for the slots that
+    step straight through ``cpSpaceStep``, Python's for the rest (a timed command due
+    between the substeps, a step that pymunk's own ``Space.step`` must take)."""
+    from arena_core.batch.batch_physics import physics_rows
+
+    slow = tb.dirty[idx]
+    timed = tb.timed[idx]
+    if timed.any():
+        # a timed command pending but none due in this tick's substeps: the Python
+        # loop's _timed_commands would change nothing, so the compiled loop steps it
+        last_k = (tb._substeps - 1) * tb._h
+        for r in np.flatnonzero(timed).tolist():
+            s = tb.slots[int(idx[r])]
+            assert s is not None
+            if _due(s, float(t0[idx[r]]) + last_k):
+                slow[r] = True
+    out = np.empty((idx.size, 11))
+    _Built.kernel(
+        _Built.step_fn,
+        idx,
+        ~slow,
+        tb._space_at,
+        tb._body_at,
+        vel_x,
+        vel_y,
+        w,
+        set_w,
+        tb._substeps,
+        tb._h,
+        tb._decel,
+        tb._byte_layout,
+        out,
+    )
+    _Built.calls += 1
+    if slow.any():
+        physics_rows(tb, idx, np.flatnonzero(slow), vel_x, vel_y, w, set_w, t0, out)
+    return out
