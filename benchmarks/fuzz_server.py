@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/fuzz_server.py [--messages 100000] [--seed 1]
         [--workers 4] [--batch 25] [--rest-examples 100] [--rest-timeout 3600] [--no-rest]
-        [--report-every 5000] [--max-seconds S]
+        [--report-every 5000] [--max-seconds S] [--tracemalloc FILE]
 
 (``make fuzz`` runs it at the default size.) The server runs in its own process,
 as ``arena serve`` with the fuzz tests' widened per-connection budgets
@@ -28,7 +28,10 @@ Printed: the messages sent per place, the answers the docs do not allow
 start, every ``--report-every`` messages and at the end; all before the REST
 step (so that a Schemathesis timeout never loses them), then its failures.
 Exit status 1 if any target is missed. ``--max-seconds`` ends the websocket part
-early (the figures are then those of the messages sent so far).
+early (the figures are then those of the messages sent so far). ``--tracemalloc
+FILE`` runs the server with ``ARENA_TRACEMALLOC=FILE`` (server/heap_trace.py) and
+asks it for a report (``SIGUSR1``) at the start and at every ``--report-every``:
+what grew, by traceback (the server runs slower, traced).
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ import math
 import multiprocessing as mp
 import os
 import queue
+import signal
 import subprocess
 import sys
 import tempfile
@@ -50,13 +54,13 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import HealthCheck, Phase, given, seed, settings
 from hypothesis import strategies as st
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from arena_core.protocol import ErrorMsg
-from server import admission
+from server import admission, heap_trace
 from tests.fuzz import oracle, serve_process
 from tests.fuzz.messages import Probe, probe
 from tests.fuzz.sessions import Misfit, Player, Spectator, first, kind_of
@@ -195,7 +199,7 @@ def worker(
         max_examples=2 * math.ceil(share / batch) + 10,  # ended by Stop once share is sent
         database=None,
         deadline=None,
-        phases=["generate"],  # count every case; a misfit is recorded, not shrunk
+        phases=[Phase.generate],  # count every case; a misfit is recorded, not shrunk
         suppress_health_check=list(HealthCheck),
     )
     @given(st.lists(probe(), min_size=batch, max_size=batch))
@@ -219,6 +223,28 @@ def worker(
         results.put(run.figures)
 
 
+CHECKPOINTS = (5_000, 20_000, 50_000, 100_000)  # the RSS plateau's figures (issue 23)
+
+
+def rss_checkpoints(rss: list[tuple[int, int]], end_kib: int) -> str:
+    """The RSS at the first sample at or past each of ``CHECKPOINTS`` reached, at the end, and
+    its growth from the first checkpoint on (the first matches' and records' warm-up before)."""
+    got = []
+    for c in CHECKPOINTS:
+        at = next(((n, kib) for n, kib in rss if n >= c), None)
+        if at is not None:
+            got.append((c, at[1]))
+    if not got:
+        return f"RSS checkpoints: none reached; end {end_kib / 1024:.1f} MiB"
+    later = [kib for n, kib in rss if n >= got[0][0]] + [end_kib]
+    return (
+        "RSS checkpoints (MiB): "
+        + ", ".join(f"{c}: {kib / 1024:.1f}" for c, kib in got)
+        + f", end {end_kib / 1024:.1f}; from {got[0][0]} on: {min(later) / 1024:.1f}-"
+        f"{max(later) / 1024:.1f}, end minus first {(end_kib - got[0][1]) / 1024:+.1f}"
+    )
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--messages", type=int, default=100_000)
@@ -232,11 +258,16 @@ def main() -> int:
     )
     ap.add_argument("--report-every", type=int, default=5000)
     ap.add_argument("--max-seconds", type=float, default=None)
+    ap.add_argument(
+        "--tracemalloc", type=Path, default=None, help="the server's heap reports to this file"
+    )
     args = ap.parse_args()
     if args.messages < 1 or args.workers < 1:
         ap.error("--messages and --workers must be at least 1")
 
     tmp = Path(tempfile.mkdtemp(prefix="arena_fuzz_"))
+    if args.tracemalloc is not None:
+        os.environ[heap_trace.ENV] = str(args.tracemalloc.resolve())
     # the watched match waits for its human seat all run long: past the default hour of
     # waiting_expiry_s it ended, and every later probe was answered match_not_found
     server = serve_process.start(
@@ -251,6 +282,9 @@ def main() -> int:
         match_id = r.json()["id"]
         rss = [(0, server.rss_kib())]
         print(f"RSS at the start: {rss[0][1] / 1024:.1f} MiB", flush=True)
+        heap_report = args.tracemalloc is not None
+        if heap_report:
+            server.proc.send_signal(signal.SIGUSR1)
         ctx = mp.get_context("fork")
         progress, misfits = ctx.Value("q", 0), ctx.Value("q", 0)
         stop, results = ctx.Event(), ctx.Queue()
@@ -286,6 +320,8 @@ def main() -> int:
             n = progress.value
             while n >= next_report:
                 rss.append((n, server.rss_kib()))
+                if heap_report:
+                    server.proc.send_signal(signal.SIGUSR1)
                 elapsed = time.monotonic() - t0
                 load = os.getloadavg()
                 print(
@@ -344,6 +380,7 @@ def main() -> int:
             + ", ".join(f"{n}: {kib / 1024:.1f}" for n, kib in rss),
             flush=True,
         )
+        print(rss_checkpoints(rss, end_rss), flush=True)
         missed = bool(n_misfits or parse_errors or parse_misfits or tracebacks or crashed or lost)
         if not args.no_rest:
             t = time.monotonic()

@@ -7,8 +7,10 @@ match, closes the connections (1001) and finishes the queued writes.
 
 from __future__ import annotations
 
+import asyncio
 import gc
 import logging
+import signal
 import sys
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -24,6 +26,7 @@ from arena_core.protocol import PROTOCOL_VERSION, CloseCode
 from server import access, api, api_document, lobby_feed, operator_api, study_api, study_export_api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
+from server.heap_trace import HeapTrace
 from server.hub import MatchHub
 from server.records import Records
 from server.settings import ServerSettings
@@ -80,6 +83,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        heap = HeapTrace.from_env()  # ARENA_TRACEMALLOC=FILE: the operator's memory probe
+        if heap is not None:
+            asyncio.get_running_loop().add_signal_handler(signal.SIGUSR1, heap.report)
         records = Records(settings.db_path)
         records.open()
         hub = MatchHub(settings, records)
@@ -100,6 +106,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 for c in m.rules.roster.clients():
                     c.close(CloseCode.GOING_AWAY, "server shutting down")
             records.close()
+            if heap is not None:
+                heap.report("shutdown")
+                heap.stop()
 
     app = FastAPI(
         title="Shaping Arena",

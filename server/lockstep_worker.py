@@ -229,7 +229,7 @@ class WorkerMatch(Match):
             _, _, row, result, misses = msg
             self.rules.results.append(result)
             fut = self.records.add_trial(row)
-            self._pending_records.append(self._acknowledge(fut, result, misses))
+            self._record_pending(self._acknowledge(fut, result, misses))
         elif kind == "finished":
             _, _, reason, trial_index = msg
             rules = self.rules

@@ -151,12 +151,19 @@ class Match:
                     self.records.add_event(self.id, trial, tick, kind, detail)
                 case RecordTrial(row, result, misses):
                     fut = self.records.add_trial(row)
-                    self._pending_records.append(self._acknowledge(fut, result, misses))
+                    self._record_pending(self._acknowledge(fut, result, misses))
                 case RecordStart():
                     self.records.start_match(self.id)
                 case StopMatch():  # the rules ended the match (a seat abandoned)
                     self._end.set()
                     self._unpaused.set()
+
+    def _record_pending(self, ack: asyncio.Future[None]) -> None:
+        """Keep ``ack`` until it is done, and only the writes not acknowledged yet: a done one
+        kept its Task, coroutine and Context for the match's life (a 1000-trial match held
+        1000 of them; issue 23's fuzz run, docs/server.md "Memory")."""
+        self._pending_records = [f for f in self._pending_records if not f.done()]
+        self._pending_records.append(ack)
 
     def _set_timer(self, key: str, at: float) -> None:
         old = self._timers.pop(key, None)

@@ -166,7 +166,7 @@ ODD_TEXT = (
     '"\\x41"',  # an escape JSON does not have
     '"unterminated',
 )
-OTHER_TYPES = (None, True, False, 0, -1, 1.5, "", "x", [], {}, [1, "a"], {"a": 1})
+OTHER_TYPES: tuple[Any, ...] = (None, True, False, 0, -1, 1.5, "", "x", [], {}, [1, "a"], {"a": 1})
 
 
 def _paths(value: Any, at: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:

@@ -138,7 +138,7 @@ class WireClient:
 
     def recv_until(self, pred: Any) -> list[Any]:
         """Messages up to and including the first for which ``pred`` holds (or the close)."""
-        out = []
+        out: list[Any] = []
         while True:
             m = self.recv()
             if m is None:

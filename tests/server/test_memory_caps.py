@@ -1,0 +1,112 @@
+"""What the server keeps in memory stays at its caps (docs/server.md, "Memory").
+
+Issue 23's fuzz run: a lockstep match kept every trial's acknowledged write (its Task,
+coroutine and Context) until it ended, 1000 of them in a 1000-trial match. And the
+operator's memory probe (``ARENA_TRACEMALLOC``, server/heap_trace.py) on a real
+``arena serve``: a report at ``SIGUSR1`` and one at shutdown.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import httpx
+import pytest
+
+from server import heap_trace
+from server.heap_trace import HeapTrace
+from tests.loopback import start_serve_process
+from tests.server.conftest import TEST_SETTINGS, start_server
+
+TRIALS = 12
+AGENTS = {
+    "striker": {"kind": "agent", "agent": "feint"},
+    "keeper": {"kind": "agent", "agent": "hag"},
+}
+
+
+@pytest.mark.parametrize("worker", [True, False], ids=["worker", "on_loop"])
+def test_a_match_keeps_only_the_writes_not_acknowledged_yet(tmp_path: Path, worker: bool) -> None:
+    live = start_server(tmp_path / "arena.sqlite3", replace(TEST_SETTINGS, lockstep_worker=worker))
+    try:
+        m = live.create(trials=TRIALS, clock="lockstep", seed=3, time_limit_s=12.0, **AGENTS)
+        match = live.hub.get(m["id"])
+        assert match is not None
+        end = time.monotonic() + 120
+        while httpx.get(f"{live.http}/api/matches/{m['id']}").json()["status"] != "ended":
+            assert time.monotonic() < end, "the match did not end"
+            time.sleep(0.05)
+        rows = httpx.get(f"{live.http}/api/matches/{m['id']}/trials").json()
+        assert len(rows) == TRIALS  # every trial stored and acknowledged
+        assert len(match.rules.results) == TRIALS
+        # the last write's acknowledgement at most, not one a trial (12 before the cap)
+        assert len(match._pending_records) <= 1
+        assert all(f.done() for f in match._pending_records)
+    finally:
+        live.stop()
+
+
+def _kept_here() -> list[bytes]:
+    return [bytes(1000) + str(i).encode() for i in range(3000)]
+
+
+def test_a_report_names_what_grew(tmp_path: Path) -> None:
+    trace = HeapTrace(tmp_path / "heap.txt", frames=5)
+    trace.start()
+    try:
+        first = trace.report("first")
+        kept = _kept_here()  # about 3 MB kept between the two reports
+        second = trace.report("second")
+    finally:
+        trace.stop()
+    assert len(kept) == 3000
+    assert "=== report 1 (first)" in first and "largest now" in first
+    assert "since the first report" in second
+    grew = second.split("grew most", 1)[1]
+    top = grew.split("KiB", 1)[0]  # the first (biggest) growth's size
+    assert float(top.split()[-1]) > 2900  # KiB
+    assert "_kept_here" in grew.split("\n +")[0] or "test_memory_caps.py" in grew[:600]
+    text = (tmp_path / "heap.txt").read_text()
+    assert text == first + second
+    for name in ("rss_kib", "rss_after_malloc_trim_kib", "python_blocks", "traced_kib"):
+        assert f"\n{name} " in first
+
+
+def test_bad_frames_setting_is_refused(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv(heap_trace.ENV, str(tmp_path / "heap.txt"))
+    monkeypatch.setenv(heap_trace.FRAMES_ENV, "many")
+    with pytest.raises(ValueError, match="ARENA_TRACEMALLOC_FRAMES must be an integer"):
+        HeapTrace.from_env()
+    monkeypatch.setenv(heap_trace.FRAMES_ENV, "-1")
+    with pytest.raises(ValueError, match="0 \\(no tracing\\) or more"):
+        HeapTrace.from_env()
+    monkeypatch.delenv(heap_trace.ENV)
+    assert HeapTrace.from_env() is None
+
+
+def test_arena_serve_reports_on_sigusr1_and_at_shutdown(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    out = tmp_path / "heap.txt"
+    monkeypatch.setenv(heap_trace.ENV, str(out))
+    monkeypatch.setenv(heap_trace.FRAMES_ENV, "0")  # the figures alone: cheap
+    proc, url = start_serve_process(tmp_path / "arena.sqlite3", tmp_path / "serve.log")
+    try:
+        proc.send_signal(signal.SIGUSR1)
+        end = time.monotonic() + 30
+        while "=== report 1 (SIGUSR1)" not in out.read_text():
+            assert time.monotonic() < end, (tmp_path / "serve.log").read_text()
+            time.sleep(0.05)
+        assert httpx.get(f"{url}/api/health", timeout=10).status_code == 200  # still serving
+    finally:
+        proc.terminate()
+        proc.wait(30)
+    text = out.read_text()
+    assert "=== report 2 (shutdown)" in text
+    assert "traced_kib" not in text  # frames 0: no tracing
+    for name in ("rss_kib", "rss_after_malloc_trim_kib", "python_blocks", "pymalloc_arenas"):
+        assert f"\n{name} " in text
+    assert "Traceback" not in (tmp_path / "serve.log").read_text()
