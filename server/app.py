@@ -22,7 +22,9 @@ from fastapi.staticfiles import StaticFiles
 from starlette.middleware.trustedhost import TrustedHostMiddleware
 
 from agents import registry
+from arena_core.geometry import DEFAULT_GEOMETRY
 from arena_core.protocol import PROTOCOL_VERSION, CloseCode
+from arena_core.types import Role
 from server import access, api, api_document, lobby_feed, operator_api, study_api, study_export_api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
@@ -59,6 +61,20 @@ FULL_COLLECTION_EVERY = 1000
 SWITCH_INTERVAL_S = 0.0002
 
 
+def warm_agents() -> None:
+    """Build a BIS striker's model once, before the first match: its first ``reset`` in a
+    process imports numba and scipy's cython_special and loads Algorithm 1's compiled
+    passes (1-2 s; 3-5 s the first time a checkout compiles them), which in a match
+    would stall every realtime tick on the loop. Done before ``tune_runtime`` so that
+    what it loads is frozen out of the garbage collector's full collections too."""
+    if "bis" not in registry.names():
+        return
+    try:
+        registry.make_agent("bis", Role.STRIKER, None).reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+    except Exception as e:  # a broken install plays on; its first BIS match says why
+        log.warning("could not prepare the BIS striker: %s", e)
+
+
 def tune_runtime() -> None:
     """Garbage collector and GIL settings for the tick loop (process-wide)."""
     gen0, gen1, _ = gc.get_threshold()
@@ -93,6 +109,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         app.state.hub = hub
         app.state.watchers = Watchers(app.state.faults)
         registry.names()  # import the optional agents now, not in the first match's tick
+        warm_agents()
         tune_runtime()
         if settings.exhibition:
             hub.start_exhibition()
