@@ -52,6 +52,9 @@ def main() -> None:
     params, _, delta = variant_settings(None)
     templates = load_default() if delta is None else relearned(delta)
     model = ShapingModel(templates, params)
+    t0 = time.perf_counter()
+    model._sampler.wait_compiled()  # loaded in the background: wait, so as to time it
+    waited = time.perf_counter() - t0
     rng = np.random.default_rng(0)
     states = states_met()
     for z in states[:50]:  # warm-up
@@ -87,7 +90,8 @@ def main() -> None:
         learn(demos)
         learn_s.append(time.perf_counter() - t0)
     s = templates.summary()
-    print(f"passes compiled (agents/bis/compiled.py): {model._sampler.compiled}")
+    print(f"passes compiled (agents/bis/compiled.py): {model._sampler.compiled} "
+          f"(waited {waited:.2f} s for the load)")  # fmt: skip
     print(f"templates: {s['demonstrations']} demonstrations, {s['tactics']} tactics, "
           f"{s['regions']} regions, {s['target_regions']} target regions")  # fmt: skip
     print(f"decision (Algorithm 1 + eqs 7-12), {len(ms)} decisions: "

@@ -363,3 +363,28 @@ def kernel_agrees(w_t: np.ndarray, seg_weight: np.ndarray, resp_pad: np.ndarray,
     rows = resp_pad[np.arange(n_t)[:, None], picks]  # (T, S, 3)
     ref = (seg_weight[:, None, :] @ rows)[:, 0, :]
     return bool(np.array_equal(vecmat(seg_weight, np.ascontiguousarray(rows)), ref))
+
+
+def warm() -> None:
+    """Compile (or read from numba's cache) every function here, on small inputs of the
+    sampler's types, so that no decision waits for it (``sampling.kernel`` runs this in a
+    thread of its own). The inputs are a consistent 2-region, 1-tactic problem."""
+    i8 = np.int64
+    gemm_fma(np.zeros((2, 6)), np.zeros((6, 2)))
+    vecmat(np.zeros((1, 2)), np.zeros((1, 2, 3)))
+    ndtr_many(NDTR, np.zeros(2))
+    w_t = np.zeros((6, 6))
+    striker = np.zeros((5, 1))
+    chain = striker_chain(w_t, striker)
+    shot = np.ones((10, 1))
+    empty = np.zeros(0)
+    out = [np.zeros((1, 1), dtype=i8) for _ in range(3)]
+    run_passes(
+        NDTR, 0, np.zeros(3), np.zeros((1, 1)), np.zeros((1, 1, 1)),
+        np.full((2, 1), 2.0), np.zeros((2, 1), dtype=i8), np.ones(1, dtype=i8),
+        np.zeros((1, 1, 3)), np.ones((1, 1)), True, striker, chain, w_t, np.zeros(6), 6,
+        0, empty, empty.copy(), empty.copy(), empty.copy(),
+        np.zeros(2), np.zeros(2), np.zeros(2), np.ones(2), np.zeros(2),
+        np.array([False, True]), np.array([True, False]), shot, 2, np.zeros(2), np.ones(2),
+        1.0, 0.5, True, True, False, out[0], out[1], out[2], np.zeros(1, dtype=i8),
+    )  # fmt: skip

@@ -26,7 +26,10 @@ whether this sampler uses it).
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import os
+import threading
 from functools import partial
 from typing import TYPE_CHECKING, Any
 
@@ -38,6 +41,66 @@ if TYPE_CHECKING:
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
+
+# The compiled passes' module, loaded once per process in a background thread
+# (importing numba and scipy's cython_special and reading numba's cache take
+# 1-2 s, a first compile 5-12 s: a decision must not wait for that, e.g. a
+# lockstep seat's 1 s deadline). The sequences are the same either way.
+_kernel_module: Any = None
+_kernel_ready = threading.Event()
+_kernel_lock = threading.Lock()
+_kernel_thread: threading.Thread | None = None
+kernel_failure: str | None = None  # why the compiled passes could not be loaded, if they could not
+
+
+def kernel_wanted() -> bool:
+    """numba importable and ``ARENA_BIS_KERNEL`` not ``python`` (without importing it)."""
+    return (
+        os.environ.get("ARENA_BIS_KERNEL", "") != "python"
+        and importlib.util.find_spec("numba") is not None
+    )
+
+
+def _load_kernel() -> None:
+    global _kernel_module, kernel_failure
+    try:
+        from agents.bis import compiled
+
+        if compiled.enabled() and compiled.NDTR is not None:
+            compiled.warm()
+            _kernel_module = compiled
+    except Exception as e:  # a broken numba install: the numpy passes, and why
+        kernel_failure = f"{type(e).__name__}: {e}"
+        _kernel_module = None
+    finally:
+        _kernel_ready.set()
+
+
+def kernel(wait: float | None = 0.0) -> Any:
+    """agents.bis.compiled once loaded, None while it loads, False when it cannot be.
+
+    The first call starts the load in a thread of its own (not a daemon: a process
+    does not exit in the middle of a compile). ``wait``: seconds to wait for it
+    (None: until it is loaded). A process forked while it loads (a pool worker)
+    has no loading thread: it keeps the numpy passes.
+    """
+    global _kernel_thread
+    if os.environ.get("ARENA_BIS_KERNEL", "") == "python":
+        return False
+    if not _kernel_ready.is_set():
+        with _kernel_lock:
+            if _kernel_thread is None:
+                if not kernel_wanted():
+                    return False
+                _kernel_thread = threading.Thread(
+                    target=_load_kernel, name="bis-compiled-passes", daemon=False
+                )
+                _kernel_thread.start()
+        if wait is None or wait > 0:
+            _kernel_ready.wait(wait)
+        if not _kernel_ready.is_set():
+            return None
+    return _kernel_module if _kernel_module is not None else False
 
 
 class PassSampler:
@@ -84,49 +147,59 @@ class PassSampler:
         self.sign4 = np.array([[-1.0], [1.0], [-1.0], [1.0]])
         self._gain = math.nan
         self._shot = np.zeros((10, 0))
-        # The compiled passes (agents/bis/compiled.py), when numba is there and its
-        # products equal numpy's here (imported only then: numba loads in ~0.5 s).
+        # The compiled passes (agents/bis/compiled.py): loaded in the background
+        # (``kernel``); the first decision after that checks that its products equal
+        # numpy's here (``_try_compiled``), and the numpy passes serve until then.
         self.compiled = False
-        if self.supports:
-            from agents.bis import compiled
+        self._checked = not self.supports or kernel() is False
+        self._b = np.ascontiguousarray(b)
 
-            if compiled.enabled():
-                self.compiled = compiled.kernel_agrees(
-                    self.w_t, model._seg_weight, model._resp_pad, model.params.n_s
-                )
-            if self.compiled:
-                self._run = compiled.run_passes
-                self._ndtr = compiled.NDTR
-                self._b = np.ascontiguousarray(b)
-                self._chain = compiled.striker_chain(self.w_t, self.striker)
-                self._os_lo = int(os_at.start) if isinstance(os_at, slice) else 0
-                self._os_flat = [
-                    np.ascontiguousarray(a, dtype=float)
-                    for a in (g._os_side, g._os_floor_eps, g._os_mu, g._os_ww)
-                ]
-                self._side = np.ascontiguousarray(g.side, dtype=float)
-                self._floor_eps = np.ascontiguousarray(g.floor_eps, dtype=float)
-                self._flat = [
-                    np.ascontiguousarray(a[:, 0])
-                    for a in (self.log_norm, self.no_tactics, self.target_only)
-                ]
+    def _try_compiled(self, wait: float | None = 0.0) -> None:
+        """Use the compiled passes if loaded (waiting up to ``wait`` s; None: until it is)."""
+        k = kernel(wait)
+        if k is None:
+            return  # still loading: the numpy passes this time
+        self._checked = True
+        if k is False:
+            return
+        m, g = self.m, self.m.gauss
+        if not k.kernel_agrees(self.w_t, m._seg_weight, m._resp_pad, m.params.n_s):
+            return
+        self._run = k.run_passes
+        self._ndtr = k.NDTR
+        self._chain = k.striker_chain(self.w_t, self.striker)
+        os_at = self.os_at
+        self._os_lo = int(os_at.start) if isinstance(os_at, slice) else 0
+        self._os_flat = [
+            np.ascontiguousarray(a, dtype=float)
+            for a in (g._os_side, g._os_floor_eps, g._os_mu, g._os_ww)
+        ]
+        self._side = np.ascontiguousarray(g.side, dtype=float)
+        self._floor_eps = np.ascontiguousarray(g.floor_eps, dtype=float)
+        flat = (self.log_norm, self.no_tactics, self.target_only)
+        self._flat = [np.ascontiguousarray(a[:, 0]) for a in flat]
+        self.compiled = True
+
+    def wait_compiled(self, timeout: float | None = None) -> bool:
+        """Wait for the compiled passes (benchmarks, tests); whether this sampler uses them."""
+        if not self._checked:
+            self._try_compiled(timeout)
+        return self.compiled
 
     def __getstate__(self) -> dict[str, Any]:
-        """Picklable (a model is copied and sent to workers): without the ctypes pointer."""
+        """Picklable (a model is copied and sent to workers): without the ctypes pointer;
+        the copy checks the compiled passes again at its first decision."""
         state = self.__dict__.copy()
-        state.pop("_run", None)
-        state.pop("_ndtr", None)
+        for key in ("_run", "_ndtr"):
+            state.pop(key, None)
+        state["compiled"] = False
+        state["_checked"] = not self.supports
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        if self.compiled:  # the compiled passes again, if this process can run them
-            from agents.bis import compiled
-
-            self.compiled = compiled.enabled() and compiled.NDTR is not None
-            if self.compiled:
-                self._run = compiled.run_passes
-                self._ndtr = compiled.NDTR
+        if not self._checked and kernel() is False:
+            self._checked = True
 
     def _shot_table(self) -> np.ndarray:
         """(10, tactics): y_s, sd_e, w, -w, w, -w, top, bottom, top, bottom of each tactic.
@@ -155,6 +228,8 @@ class PassSampler:
         u_resp = rng.random((p.l_s, n, m._max_segments))
         if not m._extendable[first]:
             return [() for _ in range(n)]
+        if not self._checked:
+            self._try_compiled()
         if self.compiled:
             return self._sample_compiled(z, first, u_t, u_resp)
         u_tactic = u_t[:, :, None]

@@ -5,8 +5,10 @@ compiled call. These tests compare it with the numpy passes it replaces (the
 same sampler with ``compiled`` off) and with ``sample_plain``: the sequences,
 their Step type, and the generator's state after each decision, through the
 belief updates that change the tables, with a keeper believed to dive and not.
-The products whose rounding depends on the machine are checked at
-construction (``kernel_agrees``); a test shows that check can say no.
+The products whose rounding depends on the machine are checked before the
+compiled passes are used (``kernel_agrees``); a test shows that check can say
+no. The compiled module loads in a background thread (``sampling.kernel``): the
+numpy passes decide until it is there, so these tests wait for it.
 """
 
 from __future__ import annotations
@@ -17,13 +19,19 @@ import pickle
 import numpy as np
 import pytest
 
-from agents.bis import compiled
+from agents.bis import compiled, sampling
 from agents.bis.shaping import ShapingModel, ShapingParams, Step
 from agents.bis.templates import load_default
 
 needs_numba = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed, or ARENA_BIS_KERNEL=python"
 )
+
+
+def _model(params: ShapingParams | None = None) -> ShapingModel:
+    m = ShapingModel(load_default(), params)
+    assert m._sampler.wait_compiled(timeout=120.0)
+    return m
 
 
 def _states(m: ShapingModel, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -54,8 +62,7 @@ def _compare(m: ShapingModel, zs: np.ndarray, seed: int, start: int | None = Non
 @needs_numba
 def test_the_compiled_passes_are_taken_when_numba_is_there(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("ARENA_BIS_KERNEL", raising=False)
-    m = ShapingModel(load_default())
-    assert m._sampler.compiled
+    m = _model()
     called = []
     run = m._sampler._run
 
@@ -73,7 +80,10 @@ def test_arena_bis_kernel_python_turns_it_off(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setenv("ARENA_BIS_KERNEL", "python")
     assert not compiled.enabled()
     m = ShapingModel(load_default())
-    assert m._sampler.supports and not m._sampler.compiled
+    assert m._sampler.supports and not m._sampler.wait_compiled(timeout=5.0)
+    z = np.array([r.mean for r in m.templates.regions])[int(np.flatnonzero(m._extendable)[0])]
+    assert any(m.sample(z, np.random.default_rng(0)))
+    assert not m._sampler.compiled
 
 
 @needs_numba
@@ -81,8 +91,7 @@ def test_arena_bis_kernel_python_turns_it_off(monkeypatch: pytest.MonkeyPatch) -
 def test_the_compiled_passes_make_the_numpy_sequences(dive: float) -> None:
     """Through eq. 14 (the tactic CDFs), eq. 13 (the response counts and the reach gain,
     so the walk), and a keeper believed not to dive (the shot test's four edges)."""
-    m = ShapingModel(load_default())
-    assert m._sampler.compiled
+    m = _model()
     m.dive_belief = dive
     rng = np.random.default_rng(21)
     full = 0
@@ -107,18 +116,17 @@ def test_the_compiled_passes_make_the_numpy_sequences(dive: float) -> None:
 
 @needs_numba
 def test_the_compiled_passes_from_a_start_without_the_open_shot_and_two_sided() -> None:
-    m = ShapingModel(load_default())
+    m = _model()
     rng = np.random.default_rng(4)
     zs = _states(m, rng, 20)
     assert _compare(m, zs, 1, start=int(np.flatnonzero(m._extendable)[0])) > 0
     assert _compare(m, zs[:3], 2, start=int(np.flatnonzero(m.is_target)[0])) == 0
     m._open = False
     assert _compare(m, zs, 3) > 0
-    two = ShapingModel(load_default(), ShapingParams(one_sided=False))
-    assert two._sampler.compiled and not two._sampler.has_os
+    two = _model(ShapingParams(one_sided=False))
+    assert not two._sampler.has_os
     assert _compare(two, _states(two, np.random.default_rng(6), 20), 4) > 0
-    seven = ShapingModel(load_default(), ShapingParams(n_s=7, l_s=4))
-    assert seven._sampler.compiled
+    seven = _model(ShapingParams(n_s=7, l_s=4))
     assert _compare(seven, _states(seven, np.random.default_rng(7), 20), 5) > 0
 
 
@@ -126,7 +134,7 @@ def test_the_compiled_passes_from_a_start_without_the_open_shot_and_two_sided() 
 def test_kernel_agrees_can_say_no() -> None:
     """One sequence: numpy's product is a matrix-vector one (another BLAS kernel), whose
     rounding the compiled FMA chain does not reproduce, and the check sees it."""
-    m = ShapingModel(load_default())
+    m = _model()
     s = m._sampler
     assert compiled.kernel_agrees(s.w_t, m._seg_weight, m._resp_pad, m.params.n_s)
     assert not compiled.kernel_agrees(s.w_t, m._seg_weight, m._resp_pad, 1)
@@ -157,11 +165,44 @@ def test_the_compiled_products_by_hand() -> None:
 @needs_numba
 def test_a_model_with_compiled_passes_pickles_and_copies() -> None:
     """The ctypes pointer is not pickled; the copy runs the compiled passes again."""
-    m = ShapingModel(load_default())
+    m = _model()
     zs = _states(m, np.random.default_rng(8), 10)
     for other in (pickle.loads(pickle.dumps(m)), copy.deepcopy(m)):
-        assert other._sampler.compiled and other._sampler.m is other
+        assert other._sampler.m is other and not other._sampler.compiled
         for i, z in enumerate(zs):
             assert other.sample(z, np.random.default_rng(i)) == m.sample(
                 z, np.random.default_rng(i)
             )
+        assert other._sampler.compiled  # checked again at its first decision
+
+
+@needs_numba
+def test_the_numpy_passes_decide_until_the_compiled_ones_are_loaded(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """While ``kernel`` says it is loading, a model decides with the numpy passes; the first
+    decision after the load switches to the compiled ones (the same sequences)."""
+    m = _model()
+    loading = ShapingModel(load_default())
+    monkeypatch.setattr(sampling, "kernel", lambda wait=0.0: None)
+    loading._sampler._checked = False
+    loading._sampler.compiled = False
+    zs = _states(m, np.random.default_rng(9), 8)
+    for i, z in enumerate(zs[:4]):
+        assert loading.sample(z, np.random.default_rng(i)) == m.sample(z, np.random.default_rng(i))
+    assert not loading._sampler.compiled and not loading._sampler._checked
+    monkeypatch.undo()
+    for i, z in enumerate(zs[4:]):
+        assert loading.sample(z, np.random.default_rng(i)) == m.sample(z, np.random.default_rng(i))
+    assert loading._sampler.compiled
+
+
+@needs_numba
+def test_the_warm_up_compiles_the_signature_the_sampler_calls() -> None:
+    """``compiled.warm`` runs before any decision; a real decision adds no second
+    compiled version of ``run_passes`` (its inputs have the warm-up's types)."""
+    m = _model()
+    z = np.array([r.mean for r in m.templates.regions])[int(np.flatnonzero(m._extendable)[0])]
+    m.dive_belief = 0.5
+    m.sample(z, np.random.default_rng(0))
+    assert len(compiled.run_passes.signatures) == 1
