@@ -1,8 +1,10 @@
 """What the server keeps in memory stays at its caps (docs/server.md, "Memory").
 
 Issue 23's fuzz run: a lockstep match kept every trial's acknowledged write (its Task,
-coroutine and Context) until it ended, 1000 of them in a 1000-trial match. And the
-operator's memory probe (``ARENA_TRACEMALLOC``, server/heap_trace.py) on a real
+coroutine and Context) until it ended, 1000 of them in a 1000-trial match. The other
+caps of that section: an ended match leaves memory after ``ended_match_linger_s``, the
+per-address tables and the listing's cache stay at their sizes. And the operator's
+memory probe (``ARENA_TRACEMALLOC``, server/heap_trace.py) on a real
 ``arena serve``: a report at ``SIGUSR1`` and one at shutdown.
 """
 
@@ -16,8 +18,12 @@ from pathlib import Path
 import httpx
 import pytest
 
-from server import heap_trace
+from server import heap_trace, match_listing
+from server.access import LoginGuard
+from server.connections import Watchers
 from server.heap_trace import HeapTrace
+from server.settings import ServerSettings
+from server.tick_stats import ClientFaults
 from tests.loopback import start_serve_process
 from tests.server.conftest import TEST_SETTINGS, start_server
 
@@ -110,3 +116,60 @@ def test_arena_serve_reports_on_sigusr1_and_at_shutdown(
     for name in ("rss_kib", "rss_after_malloc_trim_kib", "python_blocks", "pymalloc_arenas"):
         assert f"\n{name} " in text
     assert "Traceback" not in (tmp_path / "serve.log").read_text()
+
+
+def test_an_ended_match_leaves_memory_after_its_linger(tmp_path: Path) -> None:
+    settings = replace(TEST_SETTINGS, ended_match_linger_s=0.3)
+    live = start_server(tmp_path / "arena.sqlite3", settings)
+    try:
+        m = live.create(trials=1, clock="lockstep", seed=1, time_limit_s=12.0, **AGENTS)
+        assert live.hub.get(m["id"]) is not None
+        end = time.monotonic() + 60
+        while live.hub.get(m["id"]) is not None:  # ended, then gone after 0.3 s
+            assert time.monotonic() < end, "the ended match stayed in memory"
+            time.sleep(0.05)
+        assert m["id"] not in live.hub.live
+        info = httpx.get(f"{live.http}/api/matches/{m['id']}").json()  # from the records
+        assert info["status"] == "ended" and len(info["results"]) == 1
+    finally:
+        live.stop()
+
+
+def test_client_faults_remember_at_most_max_keys() -> None:
+    faults = ClientFaults(interval_s=60.0, max_keys=8)
+    for i in range(100):
+        faults.report(f"10.0.0.{i}", "bad_json")
+    assert len(faults._lines) <= 8
+    assert faults.counts["bad_json"] == 100  # every fault counted, whatever is forgotten
+
+
+def test_per_address_budgets_are_capped() -> None:
+    watchers = Watchers(ClientFaults())
+    s = ServerSettings()
+    for i in range(Watchers.MAX_BUDGETS + 10):
+        watchers.take(f"a{i}", 10, s)
+    assert len(watchers.budgets) <= Watchers.MAX_BUDGETS
+    guard = LoginGuard()
+    for i in range(5000):
+        guard.failed(f"b{i}")
+    assert len(guard.failures) <= 4097
+
+
+class _Rows:
+    def match_row(self, match_id: str) -> dict[str, str]:
+        return {"id": match_id, "status": "ended"}
+
+
+class _Hub:
+    records = _Rows()
+
+
+def test_the_listing_keeps_at_most_max_cached_ended_matches(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(match_listing, "MAX_CACHED", 5)
+    monkeypatch.setattr(match_listing, "_encode", lambda info: info.encode())
+    listing = match_listing.MatchListing(lambda hub, row: row["id"])
+    for i in range(20):
+        assert listing._recorded(_Hub(), f"m{i}") == f"m{i}".encode()  # type: ignore[arg-type]
+    assert list(listing._ended) == [f"m{i}" for i in range(15, 20)]  # the newest 5
