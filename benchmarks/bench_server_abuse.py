@@ -57,8 +57,9 @@ beside it (the load drifts over a run), the median of those, for the p99 and for
 the server's CPU a tick. ``--quiet-seconds`` shortens the quiet phases, so that
 more rounds are cheap.
 
-``--pin``: the server (its threads and its lockstep worker) on the first CPU,
-this process (attackers, spectators, the burner) on the others. The attackers
+``--pin``: the server (its threads) on the first CPU, this process (attackers,
+spectators, the burner) and the server's lockstep worker on the others (the worker
+is the server's, but with the server's one CPU it would take the ticks' core). The attackers
 are Python on the server's 2 cores, competing with it for CPU as an attacker on
 another machine does not (the spectators too: in a lab each is its own
 machine). Pinned, what is left is the server's own cost and the kernel's (the
@@ -556,9 +557,10 @@ async def phase(srv: Target, seconds: float, attack: str | None) -> dict[str, An
 
 
 def start_server(args: argparse.Namespace) -> ServerProcess:
-    """``arena serve``; with ``--pin``, on the first CPU (its threads and its lockstep
-    worker inherit it) and this process (the attackers, the spectators, the burner) on
-    the others, as an attacker on another machine would be."""
+    """``arena serve``; with ``--pin``, on the first CPU (its threads inherit it; its
+    lockstep worker is moved off it once started: ``move_children_off``) and this process
+    (the attackers, the spectators, the burner) on the others, as an attacker on another
+    machine would be."""
     if not args.pin:
         return ServerProcess(args.serve)
     cpus = sorted(os.sched_getaffinity(0))
@@ -571,6 +573,20 @@ def start_server(args: argparse.Namespace) -> ServerProcess:
         os.sched_setaffinity(0, set(cpus[1:]))
     print(f"pinned: the server on CPU {cpus[0]}, the attackers and spectators on {cpus[1:]}")
     return process
+
+
+def move_children_off(pid: int) -> list[int]:
+    """The server's child processes (the lockstep worker), every thread of each, onto the
+    CPUs this process has (with ``--pin``, all but the server's): a worker with a core of
+    its own, as on a server machine of more than one core, not sharing the server's one."""
+    cpus = os.sched_getaffinity(0)
+    with open(f"/proc/{pid}/task/{pid}/children") as f:
+        kids = [int(k) for k in f.read().split()]
+    for kid in kids:
+        for task in os.listdir(f"/proc/{kid}/task"):
+            with contextlib.suppress(OSError):
+                os.sched_setaffinity(int(task), cpus)
+    return sorted(cpus)
 
 
 def paired(results: list[tuple[str, dict[str, Any]]], i: int, key: str) -> float:
@@ -612,6 +628,8 @@ async def main(args: argparse.Namespace) -> None:
             record_matches(srv, args.recorded)
         if "lockstep" in args.attacks.split(","):
             warm_lockstep(srv)
+            if args.pin:
+                print(f"pinned: the lockstep worker on {move_children_off(srv.proc.pid)}")
         watchers = [asyncio.create_task(spectate(srv.ws(i), stop)) for i in srv.ids]
         await asyncio.sleep(3.0)  # warm up
         rss0 = rss_mb(srv.proc.pid)

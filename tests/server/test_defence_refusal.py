@@ -15,6 +15,7 @@ import socket
 import struct
 from collections.abc import Iterator
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 
 import httpx
@@ -54,6 +55,10 @@ def cut_for_a_ping_flood(port: int, path: str) -> None:
 def stats(server: LiveServer) -> dict[str, float]:
     out: dict[str, float] = httpx.get(f"{server.http}/api/stats", timeout=30).json()
     return out
+
+
+def refused_at_least(server: LiveServer, n: int) -> bool:
+    return stats(server).get("fault_websocket_refused", 0) >= n
 
 
 def test_a_client_that_comes_straight_back_is_refused_about_once_a_second(
@@ -128,15 +133,10 @@ def test_a_client_that_leaves_before_its_429_frees_its_connection(tmp_path: Path
                     "Sec-WebSocket-Version: 13\r\n\r\n".encode()
                 )
                 held.append(c)
-            wait_for(
-                lambda n=3 * (round_ + 1): stats(s).get("fault_websocket_refused", 0) >= n,
-                10.0,
-                "the handshakes refused (held)",
-            )
+            wait_for(partial(refused_at_least, s, 3 * (round_ + 1)), 10.0, "the 429s held")
             for c in held:  # gone before the answer
-                c.setsockopt(
-                    socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0)
-                )  # a reset
+                linger = struct.pack("ii", 1, 0)  # closed with a reset
+                c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, linger)
                 c.close()
 
         # every slot is given back (once the loop has seen the resets): the address
