@@ -24,6 +24,8 @@ products with numpy's on the model's own matrices, and ``PassSampler`` uses the
 compiled passes only when it agrees (else, and when numba is missing or
 ``ARENA_BIS_KERNEL=python``, the numpy passes). tests/bis/test_compiled.py
 compares whole decisions, sequences and generator state, with the numpy path.
+``agents.bis.sampling.kernel`` imports this module and runs ``warm`` in a
+background thread, so that no decision waits for numba.
 
 The passes are not batched over a leading axis of passes: pass j + 1 draws its
 tactic from the region that pass j's argmax chose and moves the keeper that
