@@ -61,16 +61,26 @@ FULL_COLLECTION_EVERY = 1000
 SWITCH_INTERVAL_S = 0.0002
 
 
+WARM_WAIT_S = 5.0
+"""How long startup waits for BIS's compiled passes (numba) to load; seconds."""
+
+
 def warm_agents() -> None:
-    """Build a BIS striker's model once, before the first match: its first ``reset`` in a
-    process imports numba and scipy's cython_special and loads Algorithm 1's compiled
-    passes (1-2 s; 3-5 s the first time a checkout compiles them), which in a match
-    would stall every realtime tick on the loop. Done before ``tune_runtime`` so that
-    what it loads is frozen out of the garbage collector's full collections too."""
+    """Prepare the BIS striker before the first match. Its first ``reset`` in a process
+    starts loading Algorithm 1's compiled passes in a thread (numba, scipy's
+    cython_special, the cached machine code: 1-2 s; a first compile in a checkout
+    7-12 s), during which it decides with the numpy passes (the same decisions, slower)
+    and the loading thread shares the GIL with the tick loop. So startup waits for the
+    load, at most ``WARM_WAIT_S``, before ``tune_runtime`` freezes what it loaded out of
+    the garbage collector's full collections; a longer compile finishes in the
+    background."""
     if "bis" not in registry.names():
         return
     try:
         registry.make_agent("bis", Role.STRIKER, None).reset(DEFAULT_GEOMETRY, Role.STRIKER, 0)
+        from agents.bis.sampling import kernel
+
+        kernel(wait=WARM_WAIT_S)
     except Exception as e:  # a broken install plays on; its first BIS match says why
         log.warning("could not prepare the BIS striker: %s", e)
 

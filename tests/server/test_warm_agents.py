@@ -1,5 +1,5 @@
 """The server prepares the BIS striker before its first match (server.app.warm_agents):
-a BIS reset in a match then imports nothing and compiles nothing on the tick loop."""
+a BIS reset in a match then imports nothing on the tick loop."""
 
 from __future__ import annotations
 
@@ -17,7 +17,10 @@ CHECK = textwrap.dedent(
     from arena_core.geometry import DEFAULT_GEOMETRY
     from arena_core.types import Role
 
+    from agents.bis.sampling import kernel
+
     warm_agents()
+    kernel(wait=None)  # a cold cache compiles for longer than the server waits
     before = set(sys.modules)
     agent = registry.make_agent("bis", Role.STRIKER, None)
     agent.reset(DEFAULT_GEOMETRY, Role.STRIKER, 7)
