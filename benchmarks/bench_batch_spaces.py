@@ -9,11 +9,18 @@ keeps the positions of the field at the origin (the exactness question): it does
 since x + 20 k rounds otherwise than x.
 
     .venv/bin/python benchmarks/bench_batch_spaces.py --fields 64
+
+``--loop`` measures instead the batch's loop over its spaces (issue 24): a
+``TrialBatch`` of N slots whose robots walk (each its own command, changed every half
+second, no kick), the CPU time a trial-tick of that loop (velocities in, the substeps,
+the ball's friction, the state out) with the compiled loop and with the Python one
+(``ARENA_BATCH_LOOP``), and the floor: the same spaces stepped by ``cpSpaceStep`` alone.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import pymunk
@@ -90,12 +97,63 @@ def run(fields: int, ticks: int) -> None:
     print(f"  a field 40 m along keeps the origin's positions: {base == far} ({base!r}, {far!r})")
 
 
+def run_loop(fields: int, ticks: int) -> None:
+    import numpy as np
+
+    from arena_core.batch import batch_loop, batch_trial
+
+    spent = [0.0]
+
+    def timed(f):  # type: ignore[no-untyped-def]
+        def g(*a, **k):  # type: ignore[no-untyped-def]
+            t = time.process_time()
+            r = f(*a, **k)
+            spent[0] += time.process_time() - t
+            return r
+
+        return g
+
+    batch_loop.physics_compiled = timed(batch_loop.physics_compiled)
+    batch_trial.physics_memory = timed(batch_trial.physics_memory)
+    print(f"{fields} slots, {ticks} ticks of walking robots, CPU time a trial-tick:")
+    for mode in ("python", "numba", "python", "numba"):
+        os.environ[batch_loop.ENV] = mode
+        tb = batch_trial.TrialBatch(fields)
+        for slot in range(fields):
+            tb.start(slot, slot)
+        rng = np.random.default_rng(0)
+        sa, ka = np.zeros((fields, 5)), np.zeros((fields, 5))
+        spent[0] = 0.0
+        for i in range(ticks):
+            if i % 25 == 0:
+                sa[:, :3] = rng.uniform(-0.6, 0.6, (fields, 3))
+                ka[:, :3] = rng.uniform(-0.6, 0.6, (fields, 3))
+            tb.observations()
+            tb.step(sa, ka)
+        loop = spent[0] / (ticks * fields)
+        step_c = chipmunk._lib.cpSpaceStep
+        ptrs = [s.bodies.space._space for s in tb.slots if s is not None]
+        h = tb._h
+        t = time.process_time()
+        for _ in range(ticks):
+            for ptr in ptrs:
+                step_c(ptr, h)
+                step_c(ptr, h)
+        floor = (time.process_time() - t) / (ticks * fields)
+        kind = "compiled" if tb.compiled else "Python"
+        print(f"  {kind:8} loop: {loop * 1e6:6.2f} us; cpSpaceStep alone {floor * 1e6:6.2f} us")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fields", type=int, default=64)
     p.add_argument("--ticks", type=int, default=300)
+    p.add_argument("--loop", action="store_true", help="the batch's loop over its spaces")
     args = p.parse_args()
-    run(args.fields, args.ticks)
+    if args.loop:
+        run_loop(args.fields, args.ticks)
+    else:
+        run(args.fields, args.ticks)
 
 
 if __name__ == "__main__":

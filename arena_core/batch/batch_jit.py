@@ -162,7 +162,12 @@ def hypot_many(x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:  # pragma
 def slots_loop(  # pragma: no cover - compiled
     step_fn: int,
     idx: np.ndarray,
-    fast: np.ndarray,
+    dirty: np.ndarray,
+    timed: np.ndarray,
+    due: np.ndarray,
+    t0: np.ndarray,
+    last_k: float,
+    slow: np.ndarray,
     spaces: np.ndarray,
     bodies: np.ndarray,
     vx: np.ndarray,
@@ -174,10 +179,13 @@ def slots_loop(  # pragma: no cover - compiled
     decel: float,
     offsets: np.ndarray,
     out: np.ndarray,
-) -> None:
-    """For each row r with ``fast[r]``, slot ``idx[r]``: velocities in, the substeps,
-    the ball's friction, ``out[r]`` = striker x y angle, keeper x y angle, ball x y
-    vx vy speed."""
+) -> int:
+    """For each row r, slot ``idx[r]``: velocities in, the substeps, the ball's friction,
+    ``out[r]`` = striker x y angle, keeper x y angle, ball x y vx vy speed; except the
+    rows left to Python (``slow[r]`` set, their number returned): a slot whose next step
+    is pymunk's (``dirty``) or whose timed command falls due in this tick's substeps
+    (``timed`` and ``t0 + last_k >= due``, the substeps' times only growing)."""
+    n_slow = 0
     ov = offsets[0]
     ov1 = ov + 8
     oa = offsets[1]
@@ -185,9 +193,12 @@ def slots_loop(  # pragma: no cover - compiled
     op = offsets[3]
     op1 = op + 8
     for r in range(idx.shape[0]):
-        if not fast[r]:
-            continue
         slot = idx[r]
+        if dirty[slot] or (timed[slot] and t0[slot] + last_k >= due[slot]):
+            slow[r] = True
+            n_slow += 1
+            continue
+        slow[r] = False
         ms = bodies[slot, 0]
         mk = bodies[slot, 1]
         mb = bodies[slot, 2]
@@ -225,3 +236,4 @@ def slots_loop(  # pragma: no cover - compiled
         out[r, 8] = bvx
         out[r, 9] = bvy
         out[r, 10] = sp
+    return n_slow

@@ -21,10 +21,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from arena_core import chipmunk
+from arena_core.batch.batch_physics import physics_rows
 from arena_core.geometry import wrap_angle
 
 if TYPE_CHECKING:
-    from arena_core.batch.batch_trial import TrialBatch, _Slot
+    from arena_core.batch.batch_trial import TrialBatch
 
 ENV = "ARENA_BATCH_LOOP"
 MODES = ("auto", "python", "numba")
@@ -105,10 +106,17 @@ def _build() -> None:
 def _run_empty() -> None:
     """Compile (or load) the loop's one signature with no slot to step."""
     z = np.zeros((1, 2))
+    f = np.zeros(1)
+    b = np.zeros(1, dtype=np.bool_)
     _Built.kernel(
         _Built.step_fn,
-        np.zeros(1, dtype=np.int64),
-        np.zeros(1, dtype=np.bool_),
+        np.zeros(0, dtype=np.int64),
+        b,
+        b,
+        f,
+        f,
+        0.01,
+        b,
         np.zeros(1, dtype=np.int64),
         np.zeros((1, 3), dtype=np.int64),
         z,
@@ -144,7 +152,7 @@ def compiled(body_layout: tuple[int, int, int, int] | None) -> bool:
 def prepare_loop() -> str:
     """Build (or load) the compiled loop now, as the first ``TrialBatch`` would, and say
     which loop a batch built now runs: ``"numba"`` or ``"python"``."""
-    from arena_core.batch.batch_physics import BODY_LAYOUT
+    from arena_core.batch.batch_physics import BODY_LAYOUT  # as patched, in tests
 
     return "numba" if compiled(BODY_LAYOUT) else "python"
 
@@ -185,19 +193,6 @@ def addresses(tb: TrialBatch, slot: int) -> None:
         tb._body_at[slot, i] = int(ffi.cast("uintptr_t", body._body))
 
 
-def _due(s: _Slot, last: float) -> bool:
-    """Whether ``TrialBatch._timed_commands`` acts at a substep time up to ``last`` (the
-    tick's substep times ``start + k * h`` only grow with k)."""
-    kick_t = s.kick_contact_t
-    if kick_t is not None and s.referee.contact_t is None and last >= kick_t:
-        return True
-    land = s.dive_land_t
-    if land is not None and last >= land:
-        return True
-    free = s.striker_unfreeze_t
-    return free is not None and last >= free
-
-
 def physics_compiled(
     tb: TrialBatch,
     idx: np.ndarray,
@@ -210,24 +205,17 @@ def physics_compiled(
     """The new (m, 11) state of the slots ``idx``: the compiled loop for the slots that
     step straight through ``cpSpaceStep``, Python's for the rest (a timed command due
     between the substeps, a step that pymunk's own ``Space.step`` must take)."""
-    from arena_core.batch.batch_physics import physics_rows
-
-    slow = tb.dirty[idx]
-    timed = tb.timed[idx]
-    if timed.any():
-        # a timed command pending but none due in this tick's substeps: the Python
-        # loop's _timed_commands would change nothing, so the compiled loop steps it
-        last_k = (tb._substeps - 1) * tb._h
-        for r in np.flatnonzero(timed).tolist():
-            s = tb.slots[int(idx[r])]
-            assert s is not None
-            if _due(s, float(t0[idx[r]]) + last_k):
-                slow[r] = True
     out = np.empty((idx.size, 11))
-    _Built.kernel(
+    slow = np.empty(idx.size, dtype=np.bool_)
+    n_slow = _Built.kernel(
         _Built.step_fn,
         idx,
-        ~slow,
+        tb.dirty,
+        tb.timed,
+        tb._due,
+        t0,
+        (tb._substeps - 1) * tb._h,
+        slow,
         tb._space_at,
         tb._body_at,
         vel_x,
@@ -241,6 +229,6 @@ def physics_compiled(
         out,
     )
     _Built.calls += 1
-    if slow.any():
+    if n_slow:
         physics_rows(tb, idx, np.flatnonzero(slow), vel_x, vel_y, w, set_w, t0, out)
     return out

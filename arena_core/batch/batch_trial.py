@@ -152,6 +152,7 @@ class TrialBatch:
         self.contact_t = np.full(n, np.nan)
         self.dived = np.zeros(n, dtype=bool)
         self.timed = np.zeros(n, dtype=bool)  # a timed command pending: per-substep path
+        self._due = np.full(n, math.inf)  # when the next timed command acts (_refresh_due)
         self._obs2 = np.zeros((n, 2, OBS_WIDTH))  # both sides' observations
         self.obs = (self._obs2[:, 0], self._obs2[:, 1])
         self._rows_n = np.arange(n)
@@ -221,6 +222,7 @@ class TrialBatch:
         self.contact_t[slot] = np.nan
         self.dived[slot] = False
         self.timed[slot] = False
+        self._due[slot] = math.inf
         self._obs_tick[slot] = -1
 
     def annotate(self, slot: int, notes: Sequence[tuple[int, str, dict[str, object]]]) -> None:
@@ -354,6 +356,7 @@ class TrialBatch:
         s.striker_unfreeze_t = s.kick_contact_t + KICK_FOLLOW_THROUGH_S
         self.frozen[slot, 0] = True
         self.timed[slot] = True
+        self._refresh_due(slot, s)
         s.events.append(Event(tick, t, "kick", {"contact_t": s.kick_contact_t}))
 
     def _command_dive(self, slot: int, side: int, t: float, tick: int) -> None:
@@ -364,6 +367,7 @@ class TrialBatch:
         s.dive_land_t = t + self.config.dive.fall_s
         self.frozen[slot, 1] = True
         self.timed[slot] = True
+        self._refresh_due(slot, s)
         s.events.append(Event(tick, t, "dive", {"side": side}))
 
     def _timed_commands(self, slot: int, s: _Slot, now: float) -> None:
@@ -382,6 +386,19 @@ class TrialBatch:
             or s.dive_land_t is not None
             or s.striker_unfreeze_t is not None
         )
+        self._refresh_due(slot, s)
+
+    def _refresh_due(self, slot: int, s: _Slot) -> None:
+        """The earliest time at which ``_timed_commands`` acts (its three tests), for the
+        compiled loop, which leaves a tick to Python only when one falls due in it."""
+        times = [math.inf]
+        if s.kick_contact_t is not None and s.referee.contact_t is None:
+            times.append(s.kick_contact_t)
+        if s.dive_land_t is not None:
+            times.append(s.dive_land_t)
+        if s.striker_unfreeze_t is not None:
+            times.append(s.striker_unfreeze_t)
+        self._due[slot] = min(times)
 
     def _strike_ball(self, slot: int, s: _Slot) -> None:
         kc = self.config.kick
