@@ -106,6 +106,8 @@ class ShapingParams:
     # reaction and dive (not their priors) are multiplied by this (1: no forgetting).
     save_is_dive: bool = False
     forget: float = 1.0
+    # After each trial eqs. 13 and 14 back to the templates (learning within a trial only).
+    reset_trial: bool = False
 
     def __post_init__(self) -> None:
         if self.n_s < 1 or self.l_s < 1 or self.u < 1:
@@ -766,6 +768,8 @@ class ShapingModel:
         weighs f^k. mobility, reaction and dive_belief are recomputed from the
         sums as their updates do. f = 1 changes nothing (not even a bit).
         """
+        if self.params.learn and self.params.reset_trial:
+            self._reset_eq13_eq14()
         f = self.params.forget
         if not self.params.learn or f >= 1.0:
             return
@@ -779,6 +783,20 @@ class ShapingModel:
         self._dives = dp + f * (self._dives - dp)
         self._dive_trials = dp + f * (self._dive_trials - dp)
         self.dive_belief = self._dives / self._dive_trials
+
+    def _reset_eq13_eq14(self) -> None:
+        """``reset_trial``: eq. 13's responses and eq. 14's reachability as in the templates."""
+        for t, (tactic, resp) in enumerate(
+            zip(self.templates.tactics, self.responses, strict=True)
+        ):
+            resp.items = deque((row.copy() for row in tactic.responses), maxlen=resp.bound)
+            resp.cache = np.array(resp.items).reshape(-1, 3)
+            self._refresh_responses(t)
+        self._pending.clear()
+        self.rd.clear()
+        self._diag.clear()
+        for r in range(self.n_regions):
+            self._refresh_cdf(r)
 
     def _learn_mobility(self, tau: int, lateral: float, span: float) -> None:
         """How far the keeper follows, against the templates' keeper (issue 21).

@@ -95,6 +95,11 @@ VARIANTS: dict[str, Variant] = {
         {"forget": 0.7},
         {},
     ),
+    "reset": Variant(
+        "eqs. 13 and 14 back to the templates after each trial (learning within a trial)",
+        {"reset_trial": True},
+        {},
+    ),
     "sample": Variant(
         "eq. 12 sampled: a sequence drawn from the posterior, not its argmax",
         {},
@@ -103,7 +108,7 @@ VARIANTS: dict[str, Variant] = {
 }
 DEFAULT_VARIANT: tuple[str, ...] = ()
 # Parts that change only the belief updates: with no-update they change nothing.
-LEARNING_ONLY = frozenset({"m8", "exec-dt", "save-dive", "forget"})
+LEARNING_ONLY = frozenset({"m8", "exec-dt", "save-dive", "forget", "reset"})
 
 _RELEARNED: dict[float, Templates] = {}
 

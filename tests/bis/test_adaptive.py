@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from agents.bis.shaping import Choice, ShapingModel, ShapingParams, Step
@@ -20,6 +21,7 @@ def test_names_map_to_settings() -> None:
     assert variant_settings("save-dive")[0].save_is_dive is True
     assert variant_settings("forget")[0].forget == 0.7
     assert variant_settings("sample")[1].selection == "sample"
+    assert variant_settings("reset")[0].reset_trial is True
     s, e, _ = variant_settings(None)
     assert s.save_is_dive is False and s.forget == 1.0 and e.selection == "bayes"
 
@@ -105,3 +107,22 @@ def test_sample_leaves_the_fallback_alone() -> None:
     fallback = Choice(seqs[0], 0.5, False, True, (0.5, 0.5))
     a.rng = _Draws()  # type: ignore[assignment]  # no draw may be taken
     assert a._sampled(seqs, fallback) is fallback
+
+
+def test_reset_restores_eqs_13_and_14_after_a_trial() -> None:
+    m = ShapingModel(small_templates(), ShapingParams(reset_trial=True, merge_short=False))
+    template = m.responses[2].cache.copy()  # [[0, -1, 0]], m = 1
+    cdf = m._tactic_cdf.copy()
+    # Eq. 13: the keeper stood still during tactic 2 (0.5 s): the response becomes 0.
+    m.update_responses(2, [np.zeros(3), np.zeros(3)], [0.0, 0.5])
+    assert m.responses[2].cache[-1][1] == 0.0
+    # Eq. 14: tactic 2 from region 1 ended in region 1, not the target region 2.
+    m.update_reachability(1, 2, 2, 1)
+    assert m.reach_prob(2, 1, 2, 2) < 1.0
+    m.update_dive(False)
+    m.forget_trial()
+    assert np.array_equal(m.responses[2].cache, template)
+    assert m._resp_pad[2, 0, 1] == -1.0 and m._resp_count[2] == 1
+    assert m.reach_prob(2, 1, 2, 2) == 1.0 and m.rd == {}
+    assert np.array_equal(m._tactic_cdf, cdf)
+    assert m.dive_belief == pytest.approx(2 / 3)  # the issue-21 beliefs are kept
