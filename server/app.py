@@ -28,7 +28,7 @@ from arena_core.types import Role
 from server import access, api, api_document, lobby_feed, operator_api, study_api, study_export_api
 from server.admission import BodyLimit
 from server.connections import Connection, Watchers
-from server.heap_trace import HeapTrace
+from server.heap_trace import HeapTrace, trim_every
 from server.hub import MatchHub
 from server.records import Records
 from server.settings import ServerSettings
@@ -123,9 +123,11 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         tune_runtime()
         if settings.exhibition:
             hub.start_exhibition()
+        trimmer = asyncio.get_running_loop().create_task(trim_every())  # glibc's free memory
         try:
             yield
         finally:
+            trimmer.cancel()
             if (feed := getattr(app.state, "lobby_feed", None)) is not None:
                 await feed.stop()
             await hub.shutdown()

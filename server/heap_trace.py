@@ -19,8 +19,10 @@ study. Without the variable nothing is imported or started.
 
 from __future__ import annotations
 
+import asyncio
 import ctypes
 import ctypes.util
+import functools
 import gc
 import linecache
 import logging
@@ -29,8 +31,10 @@ import sys
 import time
 import tracemalloc
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 ENV = "ARENA_TRACEMALLOC"
 FRAMES_ENV = "ARENA_TRACEMALLOC_FRAMES"
@@ -60,20 +64,62 @@ def rss_kib() -> int:
     return 0
 
 
-def malloc_trim() -> bool:
-    """glibc's ``malloc_trim(0)``: the free memory at the tops and in the holes of its arenas
-    given back to the OS. False where there is no glibc."""
+@functools.cache
+def _libc_trim() -> Callable[[int], int] | None:
     name = ctypes.util.find_library("c")
     if name is None:
-        return False
+        return None
     try:
-        libc = ctypes.CDLL(name)
-        trim = libc.malloc_trim
+        trim = ctypes.CDLL(name).malloc_trim
     except (OSError, AttributeError):
-        return False
+        return None
     trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    return cast(Callable[[int], int], trim)
+
+
+@dataclass
+class Trims:
+    """The periodic trims done (``Trimmer``) and what they took, in the thread that ran them."""
+
+    count: int = 0
+    total_s: float = 0.0
+    max_s: float = 0.0
+
+
+TRIMS = Trims()
+
+
+def malloc_trim() -> bool:
+    """glibc's ``malloc_trim(0)``: the free memory at the tops and in the holes of its arenas
+    given back to the OS (ctypes lets the GIL go meanwhile). False where there is no glibc."""
+    trim = _libc_trim()
+    if trim is None:
+        return False
+    t0 = time.perf_counter()
     trim(0)
+    took = time.perf_counter() - t0
+    TRIMS.count += 1
+    TRIMS.total_s += took
+    TRIMS.max_s = max(TRIMS.max_s, took)
     return True
+
+
+# glibc keeps memory that was freed for the next allocations; a long run's churn (fuzzed
+# frames up to 1 MiB, trials' traces) left it holding more and more (issue 23: the RSS of a
+# 100 000-message fuzz run rose 5-7 MiB from 20 000 to 50 000 messages without trims, flat
+# within 1 MiB with one every 5 000). Every TRIM_EVERY_S, in a worker thread.
+TRIM_EVERY_S = 60.0
+
+
+async def trim_every(interval_s: float = TRIM_EVERY_S) -> None:
+    """``malloc_trim(0)`` every ``interval_s`` in a worker thread, until cancelled (the app's
+    lifespan runs it; server/app.py). Nothing where there is no glibc."""
+    if _libc_trim() is None:
+        return
+    while True:
+        await asyncio.sleep(interval_s)
+        await asyncio.to_thread(malloc_trim)
 
 
 _PYMALLOC = {
@@ -163,6 +209,8 @@ class HeapTrace:
             f"=== report {self.reports} ({label}) at {time.strftime('%Y-%m-%d %H:%M:%S')}",
             f"rss_kib {rss_before}",
             f"rss_after_malloc_trim_kib {rss_after if trimmed else 'n/a'}",
+            f"periodic_trims {TRIMS.count} (longest {TRIMS.max_s * 1e3:.2f} ms, "
+            f"mean {TRIMS.total_s / max(1, TRIMS.count) * 1e3:.2f} ms; the reports' own included)",
             f"python_blocks {sys.getallocatedblocks()}",
             *pymalloc_figures(),
         ]

@@ -10,6 +10,7 @@ memory probe (``ARENA_TRACEMALLOC``, server/heap_trace.py) on a real
 
 from __future__ import annotations
 
+import asyncio
 import signal
 import time
 from dataclasses import replace
@@ -173,3 +174,20 @@ def test_the_listing_keeps_at_most_max_cached_ended_matches(
     for i in range(20):
         assert listing._recorded(_Hub(), f"m{i}") == f"m{i}".encode()  # type: ignore[arg-type]
     assert list(listing._ended) == [f"m{i}" for i in range(15, 20)]  # the newest 5
+
+
+def test_the_trimmer_trims_every_interval_until_cancelled() -> None:
+    async def run() -> int:
+        before = heap_trace.TRIMS.count
+        task = asyncio.get_running_loop().create_task(heap_trace.trim_every(0.02))
+        end = time.monotonic() + 30
+        while heap_trace.TRIMS.count < before + 3:
+            assert time.monotonic() < end, "no trims"
+            await asyncio.sleep(0.01)
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        return heap_trace.TRIMS.count - before
+
+    assert asyncio.run(run()) >= 3
+    assert heap_trace.TRIMS.max_s >= 0.0
