@@ -334,6 +334,7 @@ class GuardedHTTP(H11Protocol):
         self._host: str | None = None
         self._discarding = False  # a 408 sent or a 429 held: what the peer still sends is dropped
         self._refusal: asyncio.TimerHandle | None = None  # a held 429 (a websocket refused)
+        self._refusal_answer = b""
         self.logger = _ClientWarnings(  # type: ignore[assignment]
             self.logger,
             lambda msg: self.limits.faults.report(self._host or "?", "invalid_http", msg),
@@ -437,8 +438,9 @@ class GuardedHTTP(H11Protocol):
             # held for the wait (at most REFUSAL_DELAY_MAX_S), then answered: a client
             # that comes straight back after each 429 makes one a second, not dozens
             self._discarding = True  # what the peer sends meanwhile is dropped unread
+            self._refusal_answer = _too_many(wait)
             self._refusal = self.loop.call_later(
-                min(wait, REFUSAL_DELAY_MAX_S), self._refuse, _too_many(wait)
+                min(wait, REFUSAL_DELAY_MAX_S), self._refuse, self._refusal_answer
             )
             return
         if self._host is not None:
@@ -449,10 +451,21 @@ class GuardedHTTP(H11Protocol):
     def _refuse(self, answer: bytes) -> None:
         """The held 429: one write (each is a send(2), most of what a refusal costs on
         loopback), then the connection is closed."""
-        self._refusal = None
+        if self._refusal is not None:
+            self._refusal.cancel()
+            self._refusal = None
         if not self.transport.is_closing():
             self.transport.write(answer)
             self.transport.close()
+
+    def shutdown(self) -> None:
+        """uvicorn's, but a held 429 is answered now: uvicorn closes a connection through
+        h11, which raises for one that is owed a response (and the server's shutdown
+        stopped there)."""
+        if self._refusal is not None:
+            self._refuse(self._refusal_answer)
+            return
+        super().shutdown()
 
     def pause_writing(self) -> None:
         """uvicorn's; the peer stopped reading, so the write timeout starts."""

@@ -11,6 +11,7 @@ loopback, attackers from 127.0.0.2 (127.0.0.1 is exempt).
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import struct
 from collections.abc import Iterator
@@ -154,3 +155,28 @@ def test_a_client_that_leaves_before_its_429_frees_its_connection(tmp_path: Path
         httpx.post(f"{s.http}/api/matches/{m['id']}/end")
     finally:
         s.stop()
+
+
+def test_a_server_that_stops_answers_its_held_429s(tmp_path: Path) -> None:
+    """uvicorn's shutdown closes each HTTP connection through h11, which cannot close one
+    that is owed a response: a held refusal is answered at once instead, and the server
+    stops cleanly."""
+    s = start_server(tmp_path / "arena.sqlite3", SETTINGS)
+    m = s.create(trials=1, striker={"kind": "agent", "agent": "feint"})
+    path = f"/ws/matches/{m['id']}"
+    cut_for_a_ping_flood(s.port, path)
+    c = rawclient.tcp(s.port, source=ATTACKER)
+    c.sendall(
+        f"GET {path} HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+        "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n".encode()
+    )
+    wait_for(partial(refused_at_least, s, 1), 10.0, "the 429 held")
+    s.stop()
+    assert not s.thread.is_alive()
+    got = b""
+    c.settimeout(10)
+    with contextlib.suppress(ConnectionResetError):
+        while chunk := c.recv(65536):
+            got += chunk
+    c.close()
+    assert retry_after(got.partition(b"\r\n\r\n")[0]) == BACKOFF_S
