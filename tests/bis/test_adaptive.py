@@ -63,13 +63,18 @@ def test_forget_decays_the_data_not_the_priors() -> None:
 
 
 def test_no_forgetting_and_no_learning_change_nothing() -> None:
-    for params in (ShapingParams(), ShapingParams(forget=0.5, learn=False)):
+    # (LEARNING_ONLY: with no-update, save-dive, forget and reset change nothing.)
+    off = ShapingParams(forget=0.5, learn=False, save_is_dive=True, reset_trial=True)
+    for params in (ShapingParams(), off):
         m = ShapingModel(small_templates(), params)
         m._learn_mobility(2, 0.0, 1.0)
-        m.update_dive(False)
-        before = (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m.mobility)
+        m.update_dive(False, saved=True)
+        m.update_reachability(1, 2, 2, 1)
+        before = (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m.mobility, m.reach_prob(1, 1, 2, 2))
         m.forget_trial()
-        assert (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m.mobility) == before
+        after = (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m.mobility, m.reach_prob(1, 1, 2, 2))
+        assert after == before
+        assert len(m.rd) == (0 if params is off else 1)
 
 
 class _Draws:
