@@ -62,6 +62,11 @@ def test_forget_decays_the_data_not_the_priors() -> None:
     assert (m.mobility, m.dive_belief, m.reaction) == pytest.approx((1.0, 1.0, 1.0))
 
 
+def _beliefs(m: ShapingModel) -> tuple[float, ...]:
+    sums = (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m._reaction_sum)
+    return (*sums, m.mobility, m.reach_prob(1, 1, 2, 2))
+
+
 def test_no_forgetting_and_no_learning_change_nothing() -> None:
     # (LEARNING_ONLY: with no-update, save-dive, forget and reset change nothing.)
     off = ShapingParams(forget=0.5, learn=False, save_is_dive=True, reset_trial=True)
@@ -70,10 +75,9 @@ def test_no_forgetting_and_no_learning_change_nothing() -> None:
         m._learn_mobility(2, 0.0, 1.0)
         m.update_dive(False, saved=True)
         m.update_reachability(1, 2, 2, 1)
-        before = (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m.mobility, m.reach_prob(1, 1, 2, 2))
+        before = _beliefs(m)
         m.forget_trial()
-        after = (m._follow_xy, m._follow_xx, m._dives, m._dive_trials, m.mobility, m.reach_prob(1, 1, 2, 2))
-        assert after == before
+        assert _beliefs(m) == before
         assert len(m.rd) == (0 if params is off else 1)
 
 
