@@ -113,6 +113,12 @@ def run_loop(fields: int, ticks: int) -> None:
 
         return g
 
+    t, c = time.perf_counter(), time.process_time()
+    built = batch_loop.prepare_loop()
+    print(
+        f"{built} loop built or loaded: {time.process_time() - c:.2f} s CPU, "
+        f"{time.perf_counter() - t:.2f} s wall (numba's import included)"
+    )
     batch_loop.physics_compiled = timed(batch_loop.physics_compiled)
     batch_trial.physics_memory = timed(batch_trial.physics_memory)
     print(f"{fields} slots, {ticks} ticks of walking robots, CPU time a trial-tick:")

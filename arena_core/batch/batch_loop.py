@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -38,7 +37,6 @@ class _Built:
     kernel: Any = None
     step_fn = 0
     why_not = ""  # why there is no compiled loop
-    build_s = math.nan  # import, compile (or cache load) and check, seconds
     calls = 0  # compiled calls made (tests check the path is taken)
 
 
@@ -74,7 +72,6 @@ def _check_pairs() -> tuple[np.ndarray, np.ndarray]:
 
 def _build() -> None:
     _Built.tried = True
-    t = time.perf_counter()
     try:
         from arena_core.batch import batch_jit
     except ImportError as e:
@@ -100,7 +97,6 @@ def _build() -> None:
     _Built.step_fn = int(ffi.cast("uintptr_t", ffi.addressof(lib, "cpSpaceStep")))
     _Built.kernel = batch_jit.slots_loop
     _run_empty()
-    _Built.build_s = time.perf_counter() - t
 
 
 def _run_empty() -> None:
@@ -158,13 +154,12 @@ def prepare_loop() -> str:
 
 
 def loop_kind() -> dict[str, object]:
-    """What this process's compiled loop is: built or not, why not, its build time (s:
-    numba's import, the compile or the cache's load, the check) and the calls made."""
+    """What this process's compiled loop is: built or not, why not, the calls made (the
+    build's time: time ``prepare_loop()``, as benchmarks/bench_batch_spaces.py does)."""
     return {
         "tried": _Built.tried,
         "compiled": _Built.kernel is not None,
         "why_not": _Built.why_not,
-        "build_s": _Built.build_s,
         "calls": _Built.calls,
     }
 
