@@ -5,10 +5,11 @@ default: compiled when numba imports, the checks below pass and the bodies' layo
 probed; Python otherwise), ``python`` (the Python loop always) or ``numba`` (compiled,
 or an error saying why not). The compiled loop is built once a process, on first use
 (numba caches the machine code in ``__pycache__``, so later processes load it), and
-checked before it is used: its ``hypot`` must give ``math.hypot``'s value for every one
-of a few thousand pairs (ball speeds, wide exponents, zeros, subnormals, infinities,
-NaN). Both loops give the same traces bit for bit (tests/core/test_batch.py runs the
-batch tests with each).
+checked before it is used: its ``hypot`` must give ``math.hypot``'s value for each of
+12 000 pairs (ball speeds, wide exponents, zeros, subnormals, infinities, NaN) and its
+``wrap_angle`` geometry's for 12 000 angles. Both loops give the same traces bit for bit
+(tests/core/test_batch_loop.py compares them state for state every tick;
+tests/core/test_batch.py passes with either, ``ARENA_BATCH_LOOP=python`` for Python's).
 """
 
 from __future__ import annotations
