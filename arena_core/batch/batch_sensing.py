@@ -7,7 +7,6 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.signal import lfilter
 
 from arena_core.batch.batch_math import _BLOCK, _COLS, _PI, _TWO_PI, _WHITE, wrap
 from arena_core.types import (
@@ -29,6 +28,10 @@ def noise_block(
     white_scale: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``Sensor._draw_block``: the next (64, 10) block of noise and the AR(1) state after it."""
+    # Imported here: scipy.signal takes 1-2 s to import (it pulls in scipy.stats), which
+    # every command that imports the batch would pay; an import once done is a lookup.
+    from scipy.signal import lfilter
+
     n = rng.standard_normal((_BLOCK, _COLS))
     white = n[:, :_WHITE] * white_scale
     b = math.sqrt(1.0 - a * a)
