@@ -123,11 +123,14 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         tune_runtime()
         if settings.exhibition:
             hub.start_exhibition()
-        trimmer = asyncio.get_running_loop().create_task(trim_every())  # glibc's free memory
+        trimmer = None  # glibc's free memory given back (server/heap_trace.py)
+        if settings.malloc_trim_every_s > 0:
+            trimmer = asyncio.create_task(trim_every(settings.malloc_trim_every_s))
         try:
             yield
         finally:
-            trimmer.cancel()
+            if trimmer is not None:
+                trimmer.cancel()
             if (feed := getattr(app.state, "lobby_feed", None)) is not None:
                 await feed.stop()
             await hub.shutdown()

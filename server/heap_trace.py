@@ -106,9 +106,10 @@ def malloc_trim() -> bool:
 
 
 # glibc keeps memory that was freed for the next allocations; a long run's churn (fuzzed
-# frames up to 1 MiB, trials' traces) left it holding more and more (issue 23: the RSS of a
-# 100 000-message fuzz run rose 5-7 MiB from 20 000 to 50 000 messages without trims, flat
-# within 1 MiB with one every 5 000). Every TRIM_EVERY_S, in a worker thread.
+# frames up to 1 MiB, trials' traces) left it holding more and more (issue 23's fuzz run of
+# 100 000 messages: the RSS +12.2 MiB from 20 000 to 100 000 without trims, +6.0 with one
+# every 60 s; a trim 1.07 ms on average, 6.91 ms at most, load 5-8). Every
+# ``malloc_trim_every_s`` (ServerSettings; 0: never), in a worker thread.
 TRIM_EVERY_S = 60.0
 
 

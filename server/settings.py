@@ -81,6 +81,8 @@ class ServerSettings:
     exhibition_keeper: str = "hag"
     exhibition_trials: int = 5
     ended_match_linger_s: float = 60.0  # an ended match stays in memory this long
+    # glibc's free memory given back (malloc_trim, in a worker thread) this often; 0: never
+    malloc_trim_every_s: float = 60.0
     # a lockstep match of in-process agents only is played in a worker process
     # (server/lockstep_worker.py); False: on the event loop, paced (server/lockstep_pacing.py)
     lockstep_worker: bool = True

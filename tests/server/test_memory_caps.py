@@ -191,3 +191,16 @@ def test_the_trimmer_trims_every_interval_until_cancelled() -> None:
 
     assert asyncio.run(run()) >= 3
     assert heap_trace.TRIMS.max_s >= 0.0
+
+
+def test_the_server_trims_at_its_setting(tmp_path: Path) -> None:
+    before = heap_trace.TRIMS.count
+    settings = replace(TEST_SETTINGS, malloc_trim_every_s=0.05)
+    live = start_server(tmp_path / "arena.sqlite3", settings)
+    try:
+        end = time.monotonic() + 30
+        while heap_trace.TRIMS.count < before + 2:  # the server runs in this process
+            assert time.monotonic() < end, "the server did not trim"
+            time.sleep(0.02)
+    finally:
+        live.stop()
