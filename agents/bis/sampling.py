@@ -55,10 +55,12 @@ kernel_failure: str | None = None  # why the compiled passes could not be loaded
 
 def kernel_wanted() -> bool:
     """numba importable and ``ARENA_BIS_KERNEL`` not ``python`` (without importing it)."""
-    return (
-        os.environ.get("ARENA_BIS_KERNEL", "") != "python"
-        and importlib.util.find_spec("numba") is not None
-    )
+    if os.environ.get("ARENA_BIS_KERNEL", "") == "python":
+        return False
+    try:
+        return importlib.util.find_spec("numba") is not None
+    except (ImportError, ValueError):  # an import hook that refuses it, a broken install
+        return False
 
 
 def _load_kernel() -> None:

@@ -100,20 +100,66 @@ def test_the_blocked_set_is_what_the_extras_alone_install() -> None:
         assert module not in blocked, module
 
 
+# Modules of the base packages that exist to use an extra (numba, the `fast` extra): each
+# is imported only under ``try: ... except ImportError`` (checked below), so the base
+# install runs without them (the numpy and Python paths, the same results).
+OPTIONAL_MODULES = {"arena_core.batch.batch_jit"}
+
+
+def _guarded(tree: ast.AST) -> set[int]:
+    """ids of the import nodes inside a ``try`` whose handlers catch ImportError."""
+    out: set[int] = set()
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Try):
+            continue
+        caught = {
+            n.id
+            for h in node.handlers
+            if h.type is not None
+            for n in ast.walk(h.type)
+            if isinstance(n, ast.Name)
+        }
+        if caught & {"ImportError", "ModuleNotFoundError"}:
+            out |= {
+                id(n)
+                for stmt in node.body
+                for n in ast.walk(stmt)
+                if isinstance(n, ast.Import | ast.ImportFrom)
+            }
+    return out
+
+
+def _imports(node: ast.AST) -> list[str]:
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if isinstance(node, ast.ImportFrom) and not node.level:
+        mod = node.module or ""
+        return [mod] + [f"{mod}.{a.name}" for a in node.names]
+    return []
+
+
 def test_the_base_packages_import_only_base_distributions() -> None:
-    """Every third-party module arena_core and agents import belongs to the base install."""
+    """Every third-party module arena_core and agents import belongs to the base install,
+    but for optional imports (under ``except ImportError``) and the modules that only
+    optional imports reach (OPTIONAL_MODULES, each imported nowhere else)."""
     allowed = base_distributions()
     owners = metadata.packages_distributions()
     local = {p.name for p in REPO.iterdir() if (p / "__init__.py").exists()}
     wrong: list[str] = []
+    optional_seen: set[str] = set()
     for package in BASE_PACKAGES:
         for path in sorted((REPO / package).rglob("*.py")):
-            for node in ast.walk(ast.parse(path.read_text())):
-                if isinstance(node, ast.Import):
-                    names = [a.name for a in node.names]
-                elif isinstance(node, ast.ImportFrom) and not node.level:
-                    names = [node.module or ""]
-                else:
+            module = ".".join(path.relative_to(REPO).with_suffix("").parts)
+            tree = ast.parse(path.read_text())
+            guarded = _guarded(tree)
+            for node in ast.walk(tree):
+                names = _imports(node)
+                for name in names:
+                    if name in OPTIONAL_MODULES:
+                        optional_seen.add(name)
+                        if id(node) not in guarded:
+                            wrong.append(f"{module} imports {name} outside try/except ImportError")
+                if module in OPTIONAL_MODULES or id(node) in guarded:
                     continue
                 for top in {n.split(".")[0] for n in names}:
                     if top in sys.stdlib_module_names or top in local or top == "__future__":
@@ -122,6 +168,7 @@ def test_the_base_packages_import_only_base_distributions() -> None:
                     if not dists & allowed:
                         wrong.append(f"{path.relative_to(REPO)} imports {top} ({dists})")
     assert wrong == []
+    assert optional_seen == OPTIONAL_MODULES  # each still used, so still checked
 
 
 def test_arena_play_runs_on_the_base_install() -> None:
